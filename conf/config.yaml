@@ -1,0 +1,20 @@
+# rmp: the one root config every command composes. Values only; schema in rmpcli/config/schema.py.
+# Order matters: later entries override earlier ones (task and profile override stage defaults).
+defaults:
+  - potential: default
+  - metric: default
+  - robot: point
+  - preprocess
+  - select_nominal
+  - fit_potential
+  - fit_metric
+  - simulate
+  - evaluate
+  - task: lasa
+  - profile: full
+  - _self_
+
+# Folder of this run's stage outputs (<run_dir>/01_preprocess/demos.h5, ...). Relative paths
+# resolve against the current directory.
+run_dir: outputs/${task.name}
+seed: 0

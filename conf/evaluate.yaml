@@ -1,0 +1,3 @@
+evaluate:
+  n_resample: 250          # both paths resampled to this many points evenly spaced in arc length
+  converge_tolerance: 1.0  # a rollout converges if it ends within this distance of the goal (task unit)

@@ -1,0 +1,2 @@
+fit_metric:
+  threads: 1   # torch threads for training

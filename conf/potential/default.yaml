@@ -1,0 +1,4 @@
+# Warped-demonstration potential (METHOD.md §3), lengths in the subtask's unit (m for robots)
+sigma: 0.02    # Gaussian kernel width of the weights w_t
+eta: 100.0     # log-cosh sharpness: the pull toward a centre fades within ~1/eta
+ridge: 1.0e-6  # λ on the dimensionless biases φ0/L (L = nominal path length)

@@ -1,0 +1,3 @@
+# @package _global_
+# The paper's settings (nothing to override)
+profile_name: full

@@ -1,0 +1,148 @@
+"""The ``rmp`` command line (Typer). One command per stage; no logic here.
+
+Every command takes trailing ``key=value`` Hydra overrides (``rmp fit-metric metric.lr=0.01``).
+Heavy libraries are imported inside the commands so that ``rmp --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import typer
+
+from rmpcli.errors import RmpError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Learn stable reactive motion policies (RMPs) from demonstrations, stage by stage.",
+)
+
+OVERRIDES = typer.Argument(None, help="Hydra overrides key=value, e.g. task.shape=Angle profile=smoke")
+FORCE = typer.Option(False, "--force", help="overwrite this stage's existing outputs")
+RUN_DIR = typer.Option(None, "--run-dir", help="run folder (default: outputs/<task name>)")
+VERBOSE = typer.Option(False, "-v", "--verbose", help="debug logging")
+QUIET = typer.Option(False, "-q", "--quiet", help="warnings and errors only")
+
+STAGES = ("preprocess", "select_nominal", "fit_potential", "fit_metric", "simulate", "evaluate")
+
+
+def _setup_logging(verbose: bool, quiet: bool) -> None:
+    level = logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO
+    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr, force=True)
+    logging.getLogger("rmpcli").setLevel(level)
+
+
+def _config(overrides: list[str] | None, run_dir: Path | None):
+    from rmpcli.config.compose import compose
+
+    ov = list(overrides or [])
+    if run_dir is not None:
+        ov.append(f"run_dir={run_dir}")
+    return compose(ov)
+
+
+def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool) -> None:
+    import importlib
+
+    _setup_logging(verbose, quiet)
+    cfg = _config(overrides, run_dir)
+    out = importlib.import_module(f"rmpcli.stages.{name}").run(cfg, force=force)
+    typer.echo(str(out))
+
+
+@app.command()
+def preprocess(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+               run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Load demonstrations; remove static segments; smooth; resample; shift to the origin."""
+    _stage("preprocess", overrides, force, run_dir, verbose, quiet)
+
+
+@app.command("select-nominal")
+def select_nominal(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+                   run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Pairwise DTW between demonstrations; the nominal has the least mean DTW."""
+    _stage("select_nominal", overrides, force, run_dir, verbose, quiet)
+
+
+@app.command("fit-potential")
+def fit_potential(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+                  run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Fit the potential's biases on the nominal (QP, eq. 7)."""
+    _stage("fit_potential", overrides, force, run_dir, verbose, quiet)
+
+
+@app.command("fit-metric")
+def fit_metric(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+               run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations."""
+    _stage("fit_metric", overrides, force, run_dir, verbose, quiet)
+
+
+@app.command()
+def simulate(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+             run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Roll out the learned policy from each demonstration's start (robot=point)."""
+    _stage("simulate", overrides, force, run_dir, verbose, quiet)
+
+
+@app.command()
+def evaluate(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+             run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Compare reproductions with demonstrations: DTW, Fréchet, swept area, convergence."""
+    _stage("evaluate", overrides, force, run_dir, verbose, quiet)
+
+
+@app.command()
+def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+        run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Run every stage in order into one run folder and print a summary."""
+    from rmpcli.stages.pipeline import run_all
+
+    _setup_logging(verbose, quiet)
+    cfg = _config(overrides, run_dir)
+    run_all(cfg, force=force, quiet=quiet)
+
+
+@app.command()
+def shapes() -> None:
+    """List the LASA shapes (task.shape=...)."""
+    from rmpcli.demos.loaders import LASA_SHAPES
+
+    typer.echo("\n".join(LASA_SHAPES))
+
+
+@app.command()
+def bench(
+    suite: str = typer.Argument("lasa", help="lasa: all 26 LASA shapes with the GMR and DMP baselines"),
+    out: Path = typer.Option(Path("docs/benchmarks/lasa.md"), "--out", help="Markdown table to write"),
+    shapes_: str | None = typer.Option(None, "--shapes", help="comma-separated subset of shapes"),
+    baselines: bool = typer.Option(True, "--baselines/--no-baselines", help="run GMR and DMP too"),
+    overrides: list[str] | None = typer.Argument(None, help="Hydra overrides for rmp's own runs"),
+) -> None:
+    """Benchmarks (writes JSON next to the Markdown table)."""
+    _setup_logging(False, True)
+    if suite != "lasa":
+        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa")
+    from rmpcli.bench.lasa import run_lasa_bench
+
+    sel = [s.strip() for s in shapes_.split(",")] if shapes_ else None
+    run_lasa_bench(out, sel, baselines, list(overrides or []))
+
+
+def main() -> None:
+    try:
+        app()
+    except RmpError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Typed configuration: schemas, Hydra composition, validation."""

@@ -1,0 +1,79 @@
+"""Compose the Hydra config for a command (Compose API; Typer owns the command line).
+
+Where ``conf/`` is found, in order: ``$RMP_CONFIG_DIR``; the ``conf/`` folder next to the
+package (a source checkout / editable install); ``./conf``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from rmpcli.errors import ConfigError
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def config_dir() -> Path:
+    env = os.environ.get("RMP_CONFIG_DIR")
+    candidates = [Path(env)] if env else []
+    candidates += [REPO_ROOT / "conf", Path.cwd() / "conf"]
+    for c in candidates:
+        if (c / "config.yaml").is_file():
+            return c.resolve()
+    raise ConfigError(
+        "no config folder found (looked for config.yaml in: " + ", ".join(str(c) for c in candidates)
+        + "); set RMP_CONFIG_DIR to the project's conf/ folder"
+    )
+
+
+def _one_line(exc: Exception) -> str:
+    """Hydra/OmegaConf errors span several lines: keep the informative ones on one line."""
+    skip = ("full_key:", "object_type=", "reference_type=", "Set the environment variable",
+            "To append to your config", "Config search path", "provider=")
+    lines = [ln.strip() for ln in str(exc).strip().splitlines()]
+    key = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("full_key:")), None)
+    kept = [ln for ln in lines if ln and not ln.startswith(skip)]
+    text = "; ".join(kept) or type(exc).__name__
+    if text.startswith("Could not override"):
+        text = text.replace("Could not override", "unknown key").rstrip(".") + " (check its spelling)"
+    text = text.replace("Available options:;", "available options:").replace(":;", ":")
+    if key and key not in text:
+        text += f" (key: {key})"
+    return text[:400]
+
+
+def compose(overrides: list[str] | None = None) -> Any:
+    """Compose ``config.yaml`` with ``overrides`` (``key=value``), type-check and validate it.
+
+    Returns a read-only, resolved OmegaConf config with the schema of ``RootCfg``.
+    """
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from rmpcli.config.schema import RootCfg, validate
+
+    overrides = list(overrides or [])
+    for ov in overrides:
+        if "=" not in ov:
+            raise ConfigError(f"override {ov!r} is not key=value (e.g. task.shape=Angle)")
+    try:
+        with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
+            raw = hydra_compose(config_name="config", overrides=overrides)
+        OmegaConf.resolve(raw)
+        cfg = OmegaConf.merge(OmegaConf.structured(RootCfg), raw)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise ConfigError(f"bad configuration: {_one_line(exc)}") from None
+    validate(cfg)
+    OmegaConf.set_readonly(cfg, True)
+    return cfg
+
+
+def to_yaml(cfg: Any) -> str:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_yaml(cfg, resolve=True)

@@ -1,0 +1,166 @@
+"""Typed schemas of the composed config (OmegaConf structured configs).
+
+Composition (``conf/``) gives the values; merging them into these dataclasses rejects
+unknown keys and wrong types; :func:`validate` then checks values and ranges. Everything
+happens before any work starts, so a typo costs nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from rmpcli.errors import ConfigError
+
+
+@dataclass
+class TaskCfg:
+    name: str = "lasa_Sshape"
+    source: str = "lasa"  # lasa | point | franka
+    shape: str | None = None
+    demos: str | None = None  # folder of demonstration CSVs
+    units: str = "m"
+
+
+@dataclass
+class PotentialCfg:
+    sigma: float = 0.02
+    eta: float = 100.0
+    ridge: float = 1e-6
+
+
+@dataclass
+class MetricCfg:
+    type: str = "cholesky_mlp"
+    hidden: list[int] = field(default_factory=lambda: [128, 64])
+    eps: float = 1e-3
+    lr: float = 5e-3
+    weight_decay: float = 3e-5
+    n_updates: int = 1000
+    loss: str = "l2"
+
+
+@dataclass
+class RobotCfg:
+    name: str = "point"
+
+
+@dataclass
+class PreprocessCfg:
+    static_threshold: float = 1e-3
+    smooth_window: int = 15
+    smooth_order: int = 3
+    n_points: int = 200
+    goal_shift: str = "per_demo"
+    min_demos: int = 2
+    endpoint_tolerance: float | None = None
+
+
+@dataclass
+class SelectNominalCfg:
+    nominal: Any = "auto"  # "auto" or an int
+
+
+@dataclass
+class FitPotentialCfg:
+    solver: str = "CLARABEL"
+    goal_constraint: str = "penalty"
+    goal_weight: float = 1e3
+
+
+@dataclass
+class FitMetricCfg:
+    threads: int = 1
+
+
+@dataclass
+class SimulateCfg:
+    dt: float = 0.005
+    horizon_factor: float = 5.0
+    damping: float = 10.0
+    speed: Any = "auto"  # "auto" or a float
+    starts: str = "demos"
+    max_starts: int | None = None
+    record_every: int = 4
+
+
+@dataclass
+class EvaluateCfg:
+    n_resample: int = 250
+    converge_tolerance: float = 1e-3
+
+
+@dataclass
+class RootCfg:
+    task: TaskCfg = field(default_factory=TaskCfg)
+    potential: PotentialCfg = field(default_factory=PotentialCfg)
+    metric: MetricCfg = field(default_factory=MetricCfg)
+    robot: RobotCfg = field(default_factory=RobotCfg)
+    preprocess: PreprocessCfg = field(default_factory=PreprocessCfg)
+    select_nominal: SelectNominalCfg = field(default_factory=SelectNominalCfg)
+    fit_potential: FitPotentialCfg = field(default_factory=FitPotentialCfg)
+    fit_metric: FitMetricCfg = field(default_factory=FitMetricCfg)
+    simulate: SimulateCfg = field(default_factory=SimulateCfg)
+    evaluate: EvaluateCfg = field(default_factory=EvaluateCfg)
+    run_dir: str = "outputs/run"
+    seed: int = 0
+    profile_name: str = "full"
+
+
+SOLVERS = ("CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP")
+
+
+def _need(cond: bool, key: str, value: Any, valid: str) -> None:
+    if not cond:
+        raise ConfigError(f"{key}={value!r} is not valid; {valid}")
+
+
+def validate(cfg: Any) -> None:
+    """Value and range checks on a schema-typed config (raises ConfigError, one line)."""
+    t = cfg.task
+    _need(t.source in ("lasa", "point", "franka"), "task.source", t.source, "use lasa, point or franka")
+    p = cfg.preprocess
+    _need(p.smooth_window >= 1, "preprocess.smooth_window", p.smooth_window, "must be >= 1")
+    _need(p.smooth_window == 1 or p.smooth_window % 2 == 1, "preprocess.smooth_window", p.smooth_window,
+          "must be odd (or 1 for no smoothing)")
+    _need(p.smooth_window == 1 or 0 <= p.smooth_order < p.smooth_window, "preprocess.smooth_order",
+          p.smooth_order, f"must be >= 0 and < smooth_window={p.smooth_window}")
+    _need(p.n_points >= 3, "preprocess.n_points", p.n_points, "must be >= 3")
+    _need(p.static_threshold >= 0, "preprocess.static_threshold", p.static_threshold, "must be >= 0")
+    _need(p.goal_shift in ("per_demo", "mean"), "preprocess.goal_shift", p.goal_shift, "use per_demo or mean")
+    _need(p.min_demos >= 1, "preprocess.min_demos", p.min_demos, "must be >= 1")
+    nom = cfg.select_nominal.nominal
+    _need(nom == "auto" or (isinstance(nom, int) and nom >= 0), "select_nominal.nominal", nom,
+          "use auto or a demo index >= 0")
+    pot = cfg.potential
+    _need(pot.sigma > 0, "potential.sigma", pot.sigma, "must be > 0 (task length unit)")
+    _need(pot.eta > 0, "potential.eta", pot.eta, "must be > 0 (1/length unit)")
+    _need(pot.ridge >= 0, "potential.ridge", pot.ridge, "must be >= 0")
+    fp = cfg.fit_potential
+    _need(fp.solver.upper() in SOLVERS, "fit_potential.solver", fp.solver, f"use one of {', '.join(SOLVERS)}")
+    _need(fp.goal_constraint in ("penalty", "exact"), "fit_potential.goal_constraint", fp.goal_constraint,
+          "use penalty or exact")
+    _need(fp.goal_weight > 0, "fit_potential.goal_weight", fp.goal_weight, "must be > 0")
+    m = cfg.metric
+    _need(m.type in ("cholesky_mlp", "identity"), "metric.type", m.type, "use cholesky_mlp or identity")
+    _need(len(m.hidden) >= 1 and all(h > 0 for h in m.hidden), "metric.hidden", list(m.hidden),
+          "a non-empty list of positive layer widths")
+    _need(m.eps > 0, "metric.eps", m.eps, "must be > 0 (keeps M positive definite)")
+    _need(m.lr > 0, "metric.lr", m.lr, "must be > 0")
+    _need(m.weight_decay >= 0, "metric.weight_decay", m.weight_decay, "must be >= 0")
+    _need(m.n_updates >= 0, "metric.n_updates", m.n_updates, "must be >= 0")
+    _need(m.loss in ("l2", "smooth_l1"), "metric.loss", m.loss, "use l2 or smooth_l1")
+    _need(cfg.fit_metric.threads >= 1, "fit_metric.threads", cfg.fit_metric.threads, "must be >= 1")
+    s = cfg.simulate
+    _need(s.dt > 0, "simulate.dt", s.dt, "must be > 0 (s)")
+    _need(s.horizon_factor > 0, "simulate.horizon_factor", s.horizon_factor, "must be > 0")
+    _need(s.damping > 0, "simulate.damping", s.damping, "must be > 0 (1/s)")
+    _need(s.speed == "auto" or (isinstance(s.speed, (int, float)) and s.speed > 0), "simulate.speed",
+          s.speed, "use auto or a speed > 0 (task unit/s)")
+    _need(s.starts == "demos", "simulate.starts", s.starts, "use demos")
+    _need(s.max_starts is None or s.max_starts >= 1, "simulate.max_starts", s.max_starts, "null or >= 1")
+    _need(s.record_every >= 1, "simulate.record_every", s.record_every, "must be >= 1")
+    e = cfg.evaluate
+    _need(e.n_resample >= 2, "evaluate.n_resample", e.n_resample, "must be >= 2")
+    _need(e.converge_tolerance > 0, "evaluate.converge_tolerance", e.converge_tolerance, "must be > 0")
+    _need(cfg.robot.name == "point", "robot", cfg.robot.name, "only robot=point is available in this version")

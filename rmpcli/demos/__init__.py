@@ -1,0 +1,1 @@
+"""Demonstrations: loading and validating demo files (:mod:`.loaders`) and preprocessing them."""

@@ -1,0 +1,152 @@
+"""Demonstration preprocessing: static-segment removal, smoothing, resampling.
+
+All functions are pure numpy/scipy. Conventions:
+
+- ``t``: (T,) float64, s, strictly increasing.
+- ``x``: (T, d) float64 positions in the demonstration's space and unit (joint space in
+  rad for robot demos before forward kinematics; task space in m or mm).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.signal import savgol_filter
+
+from rmpcli.errors import DemoError
+
+
+@dataclass
+class Processed:
+    """One preprocessed demonstration, resampled to ``n`` points evenly spaced in time.
+
+    - ``t``: (n,) s, starting at 0.
+    - ``x``: (n, d) positions (same unit as the input), shifted so that ``x[-1] == goal_shift``
+      is subtracted (see :func:`shift_to_origin`).
+    - ``v``: (n, d) finite-difference velocities, unit/s.
+    - ``u``: (n, d) unit-norm directions of motion (dimensionless).
+    - ``n_static_start`` / ``n_static_end``: raw samples removed as static.
+    - ``duration``: s, duration of the moving part (what ``t[-1]`` spans).
+    """
+
+    name: str
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    n_static_start: int
+    n_static_end: int
+    duration: float
+
+
+def static_mask_bounds(x: np.ndarray, threshold: float) -> tuple[int, int]:
+    """Indices ``(i0, i1)`` of the moving part: ``x[i0:i1]``.
+
+    A leading sample is static while it lies within ``threshold`` (same unit as ``x``) of the
+    first sample; a trailing one while within ``threshold`` of the last sample. The last
+    static sample on each side is kept, so the moving part starts where motion starts.
+    """
+    d0 = np.linalg.norm(x - x[0], axis=1)
+    d1 = np.linalg.norm(x - x[-1], axis=1)
+    moving0 = np.flatnonzero(d0 > threshold)
+    moving1 = np.flatnonzero(d1 > threshold)
+    if moving0.size == 0 or moving1.size == 0:
+        return 0, 0
+    i0 = max(int(moving0[0]) - 1, 0)
+    i1 = min(int(moving1[-1]) + 2, len(x))
+    return i0, i1
+
+
+def remove_static(t: np.ndarray, x: np.ndarray, threshold: float, name: str = "demo") -> tuple[
+    np.ndarray, np.ndarray, int, int
+]:
+    """Cut the static segments at the start and end; returns ``t`` re-zeroed, ``x``, counts."""
+    i0, i1 = static_mask_bounds(x, threshold)
+    if i1 - i0 < 2:
+        raise DemoError(
+            f"{name}: the demonstration never moves more than preprocess.static_threshold="
+            f"{threshold:g} from its first/last sample; lower the threshold or check the file"
+        )
+    return t[i0:i1] - t[i0], x[i0:i1], i0, len(x) - i1
+
+
+def smooth(x: np.ndarray, window: int, order: int, name: str = "demo") -> np.ndarray:
+    """Savitzky-Golay smoothing along time (``scipy.signal.savgol_filter``), (T, d) -> (T, d).
+
+    ``window`` is in samples (odd, > ``order``); ``window <= 1`` disables smoothing.
+    """
+    if window <= 1:
+        return x.copy()
+    if len(x) < window:
+        raise DemoError(
+            f"{name}: {len(x)} moving samples, fewer than preprocess.smooth_window={window}; "
+            "use a smaller window or a longer demonstration"
+        )
+    return savgol_filter(x, window_length=window, polyorder=order, axis=0, mode="interp")
+
+
+def resample(t: np.ndarray, x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cubic-spline resampling to ``n`` points evenly spaced in time: (n,), (n, d)."""
+    t_new = np.linspace(t[0], t[-1], n)
+    return t_new, CubicSpline(t, x, axis=0)(t_new)
+
+
+def velocities(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Finite-difference velocities (second order inside, first order at the ends), (n, d)."""
+    return np.gradient(x, t, axis=0)
+
+
+def unit_directions(v: np.ndarray, eps: float = 1e-12) -> np.ndarray:
+    """Unit-norm directions of motion, (n, d). A zero velocity takes its neighbour's direction."""
+    speed = np.linalg.norm(v, axis=1)
+    u = np.zeros_like(v)
+    ok = speed > eps * max(float(speed.max()), 1.0)
+    if not ok.any():
+        raise DemoError("a demonstration has zero velocity everywhere after resampling")
+    u[ok] = v[ok] / speed[ok, None]
+    idx = np.flatnonzero(ok)
+    for i in np.flatnonzero(~ok):  # rare: nearest moving sample's direction
+        u[i] = u[idx[np.argmin(np.abs(idx - i))]]
+    return u
+
+
+def preprocess_one(
+    name: str,
+    t: np.ndarray,
+    x: np.ndarray,
+    *,
+    static_threshold: float,
+    smooth_window: int,
+    smooth_order: int,
+    n_points: int,
+) -> Processed:
+    """Static removal -> Savitzky-Golay -> cubic resampling -> velocities -> directions.
+
+    The result is *not* shifted; see :func:`shift_to_origin`.
+    """
+    t1, x1, n0, n1 = remove_static(t, x, static_threshold, name)
+    xs = smooth(x1, smooth_window, smooth_order, name)
+    tr, xr = resample(t1, xs, n_points)
+    v = velocities(tr, xr)
+    return Processed(name, tr, xr, v, unit_directions(v), n0, n1, float(t1[-1]))
+
+
+def shift_to_origin(demos: list[Processed], mode: str) -> np.ndarray:
+    """Translate so that the demonstrations converge to the origin (in place).
+
+    ``mode="per_demo"`` subtracts each demo's own end point (the paper's choice: every demo
+    ends exactly at the origin); ``mode="mean"`` subtracts the mean end point (keeps the
+    spread of end points). Returns the per-demo shifts, (K, d).
+    """
+    ends = np.stack([d.x[-1] for d in demos])
+    if mode == "per_demo":
+        shifts = ends
+    elif mode == "mean":
+        shifts = np.repeat(ends.mean(axis=0, keepdims=True), len(demos), axis=0)
+    else:
+        raise DemoError(f"preprocess.goal_shift={mode!r} is not valid; use 'per_demo' or 'mean'")
+    for d, s in zip(demos, shifts, strict=True):
+        d.x = d.x - s
+    return shifts

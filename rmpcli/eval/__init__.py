@@ -1,0 +1,1 @@
+"""Evaluation: metrics comparing reproduced and demonstrated paths."""

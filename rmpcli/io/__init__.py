@@ -1,0 +1,36 @@
+"""Artifact I/O: HDF5 stage outputs, provenance records and atomic text/JSON writes.
+
+Only :mod:`rmpcli.io.artifacts` touches h5py (imported on first read/write). The file
+layout is documented in ``docs/artifacts.md``.
+"""
+
+from rmpcli.io.artifacts import (
+    KIND_PRODUCER,
+    MIN_SCHEMA_VERSION,
+    SCHEMA_VERSION,
+    Artifact,
+    array_digest,
+    ensure_outputs_free,
+    read_artifact,
+    write_artifact,
+    write_json_atomic,
+    write_text_atomic,
+)
+from rmpcli.io.provenance import git_commit, make_provenance, sha256_file, sha256_tree
+
+__all__ = [
+    "KIND_PRODUCER",
+    "MIN_SCHEMA_VERSION",
+    "SCHEMA_VERSION",
+    "Artifact",
+    "array_digest",
+    "ensure_outputs_free",
+    "git_commit",
+    "make_provenance",
+    "read_artifact",
+    "sha256_file",
+    "sha256_tree",
+    "write_artifact",
+    "write_json_atomic",
+    "write_text_atomic",
+]

@@ -1,0 +1,670 @@
+"""Reading and writing pipeline artifacts (one HDF5 file per stage output).
+
+This is the only module of rmpcli that touches h5py (imported lazily, so that importing
+``rmpcli.io`` stays cheap). The on-disk layout is documented in ``docs/artifacts.md``:
+
+* root attributes ``kind`` (str), ``schema_version`` (int64), ``rmpcli_version`` (str) and
+  ``attrs_json`` (str: ``json.dumps(Artifact.attrs)``);
+* group ``/provenance``: one variable-length UTF-8 string dataset per provenance key, with
+  dataset attribute ``encoding`` = ``"text"`` (``config_yaml``, stored verbatim) or ``"json"``
+  (every other key, stored as ``json.dumps(value)``);
+* group ``/data``: mirrors ``Artifact.data``; dict -> group (insertion order kept),
+  ``np.ndarray`` -> dataset (same dtype and shape, contiguous, uncompressed),
+  ``str`` -> scalar variable-length UTF-8 string dataset, ``str`` array (numpy ``U``) ->
+  variable-length UTF-8 string dataset with attribute ``rmp_dtype`` (e.g. ``"<U12"``).
+
+All writes are atomic (temporary file in the same folder, fsync, ``os.replace``, fsync of
+the folder): a reader sees either the previous file or the complete new one, even if the
+writer is killed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import math
+import os
+import re
+import secrets
+import threading
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rmpcli import __version__
+from rmpcli.errors import ArtifactError, OutputExistsError, RmpError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import h5py
+
+__all__ = [
+    "KIND_PRODUCER",
+    "MIN_SCHEMA_VERSION",
+    "SCHEMA_VERSION",
+    "Artifact",
+    "array_digest",
+    "ensure_outputs_free",
+    "read_artifact",
+    "write_artifact",
+    "write_json_atomic",
+    "write_text_atomic",
+]
+
+#: current schema version written for each artifact kind
+SCHEMA_VERSION: dict[str, int] = {
+    "demos": 1,
+    "nominal": 1,
+    "potential": 1,
+    "metric": 1,
+    "policy": 1,
+    "rollouts": 1,
+}
+
+#: oldest schema version of each kind this rmpcli can still read
+MIN_SCHEMA_VERSION: dict[str, int] = dict.fromkeys(SCHEMA_VERSION, 1)
+
+#: the command that produces each kind (named in "missing file" errors)
+KIND_PRODUCER: dict[str, str] = {
+    "demos": "rmp preprocess",
+    "nominal": "rmp select-nominal",
+    "potential": "rmp fit-potential",
+    "metric": "rmp fit-metric",
+    "policy": "rmp build-tree",
+    "rollouts": "rmp simulate",
+}
+
+#: numpy dtype kinds that can be stored: bool, signed/unsigned int, float, complex,
+#: fixed-length bytes, unicode str (stored as variable-length UTF-8)
+_STORABLE_KINDS = frozenset("biufcSU")
+
+#: dataset attribute recording the numpy dtype of a ``U`` (str) array
+_U_DTYPE_ATTR = "rmp_dtype"
+
+#: provenance keys stored verbatim as text; every other key is stored as JSON
+_TEXT_PROVENANCE_KEYS = frozenset({"config_yaml"})
+
+
+@dataclass
+class Artifact:
+    """One stage output.
+
+    Attributes:
+        kind: one of :data:`SCHEMA_VERSION`'s keys.
+        schema_version: layout version of ``data`` for this kind (normally
+            ``SCHEMA_VERSION[kind]``).
+        attrs: root-level metadata; JSON-serialisable values (numpy scalars/arrays are
+            converted to Python numbers/lists when written).
+        data: nested ``str -> np.ndarray | str | dict`` tree. Python and numpy scalars
+            (bool/int/float/complex) are accepted and stored as 0-d arrays; they read back
+            as 0-d ``np.ndarray``. Shapes and units of the arrays are each stage's contract
+            (``docs/artifacts.md``).
+        provenance: see :func:`rmpcli.io.make_provenance`.
+        path: the file it was read from (set by :func:`read_artifact`), else ``None``.
+    """
+
+    kind: str
+    schema_version: int
+    attrs: dict[str, Any] = field(default_factory=dict)
+    data: dict[str, Any] = field(default_factory=dict)
+    provenance: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+
+# --------------------------------------------------------------------------- h5py access
+
+
+def _h5py() -> Any:
+    """The h5py module, imported on first use (~0.1 s)."""
+    import h5py
+
+    return h5py
+
+
+def _open_h5(path: Path, mode: str) -> h5py.File:
+    """``h5py.File`` without HDF5 file locking: artifacts are replaced atomically, so locks
+    add nothing, and they fail on some network file systems ("unable to lock file")."""
+    h5py = _h5py()
+    try:
+        return h5py.File(path, mode, locking=False, track_order=True if mode == "w" else None)
+    except TypeError:  # pragma: no cover - h5py/HDF5 without the locking option
+        return h5py.File(path, mode, track_order=True if mode == "w" else None)
+
+
+# ------------------------------------------------------------------- validation helpers
+
+
+def _check_key(key: object, where: str) -> str:
+    if not isinstance(key, str):
+        raise ArtifactError(f"{where}: keys must be str, got {type(key).__name__} {key!r}")
+    if not key or "/" in key or key in (".", "..") or "\0" in key:
+        raise ArtifactError(f"{where}: invalid key {key!r} (non-empty, no '/', not '.' or '..')")
+    return key
+
+
+def _check_str(value: str, where: str) -> str:
+    if "\0" in value:
+        raise ArtifactError(f"{where}: strings cannot contain NUL characters (HDF5 limitation)")
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise ArtifactError(f"{where}: string is not encodable as UTF-8 ({exc.reason})") from None
+    return value
+
+
+def _normalize_data(value: Any, where: str) -> Any:
+    """Validate a data tree and return it with scalars turned into 0-d arrays.
+
+    Runs before any file is touched, so an unsupported value never leaves debris behind."""
+    if isinstance(value, Mapping):
+        out: dict[str, Any] = {}
+        for k, v in value.items():
+            key = _check_key(k, where)
+            out[key] = _normalize_data(v, f"{where}/{key}")
+        return out
+    if isinstance(value, str):
+        return _check_str(str(value), where)
+    if isinstance(value, (bool, int, float, complex, np.generic)):
+        value = np.asarray(value)
+    if not isinstance(value, np.ndarray):
+        raise ArtifactError(
+            f"{where}: unsupported value of type {type(value).__name__} "
+            "(expected numpy array, str, bool/int/float scalar or dict; convert lists with np.asarray)"
+        )
+    if isinstance(value, np.ma.MaskedArray):
+        raise ArtifactError(f"{where}: masked arrays cannot be stored; store data and mask as two arrays")
+    if type(value) is not np.ndarray:  # np.matrix, np.memmap, ...: plain array of the same values
+        value = np.asarray(value)
+    if value.dtype.kind == "O":
+        raise ArtifactError(
+            f"{where}: object arrays (dtype=object) cannot be stored; use a numeric or str array"
+        )
+    if value.dtype.kind not in _STORABLE_KINDS or value.dtype.fields is not None:
+        raise ArtifactError(f"{where}: arrays of dtype {value.dtype} cannot be stored")
+    if value.dtype.kind == "U":
+        for s in value.ravel().tolist():
+            _check_str(s, where)
+    return value
+
+
+def _jsonable(obj: Any) -> Any:
+    """``json.dumps`` default hook: numpy scalars/arrays and paths -> Python values."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"object of type {type(obj).__name__} is not JSON serialisable")
+
+
+def _dumps(obj: Any, where: str) -> str:
+    try:
+        return json.dumps(obj, default=_jsonable, ensure_ascii=False)
+    except (TypeError, ValueError) as exc:
+        raise ArtifactError(f"{where} is not JSON-serialisable: {exc}") from None
+
+
+def _encode_provenance(prov: Mapping[str, Any]) -> list[tuple[str, str, str]]:
+    """``[(key, text, encoding)]`` for the ``/provenance`` group."""
+    if not isinstance(prov, Mapping):
+        raise ArtifactError(f"provenance must be a dict, got {type(prov).__name__}")
+    out = []
+    for k, v in prov.items():
+        key = _check_key(k, "provenance")
+        if key in _TEXT_PROVENANCE_KEYS:
+            if not isinstance(v, str):
+                raise ArtifactError(f"provenance/{key} must be a str, got {type(v).__name__}")
+            out.append((key, _check_str(v, f"provenance/{key}"), "text"))
+        else:
+            out.append((key, _check_str(_dumps(v, f"provenance/{key}"), f"provenance/{key}"), "json"))
+    return out
+
+
+# ------------------------------------------------------------------------- atomic files
+
+#: temp files this process is writing right now (never treated as stale)
+_IN_FLIGHT: set[str] = set()
+_IN_FLIGHT_LOCK = threading.Lock()
+
+
+def _temp_name(final: Path) -> str:
+    """``.<name>.<pid>.<8 hex>.tmp`` (see :func:`_remove_stale_temps`)."""
+    return f".{final.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this machine (conservatively ``True`` if unknown)."""
+    if os.name != "posix":  # os.kill(pid, 0) would terminate the process on Windows
+        return True
+    if pid <= 0:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # EPERM: exists, owned by someone else
+        return True
+    return True
+
+
+def _remove_stale_temps(final: Path) -> list[Path]:
+    """Remove temp files of ``final`` left by writers that died (e.g. SIGKILL, power loss).
+
+    A temp file ``.<name>.<pid>.<hex8>.tmp`` is stale if process ``pid`` no longer exists,
+    or if ``pid`` is this process and no thread of it is writing that file. Temp files of
+    live processes (a concurrent writer) are left alone. Returns the removed paths; errors
+    are ignored (cleanup is best effort)."""
+    pattern = re.compile(r"\." + re.escape(final.name) + r"\.(\d+)\.[0-9a-f]{8}\.tmp")
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(final.parent))
+    except OSError:
+        return removed
+    me = os.getpid()
+    for entry in entries:
+        m = pattern.fullmatch(entry.name)
+        if m is None:
+            continue
+        pid = int(m.group(1))
+        with _IN_FLIGHT_LOCK:
+            busy = entry.path in _IN_FLIGHT
+        if busy or (pid != me and _pid_alive(pid)):
+            continue
+        try:
+            if entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+        except OSError:
+            pass
+    return removed
+
+
+def _fsync_path(path: Path, directory: bool = False) -> None:
+    flags = (os.O_RDONLY | getattr(os, "O_DIRECTORY", 0)) if directory else os.O_RDWR
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        if directory:  # not supported everywhere (e.g. Windows); data is already synced
+            return
+        raise
+    try:
+        os.fsync(fd)
+    except OSError:
+        if not directory:
+            raise
+    finally:
+        os.close(fd)
+
+
+def _exists_error(path: Path) -> OutputExistsError:
+    return OutputExistsError(f"output {path} already exists; use --force to overwrite it")
+
+
+def _refuse_existing(path: Path, force: bool) -> None:
+    if path.is_dir():
+        raise ArtifactError(f"output {path} is a directory; give a file path")
+    if not force and (path.exists() or path.is_symlink()):
+        raise _exists_error(path)
+
+
+def _atomic_write(path: Path, force: bool, write_tmp: Callable[[Path], None]) -> Path:
+    """Write ``path`` atomically: ``write_tmp(tmp)`` fills a fresh temp file in the same
+    folder, which is fsynced and then renamed over ``path``. On any exception the temp file
+    is removed and ``path`` is untouched. Without ``force`` an existing ``path`` is never
+    replaced, even one created concurrently (the final step is then ``os.link``, which
+    fails if ``path`` exists)."""
+    path = Path(path)
+    _refuse_existing(path, force)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ArtifactError(f"cannot create output folder {path.parent}: {exc.strerror or exc}") from None
+
+    tmp: Path | None = None
+    try:
+        for _ in range(100):
+            candidate = path.parent / _temp_name(path)
+            with _IN_FLIGHT_LOCK:  # registered first: a concurrent thread's cleanup must skip it
+                _IN_FLIGHT.add(str(candidate))
+            try:
+                fd = os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
+            except FileExistsError:
+                with _IN_FLIGHT_LOCK:
+                    _IN_FLIGHT.discard(str(candidate))
+                continue
+            except BaseException:
+                with _IN_FLIGHT_LOCK:
+                    _IN_FLIGHT.discard(str(candidate))
+                raise
+            os.close(fd)
+            tmp = candidate
+            break
+        else:  # pragma: no cover - 100 collisions of 32 random bits
+            raise ArtifactError(f"cannot create a temporary file next to {path}")
+
+        write_tmp(tmp)
+        _fsync_path(tmp)
+
+        if force:
+            os.replace(tmp, path)
+        else:
+            try:
+                os.link(tmp, path)  # atomic "create if absent"
+            except FileExistsError:
+                raise _exists_error(path) from None
+            except OSError:  # file system without hard links: best effort
+                if path.exists() or path.is_symlink():
+                    raise _exists_error(path) from None
+                os.replace(tmp, path)
+        # `path` is now the new file; the temp name (gone, or a second hard link) is removed below
+        _fsync_path(path.parent, directory=True)
+    except RmpError:
+        raise
+    except OSError as exc:
+        raise ArtifactError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            with _IN_FLIGHT_LOCK:
+                _IN_FLIGHT.discard(str(tmp))
+    _remove_stale_temps(path)
+    return path
+
+
+def ensure_outputs_free(paths: list[Path], force: bool) -> None:
+    """Fail early, before any work, if an output exists and ``force`` is false.
+
+    Raises :class:`OutputExistsError` listing every existing path, or
+    :class:`ArtifactError` if an output path is a directory (even with ``force``)."""
+    paths = [Path(p) for p in paths]
+    for p in paths:
+        if p.is_dir():
+            raise ArtifactError(f"output {p} is a directory; give a file path")
+    if force:
+        return
+    existing = [p for p in paths if p.exists() or p.is_symlink()]
+    if existing:
+        names = ", ".join(str(p) for p in existing)
+        verb = "already exists" if len(existing) == 1 else "already exist"
+        raise OutputExistsError(f"output {names} {verb}; use --force to overwrite")
+
+
+def write_text_atomic(path: Path, text: str, force: bool = False) -> Path:
+    """Write ``text`` (UTF-8, newlines written as given) atomically; see :func:`write_artifact`
+    for the refusal and atomicity rules."""
+    if not isinstance(text, str):
+        raise TypeError(f"text must be a str, got {type(text).__name__}")
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+
+    return _atomic_write(Path(path), force, write)
+
+
+def _finite_json(obj: Any) -> Any:
+    """Copy of ``obj`` with numpy values converted and NaN/inf floats replaced by ``None``."""
+    if isinstance(obj, Mapping):
+        return {(k.item() if isinstance(k, np.generic) else k): _finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_json(v) for v in obj]
+    if isinstance(obj, (np.ndarray, np.generic)):
+        return _finite_json(obj.tolist())
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json_atomic(path: Path, obj: Any, force: bool = False) -> Path:
+    """Write ``obj`` as strict JSON (indent 2, key order kept, trailing newline) atomically.
+
+    numpy scalars/arrays become numbers/lists and non-finite floats (NaN, inf) become
+    ``null`` so that any JSON reader accepts the file. Raises :class:`ArtifactError` if
+    ``obj`` is not serialisable."""
+    try:
+        text = json.dumps(_finite_json(obj), indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+    except (TypeError, ValueError) as exc:
+        raise ArtifactError(f"cannot write {path}: value is not JSON-serialisable ({exc})") from None
+    return write_text_atomic(path, text, force)
+
+
+# ------------------------------------------------------------------------------ writing
+
+
+def _write_dataset(group: h5py.Group, name: str, value: np.ndarray | str) -> None:
+    """Create one dataset (contiguous, uncompressed, no timestamps)."""
+    h5py = _h5py()
+    if isinstance(value, str):
+        group.create_dataset(name, data=value, dtype=h5py.string_dtype("utf-8"), track_times=False)
+    elif value.dtype.kind == "U":
+        ds = group.create_dataset(
+            name, data=value.astype(object), dtype=h5py.string_dtype("utf-8"), track_times=False
+        )
+        ds.attrs[_U_DTYPE_ATTR] = value.dtype.str
+    else:
+        group.create_dataset(name, data=value, track_times=False)
+
+
+def _write_tree(group: h5py.Group, tree: Mapping[str, Any], where: str) -> None:
+    for key, value in tree.items():
+        if isinstance(value, Mapping):
+            _write_tree(group.create_group(key, track_order=True), value, f"{where}/{key}")
+        else:
+            try:
+                _write_dataset(group, key, value)
+            except (TypeError, ValueError) as exc:  # h5py refuses the dtype / value
+                raise ArtifactError(f"{where}/{key}: cannot be stored in HDF5 ({exc})") from None
+
+
+def write_artifact(path: Path, art: Artifact, *, force: bool = False) -> Path:
+    """Write ``art`` to ``path`` (one HDF5 file) atomically and return ``path``.
+
+    Raises :class:`OutputExistsError` if ``path`` exists and ``force`` is false, and
+    :class:`ArtifactError` for unsupported values (object arrays, lists, datetimes, NUL in
+    strings, ...) before anything is written. Any failure leaves an existing ``path``
+    byte-identical and removes the temp file. After a successful write, temp files left by
+    dead writers of the same path are removed. Files are byte-identical for identical
+    ``Artifact`` contents (no HDF5 timestamps).
+    """
+    path = Path(path)
+    if art.kind not in SCHEMA_VERSION:
+        raise ValueError(f"unknown artifact kind {art.kind!r}; known: {', '.join(SCHEMA_VERSION)}")
+    if isinstance(art.schema_version, bool) or not isinstance(art.schema_version, (int, np.integer)):
+        raise ValueError(f"schema_version must be an int, got {art.schema_version!r}")
+    if int(art.schema_version) < 1:
+        raise ValueError(f"schema_version must be >= 1, got {art.schema_version}")
+    _refuse_existing(path, force)  # cheap check before validating big trees
+    attrs_json = _dumps(dict(art.attrs), "attrs")
+    prov = _encode_provenance(art.provenance)
+    if not isinstance(art.data, Mapping):
+        raise ArtifactError(f"data must be a dict, got {type(art.data).__name__}")
+    data = _normalize_data(art.data, "data")
+
+    def write(tmp: Path) -> None:
+        h5py = _h5py()
+        with _open_h5(tmp, "w") as f:
+            f.attrs["kind"] = art.kind
+            f.attrs["schema_version"] = np.int64(art.schema_version)
+            f.attrs["rmpcli_version"] = __version__
+            f.attrs["attrs_json"] = attrs_json
+            pg = f.create_group("provenance", track_order=True)
+            for key, text, encoding in prov:
+                ds = pg.create_dataset(key, data=text, dtype=h5py.string_dtype("utf-8"), track_times=False)
+                ds.attrs["encoding"] = encoding
+            _write_tree(f.create_group("data", track_order=True), data, "data")
+            f.flush()
+
+    return _atomic_write(path, force, write)
+
+
+# ------------------------------------------------------------------------------ reading
+
+
+def _attr_str(value: Any) -> str | None:
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    if isinstance(value, str):
+        return value
+    return None
+
+
+def _read_dataset(ds: h5py.Dataset) -> np.ndarray | str:
+    h5py = _h5py()
+    if ds.shape is None:
+        raise ArtifactError(f"dataset {ds.name} has an empty (null) dataspace")
+    info = h5py.check_string_dtype(ds.dtype)
+    if info is not None and info.length is None:  # variable-length strings
+        values = ds.asstr()[()]
+        u_dtype = _attr_str(ds.attrs.get(_U_DTYPE_ATTR))
+        if u_dtype is not None and np.dtype(u_dtype).kind == "U":
+            return np.asarray(values, dtype=np.dtype(u_dtype))
+        if ds.shape == ():
+            return str(values)
+        return np.asarray(values, dtype=str)
+    return np.asarray(ds[...])  # `[...]` keeps 0-d arrays 0-d (`[()]` gives numpy scalars)
+
+
+def _read_tree(group: h5py.Group) -> dict[str, Any]:
+    h5py = _h5py()
+    out: dict[str, Any] = {}
+    for key, obj in group.items():
+        if isinstance(obj, h5py.Group):
+            out[key] = _read_tree(obj)
+        elif isinstance(obj, h5py.Dataset):
+            out[key] = _read_dataset(obj)
+        else:
+            raise ArtifactError(f"unexpected HDF5 object {obj.name}")
+    return out
+
+
+def _read_provenance(group: h5py.Group) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, ds in group.items():
+        text = _read_dataset(ds)
+        if not isinstance(text, str):
+            raise ArtifactError(f"provenance/{key} is not a string dataset")
+        encoding = _attr_str(ds.attrs.get("encoding")) or "text"
+        out[key] = json.loads(text) if encoding == "json" else text
+    return out
+
+
+def _expected(kinds: tuple[str, ...]) -> str:
+    if len(kinds) == 1:
+        return repr(kinds[0])
+    return "one of " + ", ".join(repr(k) for k in kinds)
+
+
+def _producers(kinds: tuple[str, ...]) -> str:
+    cmds = [f"`{KIND_PRODUCER[k]}`" for k in kinds if k in KIND_PRODUCER]
+    return " or ".join(dict.fromkeys(cmds))
+
+
+def read_artifact(path: Path, kind: str | tuple[str, ...]) -> Artifact:
+    """Read an artifact of the given kind(s) eagerly into numpy arrays and str.
+
+    Raises :class:`ArtifactError` with a one-line message if the file is missing, is not
+    HDF5 or is truncated, is not an rmp artifact, is of another kind, or has a schema
+    version outside ``[MIN_SCHEMA_VERSION[kind], SCHEMA_VERSION[kind]]``.
+    """
+    path = Path(path)
+    kinds = (kind,) if isinstance(kind, str) else tuple(kind)
+    for k in kinds:
+        if k not in SCHEMA_VERSION:
+            raise ValueError(f"unknown artifact kind {k!r}; known: {', '.join(SCHEMA_VERSION)}")
+    if not kinds:
+        raise ValueError("kind must name at least one artifact kind")
+
+    if not path.exists():
+        hint = _producers(kinds)
+        what = _expected(kinds)
+        raise ArtifactError(
+            f"{path} does not exist (a {what} artifact" + (f", produced by {hint})" if hint else ")")
+        )
+    if path.is_dir():
+        raise ArtifactError(f"{path} is a directory, not an rmp artifact file")
+    try:
+        fh = _open_h5(path, "r")
+    except PermissionError:
+        raise ArtifactError(f"cannot read {path}: permission denied") from None
+    except OSError as exc:
+        detail = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise ArtifactError(f"{path} is truncated or not an HDF5 file ({detail})") from None
+
+    try:
+        with fh as f:
+            found_kind = _attr_str(f.attrs.get("kind"))
+            if found_kind is None:
+                raise ArtifactError(f"{path} is not an rmp artifact (no 'kind' attribute)")
+            if found_kind not in kinds:
+                raise ArtifactError(f"{path} is a {found_kind!r} artifact; expected {_expected(kinds)}")
+            raw_version = f.attrs.get("schema_version")
+            try:
+                version = int(raw_version)
+            except (TypeError, ValueError):
+                raise ArtifactError(f"{path} is not an rmp artifact (no valid 'schema_version')") from None
+            newest = SCHEMA_VERSION[found_kind]
+            oldest = MIN_SCHEMA_VERSION.get(found_kind, newest)
+            writer = _attr_str(f.attrs.get("rmpcli_version")) or "unknown"
+            if version > newest:
+                raise ArtifactError(
+                    f"{path} was written by a newer rmpcli ({writer}; {found_kind} schema v{version} > "
+                    f"v{newest}); upgrade rmpcli"
+                )
+            if version < oldest:
+                raise ArtifactError(
+                    f"{path} was written by an older rmpcli ({writer}; {found_kind} schema v{version} < "
+                    f"v{oldest}, no longer supported); re-run `{KIND_PRODUCER.get(found_kind, 'its stage')}`"
+                )
+            attrs_text = _attr_str(f.attrs.get("attrs_json"))
+            attrs = json.loads(attrs_text) if attrs_text else {}
+            provenance = _read_provenance(f["provenance"]) if "provenance" in f else {}
+            data = _read_tree(f["data"]) if "data" in f else {}
+    except RmpError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:  # incl. JSON/Unicode errors
+        raise ArtifactError(f"{path} is truncated or corrupt ({type(exc).__name__}: {exc})") from None
+    if not isinstance(attrs, dict):
+        raise ArtifactError(f"{path} is corrupt: attrs_json is not a JSON object")
+    return Artifact(
+        kind=found_kind, schema_version=version, attrs=attrs, data=data, provenance=provenance, path=path
+    )
+
+
+# ------------------------------------------------------------------------------- digest
+
+
+def _walk(tree: Mapping[str, Any], prefix: str) -> Iterator[tuple[str, Any]]:
+    for key, value in tree.items():
+        p = f"{prefix}/{key}"
+        if isinstance(value, Mapping):
+            yield p, None  # the group itself: an empty group is part of the content
+            yield from _walk(value, p)
+        else:
+            yield p, value
+
+
+def array_digest(art: Artifact) -> str:
+    """Hex SHA-256 of ``art.data``: over every entry in sorted path order, its type, dtype,
+    shape and raw bytes (strings: UTF-8). Equal for equal data, whatever the dict order,
+    write time or provenance; a written and re-read artifact has the same digest."""
+    h = hashlib.sha256()
+    for p, value in sorted(_walk(art.data, ""), key=lambda item: item[0]):
+        if value is None:
+            h.update(f"G\0{p}\0".encode())
+        elif isinstance(value, str):
+            b = value.encode("utf-8", "surrogatepass")
+            h.update(f"S\0{p}\0{len(b)}\0".encode() + b)
+        else:
+            a = np.ascontiguousarray(np.asarray(value))
+            if a.dtype.kind == "O":
+                raise ArtifactError(f"data{p}: object arrays have no digest")
+            b = a.tobytes()
+            h.update(f"A\0{p}\0{a.dtype.str}\0{a.shape}\0{len(b)}\0".encode() + b)
+    return h.hexdigest()

@@ -1,0 +1,210 @@
+"""The learned Riemannian metric M(x) = L(x) L(x)ᵀ (METHOD.md §3, paper Fig. 2) and its fit.
+
+Shapes: ``x`` (B, m) subtask coordinates (units of the subtask, m or mm); ``L`` (B, m, m)
+lower triangular with diagonal |·| + ε > 0, so M is positive definite everywhere;
+``dL`` (B, m, m, m) with ``dL[b, i, j, k] = ∂L_ij/∂x_k`` (per subtask unit).
+
+The network is x -> (x - shift)/scale -> Linear(m,128) -> ReLU -> Linear(128,64) -> ReLU ->
+Linear(64, m + m(m-1)/2). The input normalisation constants are fixed from the training
+data and saved with the weights. The last layer's diagonal biases start at 1 - ε so that
+training starts from M ≈ I (the unwarped potential field).
+
+Because the activations are ReLU, L is piecewise linear in x and its Jacobian is computed
+analytically (no autograd at run time), which gives the curvature term ξ_M cheaply.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+
+class CholeskyMetric(nn.Module):
+    """x -> L(x), lower triangular with positive diagonal (batched)."""
+
+    def __init__(
+        self,
+        dim: int,
+        hidden: tuple[int, ...] = (128, 64),
+        eps: float = 1e-3,
+        shift: np.ndarray | None = None,
+        scale: float = 1.0,
+    ) -> None:
+        super().__init__()
+        self.dim = dim
+        self.hidden = tuple(int(h) for h in hidden)
+        self.eps = float(eps)
+        self.n_off = dim * (dim - 1) // 2
+        sizes = (dim, *self.hidden, dim + self.n_off)
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+        self.register_buffer("shift", torch.as_tensor(np.zeros(dim) if shift is None else shift).float())
+        self.register_buffer("scale", torch.tensor(float(scale)))
+        rows, cols = torch.tril_indices(dim, dim, offset=-1)
+        self.register_buffer("off_rows", rows)
+        self.register_buffer("off_cols", cols)
+        with torch.no_grad():
+            last = self.layers[-1]
+            last.weight.mul_(0.1)
+            last.bias.zero_()
+            last.bias[:dim] = 1.0 - self.eps
+
+    def architecture(self) -> dict:
+        return {"type": "cholesky_mlp", "dim": self.dim, "hidden": list(self.hidden),
+                "activation": "relu", "eps": self.eps, "diag": "abs_plus_eps"}
+
+    def _raw(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        h = (x - self.shift) / self.scale
+        masks = []
+        for layer in self.layers[:-1]:
+            pre = layer(h)
+            mask = pre > 0
+            masks.append(mask)
+            h = pre * mask
+        return self.layers[-1](h), masks
+
+    def _assemble(self, out: torch.Tensor) -> torch.Tensor:
+        b, m = out.shape[0], self.dim
+        low = out.new_zeros(b, m, m)
+        idx = torch.arange(m, device=out.device)
+        low[:, idx, idx] = out[:, :m].abs() + self.eps
+        low[:, self.off_rows, self.off_cols] = out[:, m:]
+        return low
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """L(x), (B, m, m)."""
+        out, _ = self._raw(x)
+        return self._assemble(out)
+
+    def with_jacobian(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """L(x) (B, m, m) and dL (B, m, m, m), dL[b,i,j,k] = ∂L_ij/∂x_k, analytically."""
+        out, masks = self._raw(x)
+        # Jacobian of the raw outputs w.r.t. x: W_last · D_n · W_n ... D_1 · W_1 / scale
+        jac = self.layers[0].weight.to(x.dtype).expand(x.shape[0], -1, -1)  # (B, h1, m)
+        for layer, mask in zip(self.layers[1:], masks, strict=True):
+            jac = layer.weight.to(x.dtype) @ (mask[..., None].to(x.dtype) * jac)
+        jac = jac / self.scale
+        m = self.dim
+        diag_sign = torch.sign(out[:, :m])
+        dlow = x.new_zeros(x.shape[0], m, m, m)
+        idx = torch.arange(m, device=x.device)
+        dlow[:, idx, idx, :] = diag_sign[..., None] * jac[:, :m, :]
+        dlow[:, self.off_rows, self.off_cols, :] = jac[:, m:, :]
+        return self._assemble(out), dlow
+
+
+def metric_from_cholesky(low: torch.Tensor) -> torch.Tensor:
+    """M = L Lᵀ, (B, m, m)."""
+    return low @ low.transpose(-1, -2)
+
+
+def solve_metric(low: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
+    """M⁻¹ rhs with M = L Lᵀ via two triangular solves (never an explicit inverse). rhs (B, m)."""
+    y = torch.linalg.solve_triangular(low, rhs[..., None], upper=False)
+    return torch.linalg.solve_triangular(low.transpose(-1, -2), y, upper=True)[..., 0]
+
+
+def curvature(low: torch.Tensor, dlow: torch.Tensor, xd: torch.Tensor) -> torch.Tensor:
+    """ξ_M(x, ẋ) of eq. (2), (B, m): ξ = Ṁ ẋ - ½ ∇_x(ẋᵀ M ẋ), with M = L Lᵀ.
+
+    ``xd`` (B, m) is the subtask velocity (units/s); ξ has units of M·units/s².
+    """
+    ldot = torch.einsum("bijk,bk->bij", dlow, xd)
+    mdot = ldot @ low.transpose(-1, -2) + low @ ldot.transpose(-1, -2)
+    y = torch.einsum("bji,bj->bi", low, xd)  # Lᵀ ẋ
+    half_grad = torch.einsum("bi,bijk,bj->bk", xd, dlow, y)
+    return torch.einsum("bij,bj->bi", mdot, xd) - half_grad
+
+
+@dataclass
+class MetricFit:
+    model: CholeskyMetric
+    loss_history: np.ndarray  # (n_updates,)
+    train_time_s: float
+    final_loss: float
+    n_points: int
+    info: dict = field(default_factory=dict)
+
+
+def fit_metric(
+    x: np.ndarray,
+    u: np.ndarray,
+    grad_phi: np.ndarray,
+    *,
+    hidden: tuple[int, ...] = (128, 64),
+    eps: float = 1e-3,
+    lr: float = 5e-3,
+    weight_decay: float = 3e-5,
+    n_updates: int = 1000,
+    loss: str = "l2",
+    seed: int = 0,
+    progress=None,
+) -> MetricFit:
+    """Fit M so that -M(x)⁻¹ ∇Φ(x) matches the unit directions u (eq. 8), full batch Adam.
+
+    ``x`` (N, m) all demonstrations' points, ``u`` (N, m) unit directions, ``grad_phi`` (N, m)
+    the fitted potential's gradient there (precomputed: Φ is fixed during this fit).
+    ``progress``: optional callable(step, loss) for a progress bar.
+    """
+    torch.manual_seed(seed)
+    shift = x.mean(axis=0)
+    scale = float(np.abs(x - shift).max()) or 1.0
+    model = CholeskyMetric(x.shape[1], hidden, eps, shift, scale)
+    xt = torch.as_tensor(x, dtype=torch.float32)
+    ut = torch.as_tensor(u, dtype=torch.float32)
+    gt = torch.as_tensor(grad_phi, dtype=torch.float32)
+    opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=weight_decay)
+    if loss == "l2":
+        def crit(p: torch.Tensor) -> torch.Tensor:
+            return ((p - ut) ** 2).sum(-1).mean()
+    elif loss == "smooth_l1":
+        def crit(p: torch.Tensor) -> torch.Tensor:
+            return nn.functional.smooth_l1_loss(p, ut, reduction="none", beta=0.1).sum(-1).mean()
+    else:  # validated by the config layer; kept as a guard for API users
+        raise ValueError(f"unknown loss {loss!r}")
+    hist = np.empty(n_updates)
+    t0 = time.perf_counter()
+    for step in range(n_updates):
+        opt.zero_grad(set_to_none=True)
+        pred = -solve_metric(model(xt), gt)
+        val = crit(pred)
+        val.backward()
+        opt.step()
+        hist[step] = float(val.detach())
+        if progress is not None:
+            progress(step, hist[step])
+    dt = time.perf_counter() - t0
+    return MetricFit(model.eval(), hist, dt, float(hist[-1]) if n_updates else float("nan"), len(x))
+
+
+def metric_to_arrays(model: CholeskyMetric) -> dict:
+    """Weights as plain float32 arrays + the architecture dict (no pickles)."""
+    layers = {
+        f"{i:02d}": {"weight": lyr.weight.detach().cpu().numpy(), "bias": lyr.bias.detach().cpu().numpy()}
+        for i, lyr in enumerate(model.layers)
+    }
+    return {"layers": layers, "shift": model.shift.cpu().numpy(), "scale": np.asarray(float(model.scale))}
+
+
+def metric_from_arrays(arch: dict, arrays: dict, dtype: torch.dtype = torch.float64) -> CholeskyMetric:
+    """Rebuild a :class:`CholeskyMetric` from :func:`metric_to_arrays` output (inference only)."""
+    model = CholeskyMetric(int(arch["dim"]), tuple(arch["hidden"]), float(arch["eps"]),
+                           np.asarray(arrays["shift"]), float(arrays["scale"]))
+    names = sorted(arrays["layers"])
+    if len(names) != len(model.layers):
+        raise ValueError(f"metric has {len(names)} layers, architecture says {len(model.layers)}")
+    with torch.no_grad():
+        for lyr, name in zip(model.layers, names, strict=True):
+            lyr.weight.copy_(torch.as_tensor(arrays["layers"][name]["weight"]))
+            lyr.bias.copy_(torch.as_tensor(arrays["layers"][name]["bias"]))
+    return model.to(dtype).eval().requires_grad_(False)
+
+
+def min_eigenvalue(model: CholeskyMetric, points: np.ndarray) -> float:
+    """Smallest eigenvalue of M over ``points`` (P, m), evaluated in float64."""
+    with torch.no_grad():
+        low = model.to(torch.float64)(torch.as_tensor(points, dtype=torch.float64))
+        return float(torch.linalg.eigvalsh(metric_from_cholesky(low)).min())

@@ -1,0 +1,1 @@
+"""RMP algebra and leaf policies in torch (batched: every state is (B, n))."""

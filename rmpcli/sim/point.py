@@ -1,0 +1,73 @@
+"""Point-robot rollouts: the root is the subtask space itself (identity task map).
+
+Integrates ẍ = a(x, ẋ) with semi-implicit (symplectic) Euler at a fixed step ``dt`` (s),
+batched over starts. Shapes: ``x0`` (B, m) start positions (subtask units), returns
+``t`` (S+1,) s and ``x`` (S+1, B, m), ``xd`` (S+1, B, m) units/s, ``energy`` (S+1, B).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+@dataclass
+class PointRollout:
+    t: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    energy: np.ndarray
+    stop_reason: list[str]
+
+
+def rollout(
+    accel: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    x0: np.ndarray,
+    *,
+    dt: float,
+    n_steps: int,
+    energy: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+    record_every: int = 1,
+    diverge_radius: float = float("inf"),
+    progress: Callable[[int], None] | None = None,
+) -> PointRollout:
+    """Roll out from rest at ``x0``. A rollout whose state becomes non-finite or leaves the
+    ball of ``diverge_radius`` is frozen at its last finite state and marked ``diverged``."""
+    x = torch.as_tensor(x0, dtype=torch.float64).clone()
+    xd = torch.zeros_like(x)
+    n_rec = n_steps // record_every + 1
+    xs = np.empty((n_rec, *x.shape))
+    xds = np.empty_like(xs)
+    es = np.full((n_rec, x.shape[0]), np.nan)
+    alive = torch.ones(x.shape[0], dtype=torch.bool)
+    reason = ["timeout"] * x.shape[0]
+
+    def record(k: int) -> None:
+        xs[k], xds[k] = x.numpy(), xd.numpy()
+        if energy is not None:
+            es[k] = energy(x, xd).numpy()
+
+    with torch.no_grad():
+        record(0)
+        for step in range(1, n_steps + 1):
+            a = accel(x, xd)
+            xd_new = xd + dt * a
+            x_new = x + dt * xd_new
+            bad = ~torch.isfinite(x_new).all(1) | ~torch.isfinite(xd_new).all(1)
+            bad |= x_new.norm(dim=1) > diverge_radius
+            newly = bad & alive
+            for i in torch.nonzero(newly).flatten().tolist():
+                reason[i] = "diverged"
+            alive &= ~bad
+            keep = alive[:, None]
+            x = torch.where(keep, x_new, x)
+            xd = torch.where(keep, xd_new, torch.zeros_like(xd))
+            if step % record_every == 0:
+                record(step // record_every)
+            if progress is not None:
+                progress(step)
+    t = np.arange(n_rec) * dt * record_every
+    return PointRollout(t, xs, xds, es, reason)

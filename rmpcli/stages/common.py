@@ -1,0 +1,53 @@
+"""Paths, provenance and helpers shared by the stages."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rmpcli.config.compose import to_yaml
+from rmpcli.io import SCHEMA_VERSION, Artifact, make_provenance
+
+log = logging.getLogger("rmpcli")
+
+#: deterministic layout of a run folder: stage -> (subfolder, file)
+STAGE_FILES = {
+    "preprocess": ("01_preprocess", "demos.h5"),
+    "select_nominal": ("02_select_nominal", "nominal.h5"),
+    "fit_potential": ("03_fit_potential", "potential.h5"),
+    "fit_metric": ("04_fit_metric", "metric.h5"),
+    "simulate": ("06_simulate", "rollouts.h5"),
+    "evaluate": ("07_evaluate", "metrics.json"),
+}
+
+
+def stage_path(cfg: Any, stage: str) -> Path:
+    sub, name = STAGE_FILES[stage]
+    return Path(cfg.run_dir) / sub / name
+
+
+def new_artifact(kind: str, cfg: Any, inputs: list[Path], attrs: dict, data: dict) -> Artifact:
+    return Artifact(
+        kind=kind,
+        schema_version=SCHEMA_VERSION[kind],
+        attrs=attrs,
+        data=data,
+        provenance=make_provenance(to_yaml(cfg), inputs, int(cfg.seed)),
+    )
+
+
+def split(concat: np.ndarray, offsets: np.ndarray) -> list[np.ndarray]:
+    """Ragged rows from one concatenated array + offsets (K+1,)."""
+    return [concat[offsets[i] : offsets[i + 1]] for i in range(len(offsets) - 1)]
+
+
+def concat(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    offsets = np.cumsum([0] + [len(p) for p in parts]).astype(np.int64)
+    return np.concatenate(parts, axis=0), offsets
+
+
+def subtasks(art: Artifact) -> list[str]:
+    return list(art.attrs["subtasks"])

@@ -1,0 +1,93 @@
+"""``rmp fit-metric``: the Cholesky-MLP metric of eq. (8) on all demonstrations of each subtask.
+
+Layout (kind ``metric``): ``subtasks/s/layers/NN/{weight, bias}`` float32 (Linear layers in
+order), ``subtasks/s/shift`` (m,) and ``scale`` () input normalisation (subtask unit),
+``subtasks/s/loss_history`` (n_updates,). attrs ``architecture`` {s: {...}} (``type`` is
+``cholesky_mlp`` or ``identity``), ``fit`` {s: {train_time_s, final_loss, ...}},
+``certificate`` {s: {check: {value, limit, passed}}}.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from rmpcli.errors import FitError
+from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
+from rmpcli.learn.metric import fit_metric, metric_from_arrays, metric_to_arrays, min_eigenvalue
+from rmpcli.progress import progress_bar
+from rmpcli.stages.common import log, new_artifact, stage_path, subtasks
+from rmpcli.stages.fit_potential import load_potential
+
+
+def certification_points(x: np.ndarray, seed: int, n: int = 4000) -> np.ndarray:
+    """Dense samples of the demos' bounding box grown by 50 %, and of a box 10x larger, (2n, m)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = x.min(0), x.max(0)
+    mid, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-9)
+    near = mid + rng.uniform(-1.5, 1.5, (n, x.shape[1])) * half
+    far = mid + rng.uniform(-10, 10, (n, x.shape[1])) * half
+    return np.concatenate([near, far])
+
+
+def run(cfg: Any, force: bool = False) -> Path:
+    src = stage_path(cfg, "preprocess")
+    psrc = stage_path(cfg, "fit_potential")
+    out = stage_path(cfg, "fit_metric")
+    ensure_outputs_free([out], force)
+    demos = read_artifact(src, "demos")
+    pot_art = read_artifact(psrc, "potential")
+    mc = cfg.metric
+    torch.set_num_threads(int(cfg.fit_metric.threads))
+    data: dict = {"subtasks": {}}
+    arch: dict = {}
+    fits: dict = {}
+    certs: dict = {}
+    for s in subtasks(demos):
+        sub = demos.data["subtasks"][s]
+        x, u = sub["x"], sub["u"]
+        if mc.type == "identity":
+            arch[s] = {"type": "identity", "dim": int(x.shape[1])}
+            fits[s] = {"train_time_s": 0.0, "n_points": len(x)}
+            certs[s] = {"min_eigenvalue": {"value": 1.0, "limit": 0.0, "passed": True}}
+            data["subtasks"][s] = {"loss_history": np.zeros(0)}
+            continue
+        pot = load_potential(pot_art, s)
+        with torch.no_grad():
+            grad = pot.grad(torch.as_tensor(x, dtype=torch.float64)).numpy()
+        with progress_bar(f"fit-metric [{s}]", mc.n_updates) as advance:
+            fit = fit_metric(x, u, grad, hidden=tuple(mc.hidden), eps=mc.eps, lr=mc.lr,
+                             weight_decay=mc.weight_decay, n_updates=mc.n_updates, loss=mc.loss,
+                             seed=int(cfg.seed), progress=lambda i, _loss: advance(i + 1))
+        arrays = metric_to_arrays(fit.model)
+        arch[s] = fit.model.architecture()
+        # certificate on the model as stored (float32 weights evaluated in float64)
+        model = metric_from_arrays(arch[s], arrays)
+        lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
+        certs[s] = {"min_eigenvalue": {"value": lam, "limit": 0.0, "passed": bool(lam > 0)}}
+        if not lam > 0:
+            raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
+        if not np.isfinite(fit.final_loss):
+            raise FitError(f"fit-metric[{s}]: training diverged (loss {fit.final_loss}); lower metric.lr")
+        fits[s] = {"train_time_s": fit.train_time_s, "final_loss": fit.final_loss,
+                   "initial_loss": float(fit.loss_history[0]) if len(fit.loss_history) else None,
+                   "n_points": fit.n_points, "n_updates": mc.n_updates, "lr": mc.lr,
+                   "weight_decay": mc.weight_decay, "loss": mc.loss}
+        data["subtasks"][s] = {**arrays, "loss_history": fit.loss_history}
+        log.info("fit-metric[%s]: loss %.4f -> %.4f in %.2f s", s, fits[s]["initial_loss"] or 0, fit.final_loss,
+                 fit.train_time_s)
+    attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "architecture": arch, "fit": fits,
+             "certificate": certs}
+    write_artifact(out, new_artifact("metric", cfg, [src, psrc], attrs, data), force=force)
+    return out
+
+
+def load_metric(art: Any, s: str, dtype: torch.dtype = torch.float64):
+    """The metric model of subtask ``s`` (``None`` for the identity metric)."""
+    arch = art.attrs["architecture"][s]
+    if arch["type"] == "identity":
+        return None
+    return metric_from_arrays(arch, art.data["subtasks"][s], dtype)

@@ -1,0 +1,81 @@
+"""``rmp fit-potential``: the bias QP of eq. (7) on each subtask's nominal demonstration.
+
+Layout (kind ``potential``): ``subtasks/s/centers`` (T, m) nominal points (subtask unit, goal
+last, at the origin); ``subtasks/s/biases`` (T,) φ0 (unit); ``subtasks/s/tilt`` (m,) goal
+correction (dimensionless). attrs ``fit`` {s: {sigma, eta, ridge, grad_goal_norm, ...}},
+``certificate`` {s: {check: {value, limit, passed}}}.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from rmpcli.errors import FitError
+from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
+from rmpcli.learn.potential import fit_biases
+from rmpcli.stages.common import log, new_artifact, split, stage_path, subtasks
+
+
+def certify_potential(fit: Any, length: float) -> dict:
+    """Checks every fitted potential must pass (values, limits, verdicts)."""
+    checks = {
+        "grad_goal_norm": (fit.grad_goal_norm, 1e-8),
+        "monotone_violation_rel": (fit.max_monotone_violation / length, 1e-7),
+        "negative_bias_rel": (max(-fit.min_bias, 0.0) / length, 1e-7),
+        "tilt_norm": (float(np.linalg.norm(fit.tilt)), 0.5),
+    }
+    return {k: {"value": float(v), "limit": lim, "passed": bool(v <= lim)} for k, (v, lim) in checks.items()}
+
+
+def run(cfg: Any, force: bool = False) -> Path:
+    src = stage_path(cfg, "preprocess")
+    nsrc = stage_path(cfg, "select_nominal")
+    out = stage_path(cfg, "fit_potential")
+    ensure_outputs_free([out], force)
+    demos = read_artifact(src, "demos")
+    nominal = read_artifact(nsrc, "nominal")
+    pc, fc = cfg.potential, cfg.fit_potential
+    data: dict = {"subtasks": {}}
+    fits: dict = {}
+    certs: dict = {}
+    for s in subtasks(demos):
+        sub = demos.data["subtasks"][s]
+        idx = int(nominal.attrs["nominal"][s])
+        x = split(sub["x"], sub["offsets"])[idx]
+        u = split(sub["u"], sub["offsets"])[idx]
+        fit = fit_biases(x, u, sigma=pc.sigma, eta=pc.eta, ridge=pc.ridge, solver=fc.solver.upper(),
+                         goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight)
+        length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) or 1.0
+        cert = certify_potential(fit, length)
+        failed = [k for k, v in cert.items() if not v["passed"]]
+        if failed:
+            k = failed[0]
+            raise FitError(
+                f"fit-potential[{s}]: certificate check {k}={cert[k]['value']:.3g} exceeds {cert[k]['limit']:g}; "
+                "try another potential.sigma / potential.eta"
+            )
+        info = {k: v for k, v in asdict(fit).items() if k not in ("biases", "tilt")}
+        fits[s] = {"sigma": pc.sigma, "eta": pc.eta, "ridge": pc.ridge, "nominal": idx, **info}
+        certs[s] = cert
+        data["subtasks"][s] = {"centers": x, "biases": fit.biases, "tilt": fit.tilt}
+        log.info("fit-potential[%s]: %s in %.0f ms, |grad(goal)|=%.1e, direction error %.3f", s, fit.status,
+                 fit.solve_time_s * 1e3, fit.grad_goal_norm, fit.direction_error)
+    attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "units": demos.attrs["units"],
+             "fit": fits, "certificate": certs}
+    write_artifact(out, new_artifact("potential", cfg, [src, nsrc], attrs, data), force=force)
+    return out
+
+
+def load_potential(art: Any, s: str, dtype: torch.dtype = torch.float64):
+    """The :class:`~rmpcli.learn.potential.Potential` of subtask ``s`` of a potential artifact."""
+    from rmpcli.learn.potential import Potential
+
+    sub = art.data["subtasks"][s]
+    fit = art.attrs["fit"][s]
+    return Potential(torch.as_tensor(sub["centers"], dtype=dtype), torch.as_tensor(sub["biases"], dtype=dtype),
+                     float(fit["sigma"]), float(fit["eta"]), torch.as_tensor(sub["tilt"], dtype=dtype))

@@ -1,0 +1,69 @@
+"""``rmp simulate`` (``robot=point``): roll out the learned leaf from each demo's start.
+
+The point robot's root is the subtask space itself, so system (1) is integrated directly:
+a = -M⁻¹(k∇Φ + ξ_M) - γ_d ẋ. Layout (kind ``rollouts``): ``t`` (S,) s; per subtask
+``subtasks/s/x`` (R, S, m) positions (subtask unit, goal at the origin), ``xd`` (R, S, m)
+unit/s, ``energy`` (R, S) the Lyapunov function ½ẋᵀMẋ + kΦ; ``demo_index`` (R,) the demo
+each rollout starts from; ``horizon`` (R,) s, the simulated time that counts for rollout r
+(horizon_factor × its demo's duration); ``stop_reason`` (R,) str.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
+from rmpcli.progress import progress_bar
+from rmpcli.rmp.learned import LearnedLeaf
+from rmpcli.sim.point import rollout
+from rmpcli.stages.common import log, new_artifact, split, stage_path, subtasks
+from rmpcli.stages.fit_metric import load_metric
+from rmpcli.stages.fit_potential import load_potential
+
+
+def run(cfg: Any, force: bool = False) -> Path:
+    src = stage_path(cfg, "preprocess")
+    psrc, msrc = stage_path(cfg, "fit_potential"), stage_path(cfg, "fit_metric")
+    out = stage_path(cfg, "simulate")
+    ensure_outputs_free([out], force)
+    demos = read_artifact(src, "demos")
+    pot_art = read_artifact(psrc, "potential")
+    met_art = read_artifact(msrc, "metric")
+    sc = cfg.simulate
+    torch.set_num_threads(1)
+    n_demos = len(demos.data["demo_names"])
+    idx = np.arange(n_demos if sc.max_starts is None else min(n_demos, int(sc.max_starts)))
+    durations = np.asarray(demos.data["duration"])[idx]
+    horizon = sc.horizon_factor * durations
+    n_steps = int(np.ceil(horizon.max() / sc.dt))
+    speed = float(np.mean(demos.data["speed"])) if sc.speed == "auto" else float(sc.speed)
+    gain = sc.damping * speed
+    data: dict = {"subtasks": {}, "demo_index": idx, "horizon": horizon}
+    reasons = np.array(["timeout"] * len(idx), dtype=object)
+    t = None
+    for s in subtasks(demos):
+        sub = demos.data["subtasks"][s]
+        starts = np.stack([p[0] for p in split(sub["raw_x"], sub["raw_offsets"])])[idx]
+        leaf = LearnedLeaf(load_potential(pot_art, s), load_metric(met_art, s), gain=gain, damping=sc.damping)
+        scale = float(np.abs(sub["raw_x"]).max())
+        with progress_bar(f"simulate [{s}]", n_steps) as advance:
+            ro = rollout(leaf.accel, starts, dt=sc.dt, n_steps=n_steps, energy=leaf.energy,
+                         record_every=sc.record_every, diverge_radius=1e3 * scale, progress=advance)
+        t = ro.t
+        data["subtasks"][s] = {"x": ro.x.transpose(1, 0, 2), "xd": ro.xd.transpose(1, 0, 2),
+                               "energy": ro.energy.T}
+        for r, why in enumerate(ro.stop_reason):
+            if why != "timeout":
+                reasons[r] = why
+        log.info("simulate[%s]: %d rollouts x %d steps (dt=%g s, gain %.3g, damping %.3g)", s, len(idx),
+                 n_steps, sc.dt, gain, sc.damping)
+    data["t"] = t
+    data["stop_reason"] = reasons.astype(str)
+    attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "robot": "point", "dt": sc.dt,
+             "gain": gain, "damping": sc.damping, "units": demos.attrs["units"]}
+    write_artifact(out, new_artifact("rollouts", cfg, [src, psrc, msrc], attrs, data), force=force)
+    return out
