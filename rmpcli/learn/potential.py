@@ -194,7 +194,9 @@ def fit_biases(
             + (hint if goal_constraint == "exact" else "; try another potential.sigma")
         )
     dt = time.perf_counter() - t0
-    bias_scaled = np.asarray(b.value, dtype=np.float64)
+    # interior-point solutions violate the constraints by ~solver tolerance: project onto the
+    # feasible set (a running max from the goal backwards), a change of that same tiny size
+    bias_scaled = np.maximum.accumulate(np.maximum(np.asarray(b.value, dtype=np.float64), 0.0)[::-1])[::-1].copy()
     g_all = c_np + np.einsum("tmk,k->tm", a_np, bias_scaled)
     bias = bias_scaled * length
     tilt = g_all[-1].copy()  # ~1e-12 in "exact" mode

@@ -1,7 +1,10 @@
 """Point-robot rollouts: the root is the subtask space itself (identity task map).
 
 Integrates ẍ = a(x, ẋ) with semi-implicit (symplectic) Euler at a fixed step ``dt`` (s),
-batched over starts. Shapes: ``x0`` (B, m) start positions (subtask units), returns
+batched over starts. When an energy function is given, a step that would *increase* the
+energy (impossible for the continuous system (1), so pure discretisation error — it shows
+where a learned metric varies fast, e.g. across ReLU kinks) is redone as two half steps,
+recursively up to ``max_halvings`` times, for just the rollouts that need it. Shapes: ``x0`` (B, m) start positions (subtask units), returns
 ``t`` (S+1,) s and ``x`` (S+1, B, m), ``xd`` (S+1, B, m) units/s, ``energy`` (S+1, B).
 """
 
@@ -33,6 +36,7 @@ def rollout(
     record_every: int = 1,
     diverge_radius: float = float("inf"),
     progress: Callable[[int], None] | None = None,
+    max_halvings: int = 8,
 ) -> PointRollout:
     """Roll out from rest at ``x0``. A rollout whose state becomes non-finite or leaves the
     ball of ``diverge_radius`` is frozen at its last finite state and marked ``diverged``."""
@@ -53,9 +57,11 @@ def rollout(
     with torch.no_grad():
         record(0)
         for step in range(1, n_steps + 1):
-            a = accel(x, xd)
-            xd_new = xd + dt * a
-            x_new = x + dt * xd_new
+            if energy is None:
+                xd_new = xd + dt * accel(x, xd)
+                x_new = x + dt * xd_new
+            else:
+                x_new, xd_new = _guarded_step(accel, energy, x, xd, dt, max_halvings)
             bad = ~torch.isfinite(x_new).all(1) | ~torch.isfinite(xd_new).all(1)
             bad |= x_new.norm(dim=1) > diverge_radius
             newly = bad & alive
@@ -71,3 +77,24 @@ def rollout(
                 progress(step)
     t = np.arange(n_rec) * dt * record_every
     return PointRollout(t, xs, xds, es, reason)
+
+
+def _euler(accel, x: torch.Tensor, xd: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+    xd_new = xd + dt * accel(x, xd)
+    return x + dt * xd_new, xd_new
+
+
+def _guarded_step(accel, energy, x, xd, dt, depth):
+    """One step of size dt; rows whose energy would rise are redone as two half steps."""
+    e0 = energy(x, xd)
+    x1, xd1 = _euler(accel, x, xd, dt)
+    if depth <= 0:
+        return x1, xd1
+    e1 = energy(x1, xd1)
+    bad = ~(e1 <= e0 + 1e-12 * e0.abs().clamp(min=1.0))
+    if bad.any():
+        xb, xdb = _guarded_step(accel, energy, x[bad], xd[bad], dt / 2, depth - 1)
+        xb, xdb = _guarded_step(accel, energy, xb, xdb, dt / 2, depth - 1)
+        x1, xd1 = x1.clone(), xd1.clone()
+        x1[bad], xd1[bad] = xb, xdb
+    return x1, xd1

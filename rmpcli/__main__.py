@@ -1,0 +1,3 @@
+from rmpcli.cli import main
+
+main()

@@ -1,0 +1,1 @@
+"""Benchmarks behind ``rmp bench`` (numbers go to docs/benchmarks/, never into tests)."""

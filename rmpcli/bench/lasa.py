@@ -1,0 +1,131 @@
+"""``rmp bench lasa``: every single-pattern LASA shape through the real pipeline, with baselines.
+
+For each shape: rmp's stages (preprocess -> ... -> evaluate) in a run folder under
+``outputs/bench/lasa/<shape>``, and, in the same run, the GMR and DMP baselines evaluated
+under the identical protocol (both paths resampled to 250 points by arc length; DTW =
+accumulated Euclidean cost; convergence = within 1 mm of the goal after 5x the demo's
+duration). Writes a per-shape Markdown table + means and a JSON file beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rmpcli.config.compose import compose
+from rmpcli.demos.loaders import LASA_SHAPES, load_lasa
+from rmpcli.eval.curves import compare_paths
+from rmpcli.stages.pipeline import run_all
+
+
+def _baseline_rows(shape: str, tol: float, n: int) -> dict:
+    from rmpcli.bench.baselines import dmp_rollouts, gmr_rollouts
+
+    demos = load_lasa(shape)
+    pos = [d.x for d in demos]
+    ts = [d.t for d in demos]
+    out = {}
+    for name, fn in (("gmr", gmr_rollouts), ("dmp", dmp_rollouts)):
+        t0 = time.perf_counter()
+        paths = fn(pos, ts)
+        dt = time.perf_counter() - t0
+        cmps = [compare_paths(p, d, n=n) for p, d in zip(paths, pos, strict=True)]
+        finals = [float(np.linalg.norm(p[-1])) for p in paths]
+        out[name] = {
+            "dtw": float(np.mean([c["dtw"] for c in cmps])),
+            "frechet": float(np.mean([c["frechet"] for c in cmps])),
+            "swept_area": float(np.mean([c["swept_area"] for c in cmps])),
+            "n_converged": int(sum(f < tol for f in finals)),
+            "max_final": float(max(finals)),
+            "time_s": dt,
+        }
+    return out
+
+
+def run_lasa_bench(out_md: Path, shapes: list[str] | None, baselines: bool, overrides: list[str]) -> dict:
+    import torch
+
+    from rmpcli.progress import progress_bar
+
+    sel = shapes or list(LASA_SHAPES)
+    results: dict = {}
+    with progress_bar("LASA shapes", len(sel)) as advance:
+        for i, shape in enumerate(sel):
+            cfg = compose([f"task.shape={shape}", f"run_dir=outputs/bench/lasa/{shape}", *overrides])
+            t0 = time.perf_counter()
+            metrics = run_all(cfg, force=True, quiet=True)
+            wall = time.perf_counter() - t0
+            pot = json.loads(json.dumps(_attrs(cfg, "fit_potential")))
+            met = _attrs(cfg, "fit_metric")
+            agg = metrics["aggregate"]
+            row = {
+                "rmp": {
+                    "dtw": agg["mean_dtw"], "frechet": agg["mean_frechet"], "swept_area": agg["mean_swept_area"],
+                    "n_converged": agg["n_converged"], "n_rollouts": agg["n_rollouts"],
+                    "max_final": agg["max_final_distance"], "wall_s": wall,
+                    "fit_potential_s": pot["fit"]["x"]["solve_time_s"],
+                    "fit_metric_s": met["fit"]["x"]["train_time_s"],
+                }
+            }
+            if baselines:
+                row.update(_baseline_rows(shape, float(cfg.evaluate.converge_tolerance), int(cfg.evaluate.n_resample)))
+            results[shape] = row
+            advance(i + 1)
+    meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
+            "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
+    out_md.parent.mkdir(parents=True, exist_ok=True)
+    out_md.with_suffix(".json").write_text(json.dumps({"meta": meta, "shapes": results}, indent=1))
+    out_md.write_text(_markdown(results, baselines, meta))
+    print(out_md.read_text())
+    return results
+
+
+def _attrs(cfg, stage: str) -> dict:
+    from rmpcli.io import read_artifact
+    from rmpcli.stages.common import stage_path
+
+    kind = {"fit_potential": "potential", "fit_metric": "metric"}[stage]
+    return read_artifact(stage_path(cfg, stage), kind).attrs
+
+
+def _markdown(res: dict, baselines: bool, meta: dict) -> str:
+    cols = ["rmp"] + (["gmr", "dmp"] if baselines else [])
+    head = ["shape"] + [f"{c} DTW (mm)" for c in cols] + [f"{c} Fréchet (mm)" for c in cols]
+    head += [f"{c} conv." for c in cols] + ["rmp max final (mm)", "fit-potential (s)", "fit-metric (s)", "verdict"]
+    lines = [
+        "# LASA handwriting benchmark",
+        "",
+        "Produced by `rmp bench lasa` (all 26 single-pattern shapes, 7 demos each; Multi_Models excluded).",
+        "Protocol: each reproduction starts at its demo's start and runs for 5x the demo's duration; both",
+        "paths are resampled to 250 points evenly spaced in arc length; DTW is the classic accumulated",
+        "Euclidean cost (mm), Fréchet the discrete Fréchet distance (mm); 'conv.' counts reproductions",
+        "ending within 1 mm of the goal. Baselines run in the same process: GMR on [x, ẋ] (8 components,",
+        "RK4 on E[ẋ|x]) and a DMP (50 weights/dim) fitted to the index-wise mean demonstration.",
+        f"Machine: {meta['machine']}, Python {meta['python']}, torch {meta['torch']}, {meta['threads']} thread(s).",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for shape, r in res.items():
+        verdict = "ok"
+        if r["rmp"]["n_converged"] < r["rmp"]["n_rollouts"]:
+            verdict = "not all converged"
+        elif baselines and not all(r["rmp"]["dtw"] < r[c]["dtw"] for c in ("gmr", "dmp")):
+            verdict = "DTW above a baseline"
+        cells = [shape] + [f"{r[c]['dtw']:.0f}" for c in cols] + [f"{r[c]['frechet']:.2f}" for c in cols]
+        cells += [f"{r[c]['n_converged']}/7" for c in cols]
+        cells += [f"{r['rmp']['max_final']:.2g}", f"{r['rmp']['fit_potential_s']:.3f}",
+                  f"{r['rmp']['fit_metric_s']:.2f}", verdict]
+        lines.append("| " + " | ".join(cells) + " |")
+    mean = {c: {k: float(np.mean([r[c][k] for r in res.values()])) for k in ("dtw", "frechet")} for c in cols}
+    conv = {c: sum(r[c]["n_converged"] == 7 for r in res.values()) for c in cols}
+    lines += ["", "| method | mean DTW (mm) | mean Fréchet (mm) | shapes with all 7 converged |", "|---|---|---|---|"]
+    lines += [f"| {c} | {mean[c]['dtw']:.1f} | {mean[c]['frechet']:.2f} | {conv[c]}/{len(res)} |" for c in cols]
+    ok = sum(1 for r in res.values() if r["rmp"]["n_converged"] == r["rmp"]["n_rollouts"]
+             and (not baselines or all(r["rmp"]["dtw"] < r[c]["dtw"] for c in ("gmr", "dmp"))))
+    lines += ["", f"Shapes meeting the bar (all converge, DTW below both baselines): {ok}/{len(res)}."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,146 @@
+"""End to end through the real ``rmp`` command on a LASA shape (smoke profile)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rmpcli.io import array_digest, read_artifact
+
+RMP = [shutil.which("rmp")] if shutil.which("rmp") else [sys.executable, "-m", "rmpcli"]
+STAGE_FILES = ["01_preprocess/demos.h5", "02_select_nominal/nominal.h5", "03_fit_potential/potential.h5",
+               "04_fit_metric/metric.h5", "06_simulate/rollouts.h5", "07_evaluate/metrics.json",
+               "07_evaluate/metrics.csv"]
+
+
+def rmp(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([*RMP, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def _user_error(res: subprocess.CompletedProcess) -> str:
+    """A user error: non-zero exit, one line on stderr, no traceback."""
+    assert res.returncode != 0, res.stdout + res.stderr
+    assert "Traceback" not in res.stderr
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), res.stderr
+    return lines[0]
+
+
+def _digest(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("lasa") / "run"
+    res = rmp("run", "profile=smoke", "task.shape=Sshape", "--run-dir", str(run), "-q")
+    assert res.returncode == 0, res.stderr
+    return run
+
+
+def test_smoke_run_writes_every_stage_and_converges(smoke_run: Path):
+    for f in STAGE_FILES:
+        assert (smoke_run / f).is_file(), f
+    metrics = json.loads((smoke_run / "07_evaluate/metrics.json").read_text())
+    agg = metrics["aggregate"]
+    assert agg["n_rollouts"] == 2
+    assert agg["n_converged"] == 2
+    assert agg["max_final_distance"] < 1.0  # mm
+    assert np.isfinite(agg["mean_dtw"]) and agg["mean_dtw"] > 0
+    assert (smoke_run / "07_evaluate/summary.md").read_text().startswith("# rmp run: lasa_Sshape")
+    pot = read_artifact(smoke_run / "03_fit_potential/potential.h5", "potential")
+    assert pot.attrs["certificate"]["x"]["grad_goal_norm"]["passed"]
+    assert "task:" in pot.provenance["config_yaml"]
+    assert pot.provenance["seed"] == 0
+    met = read_artifact(smoke_run / "04_fit_metric/metric.h5", "metric")
+    assert met.attrs["certificate"]["x"]["min_eigenvalue"]["value"] > 0
+    assert met.data["subtasks"]["x"]["loss_history"].shape == (60,)
+
+
+def test_existing_outputs_are_refused_without_force_and_left_intact(smoke_run: Path):
+    before = {f: _digest(smoke_run / f) for f in STAGE_FILES}
+    msg = _user_error(rmp("run", "profile=smoke", "--run-dir", str(smoke_run)))
+    assert "--force" in msg and "exist" in msg
+    msg = _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(smoke_run)))
+    assert "metric.h5" in msg
+    assert before == {f: _digest(smoke_run / f) for f in STAGE_FILES}
+
+
+def test_single_stages_rerun_with_force_reproduce_the_arrays(smoke_run: Path, tmp_path: Path):
+    before = {k: array_digest(read_artifact(smoke_run / f, k)) for k, f in
+              (("potential", STAGE_FILES[2]), ("metric", STAGE_FILES[3]), ("rollouts", STAGE_FILES[4]))}
+    for stage in ("fit-potential", "fit-metric", "simulate"):
+        res = rmp(stage, "profile=smoke", "--run-dir", str(smoke_run), "--force", "-q")
+        assert res.returncode == 0, res.stderr
+    after = {k: array_digest(read_artifact(smoke_run / f, k)) for k, f in
+             (("potential", STAGE_FILES[2]), ("metric", STAGE_FILES[3]), ("rollouts", STAGE_FILES[4]))}
+    assert before == after
+
+
+def test_missing_input_artifact_names_the_producing_stage(tmp_path: Path):
+    msg = _user_error(rmp("fit-potential", "--run-dir", str(tmp_path / "empty")))
+    assert "demos.h5" in msg and "rmp preprocess" in msg
+
+
+def test_unknown_shape_lists_the_valid_ones(tmp_path: Path):
+    msg = _user_error(rmp("preprocess", "task.shape=Sshpe", "--run-dir", str(tmp_path)))
+    assert "Sshape" in msg and "Angle" in msg
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [("task.shpe=Angle", "task.shpe"), ("metric.lr=fast", "metric.lr"), ("preprocess.smooth_window=4", "odd"),
+     ("task=nope", "lasa"), ("noequals", "key=value")],
+)
+def test_bad_overrides_fail_before_any_work(tmp_path: Path, override: str, needle: str):
+    msg = _user_error(rmp("run", override, "--run-dir", str(tmp_path / "r")))
+    assert needle in msg
+    assert not (tmp_path / "r").exists()
+
+
+def _write_demo(path: Path, rows: list[str]) -> None:
+    path.write_text("t,x,y\n" + "\n".join(rows) + "\n")
+
+
+def _good_rows(n: int = 60, phase: float = 0.0) -> list[str]:
+    t = np.linspace(0, 2, n)
+    x = 30 * np.cos(np.pi * t / 2 + phase) - 30 * np.cos(np.pi + phase)
+    y = 20 * np.sin(np.pi * t / 2) - 20 * np.sin(np.pi)
+    return [f"{a:.6f},{b:.6f},{c:.6f}" for a, b, c in zip(t, x, y, strict=True)]
+
+
+def test_user_demo_folder_runs_and_bad_files_are_named(tmp_path: Path):
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    for i in range(3):
+        _write_demo(demos / f"demo_{i:02d}.csv", _good_rows(phase=0.05 * i))
+    res = rmp("run", "profile=smoke", "task.source=point", f"task.demos={demos}", "task.name=mine",
+              "--run-dir", str(tmp_path / "ok"), "-q")
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "ok/07_evaluate/metrics.json").read_text())["aggregate"]["n_rollouts"] == 2
+
+    rows = _good_rows()
+    rows[10] = "0.338983,nan,1.0"
+    _write_demo(demos / "demo_01.csv", rows)
+    msg = _user_error(rmp("preprocess", "task.source=point", f"task.demos={demos}", "--run-dir", str(tmp_path / "bad")))
+    assert "demo_01.csv" in msg and "12" in msg  # file and row (header is row 1)
+    assert not (tmp_path / "bad").exists()
+
+    _write_demo(demos / "demo_01.csv", _good_rows(n=9))
+    msg = _user_error(rmp("preprocess", "task.source=point", f"task.demos={demos}", "--run-dir", str(tmp_path / "bad")))
+    assert "demo_01.csv" in msg and "15" in msg  # fewer samples than the smoothing window
+
+
+def test_help_lists_every_stage():
+    res = rmp("--help")
+    assert res.returncode == 0
+    for cmd in ("preprocess", "select-nominal", "fit-potential", "fit-metric", "simulate", "evaluate", "run"):
+        assert cmd in res.stdout
