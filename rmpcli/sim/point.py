@@ -4,7 +4,8 @@ Integrates ẍ = a(x, ẋ) with semi-implicit (symplectic) Euler at a fixed step
 batched over starts. When an energy function is given, a step that would *increase* the
 energy (impossible for the continuous system (1), so pure discretisation error — it shows
 where a learned metric varies fast, e.g. across ReLU kinks) is redone as two half steps,
-recursively up to ``max_halvings`` times, for just the rollouts that need it. Shapes: ``x0`` (B, m) start positions (subtask units), returns
+recursively up to ``max_halvings`` times, for just the rollouts that need it.
+Shapes: ``x0`` (B, m) start positions (subtask units), returns
 ``t`` (S+1,) s and ``x`` (S+1, B, m), ``xd`` (S+1, B, m) units/s, ``energy`` (S+1, B).
 """
 

@@ -68,7 +68,8 @@ def test_qp_satisfies_every_constraint_and_matches_an_independent_bvls_solve():
     sigma, eta, ridge, wgoal = 1.0, 2.0, 1e-6, 1e3
     fit = fit_biases(x, u, sigma=sigma, eta=eta, ridge=ridge, goal_weight=wgoal)
     _check_constraints(fit, x, sigma, eta)
-    # independent solve: b = L·cumsum-from-the-end(δ), δ ≥ 0 turns the penalty QP into a bounded least-squares problem (scipy BVLS)
+    # independent solve: b = L·cumsum-from-the-end(δ), δ ≥ 0 turns the penalty QP into a
+    # bounded least-squares problem (scipy BVLS)
     c, a = _affine_at(x, sigma, eta)
     length = np.linalg.norm(np.diff(x, axis=0), axis=1).sum()
     a = a * length
