@@ -4,9 +4,13 @@ Shapes: ``x`` (B, m) subtask coordinates (units of the subtask, m or mm); ``L`` 
 lower triangular with diagonal |·| + ε > 0, so M is positive definite everywhere;
 ``dL`` (B, m, m, m) with ``dL[b, i, j, k] = ∂L_ij/∂x_k`` (per subtask unit).
 
-The network is x -> (x - shift)/scale -> Linear(m,128) -> ReLU -> Linear(128,64) -> ReLU ->
-Linear(64, m + m(m-1)/2). The input normalisation constants are fixed from the training
-data and saved with the weights. The last layer's diagonal biases start at 1 - ε so that
+The network is x -> clamp((x - shift)/scale, ±input_clamp) -> Linear(m,128) -> ReLU ->
+Linear(128,64) -> ReLU -> Linear(64, m + m(m-1)/2). The input normalisation constants are
+fixed from the training data (the data spans [-1, 1]) and saved with the weights. The clamp
+makes M constant outside a box around the data: a ReLU network's outputs grow linearly far
+away, which made M nearly singular there (min eigenvalue ~1e-8 seen on LASA RShape) and the
+rollouts explode; with the clamp M is bounded and uniformly positive definite on all of
+R^m, so sampling the clamp box certifies the whole space. The last layer's diagonal biases start at 1 - ε so that
 training starts from M ≈ I (the unwarped potential field).
 
 Because the activations are ReLU, L is piecewise linear in x and its Jacobian is computed
@@ -33,9 +37,11 @@ class CholeskyMetric(nn.Module):
         eps: float = 1e-3,
         shift: np.ndarray | None = None,
         scale: float = 1.0,
+        input_clamp: float = 1.5,
     ) -> None:
         super().__init__()
         self.dim = dim
+        self.input_clamp = float(input_clamp)
         self.hidden = tuple(int(h) for h in hidden)
         self.eps = float(eps)
         self.n_off = dim * (dim - 1) // 2
@@ -54,11 +60,13 @@ class CholeskyMetric(nn.Module):
 
     def architecture(self) -> dict:
         return {"type": "cholesky_mlp", "dim": self.dim, "hidden": list(self.hidden),
-                "activation": "relu", "eps": self.eps, "diag": "abs_plus_eps"}
+                "activation": "relu", "eps": self.eps, "diag": "abs_plus_eps", "input_clamp": self.input_clamp}
 
     def _raw(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        h = (x - self.shift) / self.scale
-        masks = []
+        z = (x - self.shift) / self.scale
+        c = self.input_clamp
+        h = z.clamp(-c, c)
+        masks = [(z.abs() < c)]  # input mask: the clamp's derivative
         for layer in self.layers[:-1]:
             pre = layer(h)
             mask = pre > 0
@@ -82,8 +90,9 @@ class CholeskyMetric(nn.Module):
     def with_jacobian(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """L(x) (B, m, m) and dL (B, m, m, m), dL[b,i,j,k] = ∂L_ij/∂x_k, analytically."""
         out, masks = self._raw(x)
-        # Jacobian of the raw outputs w.r.t. x: W_last · D_n · W_n ... D_1 · W_1 / scale
-        jac = self.layers[0].weight.to(x.dtype).expand(x.shape[0], -1, -1)  # (B, h1, m)
+        # Jacobian of the raw outputs w.r.t. x: W_last · D_n · W_n ... D_1 · W_1 · C / scale
+        in_mask, masks = masks[0], masks[1:]
+        jac = self.layers[0].weight.to(x.dtype)[None] * in_mask[:, None, :].to(x.dtype)  # (B, h1, m)
         for layer, mask in zip(self.layers[1:], masks, strict=True):
             jac = layer.weight.to(x.dtype) @ (mask[..., None].to(x.dtype) * jac)
         jac = jac / self.scale
@@ -192,7 +201,7 @@ def metric_to_arrays(model: CholeskyMetric) -> dict:
 def metric_from_arrays(arch: dict, arrays: dict, dtype: torch.dtype = torch.float64) -> CholeskyMetric:
     """Rebuild a :class:`CholeskyMetric` from :func:`metric_to_arrays` output (inference only)."""
     model = CholeskyMetric(int(arch["dim"]), tuple(arch["hidden"]), float(arch["eps"]),
-                           np.asarray(arrays["shift"]), float(arrays["scale"]))
+                           np.asarray(arrays["shift"]), float(arrays["scale"]), float(arch["input_clamp"]))
     names = sorted(arrays["layers"])
     if len(names) != len(model.layers):
         raise ValueError(f"metric has {len(names)} layers, architecture says {len(model.layers)}")

@@ -142,6 +142,7 @@ def fit_biases(
     solver: str = "CLARABEL",
     goal_constraint: str = "penalty",
     goal_weight: float = 1e3,
+    min_slope: float = 0.0,
 ) -> BiasFit:
     """Solve the QP of eq. (7) for the biases φ0 (cvxpy).
 
@@ -175,7 +176,11 @@ def fit_biases(
     lin = a_flat.T @ rhs.reshape(-1) / n_pts
     t0 = time.perf_counter()
     b = cp.Variable(n_pts)
-    mono = [b[-1] >= 0, b[1:] <= b[:-1]]
+    # φ0_t - φ0_{t+1} ≥ min_slope·‖ζ_t - ζ_{t+1}‖ (the paper's constraint is min_slope = 0); a
+    # positive slope keeps a descent along the whole nominal, so no flat stretch can hold a
+    # spurious equilibrium (in units of b̃ = φ0 / L the step is min_slope·ℓ_t / L)
+    seg = np.linalg.norm(np.diff(centers, axis=0), axis=1) / length
+    mono = [b[-1] >= 0, b[1:] <= b[:-1] - min_slope * seg]
     if goal_constraint == "exact":
         cons, gram_q, lin_q = [*mono, a_np[-1] @ b == -c_np[-1]], gram, lin
     elif goal_constraint == "penalty":
@@ -196,7 +201,12 @@ def fit_biases(
     dt = time.perf_counter() - t0
     # interior-point solutions violate the constraints by ~solver tolerance: project onto the
     # feasible set (a running max from the goal backwards), a change of that same tiny size
-    bias_scaled = np.maximum.accumulate(np.maximum(np.asarray(b.value, dtype=np.float64), 0.0)[::-1])[::-1].copy()
+    raw = np.maximum(np.asarray(b.value, dtype=np.float64), 0.0)
+    if min_slope == 0.0:
+        bias_scaled = np.maximum.accumulate(raw[::-1])[::-1].copy()
+    else:  # same projection on the slack: b_t - Σ_{s≥t} slope·seg_s must be non-increasing
+        ramp = np.r_[np.cumsum((min_slope * seg)[::-1])[::-1], 0.0]
+        bias_scaled = (np.maximum.accumulate((raw - ramp)[::-1])[::-1] + ramp).copy()
     g_all = c_np + np.einsum("tmk,k->tm", a_np, bias_scaled)
     bias = bias_scaled * length
     tilt = g_all[-1].copy()  # ~1e-12 in "exact" mode
@@ -208,7 +218,7 @@ def fit_biases(
         objective=float(np.mean(((directions + g_all) ** 2).sum(1)) + ridge * float(bias_scaled @ bias_scaled)),
         qp_grad_goal_norm=float(np.linalg.norm(g_all[-1])),
         grad_goal_norm=float(np.linalg.norm(g_final[-1])),
-        max_monotone_violation=float(max(np.max(bias[1:] - bias[:-1]), 0.0)),
+        max_monotone_violation=float(max(np.max(bias[1:] - bias[:-1] + min_slope * seg * length), 0.0)),
         min_bias=float(bias.min()),
         direction_error=float(np.linalg.norm(directions + g_final, axis=1).mean()),
         solver=solver,

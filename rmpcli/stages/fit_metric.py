@@ -24,7 +24,8 @@ from rmpcli.stages.fit_potential import load_potential
 
 
 def certification_points(x: np.ndarray, seed: int, n: int = 4000) -> np.ndarray:
-    """Dense samples of the demos' bounding box grown by 50 %, and of a box 10x larger, (2n, m)."""
+    """Dense samples of the demos' bounding box grown by 50 %, and of a box 10x larger that
+    contains the metric's input-clamp box (outside it M is constant), (2n, m)."""
     rng = np.random.default_rng(seed)
     lo, hi = x.min(0), x.max(0)
     mid, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-9)

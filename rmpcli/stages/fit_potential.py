@@ -49,7 +49,8 @@ def run(cfg: Any, force: bool = False) -> Path:
         x = split(sub["x"], sub["offsets"])[idx]
         u = split(sub["u"], sub["offsets"])[idx]
         fit = fit_biases(x, u, sigma=pc.sigma, eta=pc.eta, ridge=pc.ridge, solver=fc.solver.upper(),
-                         goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight)
+                         goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight,
+                         min_slope=pc.min_slope)
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) or 1.0
         cert = certify_potential(fit, length)
         failed = [k for k, v in cert.items() if not v["passed"]]
@@ -60,7 +61,8 @@ def run(cfg: Any, force: bool = False) -> Path:
                 "try another potential.sigma / potential.eta"
             )
         info = {k: v for k, v in asdict(fit).items() if k not in ("biases", "tilt")}
-        fits[s] = {"sigma": pc.sigma, "eta": pc.eta, "ridge": pc.ridge, "nominal": idx, **info}
+        fits[s] = {"sigma": pc.sigma, "eta": pc.eta, "ridge": pc.ridge, "min_slope": pc.min_slope,
+                   "nominal": idx, **info}
         certs[s] = cert
         data["subtasks"][s] = {"centers": x, "biases": fit.biases, "tilt": fit.tilt}
         log.info("fit-potential[%s]: %s in %.0f ms, |grad(goal)|=%.1e, direction error %.3f", s, fit.status,
