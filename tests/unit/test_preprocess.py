@@ -1,0 +1,73 @@
+"""Static-segment removal, smoothing, resampling and directions on synthetic data."""
+
+import numpy as np
+import pytest
+
+from rmpcli.demos.preprocess import (
+    preprocess_one,
+    remove_static,
+    resample,
+    shift_to_origin,
+    smooth,
+    unit_directions,
+)
+from rmpcli.errors import DemoError
+
+
+def _with_static(n0=20, n1=30, n=100):
+    t = np.linspace(0, 5, n0 + n + n1)
+    s = np.r_[np.zeros(n0), np.linspace(0, 1, n), np.ones(n1)]
+    return t, np.stack([10 * s, -5 * s], 1)
+
+
+def test_static_segments_are_removed_at_both_ends():
+    t, x = _with_static()
+    t1, x1, n0, n1 = remove_static(t, x, threshold=1e-9)
+    # 21 leading zeros (linspace starts at 0) and 31 trailing ones: the last static sample on
+    # each side is kept
+    assert (n0, n1) == (20, 30)
+    assert t1[0] == 0.0 and len(x1) == len(x) - 50
+    assert np.allclose(x1[0], 0) and np.allclose(x1[-1], [10, -5])
+
+
+def test_a_demo_that_never_moves_is_refused():
+    t = np.linspace(0, 1, 50)
+    with pytest.raises(DemoError, match="static_threshold"):
+        remove_static(t, np.zeros((50, 2)), threshold=1e-3, name="demo_07")
+
+
+def test_savgol_keeps_a_cubic_and_refuses_short_input():
+    t = np.linspace(-1, 1, 41)
+    x = np.stack([t**3 - t, 2 * t**2], 1)
+    assert np.allclose(smooth(x, 15, 3), x, atol=1e-12)
+    with pytest.raises(DemoError, match="smooth_window=15"):
+        smooth(x[:10], 15, 3, name="demo_03")
+
+
+def test_cubic_resampling_is_exact_on_a_cubic_and_evenly_spaced_in_time():
+    t = np.sort(np.random.default_rng(0).uniform(0, 2, 40))
+    x = np.stack([t**3, 1 - t], 1)
+    tr, xr = resample(t, x, 200)
+    assert np.allclose(np.diff(tr), np.diff(tr)[0])
+    assert np.allclose(xr, np.stack([tr**3, 1 - tr], 1), atol=1e-10)
+
+
+def test_directions_are_unit_and_follow_the_motion():
+    t, x = _with_static()
+    p = preprocess_one("d", t, x, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=50)
+    assert np.allclose(np.linalg.norm(p.u, axis=1), 1.0)
+    assert np.allclose(p.u[5:-5], np.array([10, -5]) / np.hypot(10, 5), atol=1e-6)
+    with pytest.raises(DemoError):
+        unit_directions(np.zeros((5, 2)))
+
+
+def test_shift_to_origin_per_demo_and_mean():
+    t, x = _with_static()
+    a = preprocess_one("a", t, x, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20)
+    b = preprocess_one("b", t, x + 1.0, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20)
+    shift_to_origin([a, b], "per_demo")
+    assert np.allclose(a.x[-1], 0) and np.allclose(b.x[-1], 0)
+    c = preprocess_one("c", t, x, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20)
+    d = preprocess_one("d", t, x + 1.0, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20)
+    shifts = shift_to_origin([c, d], "mean")
+    assert np.allclose(shifts[0], shifts[1]) and np.allclose(c.x[-1] + d.x[-1], 0)
