@@ -126,11 +126,7 @@ def gmr_rollouts(
 
     X = np.concatenate([np.hstack([p, np.gradient(p, t, axis=0)]) for p, t in zip(pos, ts, strict=True)])
     gmm = gmr.GMM(n_components=int(n_components), random_state=seed).from_samples(X)
-    x_idx = np.array([0, 1])
-
-    def policy(x: np.ndarray) -> np.ndarray:
-        """(B, 2) positions in mm -> (B, 2) velocities in mm/s."""
-        return gmm.predict(x_idx, x)
+    policy = _conditional_mean(gmm.priors, gmm.means, gmm.covariances)
 
     dt = np.array([(t[-1] - t[0]) / (t.shape[0] - 1) for t in ts])[:, None]  # (K, 1) s
     steps = [_n_steps(t, horizon_factor) for t in ts]
@@ -145,6 +141,34 @@ def gmr_rollouts(
         x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         traj[s] = x
     return [traj[: steps[k] + 1, k].copy() for k in range(len(pos))]
+
+
+def _conditional_mean(priors: np.ndarray, means: np.ndarray, covs: np.ndarray):
+    """E[ẋ | x] of a GMM over [x, ẋ] (x the first half), vectorised over a batch.
+
+    ``gmr.GMM.predict`` gives the same numbers (tested) but re-factorises every covariance at
+    every call, which made a 5T RK4 rollout take minutes per shape; here the per-component
+    regressions are precomputed once. priors (C,), means (C, 2d), covs (C, 2d, 2d).
+    """
+    d = means.shape[1] // 2
+    mu_x, mu_v = means[:, :d], means[:, d:]
+    sxx, svx = covs[:, :d, :d], covs[:, d:, :d]
+    chol = np.linalg.cholesky(sxx)
+    gain = np.einsum("cij,cjk->cik", svx, np.linalg.inv(sxx))  # (C, d, d)
+    log_norm = np.log(priors) - np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(1) - 0.5 * d * np.log(2 * np.pi)
+    inv_chol = np.linalg.inv(chol)
+
+    def policy(x: np.ndarray) -> np.ndarray:
+        """(B, d) positions in mm -> (B, d) velocities in mm/s."""
+        diff = x[:, None, :] - mu_x[None]  # (B, C, d)
+        z = np.einsum("cij,bcj->bci", inv_chol, diff)
+        logp = log_norm[None] - 0.5 * (z * z).sum(-1)
+        h = np.exp(logp - logp.max(1, keepdims=True))
+        h /= h.sum(1, keepdims=True)
+        cond = mu_v[None] + np.einsum("cij,bcj->bci", gain, diff)
+        return (h[..., None] * cond).sum(1)
+
+    return policy
 
 
 def _resample_by_index(pos: np.ndarray, length: int) -> np.ndarray:

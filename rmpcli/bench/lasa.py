@@ -23,13 +23,20 @@ from rmpcli.stages.pipeline import run_all
 
 
 def _baseline_rows(shape: str, tol: float, n: int) -> dict:
+    from functools import partial
+
     from rmpcli.bench.baselines import dmp_rollouts, gmr_rollouts
+
+    # ridge on the DMP weight fit: the library default (0) gives |w| ~ 1e6 on LASA (mm) and the
+    # rollout overshoots the goal by tens of mm after the execution time; 1e-4 was the best
+    # DTW on Sshape of {0, 1e-8, 1e-6, 1e-4, 1e-2, 1} (1054, 803, 300, 274, 302, 2972 mm)
+    dmp = partial(dmp_rollouts, regularization_coefficient=1e-4)
 
     demos = load_lasa(shape)
     pos = [d.x for d in demos]
     ts = [d.t for d in demos]
     out = {}
-    for name, fn in (("gmr", gmr_rollouts), ("dmp", dmp_rollouts)):
+    for name, fn in (("gmr", gmr_rollouts), ("dmp", dmp)):
         t0 = time.perf_counter()
         paths = fn(pos, ts)
         dt = time.perf_counter() - t0
@@ -104,7 +111,8 @@ def _markdown(res: dict, baselines: bool, meta: dict) -> str:
         "paths are resampled to 250 points evenly spaced in arc length; DTW is the classic accumulated",
         "Euclidean cost (mm), Fréchet the discrete Fréchet distance (mm); 'conv.' counts reproductions",
         "ending within 1 mm of the goal. Baselines run in the same process: GMR on [x, ẋ] (8 components,",
-        "RK4 on E[ẋ|x]) and a DMP (50 weights/dim) fitted to the index-wise mean demonstration.",
+        "RK4 on E[ẋ|x]) and a DMP (50 weights/dim, weight ridge 1e-4) fitted to the index-wise mean",
+        "demonstration, rolled out from each demo's start.",
         f"Machine: {meta['machine']}, Python {meta['python']}, torch {meta['torch']}, {meta['threads']} thread(s).",
         "",
         "| " + " | ".join(head) + " |",

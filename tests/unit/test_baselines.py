@@ -70,3 +70,16 @@ def test_bad_demos_rejected() -> None:
         mod.dmp_rollouts([np.zeros((5, 2))], [np.zeros(5)])
     with pytest.raises(RmpError):
         mod.dmp_rollouts([], [])
+
+
+def test_fast_gmr_conditional_mean_equals_gmr_predict():
+    gmr = pytest.importorskip("gmr")
+    from rmpcli.bench.baselines import _conditional_mean
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 2))
+    data = np.hstack([x, np.sin(x) + 0.1 * rng.normal(size=x.shape)])
+    gmm = gmr.GMM(n_components=4, random_state=0).from_samples(data)
+    q = rng.normal(size=(50, 2))
+    fast = _conditional_mean(gmm.priors, gmm.means, gmm.covariances)(q)
+    assert np.allclose(fast, gmm.predict(np.array([0, 1]), q), atol=1e-8)
