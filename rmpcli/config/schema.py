@@ -20,6 +20,9 @@ class TaskCfg:
     shape: str | None = None
     demos: str | None = None  # folder of demonstration CSVs
     units: str = "m"
+    object_frame: str = "none"  # robot tasks: virtual | measured
+    frame_point: str = "gripper"  # control point whose mean end point places a virtual frame
+    control_points: list[str] | None = None  # subtasks of a robot task (null = all of the robot's)
 
 
 @dataclass
@@ -44,6 +47,14 @@ class MetricCfg:
 @dataclass
 class RobotCfg:
     name: str = "point"
+    urdf: str | None = None
+    finger_opening: float = 0.04
+    joint_names: list[str] = field(default_factory=list)
+    lower: list[float] = field(default_factory=list)
+    upper: list[float] = field(default_factory=list)
+    velocity_limit: list[float] = field(default_factory=list)
+    control_points: dict[str, Any] = field(default_factory=dict)
+    collision_spheres: list[Any] = field(default_factory=list)
 
 
 @dataclass
@@ -165,4 +176,6 @@ def validate(cfg: Any) -> None:
     e = cfg.evaluate
     _need(e.n_resample >= 2, "evaluate.n_resample", e.n_resample, "must be >= 2")
     _need(e.converge_tolerance > 0, "evaluate.converge_tolerance", e.converge_tolerance, "must be > 0")
-    _need(cfg.robot.name == "point", "robot", cfg.robot.name, "only robot=point is available in this version")
+    _need(cfg.robot.name in ("point", "panda"), "robot", cfg.robot.name, "use point or panda")
+    _need(t.source != "franka" or t.object_frame in ("virtual", "measured"), "task.object_frame", t.object_frame,
+          "use virtual or measured for a robot task")

@@ -16,8 +16,24 @@ from typing import Any
 
 import numpy as np
 
-from rmpcli.demos.loaders import RawDemo, check_endpoints_agree, load_demo_folder, load_lasa
-from rmpcli.demos.preprocess import preprocess_one, shift_to_origin
+from rmpcli.demos.loaders import (
+    RawDemo,
+    check_endpoints_agree,
+    check_within_limits,
+    load_demo_folder,
+    load_door_poses,
+    load_lasa,
+)
+from rmpcli.demos.preprocess import (
+    Processed,
+    preprocess_one,
+    remove_static,
+    resample,
+    shift_to_origin,
+    smooth,
+    unit_directions,
+    velocities,
+)
 from rmpcli.errors import ConfigError, DemoError
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.stages.common import concat, log, new_artifact, stage_path
@@ -25,15 +41,23 @@ from rmpcli.stages.common import concat, log, new_artifact, stage_path
 SUBTASK = "x"  # the single subtask of a point task: the demonstration space itself
 
 
+def resolve_data_path(path: str) -> Path:
+    """A path as given, else relative to the project checkout (``data/...`` works anywhere)."""
+    from rmpcli.config.compose import REPO_ROOT
+
+    p = Path(path)
+    return p if p.exists() or p.is_absolute() else (REPO_ROOT / p if (REPO_ROOT / p).exists() else p)
+
+
 def load_raw(cfg: Any) -> tuple[list[RawDemo], list[Path]]:
     """The task's demonstrations and the files they came from (for provenance)."""
     task = cfg.task
     min_samples = max(int(cfg.preprocess.smooth_window), 2)
     if task.demos:
-        folder = Path(task.demos)
+        folder = resolve_data_path(task.demos)
         fmt = "franka" if task.source == "franka" else "point"
         demos = load_demo_folder(folder, fmt, min_samples=min_samples)
-        return demos, sorted(folder.glob("*.csv"))
+        return demos, [Path(d.source) for d in demos]
     if task.source == "lasa":
         if not task.shape:
             raise ConfigError("task.shape is not set; e.g. task.shape=Sshape (rmp shapes lists them)")
@@ -58,8 +82,20 @@ def run(cfg: Any, force: bool = False) -> Path:
     dims = {d.dim for d in raw}
     if len(dims) != 1:
         raise DemoError(f"demonstrations have different dimensions {sorted(dims)}")
-    if p.endpoint_tolerance is not None:
+    if p.endpoint_tolerance is not None and cfg.task.source != "franka":
         check_endpoints_agree(raw, float(p.endpoint_tolerance), "end points")
+    if cfg.task.source == "franka":
+        data, attrs, files = _robot_task(cfg, raw, files)
+    else:
+        data, attrs = _point_task(cfg, raw)
+    write_artifact(out, new_artifact("demos", cfg, files, attrs, data), force=force)
+    log.info("preprocess: %d demos -> %s", len(raw), out)
+    return out
+
+
+def _point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
+    """Demonstrations recorded in the subtask space itself (LASA, user point CSVs)."""
+    p = cfg.preprocess
     procs = [
         preprocess_one(d.name, d.t, d.x, static_threshold=p.static_threshold, smooth_window=p.smooth_window,
                        smooth_order=p.smooth_order, n_points=p.n_points)
@@ -93,6 +129,110 @@ def run(cfg: Any, force: bool = False) -> Path:
     }
     attrs = {"task": cfg.task.name, "units": cfg.task.units, "subtasks": [SUBTASK], "dim": int(x.shape[1]),
              "robot": cfg.robot.name, "sources": [d.source for d in raw]}
-    write_artifact(out, new_artifact("demos", cfg, files, attrs, data), force=force)
-    log.info("preprocess: %d demos -> %s", len(raw), out)
-    return out
+    return data, attrs
+
+
+def _robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, dict, list[Path]]:
+    """Joint-space robot demonstrations -> each control point's subtask space, object frame.
+
+    Static removal, smoothing and resampling happen in joint space (one time base for every
+    subtask and the start configurations for simulation); forward kinematics maps the
+    resampled joints to each control point (base frame, m), the object frame's inverse maps
+    them into the object's frame, and each demo is shifted to end at the origin.
+    """
+    import torch
+
+    from rmpcli.demos.frames import measured_frame, to_object_frame, virtual_frame
+    from rmpcli.robots.panda import PandaModel
+
+    p, task = cfg.preprocess, cfg.task
+    if cfg.robot.name != "panda":
+        raise ConfigError(f"task {task.name} has joint-space demos: it needs robot=panda (got robot={cfg.robot.name})")
+    model = PandaModel.from_config(cfg.robot)
+    lower, upper = np.asarray(cfg.robot.lower), np.asarray(cfg.robot.upper)
+    names = list(task.control_points) if task.control_points else list(cfg.robot.control_points)
+    unknown = [n for n in names if n not in cfg.robot.control_points]
+    if unknown:
+        raise ConfigError(f"task.control_points: {unknown} not in robot.control_points "
+                          f"(valid: {', '.join(cfg.robot.control_points)})")
+    q_proc, q_raw, t_proc, n0s, n1s, durations = [], [], [], [], [], []
+    for d in raw:
+        check_within_limits(d, lower, upper)
+        t1, q1, n0, n1 = remove_static(d.t, d.x, p.static_threshold, d.source)
+        qs = smooth(q1, p.smooth_window, p.smooth_order, d.source)
+        tr, qr = resample(t1, qs, p.n_points)
+        q_proc.append(qr)
+        q_raw.append(d.x)
+        t_proc.append(tr)
+        n0s.append(n0)
+        n1s.append(n1)
+        durations.append(float(t1[-1]))
+    idx = [model.point_names.index(n) for n in names]
+
+    def fk(q: np.ndarray) -> np.ndarray:  # (T, 7) -> (T, C, 3) base frame, m
+        with torch.no_grad():
+            x, _, _ = model.forward(torch.as_tensor(q, dtype=torch.float64))
+        return x[:, idx].numpy()
+
+    x_proc = [fk(q) for q in q_proc]
+    x_raw = [fk(q) for q in q_raw]
+    if task.object_frame == "virtual":
+        ends = np.stack([x[-1, names.index(task.frame_point)] for x in x_proc])
+        frames = np.repeat(virtual_frame(ends)[None], len(raw), axis=0)
+    elif task.object_frame == "measured":
+        frames = []
+        for d in raw:
+            f = Path(d.source)
+            pose_file = f.with_name(f.stem + "_poses_world.csv")
+            if not pose_file.is_file():
+                raise DemoError(f"{f}: task.object_frame=measured needs {pose_file.name} beside it")
+            poses = load_door_poses(pose_file)
+            frames.append(measured_frame(poses["T_world_base"][0], poses["T_world_handle"][0]))
+        frames = np.stack(frames)
+    else:
+        raise ConfigError(f"task.object_frame={task.object_frame!r}; use virtual or measured")
+    subs: dict = {}
+    spread: dict = {}
+    for c, name in enumerate(names):
+        procs = []
+        raws = []
+        for k, d in enumerate(raw):
+            y = to_object_frame(x_proc[k][:, c], frames[k])
+            v = velocities(t_proc[k], y)
+            procs.append(Processed(d.name, t_proc[k], y, v, unit_directions(v), n0s[k], n1s[k], durations[k]))
+            raws.append(to_object_frame(x_raw[k][:, c], frames[k]))
+        ends = np.stack([q.x[-1] for q in procs])
+        dist = np.linalg.norm(ends - ends.mean(0), axis=1)
+        spread[name] = float(dist.max())
+        if p.endpoint_tolerance is not None and spread[name] > p.endpoint_tolerance:
+            raise DemoError(
+                f"{name}: demonstrated end points in the object frame spread {spread[name]:.4g} m from their mean "
+                f"(per demo: {', '.join(f'{v:.3g}' for v in dist)}), more than preprocess.endpoint_tolerance="
+                f"{p.endpoint_tolerance:g}"
+            )
+        shifts = shift_to_origin(procs, p.goal_shift)
+        xx, offsets = concat([q.x for q in procs])
+        rx, roff = concat([r - sh for r, sh in zip(raws, shifts, strict=True)])
+        subs[name] = {"x": xx, "v": np.concatenate([q.v for q in procs]), "u": np.concatenate([q.u for q in procs]),
+                      "t": np.concatenate([q.t for q in procs]), "offsets": offsets, "shift": shifts,
+                      "raw_x": rx, "raw_t": np.concatenate([d.t for d in raw]), "raw_offsets": roff,
+                      "path_length": np.array([np.linalg.norm(np.diff(q.x, axis=0), axis=1).sum() for q in procs])}
+    lengths = subs[names[0]]["path_length"]  # the first control point's (the gripper by default)
+    qc, qoff = concat(q_proc)
+    rq, rqoff = concat(q_raw)
+    data = {
+        "subtasks": subs,
+        "demo_names": np.array([d.name for d in raw]),
+        "duration": np.array(durations),
+        "speed": lengths / np.array(durations),
+        "path_length": lengths,
+        "n_static_start": np.array(n0s),
+        "n_static_end": np.array(n1s),
+        "joints": {"q": qc, "offsets": qoff, "raw_q": rq, "raw_offsets": rqoff},
+        "T_base_object": frames,
+    }
+    attrs = {"task": task.name, "units": task.units, "subtasks": names, "dim": 3, "robot": cfg.robot.name,
+             "sources": [d.source for d in raw], "object_frame": task.object_frame,
+             "end_spread_m": spread}
+    return data, attrs, files + sorted(Path(d.source).with_name(Path(d.source).stem + "_poses_world.csv")
+                                      for d in raw if task.object_frame == "measured")

@@ -30,6 +30,11 @@ def run(cfg: Any, force: bool = False) -> Path:
     psrc, msrc = stage_path(cfg, "fit_potential"), stage_path(cfg, "fit_metric")
     out = stage_path(cfg, "simulate")
     ensure_outputs_free([out], force)
+    if cfg.robot.name != "point":
+        # no compiled whole-robot policy yet (rmp build-tree): each learned leaf is rolled out
+        # in its own subtask space, as a point robot, and the artifact says so
+        log.warning("simulate: robot=%s has no compiled policy yet; rolling out each learned leaf in its "
+                    "own subtask space (point robot)", cfg.robot.name)
     demos = read_artifact(src, "demos")
     pot_art = read_artifact(psrc, "potential")
     met_art = read_artifact(msrc, "metric")
@@ -40,14 +45,19 @@ def run(cfg: Any, force: bool = False) -> Path:
     durations = np.asarray(demos.data["duration"])[idx]
     horizon = sc.horizon_factor * durations
     n_steps = int(np.ceil(horizon.max() / sc.dt))
-    speed = float(np.mean(demos.data["speed"])) if sc.speed == "auto" else float(sc.speed)
-    gain = sc.damping * speed
+    gains: dict[str, float] = {}
     data: dict = {"subtasks": {}, "demo_index": idx, "horizon": horizon}
     reasons = np.array(["timeout"] * len(idx), dtype=object)
     t = None
     for s in subtasks(demos):
         sub = demos.data["subtasks"][s]
         starts = np.stack([p[0] for p in split(sub["raw_x"], sub["raw_offsets"])])[idx]
+        if sc.speed == "auto":  # the demos' mean speed in this subtask space
+            lengths = sub.get("path_length", demos.data["path_length"])
+            speed = float(np.mean(np.asarray(lengths) / np.asarray(demos.data["duration"])))
+        else:
+            speed = float(sc.speed)
+        gain = gains[s] = sc.damping * speed
         leaf = LearnedLeaf(load_potential(pot_art, s), load_metric(met_art, s), gain=gain, damping=sc.damping)
         scale = float(np.abs(sub["raw_x"]).max())
         with progress_bar(f"simulate [{s}]", n_steps) as advance:
@@ -63,7 +73,8 @@ def run(cfg: Any, force: bool = False) -> Path:
                  n_steps, sc.dt, gain, sc.damping)
     data["t"] = t
     data["stop_reason"] = reasons.astype(str)
-    attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "robot": "point", "dt": sc.dt,
-             "gain": gain, "damping": sc.damping, "units": demos.attrs["units"]}
+    attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "robot": "point",
+             "space": "subtask", "demo_robot": demos.attrs.get("robot", "point"), "dt": sc.dt,
+             "gain": gains, "damping": sc.damping, "units": demos.attrs["units"]}
     write_artifact(out, new_artifact("rollouts", cfg, [src, psrc, msrc], attrs, data), force=force)
     return out

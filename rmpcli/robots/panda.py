@@ -1,0 +1,479 @@
+"""Franka Emika Panda kinematics for RMPflow: batched positions, Jacobians and J̇q̇ of points.
+
+Frames and units
+----------------
+- Base frame: ``panda_link0`` of pybullet_data's ``franka_panda/panda.urdf`` (the arm chain of
+  the authors' model). All returned positions are in metres in this frame.
+- Joint space: ``q`` (B, 7) rad and ``qd`` (B, 7) rad/s, columns ``panda_joint1..7`` in
+  URDF order. The two prismatic finger joints are *not* degrees of freedom: they are held at
+  ``finger_opening`` (m, per finger) and have no Jacobian column.
+- Points: ``P = n_control_points + n_spheres`` task-space points, control points first (in the
+  order given), then the collision-sphere centres ``sphere_0, sphere_1, ...``. A point is a
+  fixed ``offset`` (3,) in metres expressed in the URDF frame of its link (the link frame, not
+  the centre of mass; the same convention as pybullet's ``calculateJacobian`` localPosition).
+
+Outputs of :meth:`PandaModel.forward`
+-------------------------------------
+- ``x``    (B, P, 3)     point positions, m, base frame.
+- ``J``    (B, P, 3, 7)  ∂x/∂q, m/rad, base frame.
+- ``Jdqd`` (B, P, 3)     J̇(q, q̇) q̇, m/s², base frame (``None`` without ``qd``).
+
+Method
+------
+One pytorch-kinematics forward-kinematics pass over the whole URDF tree gives the world pose of
+every link. The point positions are link pose ⊕ offset. For the revolute arm joints (a serial
+chain, checked at construction) with world axis ``a_j`` and origin ``o_j`` (the pose of the
+joint's child link; the axis is fixed in that frame) the geometric Jacobian column of a point
+``x`` on a link below joint ``j`` is
+
+    J_j = a_j × (x − o_j)                                         (zero if j is not an ancestor)
+
+and, differentiating along the motion with ``v_k = a_k q̇_k``,
+
+    ω_j = Σ_{k≤j} v_k                       angular velocity of joint j's child link
+    ȧ_j = ω_j × a_j
+    ȯ_j = Σ_{k≤j} v_k × (o_j − o_k) = ω_j × o_j − Σ_{k≤j} v_k × o_k
+    ẋ   = Σ_j J_j q̇_j
+    J̇q̇  = Σ_j q̇_j [ ȧ_j × (x − o_j) + a_j × (ẋ − ȯ_j) ]
+
+(the k = j terms vanish: a_j × a_j = 0 and o_j − o_j = 0, so inclusive cumulative sums are
+exact). Everything comes from the one FK pass; no autograd is involved, but all operations are
+differentiable torch ops.
+
+Precision: pytorch-kinematics 0.10 parses URDF joint origins in float32 even for a float64 chain
+(~1e-7 m error). This module recomputes the chain's static joint offsets in float64 from the URDF
+values (checked against pytorch-kinematics' own to 1e-6), so a float64 model is float64-accurate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rmpcli.errors import ConfigError
+
+N_JOINTS = 7
+
+#: Datasheet joint limits of the real arm (rad); the recorded demonstrations respect them.
+#: pybullet's URDF limits are 0.07 rad looser.
+DATASHEET_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
+DATASHEET_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
+#: Datasheet joint velocity limits (rad/s).
+DATASHEET_VELOCITY = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
+
+#: The authors' control points: name -> (link, offset (3,) m in the link frame). Relative to
+#: ``panda_hand`` with the fingers at 0.03999 m (data/franka/README.md).
+DEFAULT_CONTROL_POINTS: dict[str, tuple[str, tuple[float, float, float]]] = {
+    "gripper": ("panda_hand", (0.0, 0.0, 0.100)),
+    "finger_left": ("panda_hand", (0.0, 0.03999, 0.1034)),
+    "finger_right": ("panda_hand", (0.0, -0.03999, 0.1034)),
+}
+
+#: Collision spheres covering the arm from link3 to the hand: (link, centre (3,) m in the link
+#: frame, radius m). Placed on the pybullet collision meshes: each link's union of spheres
+#: contains 85-100 % of the mesh surface and 95 % of it lies within 6 mm of a sphere.
+#: The fingers are not covered (they carry the control points that touch the task objects).
+#: Keep in sync with conf/robot/panda.yaml (a test checks it).
+DEFAULT_SPHERES: tuple[tuple[str, tuple[float, float, float], float], ...] = (
+    ("panda_link3", (0.0, 0.0, -0.09), 0.08),
+    ("panda_link3", (0.065, 0.04, 0.0), 0.08),
+    ("panda_link4", (0.0, 0.0, 0.05), 0.08),
+    ("panda_link4", (-0.07, 0.06, 0.0), 0.08),
+    ("panda_link5", (0.0, 0.0, -0.21), 0.075),
+    ("panda_link5", (0.0, 0.04, -0.11), 0.075),
+    ("panda_link5", (0.0, 0.07, 0.0), 0.075),
+    ("panda_link6", (0.0, 0.0, 0.01), 0.075),
+    ("panda_link6", (0.085, 0.0, 0.0), 0.075),
+    ("panda_link7", (0.02, 0.02, 0.08), 0.07),
+    ("panda_hand", (0.0, 0.0, 0.02), 0.06),
+    ("panda_hand", (0.0, -0.06, 0.03), 0.06),
+    ("panda_hand", (0.0, 0.06, 0.03), 0.06),
+)
+
+_FINGER_SLACK = 1e-3  # m: the drawer demos record 0.0405 m, 0.5 mm above the URDF's 0.04 limit
+
+
+def panda_urdf_path(urdf: str | None = None) -> Path:
+    """The Panda URDF file: ``urdf`` if given, else pybullet_data's ``franka_panda/panda.urdf``.
+
+    Raises ConfigError when the file does not exist.
+    """
+    if urdf is None:
+        import pybullet_data
+
+        path = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+        what = "pybullet_data's franka_panda/panda.urdf"
+    else:
+        path = Path(str(urdf)).expanduser()
+        what = f"robot.urdf = {str(urdf)!r}"
+    if not path.is_file():
+        raise ConfigError(
+            f"{what}: no such file ({path}); give an existing URDF path or null for pybullet_data's Panda"
+        )
+    return path
+
+
+def _rpy_xyz_matrix(rpy: Sequence[float] | None, xyz: Sequence[float] | None) -> list[list[float]]:
+    """4×4 homogeneous transform (python floats, float64) of a URDF <origin rpy xyz>.
+
+    URDF convention: R = Rz(yaw) Ry(pitch) Rx(roll) (fixed axes x, y, z).
+    """
+    r, p, y = (float(v) for v in (rpy if rpy is not None else (0.0, 0.0, 0.0)))
+    tx, ty, tz = (float(v) for v in (xyz if xyz is not None else (0.0, 0.0, 0.0)))
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr, tx],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr, ty],
+        [-sp, cp * sr, cp * cr, tz],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+
+
+def _origin_matrix(origin: Any, dtype: torch.dtype) -> torch.Tensor:
+    if origin is None:
+        return torch.eye(4, dtype=dtype)
+    return torch.tensor(_rpy_xyz_matrix(origin.rpy, origin.xyz), dtype=dtype)
+
+
+def _vec3(value: Any, what: str) -> tuple[float, float, float]:
+    try:
+        vals = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what} = {value!r} must be a list of 3 numbers (m)") from None
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise ConfigError(f"{what} = {value!r} must be a list of 3 finite numbers (m)")
+    return vals[0], vals[1], vals[2]
+
+
+def _vec7(value: Any, what: str, unit: str) -> list[float]:
+    try:
+        vals = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what} = {value!r} must be a list of {N_JOINTS} numbers ({unit})") from None
+    if len(vals) != N_JOINTS or not all(math.isfinite(v) for v in vals):
+        raise ConfigError(f"{what} = {value!r} must be a list of {N_JOINTS} finite numbers ({unit}), one per joint")
+    return vals
+
+
+def _skew(a: torch.Tensor) -> torch.Tensor:
+    """(..., 3) -> (..., 3, 3) cross-product matrices: _skew(a) @ b = a × b."""
+    ax, ay, az = a.unbind(-1)
+    z = torch.zeros_like(ax)
+    return torch.stack([z, -az, ay, az, z, -ax, -ay, ax, z], dim=-1).reshape(*a.shape, 3)
+
+
+def _field(cfg: Any, key: str, default: Any) -> Any:
+    """``cfg[key]`` for mappings (dict, OmegaConf DictConfig), ``cfg.key`` otherwise; default if absent."""
+    if isinstance(cfg, Mapping):
+        value = cfg.get(key, default)
+    else:
+        value = getattr(cfg, key, default)
+    return default if value is None and default is not None else value
+
+
+class PandaModel:
+    """Batched Panda kinematics of control points and collision-sphere centres (see module doc).
+
+    Args:
+        control_points: name -> (link, offset (3,) m in the link frame).
+        spheres: sequence of (link, centre offset (3,) m in the link frame, radius m > 0).
+        urdf: URDF path; None = pybullet_data's ``franka_panda/panda.urdf``.
+        finger_opening: m per finger, the fixed position of every prismatic (finger) joint.
+        dtype: torch float dtype of all tensors (float64 by default).
+        lower, upper: (7,) joint limits, rad (default: datasheet). Stored, not enforced here.
+        velocity_limit: (7,) rad/s (default: datasheet). Stored, not enforced here.
+        device: torch device.
+
+    Attributes:
+        n_joints (7), joint_names (7 revolute arm joints, URDF order), link_names (all URDF links),
+        point_names (P,), point_links (P,), offsets (P, 3) m, n_control_points, n_spheres, n_points,
+        sphere_radii (S,) m, lower / upper (7,) rad, velocity_limit (7,) rad/s, urdf_path.
+    """
+
+    n_joints = N_JOINTS
+
+    def __init__(
+        self,
+        control_points: Mapping[str, tuple[str, Sequence[float]]],
+        spheres: Sequence[tuple[str, Sequence[float], float]] = (),
+        urdf: str | None = None,
+        finger_opening: float = 0.04,
+        dtype: torch.dtype = torch.float64,
+        *,
+        lower: Sequence[float] | None = None,
+        upper: Sequence[float] | None = None,
+        velocity_limit: Sequence[float] | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        import pytorch_kinematics as pk
+        from pytorch_kinematics.urdf_parser_py import urdf as pk_urdf
+        from pytorch_kinematics.urdf_parser_py.xml_reflection import core as xml_core
+
+        self.dtype = dtype
+        self.device = torch.device(device)
+        self.urdf_path = panda_urdf_path(urdf)
+        text = self.urdf_path.read_text()
+
+        # parse quietly (the Panda URDF has <contact>/<material> tags the parser does not know)
+        saved_on_error = xml_core.on_error
+        xml_core.on_error = lambda message: None
+        try:
+            robot = pk_urdf.URDF.from_xml_string(text)
+            chain = pk.build_chain_from_urdf(text).to(dtype=dtype, device=self.device)
+        except Exception as exc:  # a malformed user URDF
+            raise ConfigError(f"robot.urdf = {str(self.urdf_path)!r} cannot be parsed as a URDF: {exc}") from None
+        finally:
+            xml_core.on_error = saved_on_error
+        self._chain = chain
+
+        self.link_names: list[str] = [link.name for link in robot.links]
+        joints = {j.name: j for j in robot.joints}
+        parent_of = {j.child: j for j in robot.joints}  # child link -> joint
+        chain_params = chain.get_joint_parameter_names()
+        arm = [n for n in chain_params if joints[n].type in ("revolute", "continuous")]
+        fingers = [n for n in chain_params if joints[n].type == "prismatic"]
+        if len(arm) != N_JOINTS:
+            raise ConfigError(
+                f"robot.urdf = {str(self.urdf_path)!r} has {len(arm)} revolute joints ({', '.join(arm)}); "
+                f"the Panda model needs {N_JOINTS}"
+            )
+        self.joint_names: list[str] = arm
+
+        def ancestors(link: str) -> list[str]:  # joints from the link up to the root
+            out = []
+            while link in parent_of:
+                out.append(parent_of[link].name)
+                link = parent_of[link].parent
+            return out
+
+        # the arm joints must form a serial chain in order (ω_j = Σ_{k≤j} v_k relies on it)
+        for k in range(1, N_JOINTS):
+            if arm[k - 1] not in ancestors(joints[arm[k]].child):
+                raise ConfigError(
+                    f"robot.urdf = {str(self.urdf_path)!r}: joint {arm[k - 1]} is not an ancestor of {arm[k]}; "
+                    "the Panda model needs a serial chain of revolute joints"
+                )
+
+        # finger opening within the URDF's prismatic limits (+1 mm for the recorded 0.0405 m)
+        finger_opening = float(finger_opening)
+        for n in fingers:
+            lim = joints[n].limit
+            lo, hi = (float(lim.lower), float(lim.upper)) if lim is not None else (-math.inf, math.inf)
+            if not (math.isfinite(finger_opening) and lo - _FINGER_SLACK <= finger_opening <= hi + _FINGER_SLACK):
+                raise ConfigError(
+                    f"robot.finger_opening = {finger_opening!r} is outside [{lo}, {hi}] m ({n}, URDF limits)"
+                )
+        self.finger_opening = finger_opening
+
+        # --- points -------------------------------------------------------------------------
+        valid_links = ", ".join(self.link_names)
+        names: list[str] = []
+        links: list[str] = []
+        offsets: list[tuple[float, float, float]] = []
+        if not isinstance(control_points, Mapping):
+            raise ConfigError(f"robot.control_points = {control_points!r} must be a mapping name -> {{link, offset}}")
+        for name, spec in control_points.items():
+            try:
+                link, offset = (spec["link"], spec["offset"]) if isinstance(spec, Mapping) else spec
+            except (KeyError, TypeError, ValueError):
+                raise ConfigError(
+                    f"robot.control_points.{name} = {spec!r} must be (link, offset) / {{link, offset}}"
+                ) from None
+            if link not in self.link_names:
+                raise ConfigError(
+                    f"robot.control_points.{name}.link = {link!r} is not a link of the URDF; valid links: {valid_links}"
+                )
+            names.append(str(name))
+            links.append(str(link))
+            offsets.append(_vec3(offset, f"robot.control_points.{name}.offset"))
+        self.n_control_points = len(names)
+
+        radii: list[float] = []
+        for i, spec in enumerate(spheres):
+            try:
+                link, offset, radius = (
+                    (spec["link"], spec["offset"], spec["radius"]) if isinstance(spec, Mapping) else spec
+                )
+            except (KeyError, TypeError, ValueError):
+                raise ConfigError(
+                    f"robot.collision_spheres[{i}] = {spec!r} must be (link, offset, radius) / {{link, offset, radius}}"
+                ) from None
+            if link not in self.link_names:
+                raise ConfigError(
+                    f"robot.collision_spheres[{i}].link = {link!r} is not a link of the URDF; "
+                    f"valid links: {valid_links}"
+                )
+            try:
+                r = float(radius)
+            except (TypeError, ValueError):
+                r = math.nan
+            if not (math.isfinite(r) and r > 0):
+                raise ConfigError(f"robot.collision_spheres[{i}].radius = {radius!r} must be a finite number > 0 (m)")
+            names.append(f"sphere_{i}")
+            links.append(str(link))
+            offsets.append(_vec3(offset, f"robot.collision_spheres[{i}].offset"))
+            radii.append(r)
+        if not names:
+            raise ConfigError(
+                "robot.control_points is empty and there are no collision spheres: give at least one point"
+            )
+        self.n_spheres = len(radii)
+        self.n_points = len(names)
+        self.point_names: list[str] = names
+        self.point_links: list[str] = links
+        self.offsets = torch.tensor(offsets, dtype=dtype, device=self.device)  # (P, 3) m, link frames
+        self.sphere_radii = torch.tensor(radii, dtype=dtype, device=self.device).reshape(-1)  # (S,) m
+
+        # --- limits ---------------------------------------------------------------------------
+        lo = _vec7(DATASHEET_LOWER if lower is None else lower, "robot.lower", "rad")
+        hi = _vec7(DATASHEET_UPPER if upper is None else upper, "robot.upper", "rad")
+        bad = [i for i in range(N_JOINTS) if not lo[i] < hi[i]]
+        if bad:
+            i = bad[0]
+            raise ConfigError(f"robot.lower[{i}] = {lo[i]} must be < robot.upper[{i}] = {hi[i]} (rad, {arm[i]})")
+        vel = _vec7(DATASHEET_VELOCITY if velocity_limit is None else velocity_limit, "robot.velocity_limit", "rad/s")
+        if not all(v > 0 for v in vel):
+            raise ConfigError(f"robot.velocity_limit = {vel} must be > 0 (rad/s) for every joint")
+        self.lower = torch.tensor(lo, dtype=dtype, device=self.device)  # (7,) rad
+        self.upper = torch.tensor(hi, dtype=dtype, device=self.device)  # (7,) rad
+        self.velocity_limit = torch.tensor(vel, dtype=dtype, device=self.device)  # (7,) rad/s
+
+        # --- precomputed indices ------------------------------------------------------------
+        self._n_chain = len(chain_params)
+        self._arm_cols = torch.tensor([chain_params.index(n) for n in arm], device=self.device)  # (7,)
+        self._finger_cols = torch.tensor([chain_params.index(n) for n in fingers], device=self.device, dtype=torch.long)
+        fidx = chain.frame_to_idx
+        self._point_frames = torch.tensor([fidx[link] for link in links], device=self.device)  # (P,)
+        self._joint_frames = torch.tensor([fidx[joints[n].child] for n in arm], device=self.device)  # (7,)
+        # joint axes in their child link frames, (7, 3), float64 from the URDF text
+        self._axes = torch.tensor([[float(v) for v in joints[n].axis] for n in arm], dtype=dtype, device=self.device)
+        # mask[p, j] = 1 if arm joint j moves point p, (P, 7)
+        above = {link: set(ancestors(link)) for link in set(links)}
+        self._mask = torch.tensor(
+            [[1.0 if n in above[link] else 0.0 for n in arm] for link in links], dtype=dtype, device=self.device
+        )
+        self._fix_static_offsets(robot, chain)
+
+    def _fix_static_offsets(self, robot: Any, chain: Any) -> None:
+        """Replace pytorch-kinematics' float32-parsed static offsets by float64 ones from the URDF.
+
+        pytorch-kinematics 0.10 keeps per-frame ``link_offset @ joint_offset`` in
+        ``chain._static_offsets`` (num_frames, 4, 4). Skipped (float32 accuracy, ~1e-7 m) when the
+        attribute is missing or does not match the URDF to 1e-6 (another pytorch-kinematics layout).
+        """
+        current = getattr(chain, "_static_offsets", None)
+        if not isinstance(current, torch.Tensor) or current.dim() != 3 or current.shape[0] != len(chain.idx_to_frame):
+            return
+        joint_of_child = {j.child: j for j in robot.joints}
+        link_map = robot.link_map
+        mats = []
+        for i in range(current.shape[0]):
+            name = chain.idx_to_frame[i]
+            link = link_map.get(name)
+            lo = _origin_matrix(getattr(link, "origin", None), torch.float64)
+            joint = joint_of_child.get(name)
+            jo = _origin_matrix(joint.origin if joint is not None else None, torch.float64)
+            mats.append(lo @ jo)
+        exact = torch.stack(mats).to(dtype=current.dtype, device=current.device)
+        if torch.allclose(exact, current, rtol=0.0, atol=1e-6):
+            chain._static_offsets = exact
+
+    @classmethod
+    def from_config(cls, robot_cfg: Any, dtype: torch.dtype = torch.float64) -> PandaModel:
+        """Build from the ``robot`` config group (conf/robot/panda.yaml): a dict, an OmegaConf node or
+        any attribute-style object with the yaml's fields. Missing fields take the defaults of this
+        module (which equal the yaml's). Raises ConfigError naming the bad value.
+        """
+        name = _field(robot_cfg, "name", "panda")
+        if name != "panda":
+            raise ConfigError(f"robot.name = {name!r}: PandaModel only builds robot=panda")
+        cps_cfg = _field(robot_cfg, "control_points", None)
+        control_points = dict(DEFAULT_CONTROL_POINTS) if cps_cfg is None else cps_cfg
+        sph_cfg = _field(robot_cfg, "collision_spheres", None)
+        spheres = list(DEFAULT_SPHERES) if sph_cfg is None else sph_cfg
+        if isinstance(spheres, (str, bytes, Mapping)) or not isinstance(spheres, Sequence):
+            raise ConfigError(f"robot.collision_spheres = {spheres!r} must be a list of {{link, offset, radius}}")
+
+        model = cls(
+            control_points,
+            spheres,
+            urdf=_field(robot_cfg, "urdf", None),
+            finger_opening=_field(robot_cfg, "finger_opening", 0.04),
+            dtype=dtype,
+            lower=_field(robot_cfg, "lower", None),
+            upper=_field(robot_cfg, "upper", None),
+            velocity_limit=_field(robot_cfg, "velocity_limit", None),
+        )
+        jn = _field(robot_cfg, "joint_names", None)
+        if jn is not None and [str(n) for n in jn] != model.joint_names:
+            raise ConfigError(
+                f"robot.joint_names = {list(jn)!r} must be the URDF's revolute joints in order: {model.joint_names}"
+            )
+        return model
+
+    # ------------------------------------------------------------------------------------------
+    def forward(
+        self, q: torch.Tensor, qd: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """Positions, Jacobians and J̇q̇ of all P points (base frame ``panda_link0``).
+
+        Args:
+            q: (B, 7) joint positions, rad.
+            qd: (B, 7) joint velocities, rad/s, or None.
+
+        Returns:
+            x (B, P, 3) m; J (B, P, 3, 7) m/rad; Jdqd (B, P, 3) m/s² (None when qd is None).
+        """
+        q = torch.as_tensor(q, dtype=self.dtype, device=self.device)
+        if q.dim() != 2 or q.shape[1] != N_JOINTS:
+            raise ValueError(f"q must have shape (B, {N_JOINTS}), got {tuple(q.shape)}")
+        B = q.shape[0]
+        th = q.new_empty(B, self._n_chain)
+        th[:, self._arm_cols] = q
+        if len(self._finger_cols):
+            th[:, self._finger_cols] = self.finger_opening
+
+        T = self._chain.forward_kinematics_tensor(th, analytical_grad=False)  # (F, B, 4, 4) link -> base
+
+        Tp = T[self._point_frames]  # (P, B, 4, 4)
+        x = torch.einsum("pbij,pj->bpi", Tp[:, :, :3, :3], self.offsets) + Tp[:, :, :3, 3].transpose(0, 1)  # (B,P,3)
+
+        Tj = T[self._joint_frames]  # (7, B, 4, 4): child link frames of the arm joints
+        a = torch.einsum("jbik,jk->bji", Tj[:, :, :3, :3], self._axes)  # (B, 7, 3) world joint axes
+        o = Tj[:, :, :3, 3].transpose(0, 1)  # (B, 7, 3) world joint origins, m
+        mask = self._mask  # (P, 7)
+
+        # J_pj = m_pj (a_j × x_p − a_j × o_j): one batched matmul with the skew matrices [a_j]×
+        ao = torch.linalg.cross(a, o)  # (B, 7, 3)
+        J = torch.einsum("bjik,bpk->bpij", _skew(a), x) - ao.transpose(1, 2).unsqueeze(1)  # (B, P, 3, 7)
+        J = J * mask.unsqueeze(1)
+
+        if qd is None:
+            return x, J, None
+        qd = torch.as_tensor(qd, dtype=self.dtype, device=self.device)
+        if qd.shape != q.shape:
+            raise ValueError(f"qd must have the shape of q {tuple(q.shape)}, got {tuple(qd.shape)}")
+
+        # the sums over j of the module doc, regrouped per point so that every cross product is
+        # (B, 7, 3) or (B, P, 3):  J̇q̇_p = A_p × x_p − C_p + W_p × ẋ_p  with
+        #   W_p = Σ_j m_pj v_j (angular velocity of the point's link), A_p = Σ_j m_pj q̇_j ȧ_j,
+        #   C_p = Σ_j m_pj q̇_j (ȧ_j × o_j + a_j × ȯ_j),  ẋ_p = W_p × x_p − Σ_j m_pj v_j × o_j
+        qd3 = qd.unsqueeze(-1)  # (B, 7, 1)
+        v = a * qd3  # (B, 7, 3) a_k q̇_k, rad/s
+        w = torch.cumsum(v, dim=1)  # (B, 7, 3) ω_j, angular velocity of joint j's child link
+        vo = torch.linalg.cross(v, o)  # (B, 7, 3)
+        od = torch.linalg.cross(w, o) - torch.cumsum(vo, dim=1)  # (B, 7, 3) ȯ_j, m/s
+        ad = torch.linalg.cross(w, a)  # (B, 7, 3) ȧ_j, 1/s
+        per_joint = torch.cat(
+            [v, vo, ad * qd3, (torch.linalg.cross(ad, o) + torch.linalg.cross(a, od)) * qd3], dim=-1
+        )  # (B, 7, 12)
+        W, Vo, A, C = torch.einsum("pj,bjk->bpk", mask, per_joint).split(3, dim=-1)  # each (B, P, 3)
+        xd = torch.linalg.cross(W, x) - Vo  # (B, P, 3) ẋ, m/s
+        Jdqd = torch.linalg.cross(A, x) - C + torch.linalg.cross(W, xd)  # (B, P, 3) m/s²
+        return x, J, Jdqd
+
+    __call__ = forward
