@@ -2,7 +2,7 @@
 # A seconds-long end-to-end run through every stage (CI, tests): same code paths, less work
 profile_name: smoke
 preprocess:
-  n_points: 60
+  n_points: 100
 metric:
   n_updates: 60
 simulate:

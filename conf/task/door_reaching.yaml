@@ -15,7 +15,7 @@ potential:
   sigma: 0.01
   eta: 100.0
 preprocess:
-  static_threshold: 0.001
+  static_threshold: 0.01    # rad, joint space (1e-3 left slow creeping starts: a spurious minimum beside the nominal's start)
   endpoint_tolerance: 0.05
 evaluate:
   converge_tolerance: 0.01

@@ -16,7 +16,7 @@ potential:
   sigma: 0.01
   eta: 100.0
 preprocess:
-  static_threshold: 0.001   # rad, joint space
+  static_threshold: 0.001   # rad, joint space (0.01 made finger_left miss on one demo; the door needs 0.01)
   endpoint_tolerance: 0.05  # m, in the object frame
 evaluate:
   converge_tolerance: 0.01  # m

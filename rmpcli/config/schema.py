@@ -31,6 +31,7 @@ class PotentialCfg:
     eta: float = 100.0
     ridge: float = 1e-6
     min_slope: float = 0.0
+    max_slope: float = float("inf")
 
 
 @dataclass
@@ -148,6 +149,8 @@ def validate(cfg: Any) -> None:
     _need(pot.sigma > 0, "potential.sigma", pot.sigma, "must be > 0 (task length unit)")
     _need(pot.eta > 0, "potential.eta", pot.eta, "must be > 0 (1/length unit)")
     _need(pot.ridge >= 0, "potential.ridge", pot.ridge, "must be >= 0")
+    _need(pot.max_slope > pot.min_slope, "potential.max_slope", pot.max_slope,
+          f"must be > potential.min_slope={pot.min_slope} (use .inf for no bound)")
     _need(0 <= pot.min_slope < 1, "potential.min_slope", pot.min_slope, "must be in [0, 1) (dimensionless)")
     fp = cfg.fit_potential
     _need(fp.solver.upper() in SOLVERS, "fit_potential.solver", fp.solver, f"use one of {', '.join(SOLVERS)}")

@@ -143,6 +143,7 @@ def fit_biases(
     goal_constraint: str = "penalty",
     goal_weight: float = 1e3,
     min_slope: float = 0.0,
+    max_slope: float = float("inf"),
 ) -> BiasFit:
     """Solve the QP of eq. (7) for the biases φ0 (cvxpy).
 
@@ -181,6 +182,10 @@ def fit_biases(
     # spurious equilibrium (in units of b̃ = φ0 / L the step is min_slope·ℓ_t / L)
     seg = np.linalg.norm(np.diff(centers, axis=0), axis=1) / length
     mono = [b[-1] >= 0, b[1:] <= b[:-1] - min_slope * seg]
+    if np.isfinite(max_slope):
+        # and ≤ max_slope·‖ζ_t - ζ_{t+1}‖: no bias cliff (a cliff at a slow, noisy demo start made
+        # a spurious minimum beside the nominal's first point on the door task)
+        mono.append(b[:-1] - b[1:] <= max_slope * seg)
     if goal_constraint == "exact":
         cons, gram_q, lin_q = [*mono, a_np[-1] @ b == -c_np[-1]], gram, lin
     elif goal_constraint == "penalty":

@@ -45,25 +45,6 @@ def _diag(v: torch.Tensor) -> torch.Tensor:
 # goal attractor
 
 
-def _g1_and_derivative(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """g(u) = (1 − e^{−u})/u and g'(u) = (e^{−u}(1 + u) − 1)/u², accurate down to u = 0.
-
-    The closed form of g' cancels catastrophically for small u; there a Taylor series
-    g'(u) = Σ_{k≥1} (−1)^k k u^{k−1}/(k+1)! (terms to k = 9) is used.
-    """
-    small = 0.5 if u.dtype == torch.float32 else 0.1
-    is_small = u < small
-    pos = u > 0
-    u_pos = torch.where(pos, u, torch.ones_like(u))
-    g = torch.where(pos, -torch.expm1(-u_pos) / u_pos, torch.ones_like(u))
-    us = torch.where(is_small, torch.ones_like(u), u)
-    gp_exact = (torch.exp(-us) * (1.0 + us) - 1.0) / (us * us)
-    series = torch.zeros_like(u)
-    for k in range(9, 0, -1):  # Horner: Σ c_k u^{k-1}
-        series = series * u + ((-1) ** k) * k / math.factorial(k + 1)
-    return g, torch.where(is_small, series, gp_exact)
-
-
 class GoalAttractor:
     """RMPflow's goal attractor in stable form (1): pulls y to ``goal`` (default the origin).
 
@@ -71,19 +52,23 @@ class GoalAttractor:
     whose gradient is the soft-normalised direction to the goal,
     ∇Φ = gain·(c + ε)·s(‖y‖)·y/‖y‖ with s(r) = tanh(alpha r) = (1 − e^{−2αr})/(1 + e^{−2αr}).
 
-    Metric (position-only, smooth, positive definite):
-        M(y) = c·[(1 − β) û ûᵀ + β I] + min_metric·I,   β = exp(−‖y‖²/(2·metric_length²)),
+    Metric (position-only, smooth, positive definite), with ℓ = ``metric_length``:
+        M(y) = c·[(1 − β) û ûᵀ + β I] + min_metric·I,   β = ℓ²/(ℓ² + ‖y‖²),
+             = c·(ℓ² I + y yᵀ)/(ℓ² + ‖y‖²) + min_metric·I,
     i.e. directional (c·û ûᵀ) far from the goal, isotropic c·I near it, floor min_metric·I.
-    M's eigenvalue along û is always c + min_metric, so with ẏ = 0 the acceleration is
-    exactly a = −gain·s(‖y‖)·û: ``gain`` is the far-field acceleration.
+    (RMPflow blends with a Gaussian β; this rational β gives the same picture with a closed-
+    form, cancellation-free curvature term at ‖y‖ → 0, in float32 too.) M's eigenvalue along
+    û is always c + min_metric, so with ẏ = 0 the acceleration is exactly
+    a = −gain·s(‖y‖)·û: ``gain`` is the far-field acceleration.
 
-    Force: f = −∇Φ − damping·M ẏ − ξ_M (B = damping·M, as the learned leaves), ξ_M by eq. (2)
-    in closed form. Canonically a = −gain·s·û − damping·ẏ − M⁻¹ ξ_M.
+    Force: f = −∇Φ − damping·M ẏ − ξ_M (B = damping·M, as the learned leaves), with ξ_M of
+    eq. (2) in closed form. Canonically a = −gain·s·û − damping·ẏ − M⁻¹ ξ_M.
 
     Parameters: ``gain`` (units/s²) far-field acceleration; ``alpha`` (1/units) soft-normalisation
     sharpness (s ≈ 1 beyond ~2/alpha); ``damping`` (1/s) — terminal speed ≈ gain/damping;
-    ``metric_scalar`` c (dimensionless priority); ``metric_length`` (units) the radius of the
-    isotropic region; ``min_metric`` (dimensionless) metric floor; ``goal`` (m,) or None.
+    ``metric_scalar`` c (dimensionless priority); ``metric_length`` ℓ (units) the radius of the
+    isotropic region (β = ½ at ‖y‖ = ℓ); ``min_metric`` ε (dimensionless) metric floor;
+    ``goal`` (m,) leaf coordinates, or None for the origin.
     """
 
     def __init__(self, gain: float = 2.0, alpha: float = 10.0, damping: float = 4.0, metric_scalar: float = 1.0,
@@ -109,56 +94,44 @@ class GoalAttractor:
         logcosh = z + torch.nn.functional.softplus(-2.0 * z) - math.log(2.0)
         return self.gain * (self.metric_scalar + self.min_metric) * logcosh / self.alpha
 
-    def _grad_potential(self, v: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
-        ar = self.alpha * r
-        small = ar < 1e-4
-        safe = torch.where(small, torch.ones_like(r), r)
-        coef = torch.where(small, self.alpha * (1.0 - ar * ar / 3.0), torch.tanh(self.alpha * safe) / safe)
-        return (self.gain * (self.metric_scalar + self.min_metric)) * coef[..., None] * v
-
-    def _metric_terms(self, v: torch.Tensor):
-        s = (v * v).sum(-1)  # ‖y‖², (B,)
-        two_s2 = 2.0 * self.metric_length**2
-        beta = torch.exp(-s / two_s2)
-        g, gp = _g1_and_derivative(s / two_s2)
-        gamma = g / two_s2  # (1 − β)/‖y‖²
-        dgamma = gp / (two_s2 * two_s2)  # dγ/d(‖y‖²)
-        dbeta = -beta / two_s2  # dβ/d(‖y‖²)
-        return s, beta, dbeta, gamma, dgamma
+    def _grad_coef(self, s: torch.Tensor) -> torch.Tensor:
+        """gain·(c + ε)·tanh(α r)/r with r² = s (B,); r is floored at 1e-30, where tanh(αr)/r = α."""
+        r = torch.sqrt(s).clamp_min(1e-30)
+        return (self.gain * (self.metric_scalar + self.min_metric)) * torch.tanh(self.alpha * r) / r
 
     def metric(self, y: torch.Tensor) -> torch.Tensor:
         """M(y), (B, m, m)."""
         v = self._rel(y)
-        _, beta, _, gamma, _ = self._metric_terms(v)
-        c, m = self.metric_scalar, v.shape[-1]
-        eye = torch.eye(m, dtype=v.dtype, device=v.device)
-        return (c * beta + self.min_metric)[:, None, None] * eye + (c * gamma)[:, None, None] * (v[:, :, None] * v[:, None, :])
+        ell2 = self.metric_length**2
+        gam = self.metric_scalar / (ell2 + (v * v).sum(-1))  # c/(ℓ² + r²)
+        eye = torch.eye(v.shape[-1], dtype=v.dtype, device=v.device)
+        return (ell2 * gam + self.min_metric)[:, None, None] * eye + gam[:, None, None] * (v[:, :, None] * v[:, None, :])
 
     def curvature(self, y: torch.Tensor, yd: torch.Tensor) -> torch.Tensor:
-        """ξ_M(y, ẏ) of eq. (2), (B, m). With M = c(β I + γ y yᵀ) + εI, β, γ functions of ‖y‖²:
-        ξ = c[2β'(y·ẏ) ẏ + (γ‖ẏ‖² − β'‖ẏ‖² + γ'(y·ẏ)²) y]."""
+        """ξ_M(y, ẏ) of eq. (2), (B, m). With γ = c/(ℓ² + ‖y‖²), M = γ(ℓ² I + y yᵀ) + εI:
+        ξ = −(2ℓ²/c) γ² (y·ẏ) ẏ + (γ‖ẏ‖² + (ℓ²/c) γ² ‖ẏ‖² − γ²(y·ẏ)²/c) y."""
         v = self._rel(y)
-        _, _, dbeta, gamma, dgamma = self._metric_terms(v)
-        return self._xi(v, yd, dbeta, gamma, dgamma)
+        gam = self.metric_scalar / (self.metric_length**2 + (v * v).sum(-1))
+        return self._xi(v, yd, gam, (v * yd).sum(-1), (yd * yd).sum(-1))
 
-    def _xi(self, v, yd, dbeta, gamma, dgamma):
-        vy = (v * yd).sum(-1)
-        yy = (yd * yd).sum(-1)
-        c = self.metric_scalar
-        return c * ((2.0 * dbeta * vy)[:, None] * yd + (gamma * yy - dbeta * yy + dgamma * vy * vy)[:, None] * v)
+    def _xi(self, v, yd, gam, vy, yy):
+        c, ell2 = self.metric_scalar, self.metric_length**2
+        if c == 0.0:
+            return torch.zeros_like(v)
+        g2c = gam * gam / c
+        return (-2.0 * ell2 * g2c * vy)[:, None] * yd + (gam * yy + ell2 * g2c * yy - g2c * vy * vy)[:, None] * v
 
     def __call__(self, y: torch.Tensor, yd: torch.Tensor) -> NaturalRMP:
         v = self._rel(y)
-        s, beta, dbeta, gamma, dgamma = self._metric_terms(v)
-        c, m = self.metric_scalar, v.shape[-1]
-        eye = torch.eye(m, dtype=v.dtype, device=v.device)
-        vvt = v[:, :, None] * v[:, None, :]
-        M = (c * beta + self.min_metric)[:, None, None] * eye + (c * gamma)[:, None, None] * vvt
-        # M ẏ without the matmul: (cβ + ε) ẏ + cγ (y·ẏ) y
+        s = (v * v).sum(-1)
+        ell2 = self.metric_length**2
+        gam = self.metric_scalar / (ell2 + s)
+        iso = ell2 * gam + self.min_metric  # (B,) eigenvalue across û
+        eye = torch.eye(v.shape[-1], dtype=v.dtype, device=v.device)
+        M = iso[:, None, None] * eye + gam[:, None, None] * (v[:, :, None] * v[:, None, :])
         vy = (v * yd).sum(-1)
-        m_yd = (c * beta + self.min_metric)[:, None] * yd + (c * gamma * vy)[:, None] * v
-        r = torch.sqrt(s)
-        f = -self._grad_potential(v, r) - self.damping * m_yd - self._xi(v, yd, dbeta, gamma, dgamma)
+        m_yd = iso[:, None] * yd + (gam * vy)[:, None] * v  # M ẏ without a matmul
+        f = -self._grad_coef(s)[:, None] * v - self.damping * m_yd - self._xi(v, yd, gam, vy, (yd * yd).sum(-1))
         return NaturalRMP(f, M)
 
     def energy(self, y: torch.Tensor, yd: torch.Tensor) -> torch.Tensor:
@@ -202,39 +175,33 @@ class _Barrier:
                 "switch_velocity": self.switch_velocity}
 
     def _h(self, s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        da, smin = self.active_distance, self.min_distance
-        sc = s.clamp_min(smin)
-        inside = s < da
-        h = torch.where(inside, da / sc - 1.0, torch.zeros_like(s))
-        dh = torch.where(inside, -da / (sc * sc), torch.zeros_like(s))
-        h = torch.where(s < smin, (da / smin - 1.0) - da / smin**2 * (s - smin), h)
-        return h, dh
+        """h(s) and h'(s), elementwise; linear continuation below min_distance."""
+        sc = s.clamp_min(self.min_distance)
+        inv = self.active_distance / sc
+        h = (inv - 1.0).clamp_min(0.0)  # 0 for s ≥ d_a
+        dh = -(inv / sc) * (h > 0)
+        return h + dh * (s - sc), dh  # s − sc ≠ 0 only below min_distance, where dh is constant
 
     def potential_1d(self, s: torch.Tensor) -> torch.Tensor:
         h, _ = self._h(s)
         return 0.5 * self.gain * self.active_distance * h * h
 
-    def _switch(self, sd: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        v2 = self.switch_velocity**2
-        neg = sd < 0
-        den = sd * sd + v2
-        sig = torch.where(neg, sd * sd / den, torch.zeros_like(sd))
-        dsig = torch.where(neg, 2.0 * sd * v2 / (den * den), torch.zeros_like(sd))
-        return sig, dsig
-
     def rmp_1d(self, s: torch.Tensor, sd: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Elementwise (f, M, energy) in the clearance coordinate, each shaped like ``s``."""
         h, dh = self._h(s)
-        sig, dsig = self._switch(sd)
+        v2 = self.switch_velocity**2
+        neg = sd.clamp_max(0.0)  # ṡ while approaching, else 0
+        n2 = neg * neg
+        den = 1.0 / (n2 + v2)
+        u = self.epsilon + n2 * den  # ε + σ(ṡ)
         w = self.weight * h * h
-        dw = 2.0 * self.weight * h * dh
-        u = self.epsilon + sig
         G = w * u
-        M = w * (u + 0.5 * sd * dsig)
-        xi = 0.5 * dw * u * sd * sd
-        dphi = self.gain * self.active_distance * h * dh
-        f = -dphi - self.damping * G * sd - xi
-        energy = 0.5 * G * sd * sd + 0.5 * self.gain * self.active_distance * h * h
+        M = w * (u + n2 * v2 * den * den)  # G + ½ ṡ ∂G/∂ṡ, ½ ṡ σ' = ṡ² v₀²/(ṡ² + v₀²)² on approach
+        gd = self.gain * self.active_distance * h
+        sd2 = sd * sd
+        # f = −Φ' − damping·G·ṡ − ½ (∂G/∂s) ṡ²,  ∂G/∂s = 2·weight·h·h'·u
+        f = -gd * dh - self.damping * G * sd - self.weight * h * dh * u * sd2
+        energy = 0.5 * (G * sd2 + gd * h)
         return f, M, energy
 
 
@@ -264,18 +231,16 @@ class JointLimit(_Barrier):
         return {"type": "joint_limit", "lower": self.lower.tolist(), "upper": self.upper.tolist(), **self._params()}
 
     def _sides(self, y):
-        lo, up = self.lower.to(y.dtype), self.upper.to(y.dtype)
-        return y - lo, up - y
+        """Clearances to both limits in one tensor (B, 2m): [y − lower, upper − y]."""
+        return torch.cat([y - self.lower.to(y.dtype), self.upper.to(y.dtype) - y], -1)
 
     def potential(self, y: torch.Tensor) -> torch.Tensor:
-        sl, su = self._sides(y)
-        return (self.potential_1d(sl) + self.potential_1d(su)).sum(-1)
+        return self.potential_1d(self._sides(y)).sum(-1)
 
     def _both(self, y, yd):
-        sl, su = self._sides(y)
-        fl, ml, el = self.rmp_1d(sl, yd)
-        fu, mu, eu = self.rmp_1d(su, -yd)
-        return fl - fu, ml + mu, (el + eu).sum(-1)
+        m = y.shape[-1]
+        f, mm, e = self.rmp_1d(self._sides(y), torch.cat([yd, -yd], -1))
+        return f[:, :m] - f[:, m:], mm[:, :m] + mm[:, m:], e.sum(-1)
 
     def __call__(self, y: torch.Tensor, yd: torch.Tensor) -> NaturalRMP:
         f, m, _ = self._both(y, yd)

@@ -4,7 +4,8 @@ Per rollout and subtask, after resampling both paths to ``evaluate.n_resample`` 
 evenly spaced in arc length (timing is not learned): DTW (accumulated Euclidean cost),
 discrete Fréchet distance, swept error area; final distance to the goal after the rollout's
 horizon; ``converged`` (final distance < ``evaluate.converge_tolerance``); time to converge
-(first time after which the rollout stays within the tolerance). All lengths in the task's
+(first time after which the rollout stays within the tolerance); ``dtw_per_point`` = DTW /
+n_resample, the mean distance per resampled point. All lengths in the task's
 unit (mm for LASA), areas in unit², times in s.
 """
 
@@ -40,7 +41,8 @@ def evaluate_rollouts(demos: Any, ro: Any, cfg: Any) -> list[dict]:
             t_conv = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < len(dist) else (
                 0.0 if not outside.size else None)
             rows.append({
-                "rollout": r, "demo": int(di), "subtask": s, "dtw": cmp["dtw"], "frechet": cmp["frechet"],
+                "rollout": r, "demo": int(di), "subtask": s, "dtw": cmp["dtw"],
+                "dtw_per_point": cmp["dtw"] / int(cfg.evaluate.n_resample), "frechet": cmp["frechet"],
                 "swept_area": cmp["swept_area"], "final_distance": final, "converged": bool(final < tol),
                 "time_to_converge": t_conv, "horizon": float(hz), "stop_reason": str(ro.data["stop_reason"][r]),
             })
@@ -63,12 +65,20 @@ def run(cfg: Any, force: bool = False) -> Path:
         "n_rollouts": int(df["rollout"].nunique()),
         "n_converged": int(df.groupby("rollout")["converged"].all().sum()),
         "mean_dtw": float(df["dtw"].mean()),
+        "mean_dtw_per_point": float(df["dtw_per_point"].mean()),
         "mean_frechet": float(df["frechet"].mean()),
         "mean_swept_area": float(df["swept_area"].mean()),
         "max_final_distance": float(df["final_distance"].max()),
         "mean_final_distance": float(df["final_distance"].mean()),
     }
-    result = {"task": ro.attrs["task"], "units": ro.attrs.get("units"), "aggregate": agg, "rollouts": rows,
+    per_sub = {
+        s: {"n": int(len(g)), "n_converged": int(g["converged"].sum()), "dtw": float(g["dtw"].mean()),
+            "dtw_per_point": float(g["dtw_per_point"].mean()), "frechet": float(g["frechet"].mean()),
+            "max_final_distance": float(g["final_distance"].max())}
+        for s, g in df.groupby("subtask", sort=False)
+    }
+    result = {"task": ro.attrs["task"], "per_subtask": per_sub, "units": ro.attrs.get("units"), "aggregate": agg,
+              "rollouts": rows,
               "converge_tolerance": float(cfg.evaluate.converge_tolerance),
               "n_resample": int(cfg.evaluate.n_resample)}
     write_text_atomic(csv, df.to_csv(index=False), force=force)

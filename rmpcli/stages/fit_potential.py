@@ -50,7 +50,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         u = split(sub["u"], sub["offsets"])[idx]
         fit = fit_biases(x, u, sigma=pc.sigma, eta=pc.eta, ridge=pc.ridge, solver=fc.solver.upper(),
                          goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight,
-                         min_slope=pc.min_slope)
+                         min_slope=pc.min_slope, max_slope=pc.max_slope)
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) or 1.0
         cert = certify_potential(fit, length)
         failed = [k for k, v in cert.items() if not v["passed"]]
@@ -61,7 +61,7 @@ def run(cfg: Any, force: bool = False) -> Path:
                 "try another potential.sigma / potential.eta"
             )
         info = {k: v for k, v in asdict(fit).items() if k not in ("biases", "tilt")}
-        fits[s] = {"sigma": pc.sigma, "eta": pc.eta, "ridge": pc.ridge, "min_slope": pc.min_slope,
+        fits[s] = {"sigma": pc.sigma, "eta": pc.eta, "ridge": pc.ridge, "min_slope": pc.min_slope, "max_slope": pc.max_slope,
                    "nominal": idx, **info}
         certs[s] = cert
         data["subtasks"][s] = {"centers": x, "biases": fit.biases, "tilt": fit.tilt}

@@ -42,10 +42,17 @@ def _summary(cfg: Any, metrics: dict, times: dict) -> str:
         "",
         f"Run folder: `{cfg.run_dir}`",
         "",
+        *(["Rollouts of each learned leaf in its own subtask space (point robot); the whole-robot "
+           "policy comes with `rmp build-tree`.", ""] if cfg.robot.name != "point" else []),
+        "Per subtask: " + ", ".join(
+            f"{s}: {v['n_converged']}/{v['n']} converged, DTW/pt {v['dtw_per_point']:.3g} {u}"
+            for s, v in metrics.get("per_subtask", {}).items()),
+        "",
         "| metric | value |",
         "|---|---|",
         f"| rollouts converged (< {metrics['converge_tolerance']:g} {u}) | {agg['n_converged']}/{agg['n_rollouts']} |",
         f"| mean DTW ({metrics['n_resample']} pts, accumulated) | {agg['mean_dtw']:.4g} {u} |",
+        f"| mean DTW per point | {agg['mean_dtw_per_point']:.3g} {u} |",
         f"| mean discrete Fréchet | {agg['mean_frechet']:.4g} {u} |",
         f"| mean swept area | {agg['mean_swept_area']:.4g} {u}² |",
         f"| max final distance to goal | {agg['max_final_distance']:.3g} {u} |",

@@ -144,3 +144,42 @@ def test_help_lists_every_stage():
     assert res.returncode == 0
     for cmd in ("preprocess", "select-nominal", "fit-potential", "fit-metric", "simulate", "evaluate", "run"):
         assert cmd in res.stdout
+
+
+def test_drawer_smoke_run_on_the_shipped_franka_demos(tmp_path: Path):
+    """The real Franka demos: joint space -> FK -> object frame -> per-subtask fits and rollouts."""
+    run = tmp_path / "drawer"
+    res = rmp("run", "task=drawer_closing", "profile=smoke", "--run-dir", str(run), "-q")
+    assert res.returncode == 0, res.stderr
+    demos = read_artifact(run / "01_preprocess/demos.h5", "demos")
+    assert demos.attrs["subtasks"] == ["gripper", "finger_left", "finger_right"]
+    assert demos.attrs["object_frame"] == "virtual"
+    for s in demos.attrs["subtasks"]:
+        x = demos.data["subtasks"][s]["x"]
+        ends = x[demos.data["subtasks"][s]["offsets"][1:] - 1]
+        assert np.allclose(ends, 0.0, atol=1e-12)  # every demo ends at the origin of every subtask
+        assert 0.0 < demos.attrs["end_spread_m"][s] < 0.05  # m, what the per-demo shift absorbs
+    # fingertips sit 4 cm either side of the gripper centre along the whole motion
+    gap = np.linalg.norm(demos.data["subtasks"]["finger_left"]["x"] + demos.data["subtasks"]["finger_left"]["shift"]
+                         .repeat(100, 0) - demos.data["subtasks"]["finger_right"]["x"]
+                         - demos.data["subtasks"]["finger_right"]["shift"].repeat(100, 0), axis=1)
+    assert np.allclose(gap, 2 * 0.03999, atol=1e-6)
+    metrics = json.loads((run / "07_evaluate/metrics.json").read_text())
+    assert set(metrics["per_subtask"]) == {"gripper", "finger_left", "finger_right"}
+    assert metrics["aggregate"]["n_rollouts"] == 2
+
+
+def test_joint_values_outside_the_robot_limits_are_refused(tmp_path: Path):
+    src = Path(__file__).resolve().parents[2] / "data/franka/drawer_closing"
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    for f in sorted(src.glob("demo_0[0-2].csv")):
+        (demos / f.name).write_text(f.read_text())
+    lines = (demos / "demo_01.csv").read_text().splitlines()
+    cells = lines[5].split(",")
+    cells[4] = "-3.5"  # q4 below its datasheet limit -3.0718
+    lines[5] = ",".join(cells)
+    (demos / "demo_01.csv").write_text("\n".join(lines) + "\n")
+    msg = _user_error(rmp("preprocess", "task=drawer_closing", f"task.demos={demos}", "--run-dir", str(tmp_path / "r")))
+    assert "demo_01.csv" in msg and "q4" in msg and "-3.0718" in msg
+    assert not (tmp_path / "r").exists()
