@@ -79,6 +79,8 @@ class FitPotentialCfg:
     solver: str = "CLARABEL"
     goal_constraint: str = "penalty"
     goal_weight: float = 1e3
+    sigma_escalation: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.0])
+    goal_tolerance_sigmas: float = 2.0
 
 
 @dataclass
@@ -157,6 +159,9 @@ def validate(cfg: Any) -> None:
     _need(fp.goal_constraint in ("penalty", "exact"), "fit_potential.goal_constraint", fp.goal_constraint,
           "use penalty or exact")
     _need(fp.goal_weight > 0, "fit_potential.goal_weight", fp.goal_weight, "must be > 0")
+    _need(len(fp.sigma_escalation) >= 1 and all(f > 0 for f in fp.sigma_escalation), "fit_potential.sigma_escalation",
+          list(fp.sigma_escalation), "a non-empty list of positive factors of potential.sigma")
+    _need(fp.goal_tolerance_sigmas > 0, "fit_potential.goal_tolerance_sigmas", fp.goal_tolerance_sigmas, "must be > 0")
     m = cfg.metric
     _need(m.type in ("cholesky_mlp", "identity"), "metric.type", m.type, "use cholesky_mlp or identity")
     _need(len(m.hidden) >= 1 and all(h > 0 for h in m.hidden), "metric.hidden", list(m.hidden),

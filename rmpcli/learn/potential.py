@@ -252,3 +252,37 @@ def _affine_at(centers: np.ndarray, sigma: float, eta: float) -> tuple[np.ndarra
 def log2_over_eta(eta: float) -> float:
     """Φ⊥ at its centre (the potential's floor contributed by the log-cosh term)."""
     return math.log(2.0) / eta
+
+
+def spurious_minima(
+    pot: Potential,
+    starts: np.ndarray,
+    *,
+    step: float,
+    n_iter: int,
+    goal_tol: float,
+    grad_tol: float = 0.05,
+) -> np.ndarray:
+    """Ends of a sampled gradient-flow search that stop away from the goal, (F, m).
+
+    The equilibria of system (1) are the stationary points of Φ whatever the (positive
+    definite) metric, so the search needs the potential only: x ← x - step·∇Φ(x) from every
+    start (``starts`` (S, m), subtask units; ``step`` in the same unit, since ∇Φ is
+    dimensionless). An end farther than ``goal_tol`` from the goal with ‖∇Φ‖ < ``grad_tol`` is a
+    stationary point other than the goal: a spurious minimum (or a slow saddle) of the field.
+    """
+    goal = pot.centers[-1]
+    x = torch.as_tensor(starts, dtype=pot.centers.dtype).clone()
+    with torch.no_grad():
+        for it in range(n_iter):
+            g = pot.grad(x)
+            if it % 25 == 0:  # done when every point has reached the goal or stopped
+                settled = ((x - goal).norm(dim=1) <= goal_tol) | (g.norm(dim=1) < 0.1 * grad_tol)
+                if bool(settled.all()):
+                    break
+            # cap the step where the pull is strong so the flow never jumps over a basin
+            x = x - step * g / torch.clamp(g.norm(dim=1, keepdim=True), min=1.0)
+        g = pot.grad(x)
+    far = (x - goal).norm(dim=1) > goal_tol
+    stuck = far & (g.norm(dim=1) < grad_tol)
+    return x[stuck].numpy()

@@ -59,12 +59,13 @@ def pullback(
 
 def combine(rmps: Iterable[tuple[torch.Tensor, torch.Tensor]]) -> tuple[torch.Tensor, torch.Tensor]:
     """Sum natural RMPs on the same space: ``(Σ f_k`` (B, n), ``Σ M_k`` (B, n, n))."""
-    f_tot = m_tot = None
-    for f, M in rmps:
-        f_tot = f if f_tot is None else f_tot + f
-        m_tot = M if m_tot is None else m_tot + M
-    if f_tot is None:
+    items = list(rmps)
+    if not items:
         raise ValueError("combine() needs at least one RMP")
+    f_tot, m_tot = items[0]
+    for f, M in items[1:]:
+        f_tot = f_tot + f
+        m_tot = m_tot + M
     return f_tot, m_tot
 
 
@@ -81,7 +82,8 @@ def resolve(f: torch.Tensor, M: torch.Tensor, rcond: float = 1e-10) -> torch.Ten
     ``tol = max(rcond, n·eps(dtype))``). The other elements (e.g. a joint that no leaf
     constrains) fall back to the Moore–Penrose pseudo-inverse with the same relative cutoff on
     the eigenvalues, which gives the minimum-norm least-squares solution. ``f`` (B, n) and
-    ``M`` (B, n, n) symmetric positive semi-definite.
+    ``M`` (B, n, n) symmetric positive semi-definite. Elements with non-finite ``f`` or ``M``
+    come back as NaN rows (the others are still solved).
     """
     n = M.shape[-1]
     tol = _cutoff(rcond, n, M.dtype)
@@ -90,12 +92,13 @@ def resolve(f: torch.Tensor, M: torch.Tensor, rcond: float = 1e-10) -> torch.Ten
     good = (info == 0) & (piv.amin(-1) > tol * piv.amax(-1))
     if bool(good.all()):
         return torch.cholesky_solve(f[..., None], low)[..., 0]
-    out = torch.empty_like(f)
+    out = torch.full_like(f, float("nan"))  # non-finite inputs give NaN rows, not an exception
     if bool(good.any()):
         out[good] = torch.cholesky_solve(f[good][..., None], low[good])[..., 0]
-    bad = ~good
-    pinv = torch.linalg.pinv(M[bad], rtol=tol, hermitian=True)
-    out[bad] = (pinv @ f[bad][..., None])[..., 0]
+    bad = ~good & torch.isfinite(M).all(-1).all(-1) & torch.isfinite(f).all(-1)
+    if bool(bad.any()):
+        pinv = torch.linalg.pinv(M[bad], rtol=tol, hermitian=True)
+        out[bad] = (pinv @ f[bad][..., None])[..., 0]
     return out
 
 

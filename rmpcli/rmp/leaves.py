@@ -105,7 +105,8 @@ class GoalAttractor:
         ell2 = self.metric_length**2
         gam = self.metric_scalar / (ell2 + (v * v).sum(-1))  # c/(ℓ² + r²)
         eye = torch.eye(v.shape[-1], dtype=v.dtype, device=v.device)
-        return (ell2 * gam + self.min_metric)[:, None, None] * eye + gam[:, None, None] * (v[:, :, None] * v[:, None, :])
+        vvt = v[:, :, None] * v[:, None, :]
+        return (ell2 * gam + self.min_metric)[:, None, None] * eye + gam[:, None, None] * vvt
 
     def curvature(self, y: torch.Tensor, yd: torch.Tensor) -> torch.Tensor:
         """ξ_M(y, ẏ) of eq. (2), (B, m). With γ = c/(ℓ² + ‖y‖²), M = γ(ℓ² I + y yᵀ) + εI:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import torch
 
@@ -31,6 +32,13 @@ from rmpcli.rmp.core import NaturalRMP, pullback, resolve
 from rmpcli.rmp.taskmaps import Compose, Identity, JointCoordinate, MapOutput, TaskMap
 
 SharedFn = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
+
+
+class Leaf(Protocol):
+    """A leaf RMP: ``leaf(y, yd) -> (f (rows, m), M (rows, m, m))``; ``energy`` is needed only
+    by :meth:`RMPTree.energy`."""
+
+    def __call__(self, y: torch.Tensor, yd: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]: ...
 
 
 class SharedMap:
@@ -74,7 +82,7 @@ class SharedPoint:
 class _Entry:
     name: str
     taskmap: TaskMap | None  # from the root, or from the point space when ``shared`` is set; None = identity
-    leaf: object
+    leaf: Leaf
     shared: str | None = None
     points: list[int] = field(default_factory=list)
 
@@ -129,7 +137,7 @@ class RMPTree:
         """Task map root -> point ``k`` of shared map ``shared`` (composable)."""
         return self._shared[shared].point(k)
 
-    def add_leaf(self, name: str, taskmap: TaskMap | None, leaf,
+    def add_leaf(self, name: str, taskmap: TaskMap | None, leaf: Leaf,
                  parent: SharedPoint | tuple[str, int | Sequence[int]] | None = None) -> None:
         """Attach ``leaf`` (callable (y, ẏ) -> (f, M)) under ``taskmap``.
 
@@ -169,7 +177,7 @@ class RMPTree:
     def leaf_names(self) -> list[str]:
         return list(self._leaves)
 
-    def leaf(self, name: str):
+    def leaf(self, name: str) -> Leaf:
         return self._leaves[name].leaf
 
     def taskmap(self, name: str) -> TaskMap | None:
@@ -235,6 +243,7 @@ class RMPTree:
                     f[:, i] += fl[:, 0]
                     M[:, i, i] += ml[:, 0, 0]
                 else:
+                    assert tm is not None  # root leaves always have a task map
                     y, yd, jac, jd = tm(q, qd)
                     fl, ml = e.leaf(y, yd)
                     fp, mp = pullback(fl, ml, jac, jd)
@@ -278,6 +287,7 @@ class RMPTree:
         """(y, ẏ) (rows, m) and the composite root map J (B, K, m, n), J̇q̇ (B, K, m)."""
         b = q.shape[0]
         if e.shared is None:
+            assert e.taskmap is not None  # root leaves always have a task map
             y, yd, jac, jd = e.taskmap(q, qd)
             return y, yd, jac[:, None], jd[:, None]
         if e.shared not in shared_out:
@@ -305,11 +315,10 @@ class RMPTree:
             fp, mp = pullback(fl, ml, jac.reshape(b * kk, m, n), jd.reshape(b * kk, m))
             leaves[e.name] = NaturalRMP(fp.reshape(b, kk, n).sum(1), mp.reshape(b, kk, n, n).sum(1))
             space[e.name] = {"y": y, "yd": yd, "f": fl, "M": ml}
-        if leaves:
-            f = sum(v.f for v in leaves.values())
-            M = sum(v.M for v in leaves.values())
-        else:
-            f, M = q.new_zeros(b, n), q.new_zeros(b, n, n)
+        f, M = q.new_zeros(b, n), q.new_zeros(b, n, n)
+        for part in leaves.values():
+            f = f + part.f
+            M = M + part.M
         root = NaturalRMP(f, M)
         return TreeParts(leaves, space, root, resolve(f, M, self.rcond))
 
@@ -324,5 +333,5 @@ class RMPTree:
         total = q.new_zeros(b)
         for e in self._select(include):
             y, yd, _, _ = self._leaf_state(e, q, qd, shared_out)
-            total = total + e.leaf.energy(y, yd).reshape(b, -1).sum(1)
+            total = total + e.leaf.energy(y, yd).reshape(b, -1).sum(1)  # type: ignore[attr-defined]
         return total

@@ -17,12 +17,13 @@ import torch
 
 from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
-from rmpcli.learn.potential import fit_biases
+from rmpcli.learn.potential import Potential, fit_biases, spurious_minima
 from rmpcli.stages.common import log, new_artifact, split, stage_path, subtasks
 
 
 def certify_potential(fit: Any, length: float) -> dict:
-    """Checks every fitted potential must pass (values, limits, verdicts)."""
+    """Checks every fitted potential must pass (values, limits, verdicts); the sampled
+    stationary-point search is added by :func:`run`."""
     checks = {
         "grad_goal_norm": (fit.grad_goal_norm, 1e-8),
         "monotone_violation_rel": (fit.max_monotone_violation / length, 1e-7),
@@ -48,12 +49,27 @@ def run(cfg: Any, force: bool = False) -> Path:
         idx = int(nominal.attrs["nominal"][s])
         x = split(sub["x"], sub["offsets"])[idx]
         u = split(sub["u"], sub["offsets"])[idx]
-        fit = fit_biases(x, u, sigma=pc.sigma, eta=pc.eta, ridge=pc.ridge, solver=fc.solver.upper(),
-                         goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight,
-                         min_slope=pc.min_slope, max_slope=pc.max_slope)
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) or 1.0
+        starts = np.concatenate(split(sub["x"], sub["offsets"]))[:: max(1, len(sub["x"]) // 200)]
+        tried = []
+        for factor in fc.sigma_escalation:  # the configured σ first, larger ones only if it fails
+            sigma = float(pc.sigma) * float(factor)
+            fit = fit_biases(x, u, sigma=sigma, eta=pc.eta, ridge=pc.ridge, solver=fc.solver.upper(),
+                             goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight,
+                             min_slope=pc.min_slope, max_slope=pc.max_slope)
+            pot = Potential(torch.as_tensor(x), torch.as_tensor(fit.biases), sigma, pc.eta, torch.as_tensor(fit.tilt))
+            step = sigma / 2
+            stuck = spurious_minima(pot, starts, step=step, n_iter=int(3 * length / step) + 50,
+                                    goal_tol=fc.goal_tolerance_sigmas * sigma)
+            tried.append({"sigma": sigma, "n_spurious": int(len(stuck)), "direction_error": fit.direction_error})
+            if len(stuck) == 0:
+                break
+            log.warning("fit-potential[%s]: sigma=%g leaves %d of %d sampled starts at a stationary point away "
+                        "from the goal (e.g. %s)", s, sigma, len(stuck), len(starts), np.round(stuck[0], 4))
         cert = certify_potential(fit, length)
-        failed = [k for k, v in cert.items() if not v["passed"]]
+        cert["spurious_minima"] = {"value": float(tried[-1]["n_spurious"]), "limit": 0.0,
+                                   "passed": tried[-1]["n_spurious"] == 0, "n_starts": int(len(starts))}
+        failed = [k for k, v in cert.items() if not v["passed"] and k != "spurious_minima"]
         if failed:
             k = failed[0]
             raise FitError(
@@ -61,8 +77,8 @@ def run(cfg: Any, force: bool = False) -> Path:
                 "try another potential.sigma / potential.eta"
             )
         info = {k: v for k, v in asdict(fit).items() if k not in ("biases", "tilt")}
-        fits[s] = {"sigma": pc.sigma, "eta": pc.eta, "ridge": pc.ridge, "min_slope": pc.min_slope, "max_slope": pc.max_slope,
-                   "nominal": idx, **info}
+        fits[s] = {"sigma": sigma, "sigma_tried": tried, "eta": pc.eta, "ridge": pc.ridge, "min_slope": pc.min_slope,
+                   "max_slope": pc.max_slope, "nominal": idx, **info}
         certs[s] = cert
         data["subtasks"][s] = {"centers": x, "biases": fit.biases, "tilt": fit.tilt}
         log.info("fit-potential[%s]: %s in %.0f ms, |grad(goal)|=%.1e, direction error %.3f", s, fit.status,

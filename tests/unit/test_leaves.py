@@ -165,7 +165,7 @@ def test_joint_limit_keeps_a_1d_robot_inside_its_limit():
     q = torch.tensor([[0.0], [0.5], [0.9]], dtype=D)
     qd = torch.tensor([[1.0], [3.0], [2.0]], dtype=D)
     qmax = [q.max().item()]
-    q, qd = rk4(tree, q, qd, 1e-3, 4000, record=lambda qq, _: qmax.append(qq.max().item()))
+    q, qd = rk4(tree, q, qd, 2e-3, 2000, record=lambda qq, _: qmax.append(qq.max().item()))
     assert max(qmax) < 1.0
     assert torch.all(q > 0.8) and torch.all(q < 1.0) and qd.abs().max() < 1e-2
 
@@ -183,7 +183,7 @@ def test_collision_keeps_a_point_robot_out_of_an_obstacle(shape):
     q = torch.tensor([[-1.0, 0.0, 0.0], [-1.0, 0.05, 0.0], [-0.8, 0.0, 0.1]], dtype=D)
     qd = torch.tensor([[2.0, 0.0, 0.0], [1.0, 0.0, 0.0], [3.0, 0.0, 0.0]], dtype=D)
     clear = []
-    rk4(tree, q, qd, 1e-3, 2500, record=lambda qq, qqd: clear.append(dist(qq, qqd).y.min().item()))
+    rk4(tree, q, qd, 2e-3, 1250, record=lambda qq, qqd: clear.append(dist(qq, qqd).y.min().item()))
     assert min(clear) > 0.0
 
 

@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rmpcli.rmp.core import CanonicalRMP, NaturalRMP, combine, pullback, pushforward, resolve
 from rmpcli.rmp.taskmaps import RigidTransform
@@ -81,3 +83,26 @@ def test_resolve_all_singular_batch():
     f = torch.tensor([[2.0, 5.0]] * 3, dtype=torch.float64)
     a = resolve(f, M)
     torch.testing.assert_close(a, torch.tensor([[1.0, 0.0]] * 3, dtype=torch.float64))
+
+
+def test_resolve_non_finite_rows_are_nan_and_others_solved():
+    M = torch.eye(3, dtype=torch.float64).repeat(3, 1, 1)
+    M[0, 1, 1] = float("nan")
+    M[2, 2, 2] = 0.0  # singular, finite: pinv row
+    f = torch.ones(3, 3, dtype=torch.float64)
+    a = resolve(f, M)
+    assert torch.isnan(a[0]).all()
+    torch.testing.assert_close(a[1:], torch.tensor([[1.0, 1, 1], [1, 1, 0]], dtype=torch.float64))
+
+
+@settings(max_examples=30, deadline=None)
+@given(rank=st.integers(0, 5), seed=st.integers(0, 2**31 - 1))
+def test_resolve_matches_lstsq_for_any_rank(rank, seed):
+    rng = np.random.default_rng(seed)
+    n = 5
+    A = rng.normal(size=(n, rank))
+    M = A @ A.T
+    f = rng.normal(size=n)
+    a = resolve(torch.as_tensor(f)[None], torch.as_tensor(M)[None])[0].numpy()
+    ref = np.linalg.lstsq(M, f, rcond=1e-10)[0]
+    np.testing.assert_allclose(a, ref, rtol=1e-7, atol=1e-7 * (1 + np.abs(ref).max()))

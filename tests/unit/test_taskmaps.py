@@ -65,7 +65,8 @@ class TanhMap:
         s = 1 - t * t
         jac = torch.einsum("dh,bh,hn->bdn", w2, s, w1)
         v = xd @ w1.T
-        return MapOutput(t @ w2.T + self.b2.to(x.dtype), (jac @ xd[..., None])[..., 0], jac, (-2 * t * s * v * v) @ w2.T)
+        yd = (jac @ xd[..., None])[..., 0]
+        return MapOutput(t @ w2.T + self.b2.to(x.dtype), yd, jac, (-2 * t * s * v * v) @ w2.T)
 
 
 def test_protocol_and_identity_and_joint_coordinate():

@@ -234,6 +234,22 @@ def test_parts_shared_points_and_groups_agree():
     assert [p["name"] for p in shared.params()] == ["goal", "obstacle", "limits", "damping"]
 
 
+def test_moving_the_object_moves_the_goal():
+    """set_pose on the object-frame map: at rest the point robot now accelerates toward the new goal."""
+    rt = RigidTransform(shift=[0.1, 0.0, 0.0])
+    tree = RMPTree(3)
+    tree.add_leaf("goal", rt, GoalAttractor(gain=2.0))
+    tree.add_leaf("damping", Identity(), Damping())
+    q = torch.zeros(1, 3, dtype=D)
+    a0 = tree.evaluate(q, torch.zeros_like(q))
+    assert a0[0, 0] > 0 and a0[0, 1:].abs().max() < 1e-12  # goal at (0.1, 0, 0)
+    R = torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=D)  # 90° about z
+    rt.set_pose(R, torch.tensor([0.0, 0.0, 0.5], dtype=D))  # goal now at R·shift + t = (0, 0.1, 0.5)
+    a1 = tree.evaluate(q, torch.zeros_like(q))
+    direction = torch.tensor([0.0, 0.1, 0.5], dtype=D)
+    torch.testing.assert_close(a1[0] / a1[0].norm(), direction / direction.norm(), atol=1e-9, rtol=1e-9)
+
+
 def test_tree_errors():
     tree = RMPTree(N)
     tree.add_shared_map("fk", FakeFK())
