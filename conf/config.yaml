@@ -4,10 +4,12 @@ defaults:
   - potential: default
   - metric: default
   - robot: point
+  - tree: none
   - preprocess
   - select_nominal
   - fit_potential
   - fit_metric
+  - build_tree
   - simulate
   - evaluate
   - task: lasa

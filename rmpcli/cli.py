@@ -82,6 +82,13 @@ def fit_metric(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
     _stage("fit_metric", overrides, force, run_dir, verbose, quiet)
 
 
+@app.command("build-tree")
+def build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+               run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Compile the tree YAML and the learned leaves into one self-contained policy.h5."""
+    _stage("build_tree", overrides, force, run_dir, verbose, quiet)
+
+
 @app.command()
 def simulate(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
              run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:

@@ -3,6 +3,7 @@
 # handle's pose was measured by a camera per demonstration (first sample used, as the authors).
 defaults:
   - override /robot: panda
+  - override /tree: door
 task:
   name: door_reaching
   source: franka

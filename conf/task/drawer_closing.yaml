@@ -4,6 +4,7 @@
 # demonstrated end point of the gripper centre), as the authors did.
 defaults:
   - override /robot: panda
+  - override /tree: drawer
 task:
   name: drawer_closing
   source: franka

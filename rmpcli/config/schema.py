@@ -89,6 +89,12 @@ class FitMetricCfg:
 
 
 @dataclass
+class BuildTreeCfg:
+    allow_uncertified: bool = False
+    goal: str = "mean_shift"
+
+
+@dataclass
 class SimulateCfg:
     dt: float = 0.005
     horizon_factor: float = 5.0
@@ -115,7 +121,9 @@ class RootCfg:
     select_nominal: SelectNominalCfg = field(default_factory=SelectNominalCfg)
     fit_potential: FitPotentialCfg = field(default_factory=FitPotentialCfg)
     fit_metric: FitMetricCfg = field(default_factory=FitMetricCfg)
+    build_tree: BuildTreeCfg = field(default_factory=BuildTreeCfg)
     simulate: SimulateCfg = field(default_factory=SimulateCfg)
+    tree: Any = field(default_factory=dict)
     evaluate: EvaluateCfg = field(default_factory=EvaluateCfg)
     run_dir: str = "outputs/run"
     seed: int = 0
@@ -181,6 +189,7 @@ def validate(cfg: Any) -> None:
     _need(s.starts == "demos", "simulate.starts", s.starts, "use demos")
     _need(s.max_starts is None or s.max_starts >= 1, "simulate.max_starts", s.max_starts, "null or >= 1")
     _need(s.record_every >= 1, "simulate.record_every", s.record_every, "must be >= 1")
+    _need(cfg.build_tree.goal == "mean_shift", "build_tree.goal", cfg.build_tree.goal, "use mean_shift")
     e = cfg.evaluate
     _need(e.n_resample >= 2, "evaluate.n_resample", e.n_resample, "must be >= 2")
     _need(e.converge_tolerance > 0, "evaluate.converge_tolerance", e.converge_tolerance, "must be > 0")

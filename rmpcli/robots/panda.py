@@ -208,6 +208,7 @@ class PandaModel:
         upper: Sequence[float] | None = None,
         velocity_limit: Sequence[float] | None = None,
         device: str | torch.device = "cpu",
+        urdf_text: str | None = None,
     ) -> None:
         import pytorch_kinematics as pk
         from pytorch_kinematics.urdf_parser_py import urdf as pk_urdf
@@ -215,8 +216,10 @@ class PandaModel:
 
         self.dtype = dtype
         self.device = torch.device(device)
-        self.urdf_path = panda_urdf_path(urdf)
-        text = self.urdf_path.read_text()
+        # urdf_text (e.g. from a compiled policy.h5) wins over the path: no file needed
+        self.urdf_path = Path("<policy>") if urdf_text is not None else panda_urdf_path(urdf)
+        text = urdf_text if urdf_text is not None else self.urdf_path.read_text()
+        self.urdf_text = text
 
         # parse quietly (the Panda URDF has <contact>/<material> tags the parser does not know)
         saved_on_error = xml_core.on_error
@@ -383,7 +386,9 @@ class PandaModel:
             chain._static_offsets = exact
 
     @classmethod
-    def from_config(cls, robot_cfg: Any, dtype: torch.dtype = torch.float64) -> PandaModel:
+    def from_config(
+        cls, robot_cfg: Any, dtype: torch.dtype = torch.float64, urdf_text: str | None = None
+    ) -> PandaModel:
         """Build from the ``robot`` config group (conf/robot/panda.yaml): a dict, an OmegaConf node or
         any attribute-style object with the yaml's fields. Missing fields take the defaults of this
         module (which equal the yaml's). Raises ConfigError naming the bad value.
@@ -407,6 +412,7 @@ class PandaModel:
             lower=_field(robot_cfg, "lower", None),
             upper=_field(robot_cfg, "upper", None),
             velocity_limit=_field(robot_cfg, "velocity_limit", None),
+            urdf_text=urdf_text,
         )
         jn = _field(robot_cfg, "joint_names", None)
         if jn is not None and [str(n) for n in jn] != model.joint_names:

@@ -19,6 +19,7 @@ STAGE_FILES = {
     "select_nominal": ("02_select_nominal", "nominal.h5"),
     "fit_potential": ("03_fit_potential", "potential.h5"),
     "fit_metric": ("04_fit_metric", "metric.h5"),
+    "build_tree": ("05_build_tree", "policy.h5"),
     "simulate": ("06_simulate", "rollouts.h5"),
     "evaluate": ("07_evaluate", "metrics.json"),
 }

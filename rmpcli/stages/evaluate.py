@@ -29,6 +29,8 @@ def evaluate_rollouts(demos: Any, ro: Any, cfg: Any) -> list[dict]:
         for s in subtasks(ro):
             sub_d = demos.data["subtasks"][s]
             demo_path = split(sub_d["raw_x"], sub_d["raw_offsets"])[int(di)]
+            if "goal_shift" in ro.attrs:  # robot rollouts: the leaf's goal is the mean end point
+                demo_path = demo_path + sub_d["shift"][int(di)] - np.asarray(ro.attrs["goal_shift"][s])
             k_end = int(np.searchsorted(t, hz - 1e-9))
             k_end = min(k_end, len(t) - 1)
             path = ro.data["subtasks"][s]["x"][r, : k_end + 1]
@@ -71,6 +73,9 @@ def run(cfg: Any, force: bool = False) -> Path:
         "max_final_distance": float(df["final_distance"].max()),
         "mean_final_distance": float(df["final_distance"].mean()),
     }
+    if "joint_margin" in ro.data:
+        agg["min_joint_margin"] = float(np.min(ro.data["joint_margin"]))
+        agg["n_limit_violations"] = int((np.asarray(ro.data["joint_margin"]) < 0).sum())
     per_sub = {
         s: {"n": int(len(g)), "n_converged": int(g["converged"].sum()), "dtw": float(g["dtw"].mean()),
             "dtw_per_point": float(g["dtw_per_point"].mean()), "frechet": float(g["frechet"].mean()),

@@ -10,15 +10,16 @@ from typing import Any
 from rmpcli.io import ensure_outputs_free
 from rmpcli.stages.common import STAGE_FILES, log, stage_path
 
-ORDER = ("preprocess", "select_nominal", "fit_potential", "fit_metric", "simulate", "evaluate")
+ORDER = ("preprocess", "select_nominal", "fit_potential", "fit_metric", "build_tree", "simulate", "evaluate")
 
 
 def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
-    outs = [stage_path(cfg, s) for s in ORDER]
+    order = ORDER if cfg.robot.name == "panda" else tuple(s for s in ORDER if s != "build_tree")
+    outs = [stage_path(cfg, s) for s in order]
     outs.append(stage_path(cfg, "evaluate").with_name("metrics.csv"))
     ensure_outputs_free(outs, force)  # refuse before any work
     times = {}
-    for stage in ORDER:
+    for stage in order:
         t0 = time.perf_counter()
         importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=force)
         times[stage] = time.perf_counter() - t0
@@ -42,8 +43,10 @@ def _summary(cfg: Any, metrics: dict, times: dict) -> str:
         "",
         f"Run folder: `{cfg.run_dir}`",
         "",
-        *(["Rollouts of each learned leaf in its own subtask space (point robot); the whole-robot "
-           "policy comes with `rmp build-tree`.", ""] if cfg.robot.name != "point" else []),
+        *(["Whole-robot rollouts of the compiled RMPflow policy (kinematic integration of q̈ in torch; "
+           "PyBullet scenes come next). Minimum joint-limit margin: "
+           f"{metrics['aggregate'].get('min_joint_margin', float('nan')):.3f} rad.", ""]
+          if cfg.robot.name == "panda" else []),
         "Per subtask: " + ", ".join(
             f"{s}: {v['n_converged']}/{v['n']} converged, DTW/pt {v['dtw_per_point']:.3g} {u}"
             for s, v in metrics.get("per_subtask", {}).items()),
@@ -60,5 +63,5 @@ def _summary(cfg: Any, metrics: dict, times: dict) -> str:
         "| stage | output | time (s) |",
         "|---|---|---|",
     ]
-    lines += [f"| {s} | `{'/'.join(STAGE_FILES[s])}` | {times[s]:.2f} |" for s in ORDER]
+    lines += [f"| {s} | `{'/'.join(STAGE_FILES[s])}` | {times[s]:.2f} |" for s in ORDER if s in times]
     return "\n".join(lines) + "\n"

@@ -30,11 +30,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     psrc, msrc = stage_path(cfg, "fit_potential"), stage_path(cfg, "fit_metric")
     out = stage_path(cfg, "simulate")
     ensure_outputs_free([out], force)
-    if cfg.robot.name != "point":
-        # no compiled whole-robot policy yet (rmp build-tree): each learned leaf is rolled out
-        # in its own subtask space, as a point robot, and the artifact says so
-        log.warning("simulate: robot=%s has no compiled policy yet; rolling out each learned leaf in its "
-                    "own subtask space (point robot)", cfg.robot.name)
+    if cfg.robot.name == "panda":
+        return _run_robot(cfg, out, force)
     demos = read_artifact(src, "demos")
     pot_art = read_artifact(psrc, "potential")
     met_art = read_artifact(msrc, "metric")
@@ -77,4 +74,58 @@ def run(cfg: Any, force: bool = False) -> Path:
              "space": "subtask", "demo_robot": demos.attrs.get("robot", "point"), "dt": sc.dt,
              "gain": gains, "damping": sc.damping, "units": demos.attrs["units"]}
     write_artifact(out, new_artifact("rollouts", cfg, [src, psrc, msrc], attrs, data), force=force)
+    return out
+
+
+def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
+    """Whole-robot rollouts of the compiled policy (kinematic: q̈ integrated in torch).
+
+    Extra layout for ``robot=panda``: ``q``, ``qd`` (R, S, 7) rad, rad/s; ``joint_margin``
+    (R,) rad, the smallest distance to a joint limit over the rollout; per subtask ``x`` (R, S, 3)
+    m in the learned leaf's frame (object frame shifted by the leaf's goal, so the goal is the
+    origin); attrs ``goal_shift`` {subtask: (3,) m}.
+    """
+    from rmpcli.policy import load_policy
+
+    src, tsrc = stage_path(cfg, "preprocess"), stage_path(cfg, "build_tree")
+    demos = read_artifact(src, "demos")
+    pol_art = read_artifact(tsrc, "policy")
+    policy = load_policy(tsrc)
+    sc = cfg.simulate
+    torch.set_num_threads(1)
+    q0 = np.asarray(pol_art.data["start_q"])
+    idx = np.arange(len(q0) if sc.max_starts is None else min(len(q0), int(sc.max_starts)))
+    horizon = sc.horizon_factor * np.asarray(demos.data["duration"])[idx]
+    n_steps = int(np.ceil(horizon.max() / sc.dt))
+    poses = np.asarray(pol_art.data["object_poses"])[idx]
+    policy.set_object_pose(np.repeat(poses, 1, axis=0) if len(poses) == len(idx) else poses[0])
+    with progress_bar("simulate [panda]", n_steps) as advance:
+        ro = rollout(lambda q, qd: policy.tree.evaluate(q, qd), q0[idx], dt=sc.dt, n_steps=n_steps,
+                     energy=policy.tree.energy, record_every=sc.record_every, diverge_radius=50.0, progress=advance)
+    model = policy.model
+    lower, upper = model.lower.numpy(), model.upper.numpy()
+    q = ro.x.transpose(1, 0, 2)  # (R, S, 7)
+    margin = np.minimum(q - lower, upper - q).min(axis=(1, 2))
+    data: dict = {"subtasks": {}, "demo_index": idx, "horizon": horizon, "t": ro.t, "q": q,
+                  "qd": ro.xd.transpose(1, 0, 2), "joint_margin": margin}
+    shifts = {}
+    with torch.no_grad():
+        pts, _, _ = model.forward(torch.as_tensor(q.reshape(-1, 7), dtype=model.dtype))
+    pts = pts.numpy().reshape(q.shape[0], q.shape[1], -1, 3)
+    for name, meta in pol_art.attrs["learned"].items():
+        s = meta["subtask"]
+        k = model.point_names.index(s)
+        gshift = np.asarray(pol_art.data["learned"][name]["goal_shift"])
+        R, t = poses[:, :3, :3], poses[:, :3, 3]
+        y = np.einsum("rji,rsj->rsi", R, pts[:, :, k] - t[:, None]) - gshift
+        data["subtasks"][s] = {"x": y, "xd": np.zeros_like(y), "energy": ro.energy.T}
+        shifts[s] = gshift.tolist()
+    reasons = np.array(ro.stop_reason)
+    reasons[(reasons == "timeout") & (margin < 0)] = "limit"
+    data["stop_reason"] = reasons.astype(str)
+    attrs = {"task": demos.attrs["task"], "subtasks": list(data["subtasks"]), "robot": "panda",
+             "space": "joint", "dt": sc.dt, "units": demos.attrs["units"], "goal_shift": shifts,
+             "integration": "kinematic (torch), no pybullet"}
+    write_artifact(out, new_artifact("rollouts", cfg, [src, tsrc], attrs, data), force=force)
+    log.info("simulate[panda]: %d rollouts x %d steps, min joint margin %.3f rad", len(idx), n_steps, margin.min())
     return out

@@ -1,0 +1,98 @@
+"""``rmp build-tree``: compile the tree YAML + the run's learned artifacts into ``policy.h5``.
+
+Layout (kind ``policy``): ``urdf`` (str) the robot's URDF text; ``default_object_pose``
+(4, 4) T_base_object; ``object_poses`` (K, 4, 4) the demonstrations' object poses;
+``start_q`` (K, 7) rad, the demonstrations' start configurations; per learned leaf
+``learned/<leaf>/{centers (T,3) m, biases (T,) m, tilt (3,), goal_shift (3,) m, metric/...}``.
+attrs: ``spec`` the validated tree spec, ``robot`` the robot config, ``learned`` {leaf: sigma,
+eta, gain (m/s²), damping (1/s), metric_arch, subtask}, ``certificates`` {leaf: {...}}.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rmpcli.errors import ConfigError, FitError
+from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
+from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
+from rmpcli.stages.common import log, new_artifact, split, stage_path, subtasks
+
+
+def _plain(x: Any) -> Any:
+    from omegaconf import DictConfig, ListConfig, OmegaConf
+
+    return OmegaConf.to_container(x, resolve=True) if isinstance(x, (DictConfig, ListConfig)) else x
+
+
+def run(cfg: Any, force: bool = False) -> Path:
+    from rmpcli.robots.panda import PandaModel
+
+    out = stage_path(cfg, "build_tree")
+    ensure_outputs_free([out], force)
+    if cfg.robot.name != "panda":
+        raise ConfigError(f"rmp build-tree compiles a robot policy: robot={cfg.robot.name} has none (use robot=panda)")
+    model = PandaModel.from_config(cfg.robot)
+    spec_in = _plain(cfg.tree)
+    learned_kinds = [n for n, lf in (spec_in.get("leaves") or {}).items() if lf.get("type") == "learned"]
+    src, psrc, msrc = (stage_path(cfg, s) for s in ("preprocess", "fit_potential", "fit_metric"))
+    inputs: list[Path] = []
+    demos = pot = met = None
+    subs: list[str] = []
+    if learned_kinds:
+        demos, pot, met = read_artifact(src, "demos"), read_artifact(psrc, "potential"), read_artifact(msrc, "metric")
+        subs = subtasks(demos)
+        inputs = [src, psrc, msrc]
+    spec = validate_tree_spec(spec_in, control_points=model.point_names[: model.n_control_points],
+                              n_spheres=model.n_spheres, subtasks=subs)
+    learned: dict[str, LearnedParts] = {}
+    data: dict = {"urdf": model.urdf_text, "learned": {}}
+    meta: dict = {}
+    certs: dict = {}
+    for name, leaf in spec["leaves"].items():
+        if leaf["type"] != "learned":
+            continue
+        s = leaf["subtask"]
+        cert = {**pot.attrs["certificate"][s], **{f"metric_{k}": v for k, v in met.attrs["certificate"][s].items()}}
+        failed = [k for k, v in cert.items() if not v["passed"]]
+        if failed and not cfg.build_tree.allow_uncertified:
+            k = failed[0]
+            raise FitError(f"tree.leaves.{name}: learned leaf {s!r} failed its stability certificate ({k}="
+                           f"{cert[k]['value']:.3g}, limit {cert[k]['limit']}); refit it or pass "
+                           "build_tree.allow_uncertified=true")
+        certs[name] = cert
+        sub = demos.data["subtasks"][s]
+        goal_shift = np.asarray(sub["shift"]).mean(axis=0)  # mean demonstrated end point, object frame
+        speed = (float(np.mean(np.asarray(sub["path_length"]) / np.asarray(demos.data["duration"])))
+                 if leaf["speed"] == "auto" else float(leaf["speed"]))
+        fit = pot.attrs["fit"][s]
+        arch = met.attrs["architecture"][s]
+        marr = None if arch["type"] == "identity" else {k: v for k, v in met.data["subtasks"][s].items()
+                                                        if k in ("layers", "shift", "scale")}
+        psub = pot.data["subtasks"][s]
+        parts = LearnedParts(psub["centers"], psub["biases"], psub["tilt"], float(fit["sigma"]), float(fit["eta"]),
+                             arch, marr, float(leaf["damping"]) * speed, float(leaf["damping"]), goal_shift)
+        learned[name] = parts
+        data["learned"][name] = {"centers": parts.centers, "biases": parts.biases, "tilt": parts.tilt,
+                                 "goal_shift": goal_shift, **({"metric": marr} if marr is not None else {})}
+        meta[name] = {"subtask": s, "sigma": parts.sigma, "eta": parts.eta, "gain": parts.gain,
+                      "damping": parts.damping, "metric_arch": arch}
+    if demos is not None and "T_base_object" in demos.data:
+        poses = np.asarray(demos.data["T_base_object"])
+        q0 = np.stack([q[0] for q in split(demos.data["joints"]["q"], demos.data["joints"]["offsets"])])
+    else:
+        poses, q0 = np.eye(4)[None], np.zeros((0, model.n_joints))
+    data.update({"default_object_pose": poses[0], "object_poses": poses, "start_q": q0})
+    policy = build_policy(spec, model, learned, poses[0])  # compile once here: errors surface now
+    if len(q0):
+        qdd = policy(q0[:1], np.zeros((1, model.n_joints)))
+        if not bool(np.isfinite(qdd.numpy()).all()):
+            raise FitError("build-tree: the compiled policy gives a non-finite acceleration at the first demo start")
+    robot = _plain(cfg.robot)
+    attrs = {"task": cfg.task.name, "spec": spec, "robot": robot, "learned": meta, "certificates": certs,
+             "leaves": policy.tree.leaf_names}
+    write_artifact(out, new_artifact("policy", cfg, inputs, attrs, data), force=force)
+    log.info("build-tree: %d leaves (%d learned) -> %s", len(policy.tree.leaf_names), len(learned), out)
+    return out
