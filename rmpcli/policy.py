@@ -59,9 +59,11 @@ def _close(word: str, options) -> str:
     return f" (did you mean {m[0]!r}?)" if m else ""
 
 
-def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, subtasks: list[str],
+def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, subtasks: list[str] | None,
                        where: str = "tree") -> dict:
     """Check a tree spec before anything runs; returns it normalised (defaults filled in).
+
+    ``subtasks``: the run's learned subtasks; ``None`` skips that check (structure only).
 
     Raises ConfigError naming the leaf/field/value and what is valid.
     """
@@ -100,7 +102,7 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
                               f"valid: {', '.join(sorted(fields))}")
         full = {"type": kind, **fields, **{k: v for k, v in leaf.items() if k != "type"}}
         if kind == "learned":
-            if full["subtask"] not in subtasks:
+            if subtasks is not None and full["subtask"] not in subtasks:
                 raise ConfigError(f"{key}.subtask={full['subtask']!r} has no learned artifact; the run's subtasks "
                                   f"are {', '.join(subtasks)}")
             if full["subtask"] not in control_points:

@@ -36,6 +36,8 @@ def run(cfg: Any, force: bool = False) -> Path:
         raise ConfigError(f"rmp build-tree compiles a robot policy: robot={cfg.robot.name} has none (use robot=panda)")
     model = PandaModel.from_config(cfg.robot)
     spec_in = _plain(cfg.tree)
+    cps = model.point_names[: model.n_control_points]
+    validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=None)  # before any I/O
     learned_kinds = [n for n, lf in (spec_in.get("leaves") or {}).items() if lf.get("type") == "learned"]
     src, psrc, msrc = (stage_path(cfg, s) for s in ("preprocess", "fit_potential", "fit_metric"))
     inputs: list[Path] = []
@@ -45,8 +47,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         demos, pot, met = read_artifact(src, "demos"), read_artifact(psrc, "potential"), read_artifact(msrc, "metric")
         subs = subtasks(demos)
         inputs = [src, psrc, msrc]
-    spec = validate_tree_spec(spec_in, control_points=model.point_names[: model.n_control_points],
-                              n_spheres=model.n_spheres, subtasks=subs)
+    spec = validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=subs)
     learned: dict[str, LearnedParts] = {}
     data: dict = {"urdf": model.urdf_text, "learned": {}}
     meta: dict = {}
@@ -72,6 +73,10 @@ def run(cfg: Any, force: bool = False) -> Path:
         marr = None if arch["type"] == "identity" else {k: v for k, v in met.data["subtasks"][s].items()
                                                         if k in ("layers", "shift", "scale")}
         psub = pot.data["subtasks"][s]
+        dim = int(np.asarray(psub["centers"]).shape[1])
+        if dim != 3:
+            raise ConfigError(f"tree.leaves.{name}: learned leaf {s!r} is {dim}-D ({psrc}) but control point "
+                              f"{s!r} is 3-D: dimension mismatch")
         parts = LearnedParts(psub["centers"], psub["biases"], psub["tilt"], float(fit["sigma"]), float(fit["eta"]),
                              arch, marr, float(leaf["damping"]) * speed, float(leaf["damping"]), goal_shift)
         learned[name] = parts

@@ -183,3 +183,13 @@ def test_joint_values_outside_the_robot_limits_are_refused(tmp_path: Path):
     msg = _user_error(rmp("preprocess", "task=drawer_closing", f"task.demos={demos}", "--run-dir", str(tmp_path / "r")))
     assert "demo_01.csv" in msg and "q4" in msg and "-3.0718" in msg
     assert not (tmp_path / "r").exists()
+
+
+def test_build_tree_refuses_a_point_task_and_a_missing_artifact(tmp_path: Path):
+    msg = _user_error(rmp("build-tree", "--run-dir", str(tmp_path / "r")))
+    assert "robot=panda" in msg
+    msg = _user_error(rmp("build-tree", "task=drawer_closing", "tree.leaves.gripper.type=lerned",
+                          "--run-dir", str(tmp_path / "r")))
+    assert "learned" in msg and "joint_limit" in msg  # the spec is checked before any artifact is read
+    msg = _user_error(rmp("build-tree", "task=drawer_closing", "--run-dir", str(tmp_path / "r")))
+    assert "demos.h5" in msg and "rmp preprocess" in msg
