@@ -5,8 +5,11 @@ Layout (kind ``demos``; per subtask ``s``, K demos, n resampled points each, N =
 ``subtasks/s/v`` (N, m) velocities, unit/s; ``subtasks/s/u`` (N, m) unit directions;
 ``subtasks/s/t`` (N,) s; ``subtasks/s/offsets`` (K+1,); ``subtasks/s/shift`` (K, m) what was
 subtracted; ``subtasks/s/raw_x`` / ``raw_t`` / ``raw_offsets``: the loaded demos (all samples,
-same shift) for evaluation; ``duration`` (K,) s of the moving part; ``speed`` (K,) mean speed
-unit/s; ``path_length`` (K,) unit; ``n_static_start`` / ``n_static_end`` (K,) samples removed.
+same shift) for evaluation; ``subtasks/s/path_length`` (K,) unit; ``duration`` (K,) s of the
+moving part; ``speed`` (K,) mean speed unit/s and ``path_length`` (K,) unit of the first subtask;
+``n_static_start`` / ``n_static_end`` (K,) samples removed. Robot tasks add ``joints/{q,
+offsets, raw_q, raw_offsets}`` (rad) and ``T_base_object`` (K, 4, 4); attrs ``object_frame``,
+``end_spread_m`` {subtask: largest distance of a demo's end point from their mean, m}.
 """
 
 from __future__ import annotations
@@ -93,21 +96,11 @@ def run(cfg: Any, force: bool = False) -> Path:
     return out
 
 
-def _point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
-    """Demonstrations recorded in the subtask space itself (LASA, user point CSVs)."""
-    p = cfg.preprocess
-    procs = [
-        preprocess_one(d.name, d.t, d.x, static_threshold=p.static_threshold, smooth_window=p.smooth_window,
-                       smooth_order=p.smooth_order, n_points=p.n_points)
-        for d in raw
-    ]
-    shifts = shift_to_origin(procs, p.goal_shift)
-    raw_x = [d.x - s for d, s in zip(raw, shifts, strict=True)]
-    length = np.array([np.linalg.norm(np.diff(q.x, axis=0), axis=1).sum() for q in procs])
-    duration = np.array([q.duration for q in procs])
+def _subtask_arrays(procs: list[Processed], raw_x: list[np.ndarray], raw: list[RawDemo], shifts: np.ndarray) -> dict:
+    """One subtask's arrays (layout in the module docstring); ``raw_x`` unshifted, (T_k, m) each."""
     x, offsets = concat([q.x for q in procs])
-    rx, roff = concat(raw_x)
-    sub = {
+    rx, roff = concat([r - sh for r, sh in zip(raw_x, shifts, strict=True)])
+    return {
         "x": x,
         "v": np.concatenate([q.v for q in procs]),
         "u": np.concatenate([q.u for q in procs]),
@@ -117,7 +110,22 @@ def _point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
         "raw_x": rx,
         "raw_t": np.concatenate([d.t for d in raw]),
         "raw_offsets": roff,
+        "path_length": np.array([np.linalg.norm(np.diff(q.x, axis=0), axis=1).sum() for q in procs]),
     }
+
+
+def _point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
+    """Demonstrations recorded in the subtask space itself (LASA, user point CSVs)."""
+    p = cfg.preprocess
+    procs = [
+        preprocess_one(d.name, d.t, d.x, static_threshold=p.static_threshold, smooth_window=p.smooth_window,
+                       smooth_order=p.smooth_order, n_points=p.n_points)
+        for d in raw
+    ]
+    shifts = shift_to_origin(procs, p.goal_shift)
+    sub = _subtask_arrays(procs, [d.x for d in raw], raw, shifts)
+    length = sub["path_length"]
+    duration = np.array([q.duration for q in procs])
     data = {
         "subtasks": {SUBTASK: sub},
         "demo_names": np.array([d.name for d in raw]),
@@ -127,7 +135,7 @@ def _point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
         "n_static_start": np.array([q.n_static_start for q in procs]),
         "n_static_end": np.array([q.n_static_end for q in procs]),
     }
-    attrs = {"task": cfg.task.name, "units": cfg.task.units, "subtasks": [SUBTASK], "dim": int(x.shape[1]),
+    attrs = {"task": cfg.task.name, "units": cfg.task.units, "subtasks": [SUBTASK], "dim": int(sub["x"].shape[1]),
              "robot": cfg.robot.name, "sources": [d.source for d in raw]}
     return data, attrs
 
@@ -211,12 +219,7 @@ def _robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, 
                 f"{p.endpoint_tolerance:g}"
             )
         shifts = shift_to_origin(procs, p.goal_shift)
-        xx, offsets = concat([q.x for q in procs])
-        rx, roff = concat([r - sh for r, sh in zip(raws, shifts, strict=True)])
-        subs[name] = {"x": xx, "v": np.concatenate([q.v for q in procs]), "u": np.concatenate([q.u for q in procs]),
-                      "t": np.concatenate([q.t for q in procs]), "offsets": offsets, "shift": shifts,
-                      "raw_x": rx, "raw_t": np.concatenate([d.t for d in raw]), "raw_offsets": roff,
-                      "path_length": np.array([np.linalg.norm(np.diff(q.x, axis=0), axis=1).sum() for q in procs])}
+        subs[name] = _subtask_arrays(procs, raws, raw, shifts)
     lengths = subs[names[0]]["path_length"]  # the first control point's (the gripper by default)
     qc, qoff = concat(q_proc)
     rq, rqoff = concat(q_raw)
