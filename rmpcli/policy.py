@@ -96,9 +96,9 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
             raise ConfigError(f"{key}.type={kind!r} is not a leaf type{_close(str(kind), LEAF_SPECS)}; "
                               f"valid: {', '.join(sorted(LEAF_SPECS))}")
         fields = leaf_fields(kind)
-        bad = [k for k in leaf if k != "type" and k not in fields]
-        if bad:
-            raise ConfigError(f"{key}: unknown field {bad[0]!r}{_close(bad[0], fields)} for type {kind}; "
+        unknown = [k for k in leaf if k != "type" and k not in fields]
+        if unknown:
+            raise ConfigError(f"{key}: unknown field {unknown[0]!r}{_close(unknown[0], fields)} for type {kind}; "
                               f"valid: {', '.join(sorted(fields))}")
         full = {"type": kind, **fields, **{k: v for k, v in leaf.items() if k != "type"}}
         if kind == "learned":
@@ -201,10 +201,10 @@ def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_po
             tree.add_leaf(name, tm, L.LearnedAdapter(LearnedLeaf(pot, metric, parts.gain, parts.damping)),
                           parent=("fk", names.index(leaf["subtask"])))
         elif kind == "goal_attractor":
-            tm = RigidTransform() if leaf["frame"] == "object" else None
-            if tm is not None:
-                object_maps.append(tm)
-            tree.add_leaf(name, tm, L.GoalAttractor(goal=torch.as_tensor(leaf["goal"], dtype=dt), **kw),
+            goal_map = RigidTransform() if leaf["frame"] == "object" else None
+            if goal_map is not None:
+                object_maps.append(goal_map)
+            tree.add_leaf(name, goal_map, L.GoalAttractor(goal=torch.as_tensor(leaf["goal"], dtype=dt), **kw),
                           parent=("fk", names.index(leaf["point"])))
         elif kind == "joint_limit":
             tree.add_leaf(name, Identity(), L.JointLimit(model.lower, model.upper, **kw))

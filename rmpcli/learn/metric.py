@@ -30,6 +30,11 @@ from torch import nn
 class CholeskyMetric(nn.Module):
     """x -> L(x), lower triangular with positive diagonal (batched)."""
 
+    shift: torch.Tensor
+    scale: torch.Tensor
+    off_rows: torch.Tensor
+    off_cols: torch.Tensor
+
     def __init__(
         self,
         dim: int,
@@ -46,7 +51,9 @@ class CholeskyMetric(nn.Module):
         self.eps = float(eps)
         self.n_off = dim * (dim - 1) // 2
         sizes = (dim, *self.hidden, dim + self.n_off)
-        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+        self.layers: list[nn.Linear] = nn.ModuleList(  # type: ignore[assignment]
+            nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True)
+        )
         self.register_buffer("shift", torch.as_tensor(np.zeros(dim) if shift is None else shift).float())
         self.register_buffer("scale", torch.tensor(float(scale)))
         rows, cols = torch.tril_indices(dim, dim, offset=-1)

@@ -296,10 +296,10 @@ class PandaModel:
         self.n_control_points = len(names)
 
         radii: list[float] = []
-        for i, spec in enumerate(spheres):
+        for i, sph in enumerate(spheres):
             try:
                 link, offset, radius = (
-                    (spec["link"], spec["offset"], spec["radius"]) if isinstance(spec, Mapping) else spec
+                    (sph["link"], sph["offset"], sph["radius"]) if isinstance(sph, Mapping) else sph
                 )
             except (KeyError, TypeError, ValueError):
                 raise ConfigError(
@@ -332,17 +332,17 @@ class PandaModel:
         self.sphere_radii = torch.tensor(radii, dtype=dtype, device=self.device).reshape(-1)  # (S,) m
 
         # --- limits ---------------------------------------------------------------------------
-        lo = _vec7(DATASHEET_LOWER if lower is None else lower, "robot.lower", "rad")
-        hi = _vec7(DATASHEET_UPPER if upper is None else upper, "robot.upper", "rad")
-        bad = [i for i in range(N_JOINTS) if not lo[i] < hi[i]]
+        lo_v = _vec7(DATASHEET_LOWER if lower is None else lower, "robot.lower", "rad")
+        hi_v = _vec7(DATASHEET_UPPER if upper is None else upper, "robot.upper", "rad")
+        bad = [i for i in range(N_JOINTS) if not lo_v[i] < hi_v[i]]
         if bad:
             i = bad[0]
-            raise ConfigError(f"robot.lower[{i}] = {lo[i]} must be < robot.upper[{i}] = {hi[i]} (rad, {arm[i]})")
+            raise ConfigError(f"robot.lower[{i}] = {lo_v[i]} must be < robot.upper[{i}] = {hi_v[i]} (rad, {arm[i]})")
         vel = _vec7(DATASHEET_VELOCITY if velocity_limit is None else velocity_limit, "robot.velocity_limit", "rad/s")
         if not all(v > 0 for v in vel):
             raise ConfigError(f"robot.velocity_limit = {vel} must be > 0 (rad/s) for every joint")
-        self.lower = torch.tensor(lo, dtype=dtype, device=self.device)  # (7,) rad
-        self.upper = torch.tensor(hi, dtype=dtype, device=self.device)  # (7,) rad
+        self.lower = torch.tensor(lo_v, dtype=dtype, device=self.device)  # (7,) rad
+        self.upper = torch.tensor(hi_v, dtype=dtype, device=self.device)  # (7,) rad
         self.velocity_limit = torch.tensor(vel, dtype=dtype, device=self.device)  # (7,) rad/s
 
         # --- precomputed indices ------------------------------------------------------------

@@ -41,7 +41,9 @@ def run(cfg: Any, force: bool = False) -> Path:
     learned_kinds = [n for n, lf in (spec_in.get("leaves") or {}).items() if lf.get("type") == "learned"]
     src, psrc, msrc = (stage_path(cfg, s) for s in ("preprocess", "fit_potential", "fit_metric"))
     inputs: list[Path] = []
-    demos = pot = met = None
+    demos: Any = None
+    pot: Any = None
+    met: Any = None
     subs: list[str] = []
     if learned_kinds:
         demos, pot, met = read_artifact(src, "demos"), read_artifact(psrc, "potential"), read_artifact(msrc, "metric")

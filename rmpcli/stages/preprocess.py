@@ -188,15 +188,15 @@ def _robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, 
         ends = np.stack([x[-1, names.index(task.frame_point)] for x in x_proc])
         frames = np.repeat(virtual_frame(ends)[None], len(raw), axis=0)
     elif task.object_frame == "measured":
-        frames = []
+        measured = []
         for d in raw:
             f = Path(d.source)
             pose_file = f.with_name(f.stem + "_poses_world.csv")
             if not pose_file.is_file():
                 raise DemoError(f"{f}: task.object_frame=measured needs {pose_file.name} beside it")
             poses = load_door_poses(pose_file)
-            frames.append(measured_frame(poses["T_world_base"][0], poses["T_world_handle"][0]))
-        frames = np.stack(frames)
+            measured.append(measured_frame(poses["T_world_base"][0], poses["T_world_handle"][0]))
+        frames = np.stack(measured)
     else:
         raise ConfigError(f"task.object_frame={task.object_frame!r}; use virtual or measured")
     subs: dict = {}
