@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from helpers import rk4
 
 from rmpcli.learn.metric import CholeskyMetric
 from rmpcli.learn.potential import Potential
@@ -271,17 +272,7 @@ def _rollout_energy(tree, q, qd, dt, steps, energy=None):
     """RK4 rollout; energies (steps + 1, B)."""
     energy = energy or tree.energy
     out = [energy(q, qd)]
-    for _ in range(steps):
-        k1v, k1a = qd, tree.evaluate(q, qd)
-        k2v = qd + 0.5 * dt * k1a
-        k2a = tree.evaluate(q + 0.5 * dt * k1v, k2v)
-        k3v = qd + 0.5 * dt * k2a
-        k3a = tree.evaluate(q + 0.5 * dt * k2v, k3v)
-        k4v = qd + dt * k3a
-        k4a = tree.evaluate(q + dt * k3v, k4v)
-        q = q + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        qd = qd + dt / 6 * (k1a + 2 * k2a + 2 * k3a + k4a)
-        out.append(energy(q, qd))
+    q, qd = rk4(tree, q, qd, dt, steps, record=lambda qq, qqd: out.append(energy(qq, qqd)))
     return torch.stack(out), q, qd
 
 
