@@ -13,6 +13,7 @@ defaults:
   - simulate
   - evaluate
   - task: lasa
+  - scenario: nominal
   - profile: full
   - _self_
 

@@ -6,3 +6,16 @@ simulate:
   starts: demos         # demos: each demonstration's start
   max_starts: null      # limit the number of rollouts (smoke runs)
   record_every: 4       # store every k-th step
+  # robot=panda only (rmpcli/sim/robot.py): start sets, rates, scene checks, events
+  n_perturbed: 20       # starts=perturbed: this many starts, demo i mod K's start + uniform noise
+  perturbation: 0.1     # rad per joint, ± uniform (seeded by the top-level seed)
+  start_q: []           # starts=explicit: rows of 7 joint angles, rad
+  learned_rate: 50.0    # Hz, learned leaves (their root RMP held in between)
+  hand_rate: 1000.0     # Hz, hand-designed leaves (joint limits, damping, collision)
+  check_rate: 100.0     # Hz, PyBullet contact/clearance queries and the convergence check
+  stop_tolerance: 0.002 # m: converged when every learned control point is this close to its goal ...
+  stop_speed: 0.01      # rad/s: ... and every joint slower than this
+  contact_distance: 0.0 # m: a closest distance at or below this is a contact
+  max_clearance: 0.5    # m: clearances are capped here
+  gui: false            # PyBullet GUI for the first rollout (needs a display)
+  events: []            # [{type: move_object, at_fraction: 0.3, translate: [dx, dy, dz] m, rotate_deg: 10}, {type: add_obstacle, obstacle: NAME, at: 2.0}]

@@ -124,20 +124,33 @@ def shapes() -> None:
 
 @app.command()
 def bench(
-    suite: str = typer.Argument("lasa", help="lasa: all 26 LASA shapes with the GMR and DMP baselines"),
-    out: Path = typer.Option(Path("docs/benchmarks/lasa.md"), "--out", help="Markdown table to write"),
-    shapes_: str | None = typer.Option(None, "--shapes", help="comma-separated subset of shapes"),
-    baselines: bool = typer.Option(True, "--baselines/--no-baselines", help="run GMR and DMP too"),
+    suite: str = typer.Argument("lasa", help="lasa: all 26 LASA shapes with the GMR and DMP baselines; "
+                                "franka: the drawer and door experiments and ablations on the simulated Panda"),
+    out: Path | None = typer.Option(None, "--out", help="Markdown report to write (default "
+                                    "docs/benchmarks/<suite>.md)"),
+    shapes_: str | None = typer.Option(None, "--shapes", help="lasa: comma-separated subset of shapes"),
+    baselines: bool = typer.Option(True, "--baselines/--no-baselines", help="lasa: run GMR and DMP too"),
+    tasks: str | None = typer.Option(None, "--tasks", help="franka: comma-separated tasks (default both)"),
+    variants: str | None = typer.Option(None, "--variants", help="franka: comma-separated variants (default all)"),
     overrides: list[str] | None = typer.Argument(None, help="Hydra overrides for rmp's own runs"),
 ) -> None:
-    """Benchmarks (writes JSON next to the Markdown table)."""
+    """Benchmarks (writes JSON next to the Markdown report)."""
     _setup_logging(False, True)
-    if suite != "lasa":
-        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa")
-    from rmpcli.bench.lasa import run_lasa_bench
+    if suite not in ("lasa", "franka"):
+        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka")
+    out = out or Path(f"docs/benchmarks/{suite}.md")
 
-    sel = [s.strip() for s in shapes_.split(",")] if shapes_ else None
-    run_lasa_bench(out, sel, baselines, list(overrides or []))
+    def _list(v: str | None) -> list[str] | None:
+        return [x.strip() for x in v.split(",") if x.strip()] if v else None
+
+    if suite == "lasa":
+        from rmpcli.bench.lasa import run_lasa_bench
+
+        run_lasa_bench(out, _list(shapes_), baselines, list(overrides or []))
+    else:
+        from rmpcli.bench.franka import run_franka_bench
+
+        run_franka_bench(out, _list(tasks), _list(variants), list(overrides or []))
 
 
 def main() -> None:

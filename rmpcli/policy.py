@@ -215,11 +215,9 @@ def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_po
         elif kind == "collision":
             o = dict(spec["obstacles"][leaf["obstacle"]])  # {"shape": ..., constructor arguments}
             obst = obstacle_from_params(o)
-            radii = model.sphere_radii.tolist()
-            for r in sorted(set(radii)):  # one leaf per sphere radius, all its spheres in one pass
-                pts = [n_cp + i for i, ri in enumerate(radii) if ri == r]
-                tree.add_leaf(f"{name}@r{r:g}", SphereDistance(obst, r), L.CollisionAvoidance(**kw),
-                              parent=("fk", pts))
+            radii = model.sphere_radii.tolist()  # one leaf, all spheres in one pass (rows b·K + i)
+            tree.add_leaf(name, SphereDistance(obst, radii), L.CollisionAvoidance(**kw),
+                          parent=("fk", [n_cp + i for i in range(len(radii))]))
     return Policy(model, tree, object_maps, default_pose, spec)
 
 

@@ -9,3 +9,6 @@ simulate:
   max_starts: 2
   horizon_factor: 2.0
   dt: 0.01
+  record_every: 4
+  hand_rate: 100.0    # dt = 0.01 s: every step
+  check_rate: 50.0

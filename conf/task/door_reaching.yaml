@@ -12,6 +12,12 @@ task:
   object_frame: measured
   frame_point: gripper
   control_points: null
+  # PyBullet scene, object frame = each demonstration's measured handle frame. The handle is a
+  # vertical bar through the mean demonstrated gripper end point. No door panel: every vertical
+  # plane 2-4 cm behind the grasp point is crossed by the demonstrated arm (by >= 1.4 cm, scanned
+  # over all yaws), so a panel there would contradict the real recordings.
+  scene:
+    handle: {shape: cylinder, role: target, frame: object, position: [0.0429, 0.0205, 0.0435], radius: 0.01, length: 0.12}
 potential:
   sigma: 0.01
   eta: 100.0
@@ -19,4 +25,8 @@ preprocess:
   static_threshold: 0.01    # rad, joint space (1e-3 left slow creeping starts: a spurious minimum beside the nominal's start)
   endpoint_tolerance: 0.05
 evaluate:
-  converge_tolerance: 0.01
+  success_tolerance: 0.01  # m: every control point within 1 cm of its goal
+simulate:
+  dt: 0.001
+  record_every: 20
+  horizon_factor: 3.0

@@ -23,6 +23,7 @@ class TaskCfg:
     object_frame: str = "none"  # robot tasks: virtual | measured
     frame_point: str = "gripper"  # control point whose mean end point places a virtual frame
     control_points: list[str] | None = None  # subtasks of a robot task (null = all of the robot's)
+    scene: dict[str, Any] = field(default_factory=dict)  # PyBullet scene objects (rmpcli/sim/scene.py)
 
 
 @dataclass
@@ -100,15 +101,28 @@ class SimulateCfg:
     horizon_factor: float = 5.0
     damping: float = 10.0
     speed: Any = "auto"  # "auto" or a float
-    starts: str = "demos"
+    starts: str = "demos"  # demos | perturbed | explicit (robot tasks)
     max_starts: int | None = None
     record_every: int = 4
+    n_perturbed: int = 20
+    perturbation: float = 0.1  # rad, per joint, uniform
+    start_q: list[Any] = field(default_factory=list)
+    learned_rate: float = 50.0  # Hz
+    hand_rate: float = 1000.0  # Hz
+    check_rate: float = 100.0  # Hz
+    stop_tolerance: float = 0.002  # m
+    stop_speed: float = 0.01  # rad/s
+    contact_distance: float = 0.0  # m
+    max_clearance: float = 0.5  # m
+    gui: bool = False
+    events: list[Any] = field(default_factory=list)
 
 
 @dataclass
 class EvaluateCfg:
     n_resample: int = 250
     converge_tolerance: float = 1e-3
+    success_tolerance: float = 0.01  # m, robot tasks: every control point this close to its goal
 
 
 @dataclass
@@ -128,6 +142,7 @@ class RootCfg:
     run_dir: str = "outputs/run"
     seed: int = 0
     profile_name: str = "full"
+    scenario_name: str = "nominal"
 
 
 SOLVERS = ("CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP")
@@ -186,13 +201,22 @@ def validate(cfg: Any) -> None:
     _need(s.damping > 0, "simulate.damping", s.damping, "must be > 0 (1/s)")
     _need(s.speed == "auto" or (isinstance(s.speed, (int, float)) and s.speed > 0), "simulate.speed",
           s.speed, "use auto or a speed > 0 (task unit/s)")
-    _need(s.starts == "demos", "simulate.starts", s.starts, "use demos")
+    _need(s.starts in ("demos", "perturbed", "explicit"), "simulate.starts", s.starts,
+          "use demos, perturbed or explicit")
+    _need(s.starts == "demos" or cfg.robot.name == "panda", "simulate.starts", s.starts,
+          "only demos for robot=point (perturbed and explicit starts are joint-space, robot=panda)")
+    _need(s.n_perturbed >= 1, "simulate.n_perturbed", s.n_perturbed, "must be >= 1")
+    _need(s.perturbation >= 0, "simulate.perturbation", s.perturbation, "must be >= 0 (rad)")
+    _need(s.stop_tolerance > 0, "simulate.stop_tolerance", s.stop_tolerance, "must be > 0 (m)")
+    _need(s.stop_speed > 0, "simulate.stop_speed", s.stop_speed, "must be > 0 (rad/s)")
+    _need(s.max_clearance > 0, "simulate.max_clearance", s.max_clearance, "must be > 0 (m)")
     _need(s.max_starts is None or s.max_starts >= 1, "simulate.max_starts", s.max_starts, "null or >= 1")
     _need(s.record_every >= 1, "simulate.record_every", s.record_every, "must be >= 1")
     _need(cfg.build_tree.goal == "mean_shift", "build_tree.goal", cfg.build_tree.goal, "use mean_shift")
     e = cfg.evaluate
     _need(e.n_resample >= 2, "evaluate.n_resample", e.n_resample, "must be >= 2")
     _need(e.converge_tolerance > 0, "evaluate.converge_tolerance", e.converge_tolerance, "must be > 0")
+    _need(e.success_tolerance > 0, "evaluate.success_tolerance", e.success_tolerance, "must be > 0 (m)")
     _need(cfg.robot.name in ("point", "panda"), "robot", cfg.robot.name, "use point or panda")
     _need(t.source != "franka" or t.object_frame in ("virtual", "measured"), "task.object_frame", t.object_frame,
           "use virtual or measured for a robot task")

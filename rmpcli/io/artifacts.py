@@ -61,11 +61,11 @@ SCHEMA_VERSION: dict[str, int] = {
     "potential": 1,
     "metric": 1,
     "policy": 1,
-    "rollouts": 1,
+    "rollouts": 2,  # 2: robot rollouts in PyBullet scenes (contacts, clearance, stop times, start sets)
 }
 
 #: oldest schema version of each kind this rmpcli can still read
-MIN_SCHEMA_VERSION: dict[str, int] = dict.fromkeys(SCHEMA_VERSION, 1)
+MIN_SCHEMA_VERSION: dict[str, int] = {**dict.fromkeys(SCHEMA_VERSION, 1), "rollouts": 2}
 
 #: the command that produces each kind (named in "missing file" errors)
 KIND_PRODUCER: dict[str, str] = {

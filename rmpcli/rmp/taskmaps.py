@@ -21,6 +21,7 @@ Frames. :class:`RigidTransform` and the obstacles take points in the robot's *ba
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple, Protocol, runtime_checkable
 
 import torch
@@ -342,19 +343,32 @@ def obstacle_from_params(p: dict) -> Obstacle:
 
 
 class SphereDistance:
-    """Body sphere (centre x (B, 3) base frame, m; ``radius`` m) -> clearance to an obstacle.
+    """Body spheres (centres x (B, 3) base frame, m) -> clearance to an obstacle.
 
+    ``radius``: one radius (m) for every row, or a sequence of K radii for a multi-point leaf
+    whose rows are b·K + i (point i of batch element b, as :class:`~rmpcli.rmp.tree.RMPTree`
+    folds them), so spheres of every size are served by one leaf.
     y (B, 1) = signed distance from x to the obstacle surface − radius (m; negative =
     penetration), J (B, 1, 3) = ∇dᵀ, J̇ẋ (B, 1) = ẋᵀ ∇²d ẋ (m/s²).
     """
 
-    def __init__(self, obstacle: Obstacle, radius: float = 0.0) -> None:
+    def __init__(self, obstacle: Obstacle, radius: float | Sequence[float] = 0.0) -> None:
         self.obstacle = obstacle
-        self.radius = float(radius)
+        if isinstance(radius, (int, float)):
+            self.radius: float | list[float] = float(radius)
+            self._radii = None
+        else:
+            self.radius = [float(r) for r in radius]
+            self._radii = torch.tensor(self.radius, dtype=torch.float64)
 
     def __call__(self, x: torch.Tensor, xd: torch.Tensor) -> MapOutput:
         d, g, curv = self.obstacle.distance(x, xd)
-        return MapOutput((d - self.radius)[:, None], _dot(g, xd)[:, None], g[:, None, :], curv[:, None])
+        if self._radii is None:
+            y = d - float(self.radius)  # type: ignore[arg-type]
+        else:
+            k = self._radii.shape[0]
+            y = (d.reshape(-1, k) - self._radii.to(d.dtype)).reshape(-1)
+        return MapOutput(y[:, None], _dot(g, xd)[:, None], g[:, None, :], curv[:, None])
 
     def params(self) -> dict:
         return {"type": "sphere_distance", "radius": self.radius, "obstacle": self.obstacle.params()}

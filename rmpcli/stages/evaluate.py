@@ -51,6 +51,88 @@ def evaluate_rollouts(demos: Any, ro: Any, cfg: Any) -> list[dict]:
     return rows
 
 
+def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict]]:
+    """Robot rollouts: (per rollout × control point rows, per rollout rows).
+
+    Per control point (m): ``final_distance`` to its goal at the stop, ``dtw`` / ``dtw_per_point``
+    to the *nearest* demonstration (``dtw_own``: to the demo the start came from), Fréchet to the
+    nearest; ``dtw_aligned_per_point``: per point to the nearest demo translated to end at the
+    goal (the shape alone, without the demos' end-point spread). Per rollout: ``success`` (every
+    control point within ``evaluate.success_tolerance`` at the stop, no collision, no joint-limit
+    or velocity violation, not diverged),
+    ``time_to_converge`` (s, first time after which every point stays within the tolerance),
+    ``min_clearance`` (m, over the obstacles), ``min_joint_margin`` (rad), ``orientation_error_deg``
+    (angle between the final and the demonstrated fingertip axis, when both fingertips are
+    recorded), ``n_target_contacts``, ``stop_reason``.
+    """
+    n = int(cfg.evaluate.n_resample)
+    tol = float(cfg.evaluate.success_tolerance)
+    t = np.asarray(ro.data["t"])
+    subs = subtasks(ro)
+    shifts = {s: np.asarray(ro.attrs["goal_shift"][s]) for s in subs}
+    demo_paths = {}
+    for s in subs:
+        sub_d = demos.data["subtasks"][s]
+        paths = split(sub_d["raw_x"], sub_d["raw_offsets"])
+        demo_paths[s] = [p + sub_d["shift"][i] - shifts[s] for i, p in enumerate(paths)]
+    contacts = ro.data.get("contacts", {})
+    c_roll = np.asarray(contacts.get("rollout", np.zeros(0, dtype=np.int64)))
+    clearance = np.asarray(ro.data["clearance"]) if "clearance" in ro.data else None
+    rows, per_rollout = [], []
+    for r, di in enumerate(np.asarray(ro.data["demo_index"])):
+        finals: dict[str, np.ndarray] = {}
+        dist_t = []
+        for s in subs:
+            x = np.asarray(ro.data["subtasks"][s]["x"][r])
+            keep = np.isfinite(x).all(1)
+            path = x[keep]
+            finals[s] = path[-1]
+            dist_t.append(np.where(keep, np.linalg.norm(np.where(keep[:, None], x, 0.0), axis=1), np.nan))
+            cmps = [compare_paths(path, dp, n=n) for dp in demo_paths[s]]
+            best = int(np.argmin([c["dtw"] for c in cmps]))
+            # the same, against the demos translated to end at the leaf's goal: the shape alone,
+            # without the spread of the demonstrated end points around their mean
+            sub_d = demos.data["subtasks"][s]
+            aligned = min(compare_paths(path, dp, n=n)["dtw"] for dp in split(sub_d["raw_x"], sub_d["raw_offsets"]))
+            rows.append({"rollout": r, "demo": int(di), "subtask": s, "dtw": cmps[best]["dtw"],
+                         "dtw_per_point": cmps[best]["dtw"] / n, "nearest_demo": best,
+                         "dtw_aligned_per_point": aligned / n,
+                         "dtw_own": cmps[int(di)]["dtw"] / n if di >= 0 else None,
+                         "frechet": cmps[best]["frechet"], "swept_area": cmps[best]["swept_area"],
+                         "final_distance": float(np.linalg.norm(path[-1])),
+                         "converged": bool(np.linalg.norm(path[-1]) < tol),
+                         "horizon": float(ro.data["horizon"][r]), "stop_reason": str(ro.data["stop_reason"][r])})
+        d_all = np.fmax.reduce(np.stack(dist_t), axis=0)  # (S,) worst point per sample (NaN after the stop)
+        valid = np.isfinite(d_all)
+        outside = np.flatnonzero(valid & (d_all >= tol))
+        last_valid = np.flatnonzero(valid)[-1]
+        t_conv = None if outside.size and outside[-1] >= last_valid else (
+            float(t[outside[-1] + 1]) if outside.size else 0.0)
+        why = str(ro.data["stop_reason"][r])
+        margin = float(np.asarray(ro.data["joint_margin"])[r])
+        within = all(np.linalg.norm(v) < tol for v in finals.values())
+        clear = None
+        if clearance is not None and clearance.shape[-1] and np.isfinite(clearance[r]).any():
+            clear = float(np.nanmin(clearance[r]))
+        orient = None
+        if "finger_left" in finals and "finger_right" in finals:
+            goal_axis = shifts["finger_left"] - shifts["finger_right"]
+            axis = finals["finger_left"] + shifts["finger_left"] - finals["finger_right"] - shifts["finger_right"]
+            cosang = float(np.dot(goal_axis, axis) / (np.linalg.norm(goal_axis) * np.linalg.norm(axis)))
+            orient = float(np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))))
+        bodies = np.asarray(contacts.get("body", []))[c_roll == r] if c_roll.size else np.zeros(0)
+        per_rollout.append({
+            "rollout": r, "demo": int(di), "success": bool(within and why in ("converged", "timeout") and margin >= 0),
+            "stop_reason": why, "stop_time": float(ro.data["stop_time"][r]), "time_to_converge": t_conv,
+            "max_final_distance": float(max(np.linalg.norm(v) for v in finals.values())),
+            "min_clearance": clear, "min_joint_margin": margin,
+            "max_speed_ratio": float(np.asarray(ro.data["max_speed_ratio"])[r]),
+            "orientation_error_deg": orient, "n_contacts": int(len(bodies)),
+            "contact_bodies": sorted({b.decode() if isinstance(b, bytes) else str(b) for b in bodies}),
+        })
+    return rows, per_rollout
+
+
 def run(cfg: Any, force: bool = False) -> Path:
     import pandas as pd
 
@@ -61,9 +143,13 @@ def run(cfg: Any, force: bool = False) -> Path:
     ensure_outputs_free([out, csv], force)
     demos = read_artifact(src, "demos")
     ro = read_artifact(rsrc, "rollouts")
-    rows = evaluate_rollouts(demos, ro, cfg)
+    robot = ro.attrs.get("robot") == "panda"
+    if robot:
+        rows, per_rollout = evaluate_robot(demos, ro, cfg)
+    else:
+        rows, per_rollout = evaluate_rollouts(demos, ro, cfg), []
     df = pd.DataFrame(rows)
-    agg = {
+    agg: dict[str, Any] = {
         "n_rollouts": int(df["rollout"].nunique()),
         "n_converged": int(df.groupby("rollout")["converged"].all().sum()),
         "mean_dtw": float(df["dtw"].mean()),
@@ -73,19 +159,37 @@ def run(cfg: Any, force: bool = False) -> Path:
         "max_final_distance": float(df["final_distance"].max()),
         "mean_final_distance": float(df["final_distance"].mean()),
     }
-    if "joint_margin" in ro.data:
-        agg["min_joint_margin"] = float(np.min(ro.data["joint_margin"]))
-        agg["n_limit_violations"] = int((np.asarray(ro.data["joint_margin"]) < 0).sum())
+    if robot:
+        pr = pd.DataFrame(per_rollout)
+        clear = pr["min_clearance"].dropna()
+        orient = pr["orientation_error_deg"].dropna()
+        agg.update({
+            "n_success": int(pr["success"].sum()), "success_rate": float(pr["success"].mean()),
+            "min_joint_margin": float(pr["min_joint_margin"].min()),
+            "n_limit_violations": int((pr["min_joint_margin"] < 0).sum()),
+            "n_collisions": int((pr["stop_reason"] == "collision").sum()),
+            "min_clearance": float(clear.min()) if len(clear) else None,
+            "mean_orientation_error_deg": float(orient.mean()) if len(orient) else None,
+            "max_orientation_error_deg": float(orient.max()) if len(orient) else None,
+            "mean_time_to_converge": float(pr["time_to_converge"].dropna().mean())
+            if pr["time_to_converge"].notna().any() else None,
+            "stop_reasons": {str(k): int(v) for k, v in pr["stop_reason"].value_counts().items()},
+        })
     per_sub = {
         s: {"n": int(len(g)), "n_converged": int(g["converged"].sum()), "dtw": float(g["dtw"].mean()),
             "dtw_per_point": float(g["dtw_per_point"].mean()), "frechet": float(g["frechet"].mean()),
-            "max_final_distance": float(g["final_distance"].max())}
+            "max_final_distance": float(g["final_distance"].max()),
+            "mean_final_distance": float(g["final_distance"].mean()),
+            **({"dtw_aligned_per_point": float(g["dtw_aligned_per_point"].mean())} if robot else {})}
         for s, g in df.groupby("subtask", sort=False)
     }
     result = {"task": ro.attrs["task"], "per_subtask": per_sub, "units": ro.attrs.get("units"), "aggregate": agg,
-              "rollouts": rows,
-              "converge_tolerance": float(cfg.evaluate.converge_tolerance),
+              "rollouts": rows, "per_rollout": per_rollout,
+              "converge_tolerance": float(cfg.evaluate.success_tolerance if robot else cfg.evaluate.converge_tolerance),
               "n_resample": int(cfg.evaluate.n_resample)}
+    if robot:  # one CSV row per rollout × control point, with that rollout's outcome
+        extra = pd.DataFrame(per_rollout).drop(columns=["demo", "stop_reason", "contact_bodies"])
+        df = df.merge(extra, on="rollout", how="left")
     write_text_atomic(csv, df.to_csv(index=False), force=force)
     write_json_atomic(out, result, force=force)
     log.info("evaluate: %d/%d converged, mean DTW %.4g", agg["n_converged"], agg["n_rollouts"], agg["mean_dtw"])

@@ -35,33 +35,66 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     return metrics
 
 
+def _robot_lines(metrics: dict) -> list[str]:
+    agg = metrics["aggregate"]
+    mm = 1e3
+
+    def opt(v, fmt, scale=1.0, unit=""):
+        return "—" if v is None else f"{v * scale:{fmt}}{unit}"
+
+    lines = [
+        "PyBullet scene, kinematic whole-robot rollouts of the compiled RMPflow policy "
+        "(learned leaves at the learned rate, hand-designed leaves at the integration rate).",
+        "",
+        "| control point | final error mean / max (mm) | DTW to nearest demo per point (mm) | Fréchet (mm) |",
+        "|---|---|---|---|",
+    ]
+    for s, v in metrics["per_subtask"].items():
+        lines.append(f"| {s} | {v['mean_final_distance'] * mm:.2f} / {v['max_final_distance'] * mm:.2f} | "
+                     f"{v['dtw_per_point'] * mm:.1f} | {v['frechet'] * mm:.1f} |")
+    reasons = ", ".join(f"{k} {v}" for k, v in agg.get("stop_reasons", {}).items())
+    lines += [
+        "",
+        "| outcome | value |",
+        "|---|---|",
+        f"| success (every point < {metrics['converge_tolerance'] * mm:g} mm, no collision, no limit) | "
+        f"{agg['n_success']}/{agg['n_rollouts']} |",
+        f"| stop reasons | {reasons} |",
+        f"| mean time to converge | {opt(agg.get('mean_time_to_converge'), '.2f', unit=' s')} |",
+        f"| min clearance to obstacles | {opt(agg.get('min_clearance'), '.1f', mm, ' mm')} |",
+        f"| collisions | {agg['n_collisions']} |",
+        f"| min joint-limit margin | {agg['min_joint_margin']:.3f} rad ({agg['n_limit_violations']} violations) |",
+        f"| fingertip-axis (wrist) error at the stop, mean / max | "
+        f"{opt(agg.get('mean_orientation_error_deg'), '.2f')} / "
+        f"{opt(agg.get('max_orientation_error_deg'), '.2f')} deg |",
+        "",
+    ]
+    return lines
+
+
 def _summary(cfg: Any, metrics: dict, times: dict) -> str:
     agg = metrics["aggregate"]
     u = metrics.get("units") or ""
-    lines = [
-        f"# rmp run: {metrics['task']} ({cfg.profile_name} profile)",
-        "",
-        f"Run folder: `{cfg.run_dir}`",
-        "",
-        *(["Whole-robot rollouts of the compiled RMPflow policy (kinematic integration of q̈ in torch; "
-           "PyBullet scenes come next). Minimum joint-limit margin: "
-           f"{metrics['aggregate'].get('min_joint_margin', float('nan')):.3f} rad.", ""]
-          if cfg.robot.name == "panda" else []),
-        "Per subtask: " + ", ".join(
-            f"{s}: {v['n_converged']}/{v['n']} converged, DTW/pt {v['dtw_per_point']:.3g} {u}"
-            for s, v in metrics.get("per_subtask", {}).items()),
-        "",
-        "| metric | value |",
-        "|---|---|",
-        f"| rollouts converged (< {metrics['converge_tolerance']:g} {u}) | {agg['n_converged']}/{agg['n_rollouts']} |",
-        f"| mean DTW ({metrics['n_resample']} pts, accumulated) | {agg['mean_dtw']:.4g} {u} |",
-        f"| mean DTW per point | {agg['mean_dtw_per_point']:.3g} {u} |",
-        f"| mean discrete Fréchet | {agg['mean_frechet']:.4g} {u} |",
-        f"| mean swept area | {agg['mean_swept_area']:.4g} {u}² |",
-        f"| max final distance to goal | {agg['max_final_distance']:.3g} {u} |",
-        "",
-        "| stage | output | time (s) |",
-        "|---|---|---|",
-    ]
+    head = [f"# rmp run: {metrics['task']} ({cfg.profile_name} profile)", "", f"Run folder: `{cfg.run_dir}`", ""]
+    if cfg.robot.name == "panda":
+        lines = head + _robot_lines(metrics)
+    else:
+        lines = head + [
+            "Per subtask: " + ", ".join(
+                f"{s}: {v['n_converged']}/{v['n']} converged, DTW/pt {v['dtw_per_point']:.3g} {u}"
+                for s, v in metrics.get("per_subtask", {}).items()),
+            "",
+            "| metric | value |",
+            "|---|---|",
+            f"| rollouts converged (< {metrics['converge_tolerance']:g} {u}) | "
+            f"{agg['n_converged']}/{agg['n_rollouts']} |",
+            f"| mean DTW ({metrics['n_resample']} pts, accumulated) | {agg['mean_dtw']:.4g} {u} |",
+            f"| mean DTW per point | {agg['mean_dtw_per_point']:.3g} {u} |",
+            f"| mean discrete Fréchet | {agg['mean_frechet']:.4g} {u} |",
+            f"| mean swept area | {agg['mean_swept_area']:.4g} {u}² |",
+            f"| max final distance to goal | {agg['max_final_distance']:.3g} {u} |",
+            "",
+        ]
+    lines += ["| stage | output | time (s) |", "|---|---|---|"]
     lines += [f"| {s} | `{'/'.join(STAGE_FILES[s])}` | {times[s]:.2f} |" for s in ORDER if s in times]
     return "\n".join(lines) + "\n"

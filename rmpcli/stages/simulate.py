@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from rmpcli.errors import ConfigError
 from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
 from rmpcli.progress import progress_bar
 from rmpcli.rmp.learned import LearnedLeaf
@@ -77,55 +78,158 @@ def run(cfg: Any, force: bool = False) -> Path:
     return out
 
 
-def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
-    """Whole-robot rollouts of the compiled policy (kinematic: q̈ integrated in torch).
+def _every(rate_hz: float, dt: float, key: str) -> int:
+    """Steps of ``dt`` between evaluations at ``rate_hz``; a whole number or a ConfigError."""
+    if rate_hz <= 0:
+        raise ConfigError(f"{key}={rate_hz!r} must be > 0 (Hz)")
+    n = 1.0 / (rate_hz * dt)
+    if n < 1 - 1e-9 or abs(n - round(n)) > 1e-6:
+        raise ConfigError(f"{key}={rate_hz:g} Hz is not 1/(k·simulate.dt) for a whole k >= 1 (simulate.dt={dt:g} s, "
+                          f"i.e. at most {1 / dt:g} Hz); e.g. {1 / dt:g}, {1 / (2 * dt):g}, {1 / (20 * dt):g}")
+    return int(round(n))
 
-    Extra layout for ``robot=panda``: ``q``, ``qd`` (R, S, 7) rad, rad/s; ``joint_margin``
-    (R,) rad, the smallest distance to a joint limit over the rollout; per subtask ``x`` (R, S, 3)
-    m in the learned leaf's frame (object frame shifted by the leaf's goal, so the goal is the
-    origin); attrs ``goal_shift`` {subtask: (3,) m}.
+
+def robot_starts(sc: Any, q_demo: np.ndarray, durations: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start set of ``simulate.starts``: (q0 (R, 7) rad, demo_index (R,) (-1: none), horizon (R,) s).
+
+    ``demos``: each demonstration's start. ``perturbed``: ``n_perturbed`` starts, demo
+    ``i mod K``'s start plus a seeded uniform perturbation of ±``perturbation`` rad per joint,
+    clipped 0.01 rad inside the limits. ``explicit``: the rows of ``start_q``.
+    """
+    k = len(q_demo)
+    if sc.starts == "demos":
+        q0, di = q_demo, np.arange(k)
+    elif sc.starts == "perturbed":
+        rng = np.random.default_rng(seed)
+        di = np.arange(int(sc.n_perturbed)) % k
+        q0 = q_demo[di] + rng.uniform(-sc.perturbation, sc.perturbation, size=(len(di), q_demo.shape[1]))
+        q0 = np.clip(q0, lower + 0.01, upper - 0.01)
+    else:
+        q0 = np.asarray(sc.start_q, dtype=np.float64)
+        if q0.ndim != 2 or q0.shape[1] != q_demo.shape[1] or not np.isfinite(q0).all():
+            raise ConfigError(f"simulate.start_q must be a list of rows of {q_demo.shape[1]} finite joint angles "
+                              f"(rad); got shape {q0.shape}")
+        out = np.flatnonzero(((q0 < lower) | (q0 > upper)).any(1))
+        if out.size:
+            raise ConfigError(f"simulate.start_q[{out[0]}] = {q0[out[0]].round(4).tolist()} is outside the joint "
+                              f"limits [{lower.round(4).tolist()}, {upper.round(4).tolist()}] rad")
+        di = np.full(len(q0), -1)
+    if sc.max_starts is not None:
+        q0, di = q0[: int(sc.max_starts)], di[: int(sc.max_starts)]
+    dur = np.where(di >= 0, durations[np.maximum(di, 0)], durations.mean())
+    return q0, di, sc.horizon_factor * dur
+
+
+def _events(sc: Any, poses: np.ndarray, durations: np.ndarray, obstacles: dict) -> list:
+    """``simulate.events`` -> sim.robot.Event list (times per rollout, s)."""
+    from rmpcli.sim.robot import Event
+    from rmpcli.sim.scene import rpy_matrix
+
+    out = []
+    for i, ev in enumerate(sc.events or []):
+        key = f"simulate.events[{i}]"
+        kind = ev.get("type")
+        if kind not in ("move_object", "add_obstacle"):
+            raise ConfigError(f"{key}.type={kind!r}; use move_object or add_obstacle")
+        if (ev.get("at") is None) == (ev.get("at_fraction") is None):
+            raise ConfigError(f"{key}: give exactly one of at (s) or at_fraction (of the rollout's demo duration)")
+        at = (np.full(len(poses), float(ev["at"])) if ev.get("at") is not None
+              else float(ev["at_fraction"]) * durations)
+        if kind == "move_object":
+            shift = np.asarray(ev.get("translate", [0, 0, 0]), dtype=np.float64)
+            rot = rpy_matrix(np.radians([0.0, 0.0, float(ev.get("rotate_deg", 0.0))]))
+            T = np.repeat(np.eye(4)[None], len(poses), axis=0)
+            for r, P in enumerate(poses):  # rotate about the vertical through the object's origin, then translate
+                o = P[:3, 3]
+                T[r, :3, :3] = rot
+                T[r, :3, 3] = o - rot @ o + shift
+            out.append(Event("move_object", at, T=T))
+        else:
+            name = ev.get("obstacle")
+            if name not in obstacles:
+                raise ConfigError(f"{key}.obstacle={name!r} is not declared under tree.obstacles "
+                                  f"({', '.join(obstacles) or 'none declared'})")
+            out.append(Event("add_obstacle", at, obstacle=str(name)))
+    return out
+
+
+def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
+    """Whole-robot rollouts of the compiled policy in PyBullet scenes (rmpcli.sim.robot).
+
+    Layout for ``robot=panda`` (kind ``rollouts``): ``t`` (S,) s; ``q``, ``qd`` (R, S, 7) rad,
+    rad/s; per subtask (every control point with demonstrations, learned or not)
+    ``subtasks/s/x`` (R, S, 3) m, the point in the object frame current at that time, shifted by
+    its goal (the mean demonstrated end point: the goal is the origin), ``subtasks/s/energy``
+    (R, S) the tree's Lyapunov function; ``clearance`` (R, S, O) m to each obstacle (attrs
+    ``obstacles``; NaN where not checked); ``joint_margin`` (R,) rad the smallest distance to a
+    joint limit over every step; ``max_speed_ratio`` (R,) max |q̇|/limit; ``stop_reason`` (R,);
+    ``stop_time`` (R,) s; ``demo_index`` (R,) (-1 = explicit start); ``horizon`` (R,) s;
+    ``start_q`` (R, 7) rad; ``object_pose_start``, ``object_pose_end`` (R, 4, 4) T_base_object;
+    contacts as parallel arrays ``contacts/{rollout (N,), time (N,) s, body (N,), distance (N,) m}``.
+    attrs ``goal_shift`` {subtask: (3,) m}, ``learned`` (subtasks with a learned leaf), rates.
     """
     from rmpcli.policy import load_policy
+    from rmpcli.sim.robot import rollout_robot
+    from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects, scene_urdf
 
     src, tsrc = stage_path(cfg, "preprocess"), stage_path(cfg, "build_tree")
+    sc = cfg.simulate
+    learned_every = _every(sc.learned_rate, sc.dt, "simulate.learned_rate")
+    hand_every = _every(sc.hand_rate, sc.dt, "simulate.hand_rate")
+    check_every = _every(sc.check_rate, sc.dt, "simulate.check_rate")
+    task_objects = parse_task_objects(cfg.task.scene)
     demos = read_artifact(src, "demos")
     pol_art = read_artifact(tsrc, "policy")
     policy = load_policy(tsrc)
-    sc = cfg.simulate
     torch.set_num_threads(1)
-    q0 = np.asarray(pol_art.data["start_q"])
-    idx = np.arange(len(q0) if sc.max_starts is None else min(len(q0), int(sc.max_starts)))
-    horizon = sc.horizon_factor * np.asarray(demos.data["duration"])[idx]
-    n_steps = int(np.ceil(horizon.max() / sc.dt))
-    poses = np.asarray(pol_art.data["object_poses"])[idx]
-    policy.set_object_pose(np.repeat(poses, 1, axis=0) if len(poses) == len(idx) else poses[0])
-    with progress_bar("simulate [panda]", n_steps) as advance:
-        ro = rollout(lambda q, qd: policy.tree.evaluate(q, qd), q0[idx], dt=sc.dt, n_steps=n_steps,
-                     energy=policy.tree.energy, record_every=sc.record_every, diverge_radius=50.0, progress=advance)
     model = policy.model
     lower, upper = model.lower.numpy(), model.upper.numpy()
-    q = ro.x.transpose(1, 0, 2)  # (R, S, 7)
-    margin = np.minimum(q - lower, upper - q).min(axis=(1, 2))
-    data: dict = {"subtasks": {}, "demo_index": idx, "horizon": horizon, "t": ro.t, "q": q,
-                  "qd": ro.xd.transpose(1, 0, 2), "joint_margin": margin}
-    shifts = {}
-    with torch.no_grad():
-        pts, _, _ = model.forward(torch.as_tensor(q.reshape(-1, 7), dtype=model.dtype))
-    pts = pts.numpy().reshape(q.shape[0], q.shape[1], -1, 3)
-    for name, meta in pol_art.attrs["learned"].items():
-        s = meta["subtask"]
-        k = model.point_names.index(s)
-        gshift = np.asarray(pol_art.data["learned"][name]["goal_shift"])
-        R, t = poses[:, :3, :3], poses[:, :3, 3]
-        y = np.einsum("rji,rsj->rsi", R, pts[:, :, k] - t[:, None]) - gshift
-        data["subtasks"][s] = {"x": y, "xd": np.zeros_like(y), "energy": ro.energy.T}
-        shifts[s] = gshift.tolist()
-    reasons = np.array(ro.stop_reason)
-    reasons[(reasons == "timeout") & (margin < 0)] = "limit"
-    data["stop_reason"] = reasons.astype(str)
-    attrs = {"task": demos.attrs["task"], "subtasks": list(data["subtasks"]), "robot": "panda",
-             "space": "joint", "dt": sc.dt, "units": demos.attrs["units"], "goal_shift": shifts,
-             "integration": "kinematic (torch), no pybullet"}
+    durations = np.asarray(demos.data["duration"])
+    q0, idx, horizon = robot_starts(sc, np.asarray(pol_art.data["start_q"]), durations, lower, upper, int(cfg.seed))
+    all_poses = np.asarray(pol_art.data["object_poses"])
+    poses = np.stack([all_poses[i] if i >= 0 else pol_art.data["default_object_pose"] for i in idx])
+    obstacles = policy.spec.get("obstacles", {})
+    events = _events(sc, poses, np.where(idx >= 0, durations[np.maximum(idx, 0)], durations.mean()), obstacles)
+    objects = task_objects + obstacle_objects(obstacles)
+    cps = [s for s in subtasks(demos) if s in model.point_names[: model.n_control_points]]
+    learned = [m["subtask"] for m in pol_art.attrs["learned"].values()]
+    goal_shift = {s: np.asarray(demos.data["subtasks"][s]["shift"]).mean(axis=0) for s in cps}
+    scenes = [Scene(objects, poses[r], urdf=scene_urdf(cfg.robot), finger_opening=model.finger_opening,
+                    gui=bool(sc.gui) and r == 0) for r in range(len(q0))]
+    n_steps = int(np.ceil(horizon.max() / sc.dt))
+    try:
+        with progress_bar("simulate [panda]", n_steps) as advance:
+            ro = rollout_robot(policy, q0, poses, horizon, dt=sc.dt, learned_every=learned_every,
+                               hand_every=hand_every, check_every=check_every, record_every=sc.record_every,
+                               scenes=scenes, obstacle_names=list(obstacles), events=events,
+                               point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift,
+                               stop_points=learned or None, stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed,
+                               contact_distance=sc.contact_distance, max_clearance=sc.max_clearance,
+                               progress=advance)
+    finally:
+        for s_ in scenes:
+            s_.close()
+    data: dict = {"subtasks": {}, "demo_index": idx, "horizon": horizon, "t": ro.t, "q": ro.q, "qd": ro.qd,
+                  "joint_margin": ro.min_margin, "max_speed_ratio": ro.max_speed_ratio,
+                  "stop_reason": np.asarray(ro.stop_reason).astype(str), "stop_time": ro.stop_time,
+                  "start_q": q0, "object_pose_start": poses, "object_pose_end": ro.object_pose,
+                  "clearance": ro.clearance}
+    for c, s in enumerate(cps):
+        data["subtasks"][s] = {"x": ro.points[:, :, c], "energy": ro.energy}
+    cont = ro.contacts
+    data["contacts"] = {"rollout": np.asarray([c[0] for c in cont], dtype=np.int64),
+                        "time": np.asarray([c[1] for c in cont], dtype=np.float64),
+                        "body": np.asarray([c[2] for c in cont], dtype=str) if cont else np.zeros(0, dtype="S1"),
+                        "distance": np.asarray([c[3] for c in cont], dtype=np.float64)}
+    attrs = {"task": demos.attrs["task"], "subtasks": cps, "learned": learned, "robot": "panda", "space": "joint",
+             "dt": sc.dt, "units": demos.attrs["units"], "goal_shift": {s: v.tolist() for s, v in goal_shift.items()},
+             "obstacles": list(obstacles), "objects": {o.name: o.role for o in objects}, "starts": sc.starts,
+             "rates_hz": {"integration": 1.0 / sc.dt, "learned": sc.learned_rate, "hand_designed": sc.hand_rate,
+                          "scene_checks": sc.check_rate},
+             "integration": "kinematic: semi-implicit Euler of the policy's q̈ in torch, joints set in PyBullet"}
     write_artifact(out, new_artifact("rollouts", cfg, [src, tsrc], attrs, data), force=force)
-    log.info("simulate[panda]: %d rollouts x %d steps, min joint margin %.3f rad", len(idx), n_steps, margin.min())
+    counts = {r: ro.stop_reason.count(r) for r in sorted(set(ro.stop_reason))}
+    log.info("simulate[panda]: %d rollouts (%s), min joint margin %.3f rad, %d contacts", len(q0), counts,
+             ro.min_margin.min(), len(cont))
     return out

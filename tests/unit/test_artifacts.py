@@ -380,7 +380,7 @@ _KILL_CHILD = textwrap.dedent(
     from rmpcli.io import Artifact, write_artifact
     # 200 datasets of 1 MiB (131072 float64 each): ~200 MiB, written one after another
     chunks = {f"c{i:03d}": np.full(1 << 17, float(i)) for i in range(200)}
-    art = Artifact("rollouts", 1, {}, {"chunks": chunks}, {})
+    art = Artifact("rollouts", 2, {}, {"chunks": chunks}, {})
     print("ready", flush=True)
     while True:
         write_artifact(Path(sys.argv[1]), art, force=True)

@@ -1,0 +1,199 @@
+"""``rmp bench franka``: the paper's experiments and ablations on the simulated Panda.
+
+For each task (drawer_closing, door_reaching) and each variant, a run folder under
+``outputs/bench/franka/<task>/<variant>``:
+
+- ``nominal``: the full pipeline from the shipped demonstrations, rollouts from the 6 demo starts;
+- ``perturbed``: the same policy from 20 seeded starts (each joint ±0.1 rad), ``scenario=perturbed``;
+- ``obstacle`` (drawer): a bar across the demonstrated path + a collision RMP, ``scenario=drawer_obstacle``;
+- ``moved`` (door): the handle turns 10° and moves 5 cm at 30 % of the run, ``scenario=door_moved``;
+- ``gripper_only`` (ablation): one learned leaf on the gripper centre, ``tree=<task>_gripper``;
+- ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``.
+
+Stages a variant shares with ``nominal`` (preprocess, select-nominal, fits, the compiled policy)
+are copied from it rather than recomputed: they are deterministic for the same config and seed
+(the reproducibility test checks it). Writes a Markdown report and a JSON file beside it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import platform
+import shutil
+import time
+from pathlib import Path
+
+from rmpcli.config.compose import compose
+from rmpcli.stages.common import STAGE_FILES
+from rmpcli.stages.pipeline import ORDER, run_all
+
+#: variant -> (overrides, first stage to recompute); the stages before it are copied from nominal
+VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
+    "drawer_closing": {
+        "nominal": ([], "preprocess"),
+        "perturbed": (["scenario=perturbed"], "simulate"),
+        "obstacle": (["scenario=drawer_obstacle"], "build_tree"),
+        "gripper_only": (["tree=drawer_gripper"], "build_tree"),
+        "identity_metric": (["metric=identity"], "fit_metric"),
+    },
+    "door_reaching": {
+        "nominal": ([], "preprocess"),
+        "perturbed": (["scenario=perturbed"], "simulate"),
+        "moved": (["scenario=door_moved"], "simulate"),
+        "gripper_only": (["tree=door_gripper"], "build_tree"),
+        "identity_metric": (["metric=identity"], "fit_metric"),
+    },
+}
+
+
+def _run_variant(task: str, variant: str, root: Path, overrides: list[str]) -> tuple[dict, float]:
+    extra, first = VARIANTS[task][variant]
+    run_dir = root / task / variant
+    cfg = compose([f"task={task}", f"run_dir={run_dir}", *extra, *overrides])
+    t0 = time.perf_counter()
+    if first == "preprocess":
+        metrics = run_all(cfg, force=True, quiet=True)
+    else:
+        base = root / task / "nominal"
+        for stage in ORDER[: ORDER.index(first)]:
+            sub, name = STAGE_FILES[stage]
+            (run_dir / sub).mkdir(parents=True, exist_ok=True)
+            shutil.copy2(base / sub / name, run_dir / sub / name)
+        for stage in ORDER[ORDER.index(first):]:
+            importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=True)
+        sub, name = STAGE_FILES["evaluate"]
+        metrics = json.loads((run_dir / sub / name).read_text())
+    return metrics, time.perf_counter() - t0
+
+
+def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] | None, overrides: list[str],
+                     root: Path = Path("outputs/bench/franka")) -> dict:
+    import torch
+
+    from rmpcli.errors import ConfigError
+    from rmpcli.progress import progress_bar
+
+    tasks = tasks or list(VARIANTS)
+    bad = [t for t in tasks if t not in VARIANTS]
+    if bad:
+        raise ConfigError(f"--tasks: unknown task {bad[0]!r}; available: {', '.join(VARIANTS)}")
+    jobs = []
+    for t in tasks:
+        sel = variants or list(VARIANTS[t])
+        unknown = [v for v in sel if v not in VARIANTS[t] and not any(v in VARIANTS[u] for u in tasks)]
+        if unknown:
+            valid = sorted({v for u in tasks for v in VARIANTS[u]})
+            raise ConfigError(f"--variants: unknown variant {unknown[0]!r}; available: {', '.join(valid)}")
+        sel = [v for v in sel if v in VARIANTS[t]]
+        if sel and sel[0] != "nominal" and not (root / t / "nominal" / STAGE_FILES["build_tree"][0]).is_dir():
+            sel = ["nominal", *sel]  # the others copy its stages
+        jobs += [(t, v) for v in sel]
+    results: dict = {t: {} for t in tasks}
+    with progress_bar("franka variants", len(jobs)) as advance:
+        for i, (t, v) in enumerate(jobs):
+            metrics, wall = _run_variant(t, v, root, overrides)
+            results[t][v] = {"aggregate": metrics["aggregate"], "per_subtask": metrics["per_subtask"],
+                             "wall_s": wall, "overrides": VARIANTS[t][v][0]}
+            advance(i + 1)
+    meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
+            "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
+    out_md.parent.mkdir(parents=True, exist_ok=True)
+    out_md.with_suffix(".json").write_text(json.dumps({"meta": meta, "tasks": results}, indent=1))
+    out_md.write_text(markdown(results, meta))
+    print(out_md.read_text())
+    return results
+
+
+def _mm(v: float | None, fmt: str = ".1f") -> str:
+    return "—" if v is None else f"{v * 1e3:{fmt}}"
+
+
+def markdown(results: dict, meta: dict) -> str:
+    lines = [
+        "# Franka experiments in PyBullet (drawer closing, door reaching)",
+        "",
+        "Produced by `rmp bench franka` from the shipped real demonstrations (6 per task). Kinematic",
+        "whole-robot rollouts at 1 kHz in a PyBullet scene, learned leaves at 50 Hz, hand-designed",
+        "leaves at 1 kHz, contacts and clearances queried at 100 Hz. Success = every control point",
+        "within 1 cm of its goal at the stop, no collision, no joint-limit or velocity violation.",
+        "Final errors and DTW in mm (DTW = accumulated cost over 250 arc-length points / 250: the mean",
+        "distance per point to the *nearest* demonstration); the wrist error is the angle between the",
+        "final and the demonstrated fingertip axis.",
+        f"Machine: {meta['machine']}, Python {meta['python']}, torch {meta['torch']}, {meta['threads']} thread(s).",
+        "",
+    ]
+    for task, variants in results.items():
+        lines += [f"## {task}", "",
+                  "| variant | overrides | success | final error mean per point g / fl / fr (mm) | "
+                  "DTW per point g / fl / fr (mm) | wrist error mean / max (deg) | min clearance (mm) | "
+                  "min joint margin (rad) | stop reasons | wall (s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for v, r in variants.items():
+            a, ps = r["aggregate"], r["per_subtask"]
+            pts = [p for p in ("gripper", "finger_left", "finger_right") if p in ps]
+            fin = " / ".join(_mm(ps[p]["mean_final_distance"], ".2f") for p in pts)
+            dtw = " / ".join(_mm(ps[p]["dtw_per_point"]) for p in pts)
+            wr = ("—" if a.get("mean_orientation_error_deg") is None
+                  else f"{a['mean_orientation_error_deg']:.2f} / {a['max_orientation_error_deg']:.2f}")
+            stops = ", ".join(f"{k} {n}" for k, n in a.get("stop_reasons", {}).items())
+            lines.append(f"| {v} | `{' '.join(r['overrides']) or '—'}` | {a['n_success']}/{a['n_rollouts']} | {fin} | "
+                         f"{dtw} | {wr} | {_mm(a.get('min_clearance'))} | {a['min_joint_margin']:.3f} | {stops} | "
+                         f"{r['wall_s']:.0f} |")
+        lines.append("")
+    lines += _targets(results) + NOTES
+    return "\n".join(lines) + "\n"
+
+
+def _targets(results: dict) -> list[str]:
+    """The issue's bar, checked on these numbers (a row per target that could be evaluated)."""
+    rows = []
+
+    def add(task: str, what: str, value: str, ok: bool) -> None:
+        rows.append(f"| {task} | {what} | {value} | {'met' if ok else '**not met**'} |")
+
+    for task, vs in results.items():
+        if "nominal" in vs:
+            a, ps = vs["nominal"]["aggregate"], vs["nominal"]["per_subtask"]
+            add(task, "demo starts: success 6/6", f"{a['n_success']}/{a['n_rollouts']}",
+                a["n_success"] == a["n_rollouts"])
+            worst = max(p["mean_final_distance"] for p in ps.values())
+            add(task, "mean final error of every control point < 5 mm", f"worst point {worst * 1e3:.2f} mm",
+                worst < 5e-3)
+            dtw = max(p["dtw_per_point"] for p in ps.values())
+            add(task, "mean DTW per point of every control point < 1 cm", f"worst point {dtw * 1e2:.2f} cm", dtw < 0.01)
+        if "perturbed" in vs:
+            a = vs["perturbed"]["aggregate"]
+            add(task, "perturbed starts (±0.1 rad): success >= 95 %", f"{a['n_success']}/{a['n_rollouts']}",
+                a["success_rate"] >= 0.95)
+        if "obstacle" in vs:
+            a = vs["obstacle"]["aggregate"]
+            clear = "—" if a.get("min_clearance") is None else f"{a['min_clearance'] * 1e3:.1f} mm"
+            add(task, "obstacle: 6/6 success, no contact", f"{a['n_success']}/{a['n_rollouts']}, "
+                f"{a['n_collisions']} collisions, min clearance {clear}",
+                a["n_success"] == a["n_rollouts"] and a["n_collisions"] == 0 and (a.get("min_clearance") or 0) > 0)
+        if "moved" in vs:
+            a = vs["moved"]["aggregate"]
+            add(task, "handle moved 5 cm / 10° at 30 %: success 6/6", f"{a['n_success']}/{a['n_rollouts']}",
+                a["n_success"] == a["n_rollouts"])
+        viol = sum(v["aggregate"]["n_limit_violations"] for v in vs.values())
+        add(task, "no joint-limit violation in any rollout", f"{viol} violations", viol == 0)
+    return ["## Targets", "", "| task | target | measured | verdict |", "|---|---|---|---|", *rows, ""]
+
+
+NOTES = [
+    "## Notes",
+    "",
+    "- Object frames: the drawer's is virtual (identity rotation at the mean demonstrated end point",
+    "  of the gripper centre, as the authors did); the door's is each demonstration's measured handle",
+    "  pose. The scene geometry is in `conf/task/*.yaml` (`task.scene`) with the measurements that",
+    "  placed it; the obstacle in `conf/tree/drawer_obstacle.yaml`.",
+    "- A learned leaf's goal is the demos' mean end point in the object frame (each demo is shifted to",
+    "  end at the origin for fitting). The demonstrated end points themselves spread by 2.4–3.0 cm",
+    "  (drawer) and 3.3–3.7 cm (door) around that mean (`end_spread_m` in demos.h5), so a reproduction",
+    "  from demo i that ends at the mean goal is up to that far from demo i's own end: part of the DTW",
+    "  above is this spread, not tracking error.",
+    "- The gripper-only ablation learns the same gripper leaf; its fingertip rows measure what the",
+    "  missing fingertip leaves would have held (the wrist's orientation).",
+    "",
+]

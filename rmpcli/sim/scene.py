@@ -1,0 +1,294 @@
+"""PyBullet scenes: the Panda, the task's objects and the tree's obstacles, one world per rollout.
+
+A scene is declared in the task config (``task.scene``, a mapping name -> object) plus the
+obstacles of the tree spec (``tree.obstacles``, the same geometry the collision RMPs avoid).
+Each object has
+
+- ``shape``: ``box`` (``half_extents`` (3,) m), ``sphere`` (``radius`` m), ``cylinder``
+  (``radius`` m, ``length`` m, along the object's local z axis);
+- ``frame``: ``object`` (its pose is given in the task's object frame and follows it: the
+  drawer front at the virtual drawer frame, the handle at each demonstration's measured pose)
+  or ``base`` (``panda_link0``);
+- ``position`` (3,) m and ``rpy_deg`` (3,) degrees (URDF convention R = Rz Ry Rx) in that frame;
+- ``role``: ``target`` (the thing the skill touches: contacts are recorded, never a failure),
+  ``fixture`` (cabinet body, door panel: a contact is a collision) or ``obstacle`` (a contact is
+  a collision; clearance is recorded).
+
+Geometry comes from pybullet primitives only (no files fetched). The robot is pybullet_data's
+``franka_panda/panda.urdf`` (or ``robot.urdf``) with a fixed base; its joints are *set*
+(kinematic), never simulated, because the bundled URDF's inertias are placeholders.
+
+Distances come from ``getClosestPoints`` between the robot's collision meshes and an object:
+a contact is a closest distance ≤ ``contact_distance`` (m); a clearance is the smallest distance
+(m), capped at ``max_clearance`` (reported as that cap when nothing is closer).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rmpcli.errors import ConfigError
+
+SHAPES = ("box", "sphere", "cylinder", "capsule")
+ROLES = ("target", "fixture", "obstacle")
+FRAMES = ("object", "base")
+_COLORS = {"target": (0.85, 0.55, 0.2, 1.0), "fixture": (0.6, 0.6, 0.65, 1.0), "obstacle": (0.8, 0.15, 0.15, 1.0)}
+
+
+def rpy_matrix(rpy_rad: Any) -> np.ndarray:
+    """(3, 3) rotation R = Rz(yaw) Ry(pitch) Rx(roll) (URDF fixed-axis convention)."""
+    r, p, y = (float(v) for v in rpy_rad)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _quat_xyzw(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w) of a rotation matrix (pybullet's order)."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(np.asarray(R, dtype=np.float64)).as_quat()
+    return float(x), float(y), float(z), float(w)
+
+
+@dataclass
+class SceneObject:
+    """One rigid body. ``T_local`` (4, 4): its pose in ``frame`` (m). Dimensions in m."""
+
+    name: str
+    shape: str
+    role: str
+    frame: str
+    T_local: np.ndarray
+    dims: dict[str, Any] = field(default_factory=dict)
+    appear_at: float | None = None  # s; None = present from the start (an "add obstacle" event sets it)
+
+
+def _vec(value: Any, n: int, key: str, unit: str) -> np.ndarray:
+    try:
+        arr = np.asarray([float(v) for v in value], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{key} = {value!r} must be a list of {n} numbers ({unit})") from None
+    if arr.shape != (n,) or not np.isfinite(arr).all():
+        raise ConfigError(f"{key} = {value!r} must be a list of {n} finite numbers ({unit})")
+    return arr
+
+
+def _positive(value: Any, key: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{key} = {value!r} must be a finite number > 0 (m)")
+    return v
+
+
+def parse_task_objects(scene: Mapping | None) -> list[SceneObject]:
+    """Validate ``task.scene`` (name -> object, see module doc); ConfigError naming the field."""
+    out: list[SceneObject] = []
+    for name, spec in (scene or {}).items():
+        key = f"task.scene.{name}"
+        if not isinstance(spec, Mapping):
+            raise ConfigError(f"{key} = {spec!r} must be a mapping with shape, role, frame, position, ...")
+        allowed = {"shape", "role", "frame", "position", "rpy_deg", "half_extents", "radius", "length"}
+        unknown = sorted(set(spec) - allowed)
+        if unknown:
+            raise ConfigError(f"{key}: unknown field {unknown[0]!r}; valid: {', '.join(sorted(allowed))}")
+        shape, role, frame = spec.get("shape"), spec.get("role", "fixture"), spec.get("frame", "base")
+        if shape not in ("box", "sphere", "cylinder"):
+            raise ConfigError(f"{key}.shape = {shape!r}; use box, sphere or cylinder")
+        if role not in ROLES:
+            raise ConfigError(f"{key}.role = {role!r}; use {', '.join(ROLES)}")
+        if frame not in FRAMES:
+            raise ConfigError(f"{key}.frame = {frame!r}; use object or base")
+        T = np.eye(4)
+        T[:3, 3] = _vec(spec.get("position", [0, 0, 0]), 3, f"{key}.position", "m")
+        T[:3, :3] = rpy_matrix(np.radians(_vec(spec.get("rpy_deg", [0, 0, 0]), 3, f"{key}.rpy_deg", "degrees")))
+        if shape == "box":
+            dims: dict[str, Any] = {"half_extents": _vec(spec.get("half_extents"), 3, f"{key}.half_extents", "m")}
+            if (dims["half_extents"] <= 0).any():
+                raise ConfigError(f"{key}.half_extents = {list(spec['half_extents'])} must all be > 0 (m)")
+        elif shape == "sphere":
+            dims = {"radius": _positive(spec.get("radius"), f"{key}.radius")}
+        else:
+            dims = {"radius": _positive(spec.get("radius"), f"{key}.radius"),
+                    "length": _positive(spec.get("length"), f"{key}.length")}
+        out.append(SceneObject(str(name), str(shape), str(role), str(frame), T, dims))
+    return out
+
+
+def obstacle_objects(obstacles: Mapping | None) -> list[SceneObject]:
+    """The tree spec's obstacles (already validated by the tree parser) as base-frame bodies."""
+    out = []
+    for name, o in (obstacles or {}).items():
+        shape = o["shape"]
+        T = np.eye(4)
+        if shape == "sphere":
+            T[:3, 3] = o["center"]
+            dims: dict[str, Any] = {"radius": float(o["radius"])}
+        elif shape == "box":
+            T[:3, 3] = o["center"]
+            if o.get("R") is not None:
+                T[:3, :3] = np.asarray(o["R"], dtype=np.float64)
+            dims = {"half_extents": np.asarray(o["half_extents"], dtype=np.float64)}
+        elif shape in ("cylinder", "capsule"):
+            if shape == "cylinder":
+                c, axis = np.asarray(o["center"], float), np.asarray(o["axis"], float)
+                length = 2.0 * float(o["half_length"])
+            else:
+                p0, p1 = np.asarray(o["p0"], float), np.asarray(o["p1"], float)
+                c, axis, length = (p0 + p1) / 2, p1 - p0, float(np.linalg.norm(p1 - p0))
+            T[:3, 3] = c
+            T[:3, :3] = _rotation_z_to(axis)
+            dims = {"radius": float(o["radius"]), "length": length}
+        else:
+            raise ConfigError(f"tree.obstacles.{name}.shape = {shape!r}; use {', '.join(SHAPES)}")
+        out.append(SceneObject(str(name), shape, "obstacle", "base", T, dims))
+    return out
+
+
+def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
+    """A rotation whose z column is ``axis`` (normalised)."""
+    z = np.asarray(axis, dtype=np.float64)
+    z = z / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level writes to stdout (file descriptor 1) inside the block."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stdout (captured): nothing to silence
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
+class Scene:
+    """One PyBullet world (DIRECT, or GUI when ``gui``): the Panda + ``objects``.
+
+    ``T_base_object`` (4, 4) places the ``frame: object`` bodies. Methods set the arm's joints
+    (rad), move the object frame, and measure contacts and clearances (m).
+    """
+
+    def __init__(self, objects: list[SceneObject], T_base_object: np.ndarray, urdf: str | None = None,
+                 finger_opening: float = 0.04, gui: bool = False) -> None:
+        import pybullet as pb
+        import pybullet_data
+        from pybullet_utils.bullet_client import BulletClient
+
+        from rmpcli.robots.panda import panda_urdf_path
+
+        self._pb = pb
+        with _quiet_stdout():  # pybullet's C code prints "argv[0]=" on connect
+            self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+        c = self.client
+        c.setAdditionalSearchPath(pybullet_data.getDataPath())
+        path = panda_urdf_path(urdf)
+        self.robot = c.loadURDF(str(path), useFixedBase=True)
+        self.arm_joints: list[int] = []
+        self.finger_joints: list[int] = []
+        for j in range(c.getNumJoints(self.robot)):
+            info = c.getJointInfo(self.robot, j)
+            if info[2] == pb.JOINT_REVOLUTE:
+                self.arm_joints.append(j)
+            elif info[2] == pb.JOINT_PRISMATIC:
+                self.finger_joints.append(j)
+        if len(self.arm_joints) != 7:
+            raise ConfigError(f"robot URDF {path} has {len(self.arm_joints)} revolute joints; the Panda scene needs 7")
+        for j in self.finger_joints:
+            c.resetJointState(self.robot, j, float(finger_opening))
+        self.objects = list(objects)
+        self.bodies: dict[str, int] = {}
+        self.T_base_object = np.asarray(T_base_object, dtype=np.float64)
+        for o in self.objects:
+            self.bodies[o.name] = self._create(o)
+        self.place_objects(self.T_base_object)
+
+    def _create(self, o: SceneObject) -> int:
+        pb, c = self._pb, self.client
+        if o.shape == "box":
+            col = c.createCollisionShape(pb.GEOM_BOX, halfExtents=list(o.dims["half_extents"]))
+            vis = c.createVisualShape(pb.GEOM_BOX, halfExtents=list(o.dims["half_extents"]), rgbaColor=_COLORS[o.role])
+        elif o.shape == "sphere":
+            col = c.createCollisionShape(pb.GEOM_SPHERE, radius=o.dims["radius"])
+            vis = c.createVisualShape(pb.GEOM_SPHERE, radius=o.dims["radius"], rgbaColor=_COLORS[o.role])
+        else:
+            geom = pb.GEOM_CYLINDER if o.shape == "cylinder" else pb.GEOM_CAPSULE
+            col = c.createCollisionShape(geom, radius=o.dims["radius"], height=o.dims["length"])
+            vis = c.createVisualShape(geom, radius=o.dims["radius"], length=o.dims["length"],
+                                      rgbaColor=_COLORS[o.role])
+        return int(c.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis))
+
+    def place_objects(self, T_base_object: np.ndarray) -> None:
+        """Move every ``frame: object`` body with the object frame ``T_base_object`` (4, 4)."""
+        self.T_base_object = np.asarray(T_base_object, dtype=np.float64)
+        for o in self.objects:
+            T = self.T_base_object @ o.T_local if o.frame == "object" else o.T_local
+            self.client.resetBasePositionAndOrientation(self.bodies[o.name], T[:3, 3].tolist(), _quat_xyzw(T[:3, :3]))
+
+    def pose(self, name: str) -> np.ndarray:
+        """(4, 4) world pose of object ``name`` (base frame, m)."""
+        pos, quat = self.client.getBasePositionAndOrientation(self.bodies[name])
+        T = np.eye(4)
+        T[:3, :3] = np.asarray(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        T[:3, 3] = pos
+        return T
+
+    def set_q(self, q: np.ndarray) -> None:
+        """Set the 7 arm joints (rad) kinematically."""
+        for j, v in zip(self.arm_joints, q, strict=True):
+            self.client.resetJointState(self.robot, j, float(v))
+
+    def distance(self, name: str, max_distance: float) -> float:
+        """Smallest distance (m) between the robot and object ``name`` (negative: penetration),
+        or ``max_distance`` when nothing is closer."""
+        pts = self.client.getClosestPoints(self.robot, self.bodies[name], float(max_distance))
+        return min((p[8] for p in pts), default=float(max_distance))
+
+    def link_positions(self) -> np.ndarray:
+        """(n_links, 3) world positions of the robot's link frames (m), for tests."""
+        states = self.client.getLinkStates(self.robot, list(range(self.client.getNumJoints(self.robot))),
+                                           computeForwardKinematics=True)
+        return np.asarray([s[4] for s in states])
+
+    def close(self) -> None:
+        try:
+            self.client.disconnect()
+        except Exception:  # already gone (a GUI window closed by the user)
+            pass
+
+    def __enter__(self) -> Scene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def scene_urdf(robot_cfg: Any) -> str | None:
+    """The URDF path the scene loads for a robot config (None = pybullet_data's Panda)."""
+    urdf = robot_cfg.get("urdf") if isinstance(robot_cfg, Mapping) else getattr(robot_cfg, "urdf", None)
+    return None if urdf is None else str(Path(str(urdf)).expanduser())

@@ -1,0 +1,156 @@
+"""Whole-robot rollouts (rmpcli.sim.robot): events, guards, stop reasons, contact checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rmpcli.policy import build_policy, validate_tree_spec
+from rmpcli.robots.panda import PandaModel
+from rmpcli.sim.robot import Event, rollout_robot
+from rmpcli.sim.scene import Scene, parse_task_objects
+
+Q0 = np.array([[0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8]])
+
+
+@pytest.fixture(scope="module")
+def model():
+    return PandaModel.from_config({})
+
+
+def _policy(model, goal_frame="object"):
+    spec = validate_tree_spec({"leaves": {
+        "reach": {"type": "goal_attractor", "point": "gripper", "goal": [0.0, 0.0, 0.0], "frame": goal_frame,
+                  "gain": 2.0, "damping": 4.0},
+        "joint_limits": {"type": "joint_limit"}, "damping": {"type": "damping"}}, "obstacles": {}},
+        control_points=model.point_names[:3], n_spheres=model.n_spheres, subtasks=[])
+    return build_policy(spec, model, {}, np.eye(4))
+
+
+def _pose(xyz):
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return T
+
+
+def test_a_moved_object_moves_the_goal_and_the_rollout_follows(model):
+    policy = _policy(model)
+    T0 = _pose([0.45, 0.1, 0.35])[None]
+    move = np.eye(4)
+    move[:3, 3] = [0.0, -0.15, 0.05]
+    ro = rollout_robot(policy, Q0, T0, np.array([12.0]), dt=2e-3, learned_every=10, check_every=5,
+                       record_every=10, events=[Event("move_object", np.array([0.5]), T=move)],
+                       point_leaves={"gripper": 0}, stop_tolerance=1e-3)
+    assert np.allclose(ro.object_pose[0], move @ T0[0])
+    with torch.no_grad():
+        x, _, _ = model.forward(torch.as_tensor(ro.q[0][np.isfinite(ro.q[0]).all(1)][-1:]))
+    # the gripper ends at the *moved* object origin (base frame), and the recorded point (object
+    # frame current at each sample) says the same
+    assert np.linalg.norm(x[0, 0].numpy() - (move @ T0[0])[:3, 3]) < 2e-3
+    pts = ro.points[0, :, 0]
+    last = pts[np.isfinite(pts).all(1)][-1]
+    assert np.linalg.norm(last) < 2e-3
+    t_move = int(0.5 / (10 * 2e-3))
+    assert np.linalg.norm(pts[t_move + 1] - pts[t_move - 1]) > 0.1  # the frame jumped under the arm
+    assert ro.stop_reason == ["converged"] and ro.min_margin[0] > 0
+
+
+class _ConstantTree:
+    """A test double of RMPTree: the same (f, M = I) everywhere (q̈ = f)."""
+
+    rcond = 1e-10
+    leaf_names = ["push"]  # one hand-designed leaf, evaluated every step
+
+    def __init__(self, f):
+        self.f = torch.as_tensor(f, dtype=torch.float64)
+
+    def root_rmp(self, q, qd, include=None):
+        return self.f.expand(q.shape[0], 7).clone(), torch.eye(7, dtype=q.dtype).expand(q.shape[0], 7, 7).clone()
+
+    def leaf(self, name):
+        return object()
+
+    def energy(self, q, qd):
+        return torch.zeros(q.shape[0], dtype=q.dtype)
+
+
+class _FakePolicy:
+    def __init__(self, model, f):
+        self.model, self.tree, self.spec = model, _ConstantTree(f), {"leaves": {}}
+
+    def set_object_pose(self, T):
+        pass
+
+
+@pytest.mark.parametrize("f,reason", [
+    ([0, 0, 0, 0, 0, 0, 40.0], "velocity"),        # joint 7 accelerates past 2.61 rad/s before its limit
+    ([0, 0, 0, 0, 0, -1.0, 0], "limit"),           # joint 6 (lower -0.0175) reached at 2 rad/s: a limit stop
+    ([0, 0, 0, float("nan"), 0, 0, 0], "diverged"),
+    ([0, 0, 0, 0, 0, 0, 0], "timeout"),
+])
+def test_guards_stop_a_rollout_and_keep_its_data(model, f, reason):
+    q0 = np.repeat(Q0, 2, axis=0)
+    q0[1, 5] = 1.0
+    ro = rollout_robot(_FakePolicy(model, f), q0, np.repeat(np.eye(4)[None], 2, 0), np.array([3.0, 3.0]),
+                       dt=1e-3, record_every=10, check_every=10)
+    assert ro.stop_reason[0] == reason
+    q = ro.q[0]
+    finite = np.isfinite(q).all(1)
+    assert finite[0] and (finite[: finite.sum()]).all()  # data up to the stop, NaN after it
+    if reason == "timeout":
+        assert finite.all() and ro.stop_time[0] == pytest.approx(3.0)
+    else:
+        assert not finite[-1] and ro.stop_time[0] < 3.0
+    if reason == "limit":
+        assert ro.min_margin[0] < 0 < ro.min_margin[1] or ro.stop_reason[1] == "limit"
+    if reason == "velocity":
+        assert ro.max_speed_ratio[0] > 1.0
+
+
+def test_contact_with_a_fixture_stops_the_rollout_but_a_target_does_not(model):
+    policy = _policy(model, goal_frame="base")
+    spec = policy.spec
+    spec["leaves"]["reach"]["goal"] = [0.5, 0.0, 0.3]
+    policy = build_policy(spec, model, {}, np.eye(4))
+    with torch.no_grad():
+        x, _, _ = model.forward(torch.as_tensor(Q0))
+    start = x[0, 0].numpy()
+    mid = (start + np.array([0.5, 0.0, 0.3])) / 2
+    out = {}
+    for role in ("fixture", "target"):
+        objs = parse_task_objects({"wall": {"shape": "sphere", "role": role, "position": mid.tolist(), "radius": 0.04}})
+        scene = Scene(objs, np.eye(4))
+        try:
+            out[role] = rollout_robot(policy, Q0, np.eye(4)[None], np.array([6.0]), dt=2e-3, check_every=5,
+                                      record_every=10, scenes=[scene], point_leaves={"gripper": 0})
+        finally:
+            scene.close()
+    hit = out["fixture"]
+    assert hit.stop_reason == ["collision"] and hit.contacts and hit.contacts[0][2] == "wall"
+    assert hit.contacts[0][3] <= 0.0
+    passed = out["target"]
+    assert passed.stop_reason[0] != "collision" and passed.contacts  # touched, recorded, not a failure
+
+
+def test_an_added_obstacle_appears_at_its_time(model):
+    spec = validate_tree_spec({"leaves": {
+        "reach": {"type": "goal_attractor", "point": "gripper", "goal": [0.45, 0.1, 0.35], "frame": "base"},
+        "joint_limits": {"type": "joint_limit"}, "avoid": {"type": "collision", "obstacle": "ball"},
+        "damping": {"type": "damping"}},
+        "obstacles": {"ball": {"shape": "sphere", "center": [0.3, 0.4, 0.3], "radius": 0.05}}},
+        control_points=model.point_names[:3], n_spheres=model.n_spheres, subtasks=[])
+    policy = build_policy(spec, model, {}, np.eye(4))
+    from rmpcli.sim.scene import obstacle_objects
+
+    scene = Scene(obstacle_objects(spec["obstacles"]), np.eye(4))
+    try:
+        ro = rollout_robot(policy, Q0, np.eye(4)[None], np.array([1.0]), dt=2e-3, check_every=5, record_every=5,
+                           scenes=[scene], obstacle_names=["ball"],
+                           events=[Event("add_obstacle", np.array([0.5]), obstacle="ball")])
+    finally:
+        scene.close()
+    clear = ro.clearance[0, :, 0]
+    k = int(0.5 / (5 * 2e-3))
+    assert np.isnan(clear[:k]).all() and np.isfinite(clear[k + 1 : k + 10]).all()
+    assert 0 < np.nanmin(clear) < 0.5  # m, PyBullet distance once the ball exists

@@ -1,0 +1,100 @@
+"""PyBullet scenes: object placement, distances against closed-form answers, config errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rmpcli.errors import ConfigError
+from rmpcli.robots.panda import PandaModel
+from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects, rpy_matrix
+
+Q = np.array([0.1, -0.4, 0.2, -2.1, 0.1, 1.8, 0.6])
+
+
+def _hand_point(q: np.ndarray) -> np.ndarray:
+    x, _, _ = PandaModel.from_config({}).forward(torch.as_tensor(q[None]))
+    return x[0, 0].numpy()  # gripper centre, base frame (m)
+
+
+def test_object_frame_bodies_follow_the_object_pose():
+    objs = parse_task_objects({"front": {"shape": "box", "role": "target", "frame": "object",
+                                         "position": [0.1, 0.0, 0.0], "rpy_deg": [0, 0, 90],
+                                         "half_extents": [0.01, 0.2, 0.1]},
+                               "post": {"shape": "sphere", "role": "fixture", "frame": "base",
+                                        "position": [0.0, 0.5, 0.2], "radius": 0.05}})
+    T = np.eye(4)
+    T[:3, :3] = rpy_matrix([0.0, 0.0, 0.3])
+    T[:3, 3] = [0.5, -0.2, 0.3]
+    with Scene(objs, T) as sc:
+        assert np.allclose(sc.pose("front"), T @ objs[0].T_local, atol=1e-6)
+        assert np.allclose(sc.pose("post")[:3, 3], [0.0, 0.5, 0.2], atol=1e-9)
+        T2 = T.copy()
+        T2[:3, 3] += [0.0, 0.05, 0.0]
+        sc.place_objects(T2)
+        assert np.allclose(sc.pose("front")[:3, 3], (T2 @ objs[0].T_local)[:3, 3], atol=1e-6)
+        assert np.allclose(sc.pose("post")[:3, 3], [0.0, 0.5, 0.2], atol=1e-9)  # base-frame body stays
+
+
+def test_distance_to_a_sphere_matches_the_geometry():
+    """A sphere centred 10 cm beyond the fingertips (along the hand's approach axis): the closest
+    robot surface is the fingertip pad, so the distance is 10 cm − radius − (pad beyond the point)."""
+    model = PandaModel.from_config({})
+    x, _, _ = model.forward(torch.as_tensor(Q[None]))
+    g, fl, fr = (x[0, k].numpy() for k in range(3))
+    mid = (fl + fr) / 2
+    approach = (mid - g) / np.linalg.norm(mid - g)
+    centre = mid + 0.10 * approach
+    objs = parse_task_objects({"ball": {"shape": "sphere", "role": "obstacle", "position": centre.tolist(),
+                                        "radius": 0.03}})
+    with Scene(objs, np.eye(4)) as sc:
+        sc.set_q(Q)
+        d = sc.distance("ball", 0.5)
+        # fingertip points lie on the pads' ends: the true gap is within a few mm of 7 cm
+        assert 0.060 < d < 0.071
+        assert sc.distance("ball", 0.01) == pytest.approx(0.01)  # nothing closer than the cap
+        objs2 = parse_task_objects({"ball": {"shape": "sphere", "role": "obstacle", "position": fl.tolist(),
+                                             "radius": 0.01}})
+    with Scene(objs2, np.eye(4)) as sc2:
+        sc2.set_q(Q)
+        assert sc2.distance("ball", 0.5) < 0  # the left fingertip is inside it: penetration
+
+
+def test_scene_kinematics_agree_with_the_torch_model():
+    """pybullet's own FK of panda_hand vs PandaModel's gripper point (0.1 m along the hand's z)."""
+    with Scene([], np.eye(4)) as sc:
+        sc.set_q(Q)
+        names = [sc.client.getJointInfo(sc.robot, j)[12].decode() for j in range(sc.client.getNumJoints(sc.robot))]
+        hand = sc.client.getLinkState(sc.robot, names.index("panda_hand"), computeForwardKinematics=True)
+        R = np.asarray(sc.client.getMatrixFromQuaternion(hand[5])).reshape(3, 3)
+        gripper = np.asarray(hand[4]) + R @ [0.0, 0.0, 0.1]
+    assert np.allclose(gripper, _hand_point(Q), atol=1e-6)
+
+
+def test_tree_obstacles_become_bodies_with_their_axis():
+    objs = obstacle_objects({"bar": {"shape": "cylinder", "center": [0.7, -0.15, 0.25], "axis": [1.0, 0.0, 0.0],
+                                     "radius": 0.04, "half_length": 0.1},
+                             "cap": {"shape": "capsule", "p0": [0, 0, 0], "p1": [0, 0.2, 0], "radius": 0.02}})
+    assert np.allclose(objs[0].T_local[:3, 2], [1, 0, 0]) and objs[0].dims["length"] == pytest.approx(0.2)
+    assert np.allclose(objs[1].T_local[:3, 3], [0, 0.1, 0]) and np.allclose(objs[1].T_local[:3, 2], [0, 1, 0])
+    R = objs[0].T_local[:3, :3]
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("spec,needle", [
+    ({"a": {"shape": "cone"}}, "task.scene.a.shape = 'cone'"),
+    ({"a": {"shape": "box", "half_extents": [0.1, 0.1]}}, "task.scene.a.half_extents"),
+    ({"a": {"shape": "box", "half_extents": [0.1, -0.1, 0.1]}}, "must all be > 0"),
+    ({"a": {"shape": "sphere", "radius": 0}}, "task.scene.a.radius"),
+    ({"a": {"shape": "sphere", "radius": 0.1, "role": "wall"}}, "task.scene.a.role = 'wall'"),
+    ({"a": {"shape": "sphere", "radius": 0.1, "frame": "world"}}, "task.scene.a.frame = 'world'"),
+    ({"a": {"shape": "sphere", "radius": 0.1, "colour": "red"}}, "unknown field 'colour'"),
+    ({"a": {"shape": "cylinder", "radius": 0.1}}, "task.scene.a.length"),
+    ({"a": {"shape": "sphere", "radius": 0.1, "position": [0, "x", 0]}}, "task.scene.a.position"),
+    ({"a": 3}, "task.scene.a = 3"),
+])
+def test_bad_scene_objects_are_named(spec, needle):
+    with pytest.raises(ConfigError) as exc:
+        parse_task_objects(spec)
+    assert needle in str(exc.value)
