@@ -132,6 +132,8 @@ def bench(
     baselines: bool = typer.Option(True, "--baselines/--no-baselines", help="lasa: run GMR and DMP too"),
     tasks: str | None = typer.Option(None, "--tasks", help="franka: comma-separated tasks (default both)"),
     variants: str | None = typer.Option(None, "--variants", help="franka: comma-separated variants (default all)"),
+    report_only: bool = typer.Option(False, "--report-only", help="franka: re-read the runs' metrics, rewrite the "
+                                     "report (after rmp evaluate --force in them)"),
     overrides: list[str] | None = typer.Argument(None, help="Hydra overrides for rmp's own runs"),
 ) -> None:
     """Benchmarks (writes JSON next to the Markdown report)."""
@@ -150,7 +152,7 @@ def bench(
     else:
         from rmpcli.bench.franka import run_franka_bench
 
-        run_franka_bench(out, _list(tasks), _list(variants), list(overrides or []))
+        run_franka_bench(out, _list(tasks), _list(variants), list(overrides or []), report_only=report_only)
 
 
 def main() -> None:

@@ -68,7 +68,8 @@ def _run_variant(task: str, variant: str, root: Path, overrides: list[str]) -> t
 
 
 def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] | None, overrides: list[str],
-                     root: Path = Path("outputs/bench/franka")) -> dict:
+                     root: Path = Path("outputs/bench/franka"), report_only: bool = False) -> dict:
+    """Run the variants (or, with ``report_only``, re-read their metrics.json) and write the report."""
     import torch
 
     from rmpcli.errors import ConfigError
@@ -90,9 +91,17 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
             sel = ["nominal", *sel]  # the others copy its stages
         jobs += [(t, v) for v in sel]
     results: dict = {t: {} for t in tasks}
+    old_json = out_md.with_suffix(".json")
+    old = json.loads(old_json.read_text())["tasks"] if report_only and old_json.is_file() else {}
     with progress_bar("franka variants", len(jobs)) as advance:
         for i, (t, v) in enumerate(jobs):
-            metrics, wall = _run_variant(t, v, root, overrides)
+            if report_only:
+                mpath = root / t / v / STAGE_FILES["evaluate"][0] / STAGE_FILES["evaluate"][1]
+                if not mpath.is_file():
+                    raise ConfigError(f"--report-only: {mpath} does not exist; run rmp bench franka first")
+                metrics, wall = json.loads(mpath.read_text()), old.get(t, {}).get(v, {}).get("wall_s", float("nan"))
+            else:
+                metrics, wall = _run_variant(t, v, root, overrides)
             results[t][v] = {"aggregate": metrics["aggregate"], "per_subtask": metrics["per_subtask"],
                              "wall_s": wall, "overrides": VARIANTS[t][v][0]}
             advance(i + 1)
@@ -126,20 +135,22 @@ def markdown(results: dict, meta: dict) -> str:
     for task, variants in results.items():
         lines += [f"## {task}", "",
                   "| variant | overrides | success | final error mean per point g / fl / fr (mm) | "
-                  "DTW per point g / fl / fr (mm) | wrist error mean / max (deg) | min clearance (mm) | "
-                  "min joint margin (rad) | stop reasons | wall (s) |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "DTW per point g / fl / fr (mm) | same, demos aligned to the goal (mm) | "
+                  "wrist error mean / max (deg) | min clearance (mm) | min joint margin (rad) | stop reasons | "
+                  "wall (s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for v, r in variants.items():
             a, ps = r["aggregate"], r["per_subtask"]
             pts = [p for p in ("gripper", "finger_left", "finger_right") if p in ps]
             fin = " / ".join(_mm(ps[p]["mean_final_distance"], ".2f") for p in pts)
             dtw = " / ".join(_mm(ps[p]["dtw_per_point"]) for p in pts)
+            aligned = " / ".join(_mm(ps[p].get("dtw_aligned_per_point")) for p in pts)
             wr = ("—" if a.get("mean_orientation_error_deg") is None
                   else f"{a['mean_orientation_error_deg']:.2f} / {a['max_orientation_error_deg']:.2f}")
             stops = ", ".join(f"{k} {n}" for k, n in a.get("stop_reasons", {}).items())
             lines.append(f"| {v} | `{' '.join(r['overrides']) or '—'}` | {a['n_success']}/{a['n_rollouts']} | {fin} | "
-                         f"{dtw} | {wr} | {_mm(a.get('min_clearance'))} | {a['min_joint_margin']:.3f} | {stops} | "
-                         f"{r['wall_s']:.0f} |")
+                         f"{dtw} | {aligned} | {wr} | {_mm(a.get('min_clearance'))} | {a['min_joint_margin']:.3f} | "
+                         f"{stops} | {r['wall_s']:.0f} |")
         lines.append("")
     lines += _targets(results) + NOTES
     return "\n".join(lines) + "\n"
@@ -192,7 +203,8 @@ NOTES = [
     "  end at the origin for fitting). The demonstrated end points themselves spread by 2.4–3.0 cm",
     "  (drawer) and 3.3–3.7 cm (door) around that mean (`end_spread_m` in demos.h5), so a reproduction",
     "  from demo i that ends at the mean goal is up to that far from demo i's own end: part of the DTW",
-    "  above is this spread, not tracking error.",
+    "  above is this spread, not tracking error. The 'aligned' column measures the shape alone: DTW",
+    "  to the nearest demonstration translated so that it ends at the leaf's goal.",
     "- The gripper-only ablation learns the same gripper leaf; its fingertip rows measure what the",
     "  missing fingertip leaves would have held (the wrist's orientation).",
     "",

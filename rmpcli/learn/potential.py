@@ -233,10 +233,20 @@ def fit_biases(
 
 
 def _solve(prob, solver: str) -> None:
+    import logging
+    import warnings
+
     import cvxpy as cp
 
     try:
-        prob.solve(solver=solver)
+        with warnings.catch_warnings(record=True) as caught:  # cvxpy warns "may be inaccurate" on stderr
+            warnings.simplefilter("always")
+            prob.solve(solver=solver)
+        if caught:
+            # the status (e.g. optimal_inaccurate) is stored in the fit; residuals and the goal
+            # gradient are checked independently by the certificate
+            logging.getLogger("rmpcli").info("potential QP (%s): %s; status %s", solver,
+                                             str(caught[0].message).split(".")[0], prob.status)
     except cp.error.SolverError as exc:
         raise FitError(f"potential QP: solver {solver} failed ({exc}); try fit_potential.solver=CLARABEL") from exc
 
