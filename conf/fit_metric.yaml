@@ -1,2 +1,6 @@
 fit_metric:
   threads: 1   # torch threads for training
+  # energy certificate (rmpcli/learn/certificate.py): dE/dt <= 0 along rollouts of system (1)
+  cert_starts: 32   # starts sampled in the demos' bounding box grown by 50 %
+  cert_dt: 0.01     # s, integration step of the check's rollouts
+  cert_steps: 300   # steps per rollout (3 s of motion)

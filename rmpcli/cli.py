@@ -84,15 +84,19 @@ def fit_metric(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
 
 @app.command("build-tree")
 def build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
-               run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+               run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET,
+               allow_uncertified: bool = typer.Option(False, "--allow-uncertified",
+                                                      help="accept learned leaves whose stability certificate "
+                                                      "failed (= build_tree.allow_uncertified=true)")) -> None:
     """Compile the tree YAML and the learned leaves into one self-contained policy.h5."""
-    _stage("build_tree", overrides, force, run_dir, verbose, quiet)
+    extra = ["build_tree.allow_uncertified=true"] if allow_uncertified else []
+    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet)
 
 
 @app.command()
 def simulate(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
              run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Roll out the learned policy from each demonstration's start (robot=point)."""
+    """Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene (robot=panda)."""
     _stage("simulate", overrides, force, run_dir, verbose, quiet)
 
 

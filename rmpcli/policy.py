@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -101,6 +102,11 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
             raise ConfigError(f"{key}: unknown field {unknown[0]!r}{_close(unknown[0], fields)} for type {kind}; "
                               f"valid: {', '.join(sorted(fields))}")
         full = {"type": kind, **fields, **{k: v for k, v in leaf.items() if k != "type"}}
+        for k, default in fields.items():  # numeric fields (those with a numeric default) must be finite numbers
+            v = full[k]
+            if isinstance(default, (int, float)) and not isinstance(default, bool) and not (
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+                raise ConfigError(f"{key}.{k}={v!r} must be a finite number (default {default})")
         if kind == "learned":
             if subtasks is not None and full["subtask"] not in subtasks:
                 raise ConfigError(f"{key}.subtask={full['subtask']!r} has no learned artifact; the run's subtasks "
@@ -173,52 +179,63 @@ class Policy:
 
 
 def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_pose: np.ndarray) -> Policy:
-    """Compile a validated spec into a :class:`Policy` on ``model`` (a PandaModel)."""
+    """Compile a validated spec into a :class:`Policy` on ``model`` (a PandaModel).
+
+    A leaf whose field values its constructor rejects raises ConfigError naming the leaf."""
+    from rmpcli.rmp.tree import RMPTree
+
+    tree = RMPTree(model.n_joints)
+    tree.add_shared_map("fk", lambda q, qd: model.forward(q, qd))
+    object_maps: list = []
+    for name, leaf in spec["leaves"].items():
+        try:
+            _add_leaf(tree, name, leaf, spec, model, learned, object_maps)
+        except (TypeError, ValueError, KeyError, IndexError, RuntimeError) as exc:
+            raise ConfigError(f"tree.leaves.{name}: {exc} (fields: {leaf})") from None
+    return Policy(model, tree, object_maps, default_pose, spec)
+
+
+def _add_leaf(tree, name: str, leaf: dict, spec: dict, model, learned: dict, object_maps: list) -> None:
+    """Construct one leaf of a validated spec and attach it to ``tree`` (see build_policy)."""
     from rmpcli.learn.metric import metric_from_arrays
     from rmpcli.learn.potential import Potential
     from rmpcli.rmp import leaves as L
     from rmpcli.rmp.learned import LearnedLeaf
     from rmpcli.rmp.taskmaps import Identity, RigidTransform, SphereDistance, obstacle_from_params
-    from rmpcli.rmp.tree import RMPTree
 
     dt = model.dtype
-    tree = RMPTree(model.n_joints)
-    tree.add_shared_map("fk", lambda q, qd: model.forward(q, qd))
     names = model.point_names
     n_cp = model.n_control_points
-    object_maps = []
-    for name, leaf in spec["leaves"].items():
-        kind = leaf["type"]
-        kw = {k: v for k, v in leaf.items() if k in leaf_fields(kind) and k not in LEAF_SPECS[kind][2]}
-        if kind == "learned":
-            parts = learned[name]
-            pot = Potential(torch.as_tensor(parts.centers, dtype=dt), torch.as_tensor(parts.biases, dtype=dt),
-                            parts.sigma, parts.eta, torch.as_tensor(parts.tilt, dtype=dt))
-            metric = None if parts.metric_arrays is None else metric_from_arrays(parts.metric_arch,
-                                                                                 parts.metric_arrays, dt)
-            tm = RigidTransform(shift=torch.as_tensor(parts.goal_shift, dtype=dt))
-            object_maps.append(tm)
-            tree.add_leaf(name, tm, L.LearnedAdapter(LearnedLeaf(pot, metric, parts.gain, parts.damping)),
-                          parent=("fk", names.index(leaf["subtask"])))
-        elif kind == "goal_attractor":
-            goal_map = RigidTransform() if leaf["frame"] == "object" else None
-            if goal_map is not None:
-                object_maps.append(goal_map)
-            tree.add_leaf(name, goal_map, L.GoalAttractor(goal=torch.as_tensor(leaf["goal"], dtype=dt), **kw),
-                          parent=("fk", names.index(leaf["point"])))
-        elif kind == "joint_limit":
-            tree.add_leaf(name, Identity(), L.JointLimit(model.lower, model.upper, **kw))
-        elif kind == "damping":
-            tree.add_leaf(name, Identity(), L.Damping(**kw))
-        elif kind == "velocity_cap":
-            tree.add_leaf(name, Identity(), L.VelocityCap(model.velocity_limit, **kw))
-        elif kind == "collision":
-            o = dict(spec["obstacles"][leaf["obstacle"]])  # {"shape": ..., constructor arguments}
-            obst = obstacle_from_params(o)
-            radii = model.sphere_radii.tolist()  # one leaf, all spheres in one pass (rows b·K + i)
-            tree.add_leaf(name, SphereDistance(obst, radii), L.CollisionAvoidance(**kw),
-                          parent=("fk", [n_cp + i for i in range(len(radii))]))
-    return Policy(model, tree, object_maps, default_pose, spec)
+    kind = leaf["type"]
+    kw = {k: v for k, v in leaf.items() if k in leaf_fields(kind) and k not in LEAF_SPECS[kind][2]}
+    if kind == "learned":
+        parts = learned[name]
+        pot = Potential(torch.as_tensor(parts.centers, dtype=dt), torch.as_tensor(parts.biases, dtype=dt),
+                        parts.sigma, parts.eta, torch.as_tensor(parts.tilt, dtype=dt))
+        metric = None if parts.metric_arrays is None else metric_from_arrays(parts.metric_arch,
+                                                                             parts.metric_arrays, dt)
+        tm = RigidTransform(shift=torch.as_tensor(parts.goal_shift, dtype=dt))
+        object_maps.append(tm)
+        tree.add_leaf(name, tm, L.LearnedAdapter(LearnedLeaf(pot, metric, parts.gain, parts.damping)),
+                      parent=("fk", names.index(leaf["subtask"])))
+    elif kind == "goal_attractor":
+        goal_map = RigidTransform() if leaf["frame"] == "object" else None
+        if goal_map is not None:
+            object_maps.append(goal_map)
+        tree.add_leaf(name, goal_map, L.GoalAttractor(goal=torch.as_tensor(leaf["goal"], dtype=dt), **kw),
+                      parent=("fk", names.index(leaf["point"])))
+    elif kind == "joint_limit":
+        tree.add_leaf(name, Identity(), L.JointLimit(model.lower, model.upper, **kw))
+    elif kind == "damping":
+        tree.add_leaf(name, Identity(), L.Damping(**kw))
+    elif kind == "velocity_cap":
+        tree.add_leaf(name, Identity(), L.VelocityCap(model.velocity_limit, **kw))
+    elif kind == "collision":
+        o = dict(spec["obstacles"][leaf["obstacle"]])  # {"shape": ..., constructor arguments}
+        obst = obstacle_from_params(o)
+        radii = model.sphere_radii.tolist()  # one leaf, all spheres in one pass (rows b·K + i)
+        tree.add_leaf(name, SphereDistance(obst, radii), L.CollisionAvoidance(**kw),
+                      parent=("fk", [n_cp + i for i in range(len(radii))]))
 
 
 def load_policy(path: str | Path, dtype: torch.dtype = torch.float64) -> Policy:

@@ -87,6 +87,9 @@ class FitPotentialCfg:
 @dataclass
 class FitMetricCfg:
     threads: int = 1
+    cert_starts: int = 32  # energy certificate: sampled starts ...
+    cert_dt: float = 0.01  # s, ... integration step ...
+    cert_steps: int = 300  # ... and steps of each rollout
 
 
 @dataclass
@@ -195,6 +198,9 @@ def validate(cfg: Any) -> None:
     _need(m.n_updates >= 0, "metric.n_updates", m.n_updates, "must be >= 0")
     _need(m.loss in ("l2", "smooth_l1"), "metric.loss", m.loss, "use l2 or smooth_l1")
     _need(cfg.fit_metric.threads >= 1, "fit_metric.threads", cfg.fit_metric.threads, "must be >= 1")
+    _need(cfg.fit_metric.cert_starts >= 1, "fit_metric.cert_starts", cfg.fit_metric.cert_starts, "must be >= 1")
+    _need(cfg.fit_metric.cert_dt > 0, "fit_metric.cert_dt", cfg.fit_metric.cert_dt, "must be > 0 (s)")
+    _need(cfg.fit_metric.cert_steps >= 1, "fit_metric.cert_steps", cfg.fit_metric.cert_steps, "must be >= 1")
     s = cfg.simulate
     _need(s.dt > 0, "simulate.dt", s.dt, "must be > 0 (s)")
     _need(s.horizon_factor > 0, "simulate.horizon_factor", s.horizon_factor, "must be > 0")

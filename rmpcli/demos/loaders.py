@@ -265,7 +265,8 @@ def _require_samples(path: Path | str, n: int, min_samples: int, note: str = "")
     if n < min_samples:
         plural = "" if n == 1 else "s"
         raise DemoError(f"{path}: has {n} sample{plural}{note}, but at least {min_samples} are needed "
-                        f"(min_samples, e.g. the smoothing window)")
+                        f"(preprocess.smooth_window: Savitzky-Golay smoothing needs a full window; record a longer "
+                        f"demo or lower the window)")
 
 
 def _check_time(source: Path | str, t: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
@@ -513,9 +514,10 @@ def _sample_label(demo: RawDemo, i: int) -> str:
     return f"sample {i}"
 
 
-def check_within_limits(demo: RawDemo, lower: np.ndarray, upper: np.ndarray) -> None:
+def check_within_limits(demo: RawDemo, lower: np.ndarray, upper: np.ndarray, what: str = "") -> None:
     """Raise DemoError if any ``demo.x`` value lies outside ``[lower, upper]``.
 
+    ``what``: appended to the message, e.g. where the limits come from.
     ``lower``, ``upper``: ``(d,)`` in the unit of ``demo.x`` (rad for joint demos); use
     ``-inf``/``inf`` for an unbounded side. The message names the source file, the first
     offending row (file line) and column, its value, the valid interval and how many values
@@ -537,7 +539,7 @@ def check_within_limits(demo: RawDemo, lower: np.ndarray, upper: np.ndarray) -> 
     n = int(out.sum())
     more = f" ({n} out-of-limit values in total)" if n > 1 else ""
     raise DemoError(f"{demo.source}: {_sample_label(demo, i)}: {demo.columns[j]} = {demo.x[i, j]:.6g} is "
-                    f"outside the valid interval [{lo[j]:.6g}, {hi[j]:.6g}]{more}")
+                    f"outside the valid interval [{lo[j]:.6g}, {hi[j]:.6g}]{more}{what}")
 
 
 def check_endpoints_agree(demos: list[RawDemo], tol: float, what: str) -> None:
@@ -563,4 +565,4 @@ def check_endpoints_agree(demos: list[RawDemo], tol: float, what: str) -> None:
     per = ", ".join(f"{dm.name}={dd:.4g}" for dm, dd in zip(demos, dist, strict=True))
     raise DemoError(f"{what}: demo end points disagree: max distance from the mean end point "
                     f"{dist.max():.4g} > tolerance {tol:.4g} (spread {spread:.4g}); distances: {per}. "
-                    f"Demos of one skill must end at the same goal (or raise the tolerance)")
+                    f"Demos of one skill must end at the same goal (or raise the tolerance: {what})")

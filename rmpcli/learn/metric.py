@@ -94,6 +94,10 @@ class CholeskyMetric(nn.Module):
         out, _ = self._raw(x)
         return self._assemble(out)
 
+    def metric(self, x: torch.Tensor) -> torch.Tensor:
+        """M(x) = L Lᵀ, (B, m, m)."""
+        return metric_from_cholesky(self(x))
+
     def with_jacobian(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """L(x) (B, m, m) and dL (B, m, m, m), dL[b,i,j,k] = ∂L_ij/∂x_k, analytically."""
         out, masks = self._raw(x)
@@ -222,5 +226,5 @@ def metric_from_arrays(arch: dict, arrays: dict, dtype: torch.dtype = torch.floa
 def min_eigenvalue(model: CholeskyMetric, points: np.ndarray) -> float:
     """Smallest eigenvalue of M over ``points`` (P, m), evaluated in float64."""
     with torch.no_grad():
-        low = model.to(torch.float64)(torch.as_tensor(points, dtype=torch.float64))
-        return float(torch.linalg.eigvalsh(metric_from_cholesky(low)).min())
+        M = model.to(torch.float64).metric(torch.as_tensor(points, dtype=torch.float64))
+        return float(torch.linalg.eigvalsh(M).min())

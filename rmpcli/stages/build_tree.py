@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from rmpcli.errors import ConfigError, FitError
-from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
+from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
-from rmpcli.stages.common import log, new_artifact, split, stage_path, subtasks
+from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
 
 
 def _plain(x: Any) -> Any:
@@ -46,7 +46,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     met: Any = None
     subs: list[str] = []
     if learned_kinds:
-        demos, pot, met = read_artifact(src, "demos"), read_artifact(psrc, "potential"), read_artifact(msrc, "metric")
+        demos, pot, met = read_input(cfg, "preprocess"), read_input(cfg, "fit_potential"), read_input(cfg, "fit_metric")
         subs = subtasks(demos)
         inputs = [src, psrc, msrc]
     spec = validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=subs)
@@ -63,8 +63,8 @@ def run(cfg: Any, force: bool = False) -> Path:
         if failed and not cfg.build_tree.allow_uncertified:
             k = failed[0]
             raise FitError(f"tree.leaves.{name}: learned leaf {s!r} failed its stability certificate ({k}="
-                           f"{cert[k]['value']:.3g}, limit {cert[k]['limit']}); refit it or pass "
-                           "build_tree.allow_uncertified=true")
+                           f"{cert[k]['value']:.3g}, limit {cert[k]['limit']}); refit it, or pass --allow-uncertified "
+                           "(build_tree.allow_uncertified=true) to use it anyway")
         certs[name] = cert
         sub = demos.data["subtasks"][s]
         goal_shift = np.asarray(sub["shift"]).mean(axis=0)  # mean demonstrated end point, object frame

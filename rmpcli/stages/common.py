@@ -30,6 +30,29 @@ def stage_path(cfg: Any, stage: str) -> Path:
     return Path(cfg.run_dir) / sub / name
 
 
+#: artifact kind written by each stage
+STAGE_KIND = {"preprocess": "demos", "select_nominal": "nominal", "fit_potential": "potential",
+              "fit_metric": "metric", "build_tree": "policy", "simulate": "rollouts"}
+
+
+def read_input(cfg: Any, stage: str) -> Artifact:
+    """Read the artifact ``stage`` wrote in this run folder and check it belongs to this run:
+    same task, and robot demonstrations for a robot run. ArtifactError (one line) otherwise."""
+    from rmpcli.errors import ArtifactError
+    from rmpcli.io import read_artifact
+
+    path = stage_path(cfg, stage)
+    art = read_artifact(path, STAGE_KIND[stage])
+    task = art.attrs.get("task")
+    if task is not None and task != cfg.task.name:
+        raise ArtifactError(f"{path} was made for task {task!r}, but this run is task={cfg.task.name}; use a "
+                            f"separate --run-dir per task, or rerun `rmp {stage.replace('_', '-')}` with --force")
+    if stage == "preprocess" and cfg.robot.name == "panda" and art.attrs.get("robot") != "panda":
+        raise ArtifactError(f"{path} holds {art.attrs.get('robot')!r} demonstrations, but this run is robot=panda; "
+                            "rerun `rmp preprocess` with --force for a robot task")
+    return art
+
+
 def new_artifact(kind: str, cfg: Any, inputs: list[Path], attrs: dict, data: dict) -> Artifact:
     return Artifact(
         kind=kind,

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from rmpcli.eval.curves import compare_paths
-from rmpcli.io import ensure_outputs_free, read_artifact, write_json_atomic, write_text_atomic
-from rmpcli.stages.common import log, split, stage_path, subtasks
+from rmpcli.io import ensure_outputs_free, write_json_atomic, write_text_atomic
+from rmpcli.stages.common import log, read_input, split, stage_path, subtasks
 
 
 def evaluate_rollouts(demos: Any, ro: Any, cfg: Any) -> list[dict]:
@@ -136,13 +136,11 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
 def run(cfg: Any, force: bool = False) -> Path:
     import pandas as pd
 
-    src = stage_path(cfg, "preprocess")
-    rsrc = stage_path(cfg, "simulate")
     out = stage_path(cfg, "evaluate")
     csv = out.with_name("metrics.csv")
     ensure_outputs_free([out, csv], force)
-    demos = read_artifact(src, "demos")
-    ro = read_artifact(rsrc, "rollouts")
+    demos = read_input(cfg, "preprocess")
+    ro = read_input(cfg, "simulate")
     robot = ro.attrs.get("robot") == "panda"
     if robot:
         rows, per_rollout = evaluate_robot(demos, ro, cfg)

@@ -4,7 +4,9 @@ Layout (kind ``metric``): ``subtasks/s/layers/NN/{weight, bias}`` float32 (Linea
 order), ``subtasks/s/shift`` (m,) and ``scale`` () input normalisation (subtask unit),
 ``subtasks/s/loss_history`` (n_updates,). attrs ``architecture`` {s: {...}} (``type`` is
 ``cholesky_mlp`` or ``identity``), ``fit`` {s: {train_time_s, final_loss, ...}},
-``certificate`` {s: {check: {value, limit, passed}}}.
+``certificate`` {s: {check: {value, limit, passed}}}: ``min_eigenvalue`` of M over a dense sample
+of the demos' box and a 10x larger one; ``energy_rate``: the largest dE/dt of system (1) along
+rollouts from sampled starts, relative to the dissipation (rmpcli/learn/certificate.py).
 """
 
 from __future__ import annotations
@@ -16,10 +18,10 @@ import numpy as np
 import torch
 
 from rmpcli.errors import FitError
-from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
+from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.metric import fit_metric, metric_from_arrays, metric_to_arrays, min_eigenvalue
 from rmpcli.progress import progress_bar
-from rmpcli.stages.common import log, new_artifact, stage_path, subtasks
+from rmpcli.stages.common import log, new_artifact, read_input, stage_path, subtasks
 from rmpcli.stages.fit_potential import load_potential
 
 
@@ -39,8 +41,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     psrc = stage_path(cfg, "fit_potential")
     out = stage_path(cfg, "fit_metric")
     ensure_outputs_free([out], force)
-    demos = read_artifact(src, "demos")
-    pot_art = read_artifact(psrc, "potential")
+    demos = read_input(cfg, "preprocess")
+    pot_art = read_input(cfg, "fit_potential")
     mc = cfg.metric
     torch.set_num_threads(int(cfg.fit_metric.threads))
     data: dict = {"subtasks": {}}
@@ -68,7 +70,8 @@ def run(cfg: Any, force: bool = False) -> Path:
         # certificate on the model as stored (float32 weights evaluated in float64)
         model = metric_from_arrays(arch[s], arrays)
         lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
-        certs[s] = {"min_eigenvalue": {"value": lam, "limit": 0.0, "passed": bool(lam > 0)}}
+        certs[s] = {"min_eigenvalue": {"value": lam, "limit": 0.0, "passed": bool(lam > 0)},
+                    "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x)}
         if not lam > 0:
             raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
         if not np.isfinite(fit.final_loss):
@@ -84,6 +87,23 @@ def run(cfg: Any, force: bool = False) -> Path:
              "certificate": certs}
     write_artifact(out, new_artifact("metric", cfg, [src, psrc], attrs, data), force=force)
     return out
+
+
+def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: np.ndarray) -> dict:
+    """dE/dt ≤ 0 along rollouts of the leaf (rmpcli.learn.certificate) from
+    ``fit_metric.cert_starts`` starts sampled in the demos' box grown by 50 %, with the gain and
+    damping the rollouts use (simulate.damping × the mean demonstrated speed)."""
+    from rmpcli.learn.certificate import energy_rate_check
+    from rmpcli.rmp.learned import LearnedLeaf
+
+    fm = cfg.fit_metric
+    sub = demos.data["subtasks"][s]
+    speed = float(np.mean(np.asarray(sub.get("path_length", demos.data["path_length"]))
+                          / np.asarray(demos.data["duration"])))
+    damping = float(cfg.simulate.damping)
+    leaf = LearnedLeaf(pot, model, gain=damping * speed, damping=damping)
+    starts = certification_points(x, int(cfg.seed) + 1, n=int(fm.cert_starts))[: int(fm.cert_starts)]
+    return energy_rate_check(leaf, starts, dt=float(fm.cert_dt), n_steps=int(fm.cert_steps))
 
 
 def load_metric(art: Any, s: str, dtype: torch.dtype = torch.float64):

@@ -16,9 +16,9 @@ import numpy as np
 import torch
 
 from rmpcli.errors import FitError
-from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
+from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.potential import Potential, fit_biases, spurious_minima
-from rmpcli.stages.common import log, new_artifact, split, stage_path, subtasks
+from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
 
 
 def certify_potential(fit: Any, length: float) -> dict:
@@ -38,8 +38,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     nsrc = stage_path(cfg, "select_nominal")
     out = stage_path(cfg, "fit_potential")
     ensure_outputs_free([out], force)
-    demos = read_artifact(src, "demos")
-    nominal = read_artifact(nsrc, "nominal")
+    demos = read_input(cfg, "preprocess")
+    nominal = read_input(cfg, "select_nominal")
     pc, fc = cfg.potential, cfg.fit_potential
     data: dict = {"subtasks": {}}
     fits: dict = {}

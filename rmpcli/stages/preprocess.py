@@ -38,7 +38,7 @@ from rmpcli.demos.preprocess import (
     velocities,
 )
 from rmpcli.errors import ConfigError, DemoError
-from rmpcli.io import ensure_outputs_free, write_artifact
+from rmpcli.io import ensure_outputs_free, write_artifact, write_text_atomic
 from rmpcli.stages.common import concat, log, new_artifact, stage_path
 
 SUBTASK = "x"  # the single subtask of a point task: the demonstration space itself
@@ -59,6 +59,9 @@ def load_raw(cfg: Any) -> tuple[list[RawDemo], list[Path]]:
     if task.demos:
         folder = resolve_data_path(task.demos)
         fmt = "franka" if task.source == "franka" else "point"
+        if not Path(folder).exists():
+            raise DemoError(f"task.demos={task.demos}: demo folder not found ({folder}); give a folder of "
+                            "demonstration CSV files (format: data/README.md)")
         demos = load_demo_folder(folder, fmt, min_samples=min_samples)
         return demos, [Path(d.source) for d in demos]
     if task.source == "lasa":
@@ -74,7 +77,7 @@ def load_raw(cfg: Any) -> tuple[list[RawDemo], list[Path]]:
 
 def run(cfg: Any, force: bool = False) -> Path:
     out = stage_path(cfg, "preprocess")
-    ensure_outputs_free([out], force)
+    ensure_outputs_free([out, out.with_name("quality.csv"), out.with_name("quality.md")], force)
     p = cfg.preprocess
     raw, files = load_raw(cfg)
     if len(raw) < p.min_demos:
@@ -86,14 +89,65 @@ def run(cfg: Any, force: bool = False) -> Path:
     if len(dims) != 1:
         raise DemoError(f"demonstrations have different dimensions {sorted(dims)}")
     if p.endpoint_tolerance is not None and cfg.task.source != "franka":
-        check_endpoints_agree(raw, float(p.endpoint_tolerance), "end points")
+        check_endpoints_agree(raw, float(p.endpoint_tolerance), "preprocess.endpoint_tolerance")
     if cfg.task.source == "franka":
         data, attrs, files = _robot_task(cfg, raw, files)
     else:
         data, attrs = _point_task(cfg, raw)
+    report = quality_report(data, list(attrs["subtasks"]), attrs.get("units", ""))
     write_artifact(out, new_artifact("demos", cfg, files, attrs, data), force=force)
+    write_text_atomic(out.with_name("quality.csv"), report.to_csv(index=False), force=force)
+    write_text_atomic(out.with_name("quality.md"), _quality_markdown(report, attrs.get("units", "")), force=force)
+    flagged = report[report["flags"] != ""]
+    for _, row in flagged.iterrows():
+        log.warning("preprocess: %s looks unlike the others (%s); see %s", row["demo"], row["flags"],
+                    out.with_name("quality.md"))
     log.info("preprocess: %d demos -> %s", len(raw), out)
     return out
+
+
+def quality_report(data: dict, subs: list[str], units: str) -> Any:
+    """Per demo: samples recorded, duration (s) after static-segment removal, path length and speed (first subtask, task unit),
+    static samples removed at start/end, mean DTW per point to the nominal (the demo with the
+    least mean DTW) per subtask, and flags: ``dtw_outlier:<subtask>`` (mean DTW to the others
+    above median + 3 robust standard deviations, the select-nominal rule) and ``duration`` (outside 0.5–2 × the median)."""
+    import pandas as pd
+
+    from rmpcli.stages.select_nominal import dtw_stats
+
+    names = [str(n) for n in data["demo_names"]]
+    dur = np.asarray(data["duration"], dtype=float)
+    rows: dict[str, list] = {"demo": names, "samples": [], "duration_s": dur.round(4).tolist(),
+                             f"path_length_{units}": np.asarray(data["path_length"]).round(6).tolist(),
+                             "static_removed_start": np.asarray(data["n_static_start"]).tolist(),
+                             "static_removed_end": np.asarray(data["n_static_end"]).tolist()}
+    flags: list[list[str]] = [[] for _ in names]
+    for s in subs:
+        sub = data["subtasks"][s]
+        paths = [sub["x"][a:b] for a, b in zip(sub["offsets"][:-1], sub["offsets"][1:], strict=True)]
+        if not rows["samples"]:
+            rows["samples"] = np.diff(sub["raw_offsets"]).tolist()
+        dmat, mean, outlier = dtw_stats(paths)
+        nom = int(np.argmin(mean))
+        rows[f"dtw_to_nominal_per_point_{s}"] = (dmat[nom] / np.array([len(p) for p in paths])).round(6).tolist()
+        for i in np.flatnonzero(outlier):
+            flags[i].append(f"dtw_outlier:{s}")
+    med = float(np.median(dur))
+    for i, d in enumerate(dur):
+        if not 0.5 * med <= d <= 2.0 * med:
+            flags[i].append("duration")
+    rows["flags"] = [",".join(f) for f in flags]
+    return pd.DataFrame(rows)
+
+
+def _quality_markdown(df: Any, units: str) -> str:
+    head = "| " + " | ".join(df.columns) + " |"
+    lines = ["# Demonstration quality", "",
+             f"Lengths in {units or 'the task unit'}; DTW per point = accumulated DTW to the nominal / samples "
+             "(the nominal has the least mean DTW to the others); flags: `dtw_outlier` (mean DTW to the others above "
+             "median + 3·1.4826·MAD), `duration` (outside 0.5–2 × the median).", "", head, "|" + "---|" * len(df.columns)]
+    lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
 
 
 def _subtask_arrays(procs: list[Processed], raw_x: list[np.ndarray], raw: list[RawDemo], shifts: np.ndarray) -> dict:
@@ -165,7 +219,7 @@ def _robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, 
                           f"(valid: {', '.join(cfg.robot.control_points)})")
     q_proc, q_raw, t_proc, n0s, n1s, durations = [], [], [], [], [], []
     for d in raw:
-        check_within_limits(d, lower, upper)
+        check_within_limits(d, lower, upper, " rad (the robot's joint limits, robot.lower / robot.upper)")
         t1, q1, n0, n1 = remove_static(d.t, d.x, p.static_threshold, d.source)
         qs = smooth(q1, p.smooth_window, p.smooth_order, d.source)
         tr, qr = resample(t1, qs, p.n_points)

@@ -2,7 +2,7 @@
 
 Layout (kind ``nominal``): ``subtasks/s/dtw`` (K, K) accumulated-cost DTW (subtask unit),
 ``subtasks/s/mean_dtw`` (K,) mean DTW to the other demos; attrs ``nominal`` {s: index},
-``outliers`` {s: [indices]} (mean DTW above median + 3·MAD).
+``outliers`` {s: [indices]} (mean DTW above median + 3·1.4826·MAD, see :func:`dtw_stats`).
 """
 
 from __future__ import annotations
@@ -14,15 +14,26 @@ import numpy as np
 
 from rmpcli.errors import ConfigError
 from rmpcli.eval.curves import dtw_matrix
-from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
-from rmpcli.stages.common import log, new_artifact, split, stage_path, subtasks
+from rmpcli.io import ensure_outputs_free, write_artifact
+from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
+
+
+def dtw_stats(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairwise DTW (K, K) (accumulated cost, path unit), each demo's mean DTW to the others (K,),
+    and the outlier mask (K,): mean DTW above median + 3·1.4826·MAD (3 robust standard deviations)."""
+    k = len(paths)
+    dmat = dtw_matrix(paths)
+    mean = dmat.sum(1) / max(k - 1, 1)
+    med = float(np.median(mean))
+    mad = float(np.median(np.abs(mean - med))) or 1e-12
+    return dmat, mean, mean > med + 3 * 1.4826 * mad
 
 
 def run(cfg: Any, force: bool = False) -> Path:
     src = stage_path(cfg, "preprocess")
     out = stage_path(cfg, "select_nominal")
     ensure_outputs_free([out], force)
-    demos = read_artifact(src, "demos")
+    demos = read_input(cfg, "preprocess")
     data: dict = {"subtasks": {}}
     nominal: dict[str, int] = {}
     outliers: dict[str, list[int]] = {}
@@ -30,8 +41,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         sub = demos.data["subtasks"][s]
         paths = split(sub["x"], sub["offsets"])
         k = len(paths)
-        dmat = dtw_matrix(paths)
-        mean = dmat.sum(1) / max(k - 1, 1)
+        dmat, mean, outlier = dtw_stats(paths)
         choice = cfg.select_nominal.nominal
         if choice == "auto":
             idx = int(np.argmin(mean))
@@ -39,10 +49,8 @@ def run(cfg: Any, force: bool = False) -> Path:
             if not 0 <= int(choice) < k:
                 raise ConfigError(f"select_nominal.nominal={choice} is out of range; the task has {k} demos (0..{k-1})")
             idx = int(choice)
-        med = float(np.median(mean))
-        mad = float(np.median(np.abs(mean - med))) or 1e-12
         nominal[s] = idx
-        outliers[s] = [int(i) for i in np.flatnonzero(mean > med + 3 * mad)]
+        outliers[s] = [int(i) for i in np.flatnonzero(outlier)]
         data["subtasks"][s] = {"dtw": dmat, "mean_dtw": mean}
         log.info("select-nominal[%s]: demo %d (mean DTW %.3g)", s, idx, mean[idx])
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "nominal": nominal, "outliers": outliers}

@@ -17,11 +17,11 @@ import numpy as np
 import torch
 
 from rmpcli.errors import ConfigError
-from rmpcli.io import ensure_outputs_free, read_artifact, write_artifact
+from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.progress import progress_bar
 from rmpcli.rmp.learned import LearnedLeaf
 from rmpcli.sim.point import rollout
-from rmpcli.stages.common import log, new_artifact, split, stage_path, subtasks
+from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
 from rmpcli.stages.fit_metric import load_metric
 from rmpcli.stages.fit_potential import load_potential
 
@@ -33,9 +33,9 @@ def run(cfg: Any, force: bool = False) -> Path:
     ensure_outputs_free([out], force)
     if cfg.robot.name == "panda":
         return _run_robot(cfg, out, force)
-    demos = read_artifact(src, "demos")
-    pot_art = read_artifact(psrc, "potential")
-    met_art = read_artifact(msrc, "metric")
+    demos = read_input(cfg, "preprocess")
+    pot_art = read_input(cfg, "fit_potential")
+    met_art = read_input(cfg, "fit_metric")
     sc = cfg.simulate
     torch.set_num_threads(1)
     n_demos = len(demos.data["demo_names"])
@@ -179,8 +179,8 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     hand_every = _every(sc.hand_rate, sc.dt, "simulate.hand_rate")
     check_every = _every(sc.check_rate, sc.dt, "simulate.check_rate")
     task_objects = parse_task_objects(cfg.task.scene)
-    demos = read_artifact(src, "demos")
-    pol_art = read_artifact(tsrc, "policy")
+    demos = read_input(cfg, "preprocess")
+    pol_art = read_input(cfg, "build_tree")
     policy = load_policy(tsrc)
     torch.set_num_threads(1)
     model = policy.model

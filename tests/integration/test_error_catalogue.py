@@ -1,0 +1,244 @@
+"""The bad-input catalogue (docs/errors.md): every user error exits non-zero with one line naming
+the file, field or value and what is valid, no traceback, and writes or overwrites nothing.
+
+Runs ``rmpcli.cli.main`` in-process (the console script's entry point) to keep it fast; the
+subprocess path is covered by test_cli_lasa.py.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rmpcli.cli import main
+from rmpcli.io import Artifact, write_artifact
+
+REPO = Path(__file__).resolve().parents[2]
+DRAWER = REPO / "data/franka/drawer_closing"
+
+
+def run_cli(args: list[str], capsys, monkeypatch) -> str:
+    """Run ``rmp ARGS``; assert a user error and return its one line."""
+    monkeypatch.setattr(sys, "argv", ["rmp", *args])
+    with pytest.raises(SystemExit) as exc:
+        main()
+    err = capsys.readouterr().err
+    assert exc.value.code not in (0, None), err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    return lines[0]
+
+
+def _rows(n: int = 60, phase: float = 0.0, end: tuple[float, float] = (0.0, 0.0)) -> list[str]:
+    t = np.linspace(0, 2, n)
+    x = 30 * np.cos(np.pi * t / 2 + phase) - 30 * np.cos(np.pi + phase) + end[0]
+    y = 20 * np.sin(np.pi * t / 2) - 20 * np.sin(np.pi) + end[1]
+    return [f"{a:.6f},{b:.6f},{c:.6f}" for a, b, c in zip(t, x, y, strict=True)]
+
+
+def _folder(tmp: Path, files: dict[str, str]) -> Path:
+    d = tmp / "demos"
+    d.mkdir(exist_ok=True)
+    for name, text in files.items():
+        (d / name).write_text(text)
+    return d
+
+
+def _good(tmp: Path, n_files: int = 3, **kw) -> Path:
+    return _folder(tmp, {f"demo_{i:02d}.csv": "t,x,y\n" + "\n".join(_rows(phase=0.05 * i, **kw)) + "\n"
+                         for i in range(n_files)})
+
+
+def _with_row(tmp: Path, row_index: int, row: str) -> Path:
+    d = _good(tmp)
+    rows = _rows(phase=0.05)
+    rows[row_index] = row
+    (d / "demo_01.csv").write_text("t,x,y\n" + "\n".join(rows) + "\n")
+    return d
+
+
+POINT = ["task.source=point", "task.name=mine"]
+
+# case id -> (build inputs in tmp -> (args, run_dir), substrings the message must contain)
+Case = Callable[[Path], tuple[list[str], Path]]
+
+
+def _pre(tmp: Path, demos: Path | str, *extra: str) -> tuple[list[str], Path]:
+    run = tmp / "run"
+    return ["preprocess", *POINT, f"task.demos={demos}", *extra, "--run-dir", str(run)], run
+
+
+DEMO_CASES: dict[str, tuple[Case, list[str]]] = {
+    "demo_folder_missing": (lambda t: _pre(t, t / "nowhere"), ["task.demos", "nowhere"]),
+    "demo_folder_empty": (lambda t: _pre(t, _folder(t, {})), ["demos", "csv"]),
+    "demo_file_empty": (lambda t: _pre(t, _folder(t, {"demo_00.csv": "", "demo_01.csv": ""})),
+                        ["demo_00.csv", "empty"]),
+    "wrong_column_count": (lambda t: _pre(t, _with_row(t, 5, "0.169492,1.0,2.0,3.0")),
+                           ["demo_01.csv", "row 7", "3"]),
+    "non_numeric": (lambda t: _pre(t, _with_row(t, 5, "0.169492,abc,2.0")), ["demo_01.csv", "row 7", "abc"]),
+    "nan": (lambda t: _pre(t, _with_row(t, 5, "0.169492,nan,2.0")), ["demo_01.csv", "row 7"]),
+    "inf": (lambda t: _pre(t, _with_row(t, 5, "0.169492,1.0,inf")), ["demo_01.csv", "row 7"]),
+    "non_increasing_time": (lambda t: _pre(t, _with_row(t, 5, "0.0,1.0,2.0")), ["demo_01.csv", "increasing"]),
+    "fewer_samples_than_window": (
+        lambda t: _pre(t, _folder(t, {"demo_00.csv": "t,x,y\n" + "\n".join(_rows(n=9)) + "\n",
+                                      "demo_01.csv": "t,x,y\n" + "\n".join(_rows(n=60)) + "\n"})),
+        ["demo_00.csv", "15"]),
+    "single_demo": (lambda t: _pre(t, _good(t, n_files=1)), ["1 demonstration", "min_demos"]),
+    "endpoints_disagree": (
+        lambda t: _pre(t, _folder(t, {"demo_00.csv": "t,x,y\n" + "\n".join(_rows()) + "\n",
+                                      "demo_01.csv": "t,x,y\n" + "\n".join(_rows(end=(40.0, 0.0))) + "\n"}),
+                       "preprocess.endpoint_tolerance=5"),
+        ["preprocess.endpoint_tolerance", "end points disagree", "demo_01=20", "spread 40"]),
+}
+
+
+@pytest.mark.parametrize("case", list(DEMO_CASES))
+def test_bad_demonstrations(case: str, tmp_path: Path, capsys, monkeypatch):
+    build, needles = DEMO_CASES[case]
+    args, run = build(tmp_path)
+    msg = run_cli(args, capsys, monkeypatch)
+    for n in needles:
+        assert n in msg, (case, msg)
+    assert not run.exists()  # nothing written
+
+
+def test_joint_values_outside_limits(tmp_path: Path, capsys, monkeypatch):
+    d = tmp_path / "demos"
+    d.mkdir()
+    for f in sorted(DRAWER.glob("demo_0[0-2].csv")):
+        shutil.copy(f, d / f.name)
+    lines = (d / "demo_02.csv").read_text().splitlines()
+    cells = lines[3].split(",")
+    cells[6] = "-0.5"  # q6 below its limit -0.0175 rad
+    lines[3] = ",".join(cells)
+    (d / "demo_02.csv").write_text("\n".join(lines) + "\n")
+    msg = run_cli(["preprocess", "task=drawer_closing", f"task.demos={d}", "--run-dir", str(tmp_path / "r")],
+                  capsys, monkeypatch)
+    assert "demo_02.csv" in msg and "q6" in msg and "-0.0175" in msg and "robot.lower" in msg
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.fixture()
+def lasa_run(tmp_path: Path, monkeypatch) -> Path:
+    """A LASA run folder with preprocess and select-nominal done (smoke profile)."""
+    run = tmp_path / "lasa"
+    for stage in ("preprocess", "select-nominal"):
+        monkeypatch.setattr(sys, "argv", ["rmp", stage, "profile=smoke", "--run-dir", str(run), "-q"])
+        with pytest.raises(SystemExit) as exc:
+            main()
+        assert exc.value.code in (0, None)
+    return run
+
+
+def _artifact_case(run: Path, kind: str) -> None:
+    demos = run / "01_preprocess/demos.h5"
+    if kind == "truncated":
+        data = demos.read_bytes()
+        demos.write_bytes(data[: len(data) // 2])
+    elif kind == "wrong_kind":
+        shutil.copy(run / "02_select_nominal/nominal.h5", demos)
+    elif kind == "newer_schema":
+        write_artifact(demos, Artifact("demos", 99, {"task": "lasa_Sshape"}, {"x": np.zeros(3)}, {}), force=True)
+
+
+@pytest.mark.parametrize("kind,needles", [
+    ("truncated", ["demos.h5", "truncated"]),
+    ("wrong_kind", ["demos.h5", "nominal", "demos"]),
+    ("newer_schema", ["demos.h5", "99", "newer"]),
+])
+def test_bad_artifacts(kind: str, needles: list[str], lasa_run: Path, capsys, monkeypatch):
+    _artifact_case(lasa_run, kind)
+    before = (lasa_run / "02_select_nominal/nominal.h5").read_bytes()
+    msg = run_cli(["select-nominal", "profile=smoke", "--run-dir", str(lasa_run), "--force"], capsys, monkeypatch)
+    for n in needles:
+        assert n in msg, msg
+    assert (lasa_run / "02_select_nominal/nominal.h5").read_bytes() == before  # not overwritten
+
+
+def test_artifact_of_another_task_or_robot(lasa_run: Path, capsys, monkeypatch):
+    before = (lasa_run / "02_select_nominal/nominal.h5").read_bytes()
+    msg = run_cli(["select-nominal", "task.shape=Angle", "task.name=lasa_Angle", "--run-dir", str(lasa_run),
+                   "--force"], capsys, monkeypatch)
+    assert "lasa_Sshape" in msg and "task=lasa_Angle" in msg
+    msg = run_cli(["select-nominal", "robot=panda", "--run-dir", str(lasa_run), "--force"], capsys, monkeypatch)
+    assert "robot=panda" in msg and "'point'" in msg
+    assert (lasa_run / "02_select_nominal/nominal.h5").read_bytes() == before
+
+
+def test_existing_output_is_refused_without_force(lasa_run: Path, capsys, monkeypatch):
+    before = (lasa_run / "02_select_nominal/nominal.h5").read_bytes()
+    msg = run_cli(["select-nominal", "profile=smoke", "--run-dir", str(lasa_run)], capsys, monkeypatch)
+    assert "nominal.h5" in msg and "--force" in msg
+    assert (lasa_run / "02_select_nominal/nominal.h5").read_bytes() == before
+
+
+@pytest.mark.parametrize("override,needles", [
+    ("robot.control_points.gripper.link=panda_foot", ["robot.control_points.gripper.link", "panda_hand"]),
+    ("tree.leaves.gripper.type=lerned", ["tree.leaves.gripper", "learned"]),
+    ("+tree.leaves.damping.gian=1.0", ["tree.leaves.damping", "'gian'", "gain"]),
+    ("+tree.leaves.avoid={type:collision,obstacle:wall}", ["tree.leaves.avoid.obstacle", "wall"]),
+])
+def test_bad_tree_specs(override: str, needles: list[str], tmp_path: Path, capsys, monkeypatch):
+    run = tmp_path / "r"
+    msg = run_cli(["build-tree", "task=drawer_closing", override, "--run-dir", str(run)], capsys, monkeypatch)
+    for n in needles:
+        assert n in msg, msg
+    assert not run.exists()
+
+
+def test_learned_leaf_without_its_artifact(tmp_path: Path, capsys, monkeypatch):
+    run = tmp_path / "r"
+    monkeypatch.setattr(sys, "argv", ["rmp", "preprocess", "task=drawer_closing", "profile=smoke",
+                                      "task.control_points=[gripper]", "--run-dir", str(run), "-q"])
+    with pytest.raises(SystemExit) as exc:
+        main()
+    assert exc.value.code in (0, None)
+    msg = run_cli(["build-tree", "task=drawer_closing", "task.control_points=[gripper]", "--run-dir", str(run)],
+                  capsys, monkeypatch)
+    assert "potential.h5" in msg and "rmp fit-potential" in msg
+    assert not (run / "05_build_tree").exists()
+
+
+@pytest.mark.parametrize("override,needles", [
+    ("task.shpe=Angle", ["task.shpe"]),
+    ("metric.lr=fast", ["metric.lr", "fast"]),
+    ("simulate.dt=-1", ["simulate.dt"]),
+])
+def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys, monkeypatch):
+    msg = run_cli(["run", override, "--run-dir", str(tmp_path / "r")], capsys, monkeypatch)
+    for n in needles:
+        assert n in msg, msg
+    assert not (tmp_path / "r").exists()
+
+
+def _ok(args: list[str], monkeypatch) -> None:
+    monkeypatch.setattr(sys, "argv", ["rmp", *args])
+    with pytest.raises(SystemExit) as exc:
+        main()
+    assert exc.value.code in (0, None)
+
+
+def test_build_tree_refuses_an_uncertified_leaf_unless_allowed(tmp_path: Path, capsys, monkeypatch):
+    from rmpcli.io import read_artifact
+
+    run = tmp_path / "r"
+    common = ["task=drawer_closing", "profile=smoke", "task.control_points=[gripper]", "tree=drawer_gripper"]
+    for stage in ("preprocess", "select-nominal", "fit-potential", "fit-metric"):
+        _ok([stage, *common, "--run-dir", str(run), "-q"], monkeypatch)
+    metric = run / "04_fit_metric/metric.h5"
+    art = read_artifact(metric, "metric")
+    assert all(c["passed"] for c in art.attrs["certificate"]["gripper"].values())
+    art.attrs["certificate"]["gripper"]["energy_rate"].update(value=0.3, passed=False)  # as if it had failed
+    write_artifact(metric, art, force=True)
+    msg = run_cli(["build-tree", *common, "--run-dir", str(run)], capsys, monkeypatch)
+    assert "tree.leaves.gripper" in msg and "energy_rate" in msg and "allow_uncertified" in msg
+    assert not (run / "05_build_tree").exists()
+    _ok(["build-tree", *common, "--allow-uncertified", "--run-dir", str(run), "-q"], monkeypatch)
+    policy = read_artifact(run / "05_build_tree/policy.h5", "policy")
+    assert policy.attrs["certificates"]["gripper"]["metric_energy_rate"]["passed"] is False  # recorded as such

@@ -1,0 +1,94 @@
+"""The stability certificate: a correct learned leaf passes; deliberately broken ones fail."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from rmpcli.learn.certificate import ENERGY_RATE_LIMIT, energy_rate_check
+from rmpcli.learn.metric import CholeskyMetric, curvature, min_eigenvalue, solve_metric
+from rmpcli.learn.potential import Potential, spurious_minima
+from rmpcli.rmp.learned import LearnedLeaf
+
+
+def _potential(biases=None) -> Potential:
+    t = np.linspace(0, 1, 40)
+    centers = np.stack([np.cos(2 * t) - np.cos(2.0), np.sin(3 * t) - np.sin(3.0)], 1)[::-1].copy()  # goal last
+    b = np.linspace(1.0, 0.0, 40) if biases is None else biases
+    return Potential(torch.as_tensor(centers), torch.as_tensor(b), sigma=0.1, eta=20.0)
+
+
+def _metric(seed=0) -> CholeskyMetric:
+    torch.manual_seed(seed)
+    m = CholeskyMetric(2, hidden=(32, 16), shift=np.zeros(2), scale=1.0).double()
+    with torch.no_grad():
+        for layer in m.layers:
+            layer.weight.mul_(10.0)  # a strongly varying metric (eigenvalues 0.05-175 over the starts)
+    return m.requires_grad_(False)
+
+
+STARTS = np.random.default_rng(0).uniform(-1.5, 1.5, (16, 2))
+
+
+def test_a_correct_leaf_dissipates_energy():
+    res = energy_rate_check(LearnedLeaf(_potential(), _metric(), gain=1.0, damping=3.0), STARTS)
+    assert res["passed"] and res["value"] <= 1e-9 and res["n_states"] > 1000
+
+
+class _NoCurvature(LearnedLeaf):
+    """Broken: the curvature term ξ_M is left out of the dynamics."""
+
+    def accel_and_metric(self, x, xd):
+        low, _ = self.metric.with_jacobian(x)
+        a = -solve_metric(low, self.gain * self.potential.grad(x)) - self.damping * xd
+        return a, low @ low.transpose(-1, -2)
+
+
+class _WrongGradient(LearnedLeaf):
+    """Broken: the dynamics descend a bowl around (0.8, 0.8), not the energy's potential."""
+
+    def accel_and_metric(self, x, xd):
+        low, dlow = self.metric.with_jacobian(x)
+        g = self.gain * (x - 0.8)
+        a = -solve_metric(low, g + curvature(low, dlow, xd)) - self.damping * xd
+        return a, low @ low.transpose(-1, -2)
+
+
+def test_a_leaf_without_its_curvature_term_fails():
+    res = energy_rate_check(_NoCurvature(_potential(), _metric(), gain=1.0, damping=0.5), STARTS)
+    assert not res["passed"] and res["value"] > ENERGY_RATE_LIMIT
+
+
+def test_dynamics_that_do_not_descend_the_energy_fail():
+    res = energy_rate_check(_WrongGradient(_potential(), _metric(), gain=1.0, damping=0.5), STARTS)
+    assert not res["passed"]
+
+
+class _NegativeDiagonal(CholeskyMetric):
+    """Broken: M = L Lᵀ − 2 I has negative diagonal entries where L is small."""
+
+    def metric(self, x):
+        return super().metric(x) - 2.0 * torch.eye(self.dim, dtype=x.dtype)
+
+
+def test_a_metric_with_a_negative_diagonal_fails_the_eigenvalue_check():
+    good = _metric()
+    bad = _NegativeDiagonal(2, hidden=(32, 16), shift=np.zeros(2), scale=1.0).double()
+    bad.load_state_dict(good.state_dict())
+    pts = np.random.default_rng(1).uniform(-10, 10, (2000, 2))
+    assert min_eigenvalue(good, pts) > 0
+    assert min_eigenvalue(bad, pts) < 0
+
+
+def test_a_potential_with_its_minimum_away_from_the_goal_fails():
+    """Biases that fall to a minimum half-way along the nominal, then rise towards the goal."""
+    b = np.abs(np.linspace(-1.0, 1.0, 40))[::-1].copy() * 0.5
+    bad = _potential(b)
+    good = _potential()
+    goal = bad.centers[-1:].clone()
+    assert float(torch.linalg.norm(good.grad(goal))) < float(torch.linalg.norm(bad.grad(goal)))
+    starts = np.random.default_rng(2).uniform(-1.0, 1.5, (200, 2))
+    kw = {"step": 0.05, "n_iter": 400, "goal_tol": 0.2}
+    assert len(spurious_minima(good, starts, **kw)) == 0
+    stuck = spurious_minima(bad, starts, **kw)
+    assert len(stuck) > 0 and np.linalg.norm(stuck - goal.numpy(), axis=1).min() > 0.2
