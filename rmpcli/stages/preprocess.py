@@ -107,10 +107,11 @@ def run(cfg: Any, force: bool = False) -> Path:
 
 
 def quality_report(data: dict, subs: list[str], units: str) -> Any:
-    """Per demo: samples recorded, duration (s) after static-segment removal, path length and speed (first subtask, task unit),
-    static samples removed at start/end, mean DTW per point to the nominal (the demo with the
-    least mean DTW) per subtask, and flags: ``dtw_outlier:<subtask>`` (mean DTW to the others
-    above median + 3 robust standard deviations, the select-nominal rule) and ``duration`` (outside 0.5–2 × the median)."""
+    """Per demo: samples recorded, duration (s) after static-segment removal, path length (task
+    unit), static samples removed at start/end, mean DTW per point to the nominal (the demo with
+    the least mean DTW) per subtask, and flags: ``dtw_outlier:<subtask>`` (mean DTW to the others
+    above median + 3 robust standard deviations, the select-nominal rule) and ``duration``
+    (outside 0.5–2 × the median)."""
     import pandas as pd
 
     from rmpcli.stages.select_nominal import dtw_stats
@@ -145,7 +146,8 @@ def _quality_markdown(df: Any, units: str) -> str:
     lines = ["# Demonstration quality", "",
              f"Lengths in {units or 'the task unit'}; DTW per point = accumulated DTW to the nominal / samples "
              "(the nominal has the least mean DTW to the others); flags: `dtw_outlier` (mean DTW to the others above "
-             "median + 3·1.4826·MAD), `duration` (outside 0.5–2 × the median).", "", head, "|" + "---|" * len(df.columns)]
+             "median + 3·1.4826·MAD), `duration` (outside 0.5–2 × the median).", "", head,
+             "|" + "---|" * len(df.columns)]
     lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in df.itertuples(index=False)]
     return "\n".join(lines) + "\n"
 
