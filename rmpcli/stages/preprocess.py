@@ -131,12 +131,12 @@ def quality_report(data: dict, subs: list[str], units: str) -> Any:
         dmat, mean, outlier = dtw_stats(paths)
         nom = int(np.argmin(mean))
         rows[f"dtw_to_nominal_per_point_{s}"] = (dmat[nom] / np.array([len(p) for p in paths])).round(6).tolist()
-        for i in np.flatnonzero(outlier):
-            flags[i].append(f"dtw_outlier:{s}")
+        for k in np.flatnonzero(outlier):
+            flags[int(k)].append(f"dtw_outlier:{s}")
     med = float(np.median(dur))
-    for i, d in enumerate(dur):
+    for j, d in enumerate(dur):
         if not 0.5 * med <= d <= 2.0 * med:
-            flags[i].append("duration")
+            flags[j].append("duration")
     rows["flags"] = [",".join(f) for f in flags]
     return pd.DataFrame(rows)
 
