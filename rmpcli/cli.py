@@ -119,6 +119,19 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
 
 
 @app.command()
+def report(run_dir: Path = typer.Argument(..., help="a run folder (every stage done)"),
+           out: Path | None = typer.Option(None, "--out", help="folder for index.html + report.md "
+                                           "(default RUN_DIR/report)"),
+           snapshots: bool = typer.Option(True, "--snapshots/--no-snapshots", help="PyBullet images (robot runs)"),
+           verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
+    """Self-contained HTML report (figures embedded) + Markdown summary of a run."""
+    _setup_logging(verbose, quiet)
+    from rmpcli.report import build_report
+
+    typer.echo(str(build_report(run_dir, out, snapshots=snapshots)))
+
+
+@app.command()
 def shapes() -> None:
     """List the LASA shapes (task.shape=...)."""
     from rmpcli.demos.loaders import LASA_SHAPES

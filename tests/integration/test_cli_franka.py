@@ -97,3 +97,27 @@ def test_bad_simulate_settings_are_refused_without_writing(drawer_base: Path, ov
                           "--force", cwd=src))
     assert needle in msg, msg
     assert (run / "06_simulate/rollouts.h5").read_bytes() == before  # nothing overwritten
+
+
+def test_report_of_a_drawer_run_is_self_contained(drawer_base: Path):
+    from helpers_report import check_report
+
+    res = rmp("report", str(drawer_base))
+    assert res.returncode == 0, res.stderr
+    titles = check_report(drawer_base / "report/index.html", min_images=5)
+    assert any("snapshots" in t for t in titles) and any("gripper" in t for t in titles)
+    page = (drawer_base / "report/index.html").read_text()
+    assert "Provenance" in page and "git commit" in page and "success_rate" in page
+
+
+@pytest.mark.chromium
+def test_report_renders_in_headless_chromium(drawer_base: Path, tmp_path: Path):
+    from helpers_report import chromium, render_in_chromium
+
+    if chromium() is None:
+        pytest.skip("no chromium on this machine")
+    if not (drawer_base / "report/index.html").is_file():
+        assert rmp("report", str(drawer_base)).returncode == 0
+    res = render_in_chromium(drawer_base / "report/index.html", tmp_path / "page.png")
+    assert res.returncode == 0 and (tmp_path / "page.png").stat().st_size > 10000, res.stderr
+    assert "Uncaught" not in res.stderr and "Failed to load" not in res.stderr

@@ -64,6 +64,17 @@ def test_smoke_run_writes_every_stage_and_converges(smoke_run: Path):
     assert met.data["subtasks"]["x"]["loss_history"].shape == (60,)
 
 
+def test_report_of_a_lasa_run_has_the_field_and_metric_figures(smoke_run: Path, tmp_path: Path):
+    from helpers_report import check_report
+
+    res = rmp("report", str(smoke_run), "--out", str(tmp_path / "rep"))
+    assert res.returncode == 0, res.stderr
+    titles = check_report(tmp_path / "rep/index.html", min_images=3)
+    assert any("vector field" in t for t in titles) and any("energy" in t for t in titles)
+    msg = _user_error(rmp("report", str(tmp_path / "nothing")))
+    assert "metrics.json" in msg and "rmp run" in msg
+
+
 def test_existing_outputs_are_refused_without_force_and_left_intact(smoke_run: Path):
     before = {f: _digest(smoke_run / f) for f in STAGE_FILES}
     msg = _user_error(rmp("run", "profile=smoke", "--run-dir", str(smoke_run)))

@@ -1,0 +1,356 @@
+"""Build the report of one run folder: ``<run>/report/index.html`` (every image embedded as a
+PNG data URI, no network) and ``<run>/report/report.md`` (the same figures as PNG files beside it).
+
+Figures (matplotlib, Agg backend):
+
+- demonstrations vs reproductions per control point in the object frame (goal at the origin;
+  3-D view and the three planar projections for 3-D points, the plane for 2-D ones); robot runs
+  add the hand drawn as the triangle through its three points at a few moments;
+- 2-D leaves (LASA, user 2-D demos): the learned vector field (the acceleration direction at
+  rest, -M⁻¹∇Φ) with the demonstrations, and the metric M drawn as ellipses;
+- the Lyapunov energy over time; robot runs add joint-limit margin and obstacle clearance over time;
+- robot runs: PyBullet snapshots (TinyRenderer, offscreen) of the first rollout at 4 moments;
+- tables: aggregate metrics, per control point, per rollout; provenance of every artifact.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rmpcli.errors import ArtifactError
+from rmpcli.io import read_artifact, write_text_atomic
+from rmpcli.stages.common import STAGE_FILES, split
+
+_KINDS = {"preprocess": "demos", "select_nominal": "nominal", "fit_potential": "potential", "fit_metric": "metric",
+          "build_tree": "policy", "simulate": "rollouts"}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+class _Figures:
+    """Collects (title, PNG bytes, file name)."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[str, bytes, str]] = []
+
+    def add(self, fig: Any, title: str, name: str) -> None:
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+        _plt().close(fig)
+        self.items.append((title, buf.getvalue(), name))
+
+
+def _load(run: Path, stage: str):
+    path = run.joinpath(*STAGE_FILES[stage])
+    return read_artifact(path, _KINDS[stage]) if path.is_file() else None
+
+
+def _demo_paths(demos: Any, s: str, goal_shift: np.ndarray | None) -> list[np.ndarray]:
+    sub = demos.data["subtasks"][s]
+    paths = split(sub["raw_x"], sub["raw_offsets"])
+    if goal_shift is None:
+        return paths
+    return [p + sub["shift"][i] - goal_shift for i, p in enumerate(paths)]
+
+
+def _rollout_paths(ro: Any, s: str) -> list[np.ndarray]:
+    x = np.asarray(ro.data["subtasks"][s]["x"])
+    return [xi[np.isfinite(xi).all(1)] for xi in x]
+
+
+def _paths_figure(figs: _Figures, s: str, demos: list[np.ndarray], repro: list[np.ndarray], unit: str,
+                  triangles: list[np.ndarray] | None = None) -> None:
+    plt = _plt()
+    dim = demos[0].shape[1]
+    if dim == 2:
+        fig, ax = plt.subplots(figsize=(5, 4.5))
+        for i, p in enumerate(demos):
+            ax.plot(p[:, 0], p[:, 1], color="0.6", lw=1, label="demonstrations" if i == 0 else None)
+        for i, p in enumerate(repro):
+            ax.plot(p[:, 0], p[:, 1], color="C0", lw=1.5, label="reproductions" if i == 0 else None)
+            ax.plot(*p[0], "o", color="C0", ms=3)
+        ax.plot(0, 0, "k*", ms=10, label="goal")
+        ax.set_xlabel(f"x ({unit})")
+        ax.set_ylabel(f"y ({unit})")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.legend(fontsize=7)
+        figs.add(fig, f"{s}: demonstrations vs reproductions", f"paths_{s}.png")
+        return
+    fig = plt.figure(figsize=(12, 3.4))
+    ax3 = fig.add_subplot(1, 4, 1, projection="3d")
+    for p in demos:
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="0.6", lw=0.8)
+    for p in repro:
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="C0", lw=1.2)
+    for tri in triangles or []:
+        closed = np.vstack([tri, tri[:1]])
+        ax3.plot(closed[:, 0], closed[:, 1], closed[:, 2], color="C3", lw=1)
+    ax3.set_title("3-D", fontsize=9)
+    for k, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
+        ax = fig.add_subplot(1, 4, k + 2)
+        for i, p in enumerate(demos):
+            ax.plot(p[:, a], p[:, b], color="0.6", lw=0.8, label="demonstrations" if i == 0 else None)
+        for i, p in enumerate(repro):
+            ax.plot(p[:, a], p[:, b], color="C0", lw=1.2, label="reproductions" if i == 0 else None)
+        for j, tri in enumerate(triangles or []):
+            closed = np.vstack([tri, tri[:1]])
+            ax.plot(closed[:, a], closed[:, b], color="C3", lw=1, label="hand (3 points)" if j == 0 and k == 0 else None)
+        ax.plot(0, 0, "k*", ms=8)
+        ax.set_xlabel(f"{'xyz'[a]} ({unit})")
+        ax.set_ylabel(f"{'xyz'[b]} ({unit})")
+        ax.set_aspect("equal", adjustable="datalim")
+        if k == 0:
+            ax.legend(fontsize=6)
+    figs.add(fig, f"{s}: demonstrations vs reproductions (object frame, goal at the origin)", f"paths_{s}.png")
+
+
+def _field_figure(figs: _Figures, s: str, pot_art: Any, met_art: Any, demos: list[np.ndarray], unit: str) -> None:
+    import torch
+
+    from rmpcli.learn.metric import metric_from_cholesky
+    from rmpcli.stages.fit_metric import load_metric
+    from rmpcli.stages.fit_potential import load_potential
+
+    plt = _plt()
+    pot = load_potential(pot_art, s)
+    metric = load_metric(met_art, s) if met_art is not None else None
+    allp = np.concatenate(demos)
+    lo, hi = allp.min(0), allp.max(0)
+    pad = 0.15 * (hi - lo)
+    gx, gy = np.meshgrid(np.linspace(lo[0] - pad[0], hi[0] + pad[0], 40), np.linspace(lo[1] - pad[1], hi[1] + pad[1], 40))
+    pts = torch.as_tensor(np.stack([gx.ravel(), gy.ravel()], 1))
+    with torch.no_grad():
+        g = pot.grad(pts)
+        if metric is not None:
+            M = metric_from_cholesky(metric(pts))
+            a = -torch.linalg.solve(M, g[..., None])[..., 0]
+        else:
+            a = -g
+    a = a.numpy()
+    fig, ax = plt.subplots(figsize=(5.5, 4.8))
+    ax.streamplot(gx, gy, a[:, 0].reshape(gx.shape), a[:, 1].reshape(gx.shape), color="C0", density=1.2,
+                  linewidth=0.6, arrowsize=0.7)
+    for p in demos:
+        ax.plot(p[:, 0], p[:, 1], color="k", lw=1)
+    if metric is not None:  # ellipses x(θ) = c + r·L⁻ᵀ[cos θ, sin θ]: the unit ball of the norm ẋᵀMẋ
+        from matplotlib.patches import Polygon
+
+        th = np.linspace(0, 2 * np.pi, 40)
+        circle = np.stack([np.cos(th), np.sin(th)])
+        centers = np.concatenate(demos)[:: max(1, len(allp) // 40)]
+        with torch.no_grad():
+            Ms = metric_from_cholesky(metric(torch.as_tensor(centers))).numpy()
+        r = 0.04 * float(np.max(hi - lo))
+        for c, Mi in zip(centers, Ms, strict=True):
+            w, v = np.linalg.eigh(Mi)
+            shape = v @ np.diag(1 / np.sqrt(w / w.max())) @ circle  # relative: longest axis = r
+            ax.add_patch(Polygon((c[:, None] + r * shape / np.abs(shape).max()).T, closed=True, fill=False,
+                                 ec="C3", lw=0.6))
+    ax.set_xlabel(f"x ({unit})")
+    ax.set_ylabel(f"y ({unit})")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title("learned field (acceleration at rest) and metric ellipses", fontsize=9)
+    figs.add(fig, f"{s}: learned vector field and metric", f"field_{s}.png")
+
+
+def _time_figures(figs: _Figures, ro: Any, policy: Any) -> None:
+    plt = _plt()
+    t = np.asarray(ro.data["t"])
+    subs = list(ro.attrs["subtasks"])
+    energy = np.asarray(ro.data["subtasks"][subs[0]]["energy"])  # (R, S)
+    robot = ro.attrs.get("robot") == "panda"
+    n = 3 if robot else 1
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False)
+    ax = axes[0, 0]
+    for e in energy:
+        ax.semilogy(t[: len(e)], np.where(e > 0, e, np.nan), lw=0.8)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("Lyapunov energy")
+    ax.set_title("energy (non-increasing)", fontsize=9)
+    if robot:
+        q = np.asarray(ro.data["q"])
+        lo = np.asarray(policy.attrs["robot"]["lower"]) if policy is not None else -np.inf
+        hi = np.asarray(policy.attrs["robot"]["upper"]) if policy is not None else np.inf
+        margin = np.minimum(q - lo, hi - q).min(-1)  # (R, S) rad
+        ax = axes[0, 1]
+        for m in margin:
+            ax.plot(t[: len(m)], m, lw=0.8)
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("min joint-limit margin (rad)")
+        ax.set_title("joint limits", fontsize=9)
+        ax = axes[0, 2]
+        clear = np.asarray(ro.data.get("clearance", np.zeros((0, 0, 0))))
+        names = list(ro.attrs.get("obstacles", []))
+        if clear.size and names:
+            for r in range(clear.shape[0]):
+                for k, name in enumerate(names):
+                    ax.plot(t[: clear.shape[1]], clear[r, :, k], lw=0.8, label=name if r == 0 else None)
+            ax.axhline(0, color="k", lw=0.8)
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no obstacles in this run", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("clearance (m)")
+        ax.set_title("obstacle clearance (PyBullet)", fontsize=9)
+    figs.add(fig, "energy, joint-limit margin and clearance over time", "time.png")
+
+
+def _snapshots(figs: _Figures, run: Path, ro: Any, policy: Any, cfg_yaml: str) -> None:
+    """PyBullet TinyRenderer images of rollout 0 at 4 moments (robot runs)."""
+    import yaml
+
+    from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects
+
+    cfg = yaml.safe_load(cfg_yaml) or {}
+    objects = parse_task_objects((cfg.get("task") or {}).get("scene") or {})
+    objects += obstacle_objects(policy.attrs["spec"].get("obstacles", {})) if policy is not None else []
+    q = np.asarray(ro.data["q"])[0]
+    keep = np.flatnonzero(np.isfinite(q).all(1))
+    if not len(keep):
+        return
+    plt = _plt()
+    pose0 = np.asarray(ro.data["object_pose_start"])[0]
+    pose1 = np.asarray(ro.data["object_pose_end"])[0]
+    t = np.asarray(ro.data["t"])
+    moments = np.unique(np.linspace(0, keep[-1], 4).astype(int))
+    fig, axes = plt.subplots(1, len(moments), figsize=(3.2 * len(moments), 3.0), squeeze=False)
+    with Scene(objects, pose0) as sc:
+        c = sc.client
+        view = c.computeViewMatrix(cameraEyePosition=[1.6, -1.1, 1.1], cameraTargetPosition=[0.35, -0.1, 0.35],
+                                   cameraUpVector=[0, 0, 1])
+        proj = c.computeProjectionMatrixFOV(fov=45, aspect=1.0, nearVal=0.05, farVal=5.0)
+        for ax, k in zip(axes[0], moments, strict=True):
+            sc.set_q(q[k])
+            sc.place_objects(pose0 if k == moments[0] else pose1)  # a moved object: shown at its final pose
+            w, h, rgb, _, _ = c.getCameraImage(320, 320, viewMatrix=view, projectionMatrix=proj,
+                                               renderer=c.ER_TINY_RENDERER)[:5]
+            img = np.reshape(np.asarray(rgb, dtype=np.uint8), (h, w, 4))[:, :, :3]
+            ax.imshow(img)
+            ax.set_title(f"t = {t[k]:.1f} s", fontsize=9)
+            ax.axis("off")
+    figs.add(fig, "PyBullet snapshots of rollout 0 (TinyRenderer)", "snapshots.png")
+
+
+def _table(rows: list[dict], cols: list[str] | None = None, limit: int = 60) -> str:
+    if not rows:
+        return "<p>(none)</p>"
+    cols = cols or list(rows[0])
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+    body = []
+    for r in rows[:limit]:
+        cells = []
+        for c in cols:
+            v = r.get(c)
+            cells.append(f"<td>{html.escape(f'{v:.4g}' if isinstance(v, float) else str(v))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    more = f"<p>({len(rows) - limit} more rows in metrics.csv)</p>" if len(rows) > limit else ""
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>{more}"
+
+
+def _md_table(rows: list[dict], cols: list[str] | None = None, limit: int = 30) -> list[str]:
+    if not rows:
+        return ["(none)"]
+    cols = cols or list(rows[0])
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows[:limit]:
+        out.append("| " + " | ".join(f"{r.get(c):.4g}" if isinstance(r.get(c), float) else str(r.get(c))
+                                     for c in cols) + " |")
+    return out
+
+
+def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True) -> Path:
+    """Write ``<run>/report/index.html`` and ``report.md``; returns the HTML path.
+
+    Raises ArtifactError (one line) when the run folder has no evaluated run."""
+    run = Path(run)
+    metrics_path = run.joinpath(*STAGE_FILES["evaluate"])
+    if not metrics_path.is_file():
+        raise ArtifactError(f"{metrics_path} does not exist: `rmp report` needs a run folder with every stage done "
+                            f"(rmp run ... --run-dir {run})")
+    metrics = json.loads(metrics_path.read_text())
+    demos, ro = _load(run, "preprocess"), _load(run, "simulate")
+    if demos is None or ro is None:
+        raise ArtifactError(f"{run}: demos.h5 or rollouts.h5 is missing; rerun the run's stages")
+    pot, met, policy = _load(run, "fit_potential"), _load(run, "fit_metric"), _load(run, "build_tree")
+    unit = str(demos.attrs.get("units", ""))
+    figs = _Figures()
+    robot = ro.attrs.get("robot") == "panda"
+    subs = list(ro.attrs["subtasks"])
+    shifts = {s: np.asarray(ro.attrs["goal_shift"][s]) for s in subs} if robot else {s: None for s in subs}
+    triangles = None
+    if robot and all(p in subs for p in ("gripper", "finger_left", "finger_right")):
+        pts = {p: _rollout_paths(ro, p)[0] + shifts[p] - shifts["gripper"] for p in ("gripper", "finger_left",
+                                                                                     "finger_right")}
+        n = min(len(v) for v in pts.values())
+        triangles = [np.stack([pts[p][k] for p in ("gripper", "finger_left", "finger_right")])
+                     for k in np.linspace(0, n - 1, 5).astype(int)]
+    for s in subs:
+        _paths_figure(figs, s, _demo_paths(demos, s, shifts[s]), _rollout_paths(ro, s), unit,
+                      triangles if s == "gripper" else None)
+    for s in subs:
+        if pot is not None and demos.data["subtasks"][s]["x"].shape[1] == 2:
+            _field_figure(figs, s, pot, met, _demo_paths(demos, s, None), unit)
+    _time_figures(figs, ro, policy)
+    if robot and snapshots:
+        _snapshots(figs, run, ro, policy, ro.provenance.get("config_yaml", ""))
+
+    out_dir = Path(out_dir) if out_dir is not None else run / "report"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    agg = [{"metric": k, "value": v if not isinstance(v, dict) else json.dumps(v)}
+           for k, v in metrics["aggregate"].items()]
+    per_sub = [{"control point": s, **v} for s, v in metrics.get("per_subtask", {}).items()]
+    per_roll = metrics.get("per_rollout") or metrics.get("rollouts", [])
+    prov_rows, prov_cfg = [], []
+    for stage, kind in _KINDS.items():
+        art = _load(run, stage)
+        if art is None:
+            continue
+        p = art.provenance
+        prov_rows.append({"stage": stage, "artifact": "/".join(STAGE_FILES[stage]), "kind": kind,
+                          "rmpcli": p.get("package_version"), "git commit": p.get("git_commit"),
+                          "created (UTC)": p.get("created_utc"), "seed": p.get("seed"),
+                          "inputs (sha256)": "; ".join(f"{Path(k).name}: {str(v)[:12]}" for k, v in
+                                                       (p.get("inputs") or {}).items())})
+        prov_cfg.append((stage, str(p.get("config_yaml", ""))))
+
+    css = ("body{font-family:sans-serif;max-width:1250px;margin:2em auto;color:#222}"
+           "table{border-collapse:collapse;font-size:12px;margin:0.5em 0}td,th{border:1px solid #ccc;"
+           "padding:2px 6px;text-align:left}img{max-width:100%;border:1px solid #eee}"
+           "pre{background:#f6f6f6;padding:0.5em;font-size:11px;overflow:auto;max-height:300px}")
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rmp report: {html.escape(metrics['task'])}"
+             f"</title><style>{css}</style></head><body>",
+             f"<h1>rmp report: {html.escape(str(metrics['task']))}</h1>",
+             f"<p>Run folder: <code>{html.escape(str(run))}</code>. Units: {html.escape(unit)}.</p>",
+             "<h2>Metrics</h2>", _table(agg), "<h3>Per control point</h3>", _table(per_sub),
+             "<h3>Per rollout</h3>", _table(per_roll), "<h2>Figures</h2>"]
+    md = [f"# rmp report: {metrics['task']}", "", f"Run folder: `{run}`.", "", "## Metrics", "", *_md_table(agg), "",
+          "### Per control point", "", *_md_table(per_sub), "", "## Figures", ""]
+    for title, png, name in figs.items:
+        uri = "data:image/png;base64," + base64.b64encode(png).decode()
+        parts.append(f"<h3>{html.escape(title)}</h3><img alt='{html.escape(title)}' src='{uri}'>")
+        (out_dir / name).write_bytes(png)
+        md += [f"### {title}", "", f"![{title}]({name})", ""]
+    parts += ["<h2>Provenance</h2>", _table(prov_rows)]
+    parts += [f"<details><summary>{html.escape(st)}: resolved config</summary><pre>{html.escape(y)}</pre></details>"
+              for st, y in prov_cfg]
+    parts.append("</body></html>")
+    md += ["## Provenance", "", *_md_table(prov_rows), ""]
+    index = out_dir / "index.html"
+    write_text_atomic(index, "\n".join(parts), force=True)
+    write_text_atomic(out_dir / "report.md", "\n".join(md), force=True)
+    return index
