@@ -108,7 +108,8 @@ def _paths_figure(figs: _Figures, s: str, demos: list[np.ndarray], repro: list[n
             ax.plot(p[:, a], p[:, b], color="C0", lw=1.2, label="reproductions" if i == 0 else None)
         for j, tri in enumerate(triangles or []):
             closed = np.vstack([tri, tri[:1]])
-            ax.plot(closed[:, a], closed[:, b], color="C3", lw=1, label="hand (3 points)" if j == 0 and k == 0 else None)
+            label = "hand (3 points)" if j == 0 and k == 0 else None
+            ax.plot(closed[:, a], closed[:, b], color="C3", lw=1, label=label)
         ax.plot(0, 0, "k*", ms=8)
         ax.set_xlabel(f"{'xyz'[a]} ({unit})")
         ax.set_ylabel(f"{'xyz'[b]} ({unit})")
@@ -131,7 +132,8 @@ def _field_figure(figs: _Figures, s: str, pot_art: Any, met_art: Any, demos: lis
     allp = np.concatenate(demos)
     lo, hi = allp.min(0), allp.max(0)
     pad = 0.15 * (hi - lo)
-    gx, gy = np.meshgrid(np.linspace(lo[0] - pad[0], hi[0] + pad[0], 40), np.linspace(lo[1] - pad[1], hi[1] + pad[1], 40))
+    gx, gy = np.meshgrid(np.linspace(lo[0] - pad[0], hi[0] + pad[0], 40),
+                         np.linspace(lo[1] - pad[1], hi[1] + pad[1], 40))
     pts = torch.as_tensor(np.stack([gx.ravel(), gy.ravel()], 1))
     with torch.no_grad():
         g = pot.grad(pts)
