@@ -33,6 +33,8 @@ STAGES = ("preprocess", "select_nominal", "fit_potential", "fit_metric", "simula
 def _setup_logging(verbose: bool, quiet: bool) -> None:
     level = logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO
     logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr, force=True)
+    for h in logging.getLogger().handlers:  # the terminal shows `level`; a run's log file gets everything
+        h.setLevel(level)
     logging.getLogger("rmpcli").setLevel(level)
 
 
@@ -109,23 +111,42 @@ def evaluate(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
 
 @app.command()
 def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
-        run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Run every stage in order into one run folder and print a summary."""
+        run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET,
+        multirun: bool = typer.Option(False, "--multirun", "-m", help="Hydra multirun: sweep comma lists "
+                                      "(seed=0,1 metric=default,identity); hydra/launcher=joblib runs jobs in "
+                                      "parallel"),
+        sweep_dir: Path | None = typer.Option(None, "--sweep-dir", help="multirun: folder of the jobs "
+                                              "(default multirun/<date>/<time>)")) -> None:
+    """Run every stage in order into one run folder and print a summary (or sweep with -m)."""
     from rmpcli.stages.pipeline import run_all
 
     _setup_logging(verbose, quiet)
+    if multirun:
+        if run_dir is not None:
+            raise RmpError("--run-dir does not apply to a multirun (every job gets its own folder); use --sweep-dir")
+        from rmpcli.multirun import multirun as launch
+
+        typer.echo(str(launch(list(overrides or []), sweep_dir)))
+        return
     cfg = _config(overrides, run_dir)
     run_all(cfg, force=force, quiet=quiet)
 
 
 @app.command()
-def report(run_dir: Path = typer.Argument(..., help="a run folder (every stage done)"),
+def report(run_dir: Path = typer.Argument(..., help="a run folder (every stage done), or with --sweep a sweep folder"),
+           sweep: bool = typer.Option(False, "--sweep", help="RUN_DIR is a multirun's sweep folder: one comparison "
+                                      "table over its jobs (mean ± std over seeds per variant)"),
            out: Path | None = typer.Option(None, "--out", help="folder for index.html + report.md "
                                            "(default RUN_DIR/report)"),
            snapshots: bool = typer.Option(True, "--snapshots/--no-snapshots", help="PyBullet images (robot runs)"),
            verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Self-contained HTML report (figures embedded) + Markdown summary of a run."""
+    """Self-contained HTML report (figures embedded) + Markdown summary of a run (or of a sweep)."""
     _setup_logging(verbose, quiet)
+    if sweep:
+        from rmpcli.report.sweep import build_sweep_report
+
+        typer.echo(str(build_sweep_report(run_dir)))
+        return
     from rmpcli.report import build_report
 
     typer.echo(str(build_report(run_dir, out, snapshots=snapshots)))

@@ -73,6 +73,26 @@ def compose(overrides: list[str] | None = None) -> Any:
     return cfg
 
 
+def typed(raw: Any, run_dir: str | None = None) -> Any:
+    """A composed (raw) config -> the validated, read-only ``RootCfg`` config (as :func:`compose`
+    returns), optionally with ``run_dir`` replaced. Used for configs Hydra composed itself (multiruns)."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from rmpcli.config.schema import RootCfg, validate
+
+    try:
+        raw = OmegaConf.create(OmegaConf.to_container(raw, resolve=True))
+        if run_dir is not None:
+            raw.run_dir = run_dir
+        cfg = OmegaConf.merge(OmegaConf.structured(RootCfg), raw)
+    except OmegaConfBaseException as exc:
+        raise ConfigError(f"bad configuration: {_one_line(exc)}") from None
+    validate(cfg)
+    OmegaConf.set_readonly(cfg, True)
+    return cfg
+
+
 def to_yaml(cfg: Any) -> str:
     from omegaconf import OmegaConf
 

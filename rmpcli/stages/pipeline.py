@@ -1,10 +1,13 @@
-"""``rmp run``: every stage in order into one run folder, then a summary."""
+"""``rmp run``: every stage in order into one run folder, then a summary; the run's log
+(every message at DEBUG level, timestamped) goes to ``<run_dir>/rmp.log``."""
 
 from __future__ import annotations
 
 import importlib
 import json
+import logging
 import time
+from pathlib import Path
 from typing import Any
 
 from rmpcli.io import ensure_outputs_free
@@ -19,11 +22,24 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     outs.append(stage_path(cfg, "evaluate").with_name("metrics.csv"))
     ensure_outputs_free(outs, force)  # refuse before any work
     times = {}
-    for stage in order:
-        t0 = time.perf_counter()
-        importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=force)
-        times[stage] = time.perf_counter() - t0
-        log.debug("%s: %.2f s", stage, times[stage])
+    Path(cfg.run_dir).mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(Path(cfg.run_dir) / "rmp.log", mode="w", encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    handler.setLevel(logging.DEBUG)
+    level = log.level
+    log.addHandler(handler)
+    log.setLevel(logging.DEBUG)  # the file gets everything; the terminal keeps -q/-v (its handler's level)
+    try:
+        log.info("rmp run %s -> %s", cfg.task.name, cfg.run_dir)
+        for stage in order:
+            t0 = time.perf_counter()
+            importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=force)
+            times[stage] = time.perf_counter() - t0
+            log.info("%s: %.2f s", stage, times[stage])
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(level)
+        handler.close()
     metrics = json.loads(stage_path(cfg, "evaluate").read_text())
     summary = _summary(cfg, metrics, times)
     (stage_path(cfg, "evaluate").parent / "summary.md").write_text(summary)

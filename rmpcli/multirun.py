@@ -1,0 +1,77 @@
+"""``rmp run -m``: Hydra multiruns (sweeps, ablations, seeds) on a real Hydra launcher.
+
+The command line after ``-m`` is Hydra's: ``key=a,b`` sweeps, ``hydra/launcher=joblib``
+runs jobs in parallel on this machine (hydra-joblib-launcher; ``hydra.launcher.n_jobs=N``),
+``hydra/launcher=submitit_slurm`` submits them to SLURM (``pip install -e ".[cluster]"``;
+``conf/hydra/launcher/`` has no file of ours: Hydra's plugin configs apply, see README).
+Every job is a whole ``rmp run`` in its own folder ``<hydra.sweep.dir>/<job number>`` (stage
+outputs, ``.hydra/`` with the job's config and overrides, Hydra's log file ``run.log``), with
+one torch thread. A job that fails with a user error writes ``job_status.json`` with the
+message; the command exits 2 if any job failed.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+from rmpcli.config.compose import config_dir
+
+log = logging.getLogger("rmpcli")
+STATUS = "job_status.json"
+
+
+def _job(raw: Any) -> dict:
+    import torch
+    from hydra.core.hydra_config import HydraConfig
+
+    from rmpcli.config.compose import typed
+    from rmpcli.errors import RmpError
+    from rmpcli.stages.pipeline import run_all
+
+    out = Path(HydraConfig.get().runtime.output_dir)
+    torch.set_num_threads(1)
+    overrides = list(HydraConfig.get().overrides.task)
+    try:
+        cfg = typed(raw, run_dir=str(out))
+        metrics = run_all(cfg, force=True, quiet=True)
+        status = {"ok": True, "overrides": overrides}
+    except RmpError as exc:
+        status = {"ok": False, "overrides": overrides, "error": str(exc)}
+        metrics = {}
+        log.error("error: job %s (%s): %s", out.name, " ".join(overrides), exc)
+    (out / STATUS).write_text(json.dumps(status))
+    return {"ok": status["ok"], "aggregate": metrics.get("aggregate", {})}
+
+
+def multirun(overrides: list[str], sweep_dir: Path | None = None) -> Path:
+    """Launch the sweep; returns the sweep folder. Raises RmpError if any job failed."""
+    import datetime
+
+    import hydra
+    from hydra.core.global_hydra import GlobalHydra
+
+    from rmpcli.errors import RmpError
+
+    args = list(overrides)
+    if sweep_dir is None:
+        sweep_dir = Path("multirun") / datetime.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
+    args.append(f"hydra.sweep.dir={sweep_dir}")
+    args += ["hydra.job.chdir=false", "hydra.job_logging.handlers.file.filename=${hydra.runtime.output_dir}/run.log"]
+    main = hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")(_job)
+    saved = sys.argv
+    sys.argv = ["rmp", "--multirun", *args]
+    GlobalHydra.instance().clear()
+    try:
+        main()
+    finally:
+        sys.argv = saved
+    sweep = Path(sweep_dir)
+    failed = [p.parent.name for p in sorted(sweep.glob(f"*/{STATUS}")) if not json.loads(p.read_text())["ok"]]
+    if failed:
+        raise RmpError(f"{len(failed)} job(s) of the sweep in {sweep} failed: {', '.join(failed)} "
+                       f"(see their {STATUS})")
+    return sweep

@@ -1,0 +1,45 @@
+"""Hydra multiruns through the joblib launcher, and the sweep comparison table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+from test_cli_lasa import rmp
+
+
+def test_two_variants_two_seeds_in_parallel_give_one_table(tmp_path: Path):
+    sweep = tmp_path / "sweep"
+    res = rmp("run", "-m", "metric=default,identity", "seed=0,1", "profile=smoke", "simulate.max_starts=1",
+              "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "--sweep-dir", str(sweep), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    jobs = sorted(p for p in sweep.iterdir() if p.is_dir())
+    assert [p.name for p in jobs] == ["0", "1", "2", "3"]
+    for job in jobs:  # each job: its own run folder, config, log and status
+        assert (job / "07_evaluate/metrics.json").is_file() and (job / ".hydra/overrides.yaml").is_file()
+        assert json.loads((job / "job_status.json").read_text())["ok"] is True
+        assert (job / "run.log").stat().st_size > 0
+    seeds = {json.loads((j / "job_status.json").read_text())["overrides"][1] for j in jobs}
+    assert seeds == {"seed=0", "seed=1"}
+    res = rmp("report", "--sweep", str(sweep))
+    assert res.returncode == 0, res.stderr
+    summ = pd.read_csv(sweep / "sweep_summary.csv")
+    assert len(summ) == 2 and summ["n_jobs"].tolist() == [2, 2]
+    assert {"metric=default profile=smoke simulate.max_starts=1",
+            "metric=identity profile=smoke simulate.max_starts=1"} == set(summ["variant"])
+    per_job = pd.read_csv(sweep / "sweep.csv")
+    for v, g in per_job.groupby("variant"):  # the table's mean is the mean over that variant's seeds
+        row = summ[summ["variant"] == v].iloc[0]
+        assert abs(row["mean_dtw_mean"] - g["mean_dtw"].mean()) < 1e-9
+    assert "sweep.png" in (sweep / "sweep.md").read_text()
+
+
+def test_a_failing_job_fails_the_sweep(tmp_path: Path):
+    sweep = tmp_path / "sweep"
+    res = rmp("run", "-m", "task.shape=Sshape,Nope", "profile=smoke", "--sweep-dir", str(sweep), cwd=tmp_path)
+    assert res.returncode == 2
+    last = [ln for ln in res.stderr.splitlines() if ln.strip()][-1]
+    assert last.startswith("error: 1 job(s) of the sweep") and "job_status.json" in last
+    status = json.loads((sweep / "1/job_status.json").read_text())
+    assert status["ok"] is False and "Nope" in status["error"]
