@@ -163,7 +163,8 @@ def shapes() -> None:
 @app.command()
 def bench(
     suite: str = typer.Argument("lasa", help="lasa: all 26 LASA shapes with the GMR and DMP baselines; "
-                                "franka: the drawer and door experiments and ablations on the simulated Panda"),
+                                "franka: the drawer and door experiments and ablations on the simulated Panda; "
+                                "smoke: the CI batch (smoke runs + reports + thresholds)"),
     out: Path | None = typer.Option(None, "--out", help="Markdown report to write (default "
                                     "docs/benchmarks/<suite>.md)"),
     shapes_: str | None = typer.Option(None, "--shapes", help="lasa: comma-separated subset of shapes"),
@@ -176,8 +177,13 @@ def bench(
 ) -> None:
     """Benchmarks (writes JSON next to the Markdown report)."""
     _setup_logging(False, True)
-    if suite not in ("lasa", "franka"):
-        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka")
+    if suite not in ("lasa", "franka", "smoke"):
+        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka, smoke")
+    if suite == "smoke":  # the CI batch: a folder of runs and reports, thresholds enforced
+        from rmpcli.bench.smoke import run_smoke_bench
+
+        run_smoke_bench(out or Path("outputs/ci_smoke"))
+        return
     out = out or Path(f"docs/benchmarks/{suite}.md")
 
     def _list(v: str | None) -> list[str] | None:
