@@ -116,7 +116,9 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                                       "(seed=0,1 metric=default,identity); hydra/launcher=joblib runs jobs in "
                                       "parallel"),
         sweep_dir: Path | None = typer.Option(None, "--sweep-dir", help="multirun: folder of the jobs "
-                                              "(default multirun/<date>/<time>)")) -> None:
+                                              "(default multirun/<date>/<time>)"),
+        report: bool = typer.Option(True, "--report/--no-report", help="build RUN_DIR/report/index.html at the end "
+                                    "(rmp report)")) -> None:
     """Run every stage in order into one run folder and print a summary (or sweep with -m)."""
     from rmpcli.stages.pipeline import run_all
 
@@ -130,6 +132,11 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
         return
     cfg = _config(overrides, run_dir)
     run_all(cfg, force=force, quiet=quiet)
+    if report:
+        from rmpcli.report import build_report
+
+        index = build_report(Path(cfg.run_dir))
+        typer.echo(f"report: {index}")
 
 
 @app.command()

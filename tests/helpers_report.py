@@ -22,6 +22,7 @@ def check_report(index: Path, min_images: int) -> list[str]:
         data = base64.b64decode(src.split(",", 1)[1], validate=True)
         assert data.startswith(PNG) and len(data) > 1000
     assert not re.search(r"(src|href)=['\"]?(https?:)?//", page)  # no network
+    assert page.count("<script") <= 1  # only the inline broken-image counter
     md = (index.parent / "report.md").read_text()
     for name in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
         assert (index.parent / name).read_bytes().startswith(PNG)
@@ -37,4 +38,13 @@ def render_in_chromium(index: Path, out_png: Path) -> subprocess.CompletedProces
     assert exe is not None
     return subprocess.run([exe, "--headless", "--disable-gpu", "--no-sandbox", "--enable-logging=stderr", "--v=0",
                            f"--screenshot={out_png}", "--window-size=1300,3000", index.as_uri()],
+                          capture_output=True, text=True, timeout=120)
+
+
+def dump_dom(index: Path) -> subprocess.CompletedProcess:
+    """The DOM after load (scripts run) and the browser's log on stderr."""
+    exe = chromium()
+    assert exe is not None
+    return subprocess.run([exe, "--headless", "--disable-gpu", "--no-sandbox", "--enable-logging=stderr", "--v=0",
+                           "--virtual-time-budget=10000", "--dump-dom", index.as_uri()],
                           capture_output=True, text=True, timeout=120)

@@ -350,6 +350,10 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
     parts += ["<h2>Provenance</h2>", _table(prov_rows)]
     parts += [f"<details><summary>{html.escape(st)}: resolved config</summary><pre>{html.escape(y)}</pre></details>"
               for st, y in prov_cfg]
+    # a viewer-side check (used by the headless-Chromium test): count images that failed to decode
+    parts.append("<script>window.addEventListener('load',function(){var n=0;for(var i=0;i<document.images.length;"
+                 "i++){var im=document.images[i];if(!(im.complete&&im.naturalWidth>0))n++;}"
+                 "document.body.setAttribute('data-broken-images',String(n));});</script>")
     parts.append("</body></html>")
     md += ["## Provenance", "", *_md_table(prov_rows), ""]
     index = out_dir / "index.html"

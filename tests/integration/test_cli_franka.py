@@ -112,12 +112,16 @@ def test_report_of_a_drawer_run_is_self_contained(drawer_base: Path):
 
 @pytest.mark.chromium
 def test_report_renders_in_headless_chromium(drawer_base: Path, tmp_path: Path):
-    from helpers_report import chromium, render_in_chromium
+    from helpers_report import chromium, dump_dom, render_in_chromium
 
     if chromium() is None:
         pytest.skip("no chromium on this machine")
-    if not (drawer_base / "report/index.html").is_file():
-        assert rmp("report", str(drawer_base)).returncode == 0
+    assert rmp("report", str(drawer_base)).returncode == 0
     res = render_in_chromium(drawer_base / "report/index.html", tmp_path / "page.png")
     assert res.returncode == 0 and (tmp_path / "page.png").stat().st_size > 10000, res.stderr
-    assert "Uncaught" not in res.stderr and "Failed to load" not in res.stderr
+    console = [ln for ln in res.stderr.splitlines() if "CONSOLE" in ln]
+    assert console == [], console  # no console message at all, errors included
+    dom = dump_dom(drawer_base / "report/index.html")
+    assert dom.returncode == 0, dom.stderr
+    assert 'data-broken-images="0"' in dom.stdout  # every image decoded and laid out
+    assert [ln for ln in dom.stderr.splitlines() if "CONSOLE" in ln] == []
