@@ -99,9 +99,9 @@ def run(cfg: Any, force: bool = False) -> Path:
     write_text_atomic(out.with_name("quality.csv"), report.to_csv(index=False), force=force)
     write_text_atomic(out.with_name("quality.md"), _quality_markdown(report, attrs.get("units", "")), force=force)
     flagged = report[report["flags"] != ""]
-    for _, row in flagged.iterrows():
-        log.warning("preprocess: %s looks unlike the others (%s); see %s", row["demo"], row["flags"],
-                    out.with_name("quality.md"))
+    if len(flagged):
+        log.info("preprocess: flagged in %s: %s", out.with_name("quality.md"),
+                 ", ".join(f"{r['demo']} ({r['flags']})" for _, r in flagged.iterrows()))
     log.info("preprocess: %d demos -> %s", len(raw), out)
     return out
 
