@@ -6,6 +6,7 @@ Heavy libraries are imported inside the commands so that ``rmp --help`` stays fa
 
 from __future__ import annotations
 
+import json
 import logging
 import sys
 from pathlib import Path
@@ -171,7 +172,8 @@ def shapes() -> None:
 def bench(
     suite: str = typer.Argument("lasa", help="lasa: all 26 LASA shapes with the GMR and DMP baselines; "
                                 "franka: the drawer and door experiments and ablations on the simulated Panda; "
-                                "smoke: the CI batch (smoke runs + reports + thresholds)"),
+                                "smoke: the CI batch (smoke runs + reports + thresholds); perf: policy latency/"
+                                "throughput, pipeline and rollout timings"),
     out: Path | None = typer.Option(None, "--out", help="Markdown report to write (default "
                                     "docs/benchmarks/<suite>.md)"),
     shapes_: str | None = typer.Option(None, "--shapes", help="lasa: comma-separated subset of shapes"),
@@ -184,8 +186,18 @@ def bench(
 ) -> None:
     """Benchmarks (writes JSON next to the Markdown report)."""
     _setup_logging(False, True)
-    if suite not in ("lasa", "franka", "smoke"):
-        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka, smoke")
+    if suite not in ("lasa", "franka", "smoke", "perf"):
+        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka, smoke, perf")
+    if suite == "perf":
+        from rmpcli.bench.perf import pipeline_markdown, pipeline_timings, run_perf_bench
+
+        out = out or Path("docs/benchmarks/performance.md")
+        res = run_perf_bench(out)
+        pipe = pipeline_timings(Path("outputs/bench/perf/drawer_closing"))
+        out.write_text(out.read_text() + pipeline_markdown(pipe))
+        out.with_suffix(".json").write_text(json.dumps({**res, "pipeline": pipe}, indent=1))
+        typer.echo(out.read_text())
+        return
     if suite == "smoke":  # the CI batch: a folder of runs and reports, thresholds enforced
         from rmpcli.bench.smoke import run_smoke_bench
 

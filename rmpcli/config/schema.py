@@ -119,6 +119,8 @@ class SimulateCfg:
     max_clearance: float = 0.5  # m
     gui: bool = False
     events: list[Any] = field(default_factory=list)
+    pybullet: bool = True  # robot rollouts: PyBullet scenes (contacts, clearance); false = kinematics only
+    fast: bool = True  # robot rollouts: the numpy fast path (rmpcli/rmp/fast.py) when it supports the tree
 
 
 @dataclass

@@ -74,6 +74,24 @@ class RobotRollout:
     contacts: list[tuple[int, float, str, float]] = field(default_factory=list)
 
 
+class _Dynamics:
+    """Root RMPs of leaf subsets from the torch tree, or from a FastPolicy (numpy) when given."""
+
+    def __init__(self, policy, fast=None) -> None:
+        self.policy, self.fast = policy, fast
+
+    def set_object_pose(self, poses: np.ndarray) -> None:
+        self.policy.set_object_pose(poses)
+        if self.fast is not None:
+            self.fast.set_object_pose(poses)
+
+    def root_rmp(self, q: torch.Tensor, qd: torch.Tensor, leaves: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.fast is None:
+            return self.policy.tree.root_rmp(q, qd, include=leaves)
+        f, M = self.fast.root_rmp(q.numpy(), qd.numpy(), leaves)
+        return torch.from_numpy(np.asarray(f, dtype=np.float64)), torch.from_numpy(np.asarray(M, dtype=np.float64))
+
+
 def rollout_robot(
     policy,
     q0: np.ndarray,
@@ -96,6 +114,7 @@ def rollout_robot(
     contact_distance: float = 0.0,
     max_clearance: float = 0.5,
     progress: Callable[[int], None] | None = None,
+    fast=None,
 ) -> RobotRollout:
     """Roll out ``policy`` (rmpcli.policy.Policy) from rest at ``q0`` (R, 7) rad.
 
@@ -103,7 +122,9 @@ def rollout_robot(
     recorded control points {name: index in the model's points}; ``goal_shift`` {name: (3,) m}
     the goal of each in object coordinates (the learned leaves' goals); ``stop_points``: the
     names whose distance decides convergence (default all: give the learned ones). Obstacles named in an
-    ``add_obstacle`` event are absent (no leaf, no body check) until it fires.
+    ``add_obstacle`` event are absent (no leaf, no body check) until it fires. ``fast``: a
+    :class:`rmpcli.rmp.fast.FastPolicy` of the same policy evaluates the leaves (numpy, equal
+    to the torch tree to rounding); the torch tree still gives the recorded energy.
     """
     model, tree = policy.model, policy.tree
     dtype = model.dtype
@@ -149,7 +170,8 @@ def rollout_robot(
     max_ratio = np.zeros(R)
     fired = [np.zeros(R, dtype=bool) for _ in events]
     active_obst: list[set[str]] = [set() for _ in range(R)]
-    policy.set_object_pose(poses)
+    dyn = _Dynamics(policy, fast)
+    dyn.set_object_pose(poses)
 
     def points_object_frame(qn: torch.Tensor) -> np.ndarray:
         with torch.no_grad():
@@ -182,7 +204,7 @@ def rollout_robot(
                     else:
                         active_obst[r].add(str(ev.obstacle))
             if moved:
-                policy.set_object_pose(poses)
+                dyn.set_object_pose(poses)
             # -- record / check --------------------------------------------------------------
             qn = q.numpy()
             checking = k % check_every == 0
@@ -222,11 +244,11 @@ def rollout_robot(
                 break
             # -- policy ----------------------------------------------------------------------
             if k % learned_every == 0 and learned:
-                fl, ml = tree.root_rmp(q, qd, include=learned)
+                fl, ml = dyn.root_rmp(q, qd, learned)
             if k % hand_every == 0:
                 key = frozenset().union(*active_obst) if pending else frozenset()
                 inc = hand_sets.setdefault(key, hand_leaves(set(key)))
-                fh, mh = tree.root_rmp(q, qd, include=inc) if inc else (fh.zero_(), mh.zero_())
+                fh, mh = dyn.root_rmp(q, qd, inc) if inc else (fh.zero_(), mh.zero_())
             qdd = resolve(fl + fh, ml + mh, tree.rcond)
             live = torch.as_tensor(alive)
             qd_new = torch.where(live[:, None], qd + dt * qdd, qd)

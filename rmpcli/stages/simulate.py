@@ -154,6 +154,27 @@ def _events(sc: Any, poses: np.ndarray, durations: np.ndarray, obstacles: dict) 
     return out
 
 
+def _fast_path(policy: Any, enabled: bool) -> tuple[Any, Any]:
+    """(FastPolicy or None, a context limiting BLAS to one thread). Trees the fast path does not
+    support run on the torch tree (logged)."""
+    import contextlib
+
+    if not enabled:
+        return None, contextlib.nullcontext()
+    from rmpcli.rmp.fast import FastPolicy
+
+    try:
+        fast = FastPolicy.from_policy(policy, np.float64)
+    except NotImplementedError as exc:
+        log.info("simulate: torch tree (%s)", exc)
+        return None, contextlib.nullcontext()
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return fast, contextlib.nullcontext()
+    return fast, threadpool_limits(1)
+
+
 def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     """Whole-robot rollouts of the compiled policy in PyBullet scenes (rmpcli.sim.robot).
 
@@ -196,19 +217,20 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     learned = [m["subtask"] for m in pol_art.attrs["learned"].values()]
     goal_shift = {s: np.asarray(demos.data["subtasks"][s]["shift"]).mean(axis=0) for s in cps}
     scenes = [Scene(objects, poses[r], urdf=scene_urdf(cfg.robot), finger_opening=model.finger_opening,
-                    gui=bool(sc.gui) and r == 0) for r in range(len(q0))]
+                    gui=bool(sc.gui) and r == 0) for r in range(len(q0))] if sc.pybullet else None
     n_steps = int(np.ceil(horizon.max() / sc.dt))
+    fast, limits = _fast_path(policy, bool(sc.fast))
     try:
-        with progress_bar("simulate [panda]", n_steps) as advance:
+        with limits, progress_bar("simulate [panda]", n_steps) as advance:
             ro = rollout_robot(policy, q0, poses, horizon, dt=sc.dt, learned_every=learned_every,
                                hand_every=hand_every, check_every=check_every, record_every=sc.record_every,
                                scenes=scenes, obstacle_names=list(obstacles), events=events,
                                point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift,
                                stop_points=learned or None, stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed,
                                contact_distance=sc.contact_distance, max_clearance=sc.max_clearance,
-                               progress=advance)
+                               progress=advance, fast=fast)
     finally:
-        for s_ in scenes:
+        for s_ in scenes or []:
             s_.close()
     data: dict = {"subtasks": {}, "demo_index": idx, "horizon": horizon, "t": ro.t, "q": ro.q, "qd": ro.qd,
                   "joint_margin": ro.min_margin, "max_speed_ratio": ro.max_speed_ratio,
@@ -227,7 +249,9 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
              "obstacles": list(obstacles), "objects": {o.name: o.role for o in objects}, "starts": sc.starts,
              "rates_hz": {"integration": 1.0 / sc.dt, "learned": sc.learned_rate, "hand_designed": sc.hand_rate,
                           "scene_checks": sc.check_rate},
-             "integration": "kinematic: semi-implicit Euler of the policy's q̈ in torch, joints set in PyBullet"}
+             "integration": "kinematic: semi-implicit Euler of the policy's q̈ in torch, joints set in PyBullet",
+             "pybullet": bool(sc.pybullet),
+             "evaluator": "numpy fast path (rmpcli.rmp.fast)" if fast is not None else "torch tree"}
     write_artifact(out, new_artifact("rollouts", cfg, [src, tsrc], attrs, data), force=force)
     counts = {r: ro.stop_reason.count(r) for r in sorted(set(ro.stop_reason))}
     log.info("simulate[panda]: %d rollouts (%s), min joint margin %.3f rad, %d contacts", len(q0), counts,

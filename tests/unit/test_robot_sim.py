@@ -154,3 +154,18 @@ def test_an_added_obstacle_appears_at_its_time(model):
     k = int(0.5 / (5 * 2e-3))
     assert np.isnan(clear[:k]).all() and np.isfinite(clear[k + 1 : k + 10]).all()
     assert 0 < np.nanmin(clear) < 0.5  # m, PyBullet distance once the ball exists
+
+
+def test_the_fast_path_gives_the_same_rollout(model):
+    from rmpcli.rmp.fast import FastPolicy
+
+    policy = _policy(model)
+    T0 = np.repeat(_pose([0.45, 0.1, 0.35])[None], 2, 0)
+    q0 = np.repeat(Q0, 2, axis=0)
+    q0[1, 0] += 0.3
+    kw = {"dt": 2e-3, "learned_every": 10, "check_every": 5, "record_every": 10, "point_leaves": {"gripper": 0}}
+    slow = rollout_robot(policy, q0, T0, np.array([3.0, 3.0]), **kw)
+    fast = rollout_robot(policy, q0, T0, np.array([3.0, 3.0]), fast=FastPolicy.from_policy(policy), **kw)
+    assert slow.stop_reason == fast.stop_reason
+    both = np.isfinite(slow.q) & np.isfinite(fast.q)
+    assert both.sum() > 100 and np.abs(slow.q[both] - fast.q[both]).max() < 1e-9  # rad
