@@ -102,3 +102,17 @@ def test_energy_never_increases_along_a_finely_integrated_rollout():
     assert np.isfinite(ro.energy).all()
     assert de.max() <= 1e-6 * np.abs(ro.energy).max()
     assert (ro.energy[-1] < ro.energy[0]).all()
+
+
+def test_the_training_solve_matches_the_assembled_one():
+    """solve_raw (substitution on L's entries, used in training) vs triangular solves on L."""
+    for dim in (2, 3):
+        torch.manual_seed(dim)
+        model = CholeskyMetric(dim, hidden=(16, 8), shift=np.zeros(dim), scale=1.0).double()
+        x = torch.randn(50, dim, dtype=torch.float64)
+        rhs = torch.randn(50, dim, dtype=torch.float64)
+        with torch.no_grad():
+            a = model.solve_raw(model.raw_outputs(x), rhs)
+            L = model(x)
+            b = torch.linalg.solve(L @ L.transpose(-1, -2), rhs[..., None])[..., 0]  # a direct solve
+        assert torch.allclose(a, b, rtol=1e-9, atol=1e-12)
