@@ -231,7 +231,8 @@ def _snapshots(figs: _Figures, run: Path, ro: Any, policy: Any, cfg_yaml: str) -
     t = np.asarray(ro.data["t"])
     moments = np.unique(np.linspace(0, keep[-1], 4).astype(int))
     fig, axes = plt.subplots(1, len(moments), figsize=(3.2 * len(moments), 3.0), squeeze=False)
-    with Scene(objects, pose0) as sc:
+    urdf = (policy.attrs.get("robot") or {}).get("urdf") if policy is not None else None
+    with Scene(objects, pose0, urdf=urdf) as sc:
         c = sc.client
         view = c.computeViewMatrix(cameraEyePosition=[1.6, -1.1, 1.1], cameraTargetPosition=[0.35, -0.1, 0.35],
                                    cameraUpVector=[0, 0, 1])

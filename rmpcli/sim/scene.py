@@ -269,12 +269,6 @@ class Scene:
         pts = self.client.getClosestPoints(self.robot, self.bodies[name], float(max_distance))
         return min((p[8] for p in pts), default=float(max_distance))
 
-    def link_positions(self) -> np.ndarray:
-        """(n_links, 3) world positions of the robot's link frames (m), for tests."""
-        states = self.client.getLinkStates(self.robot, list(range(self.client.getNumJoints(self.robot))),
-                                           computeForwardKinematics=True)
-        return np.asarray([s[4] for s in states])
-
     def close(self) -> None:
         try:
             self.client.disconnect()

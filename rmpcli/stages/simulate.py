@@ -1,4 +1,5 @@
-"""``rmp simulate`` (``robot=point``): roll out the learned leaf from each demo's start.
+"""``rmp simulate``: ``robot=point`` rolls the learned leaves out in their own spaces from each
+demo's start; ``robot=panda`` runs the compiled policy in PyBullet scenes (:func:`_run_robot`).
 
 The point robot's root is the subtask space itself, so system (1) is integrated directly:
 a = -M⁻¹(k∇Φ + ξ_M) - γ_d ẋ. Layout (kind ``rollouts``): ``t`` (S,) s; per subtask
