@@ -26,10 +26,7 @@ import numpy as np
 
 from rmpcli.errors import ArtifactError
 from rmpcli.io import read_artifact, write_text_atomic
-from rmpcli.stages.common import STAGE_FILES, split
-
-_KINDS = {"preprocess": "demos", "select_nominal": "nominal", "fit_potential": "potential", "fit_metric": "metric",
-          "build_tree": "policy", "simulate": "rollouts"}
+from rmpcli.stages.common import STAGE_FILES, STAGE_KIND, split
 
 
 def _plt():
@@ -56,7 +53,7 @@ class _Figures:
 
 def _load(run: Path, stage: str):
     path = run.joinpath(*STAGE_FILES[stage])
-    return read_artifact(path, _KINDS[stage]) if path.is_file() else None
+    return read_artifact(path, STAGE_KIND[stage]) if path.is_file() else None
 
 
 def _demo_paths(demos: Any, s: str, goal_shift: np.ndarray | None) -> list[np.ndarray]:
@@ -319,7 +316,7 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
     per_sub = [{"control point": s, **v} for s, v in metrics.get("per_subtask", {}).items()]
     per_roll = metrics.get("per_rollout") or metrics.get("rollouts", [])
     prov_rows, prov_cfg = [], []
-    for stage, kind in _KINDS.items():
+    for stage, kind in STAGE_KIND.items():
         art = _load(run, stage)
         if art is None:
             continue

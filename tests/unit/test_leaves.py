@@ -5,12 +5,9 @@ import json
 import numpy as np
 import pytest
 import torch
-from helpers import rk4
+from helpers import random_learned_leaf, rk4
 
-from rmpcli.learn.metric import CholeskyMetric
-from rmpcli.learn.potential import Potential
 from rmpcli.rmp.core import resolve
-from rmpcli.rmp.learned import LearnedLeaf
 from rmpcli.rmp.leaves import (
     LEAF_TYPES,
     CollisionAvoidance,
@@ -187,15 +184,8 @@ def test_damping_and_velocity_cap():
 
 
 def _learned_leaf(m=3, seed=0):
-    torch.manual_seed(seed)
-    net = CholeskyMetric(m, shift=np.zeros(m), scale=2.0).double()
-    with torch.no_grad():
-        for p in net.parameters():
-            p.normal_(0, 0.4)
-    centers = torch.cumsum(torch.randn(50, m, dtype=D) * 0.05, 0)
-    centers = centers - centers[-1]
-    pot = Potential(centers, torch.linspace(1.0, 0.0, 50, dtype=D), sigma=0.1, eta=10.0)
-    return LearnedLeaf(pot, net.requires_grad_(False), gain=2.0, damping=3.0)
+    return random_learned_leaf(m, seed, scale=2.0, std=0.4, n=50, step=0.05, top_bias=1.0, sigma=0.1, eta=10.0,
+                               gain=2.0, damping=3.0)
 
 
 def test_learned_adapter_is_m_times_a():

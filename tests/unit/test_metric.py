@@ -2,6 +2,7 @@
 
 import numpy as np
 import torch
+from helpers import random_metric
 
 from rmpcli.learn.metric import (
     CholeskyMetric,
@@ -19,12 +20,7 @@ from rmpcli.sim.point import rollout
 
 
 def _random_metric(m=3, seed=0):
-    torch.manual_seed(seed)
-    net = CholeskyMetric(m, shift=np.zeros(m), scale=2.0).double()
-    with torch.no_grad():
-        for p in net.parameters():
-            p.normal_(0, 0.6)
-    return net.requires_grad_(False)
+    return random_metric(m, seed, scale=2.0, std=0.6)
 
 
 def test_positive_definite_far_outside_the_data():

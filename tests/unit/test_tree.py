@@ -3,12 +3,9 @@
 import numpy as np
 import pytest
 import torch
-from helpers import rk4
+from helpers import random_learned_leaf, rk4
 
-from rmpcli.learn.metric import CholeskyMetric
-from rmpcli.learn.potential import Potential
 from rmpcli.rmp.core import pullback
-from rmpcli.rmp.learned import LearnedLeaf
 from rmpcli.rmp.leaves import (
     CollisionAvoidance,
     Damping,
@@ -321,15 +318,8 @@ def test_energy_non_increasing_7d_tree():
 
 
 def _learned(m=3, seed=0):
-    torch.manual_seed(seed)
-    net = CholeskyMetric(m, shift=np.zeros(m), scale=0.5).double()
-    with torch.no_grad():
-        for p in net.parameters():
-            p.normal_(0, 0.3)
-    centers = torch.cumsum(torch.randn(40, m, dtype=D) * 0.02, 0)
-    centers = centers - centers[-1]
-    pot = Potential(centers, torch.linspace(0.5, 0.0, 40, dtype=D), sigma=0.05, eta=20.0)
-    return LearnedAdapter(LearnedLeaf(pot, net.requires_grad_(False), gain=1.0, damping=2.0))
+    return LearnedAdapter(random_learned_leaf(m, seed, scale=0.5, std=0.3, n=40, step=0.02, top_bias=0.5, sigma=0.05,
+                                              eta=20.0, gain=1.0, damping=2.0))
 
 
 def test_energy_non_increasing_with_every_leaf_type():
