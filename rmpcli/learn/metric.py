@@ -200,7 +200,22 @@ def fit_metric(
     ``x`` (N, m) all demonstrations' points, ``u`` (N, m) unit directions, ``grad_phi`` (N, m)
     the fitted potential's gradient there (precomputed: Φ is fixed during this fit).
     ``progress``: optional callable(step, loss) for a progress bar.
+
+    Denormal floats are flushed to zero while training: weight decay drives the weights of dead
+    ReLU units towards zero, and once they are subnormal each update ran 6-8x slower on x86
+    (measured: 1.5 s -> 11 s per 500 updates after ~2000 updates). torch's default (keep
+    denormals) is set again afterwards.
     """
+    flushed = torch.set_flush_denormal(True)
+    try:
+        return _train(x, u, grad_phi, hidden, eps, lr, weight_decay, n_updates, loss, seed, progress)
+    finally:
+        if flushed:
+            torch.set_flush_denormal(False)
+
+
+def _train(x: np.ndarray, u: np.ndarray, grad_phi: np.ndarray, hidden: tuple[int, ...], eps: float, lr: float,
+           weight_decay: float, n_updates: int, loss: str, seed: int, progress) -> MetricFit:
     torch.manual_seed(seed)
     shift = x.mean(axis=0)
     scale = float(np.abs(x - shift).max()) or 1.0

@@ -112,3 +112,18 @@ def test_the_training_solve_matches_the_assembled_one():
             L = model(x)
             b = torch.linalg.solve(L @ L.transpose(-1, -2), rhs[..., None])[..., 0]  # a direct solve
         assert torch.allclose(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_training_flushes_denormals_only_while_it_runs():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(50, 2))
+    u = np.tile([1.0, 0.0], (50, 1))
+    seen = []
+
+    def progress(step, loss):
+        # inside training a float32 subnormal (1e-40 < 1.18e-38) is flushed to zero
+        seen.append(float(torch.tensor(1e-40, dtype=torch.float32) * 1.0))
+
+    fit_metric(x, u, -u, n_updates=3, seed=0, progress=progress)
+    assert seen == [0.0, 0.0, 0.0]
+    assert float(torch.tensor(1e-40, dtype=torch.float32) * 1.0) > 0.0  # torch's default is back
