@@ -129,7 +129,8 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
             raise RmpError("--run-dir does not apply to a multirun (every job gets its own folder); use --sweep-dir")
         from rmpcli.multirun import multirun as launch
 
-        typer.echo(str(launch(list(overrides or []), sweep_dir)))
+        level = "DEBUG" if verbose else "WARNING" if quiet else "INFO"
+        typer.echo(str(launch(list(overrides or []), sweep_dir, console_level=level)))
         return
     cfg = _config(overrides, run_dir)
     run_all(cfg, force=force, quiet=quiet)

@@ -47,8 +47,11 @@ def _job(raw: Any) -> dict:
     return {"ok": status["ok"], "aggregate": metrics.get("aggregate", {})}
 
 
-def multirun(overrides: list[str], sweep_dir: Path | None = None) -> Path:
-    """Launch the sweep; returns the sweep folder. Raises RmpError if any job failed."""
+def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level: str = "INFO") -> Path:
+    """Launch the sweep; returns the sweep folder. Raises RmpError if any job failed.
+
+    ``console_level`` (a logging level name) filters what the jobs print; each job's run.log
+    keeps everything at INFO and above whatever it is."""
     import datetime
 
     import hydra
@@ -60,7 +63,10 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None) -> Path:
     if sweep_dir is None:
         sweep_dir = Path("multirun") / datetime.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
     args.append(f"hydra.sweep.dir={sweep_dir}")
-    args += ["hydra.job.chdir=false", "hydra.job_logging.handlers.file.filename=${hydra.runtime.output_dir}/run.log"]
+    args += ["hydra.job.chdir=false", "hydra.job_logging.handlers.file.filename=${hydra.runtime.output_dir}/run.log",
+             f"+hydra.job_logging.handlers.console.level={console_level}"]
+    if logging.getLevelName(console_level) > logging.INFO:  # -q: Hydra's "Launching job #i" lines too
+        args.append(f"hydra.hydra_logging.root.level={console_level}")
     main = hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")(_job)
     saved = sys.argv
     sys.argv = ["rmp", "--multirun", *args]

@@ -35,10 +35,14 @@ def test_two_variants_two_seeds_in_parallel_give_one_table(tmp_path: Path):
     assert "sweep.png" in (sweep / "sweep.md").read_text()
 
 
-def test_a_failing_job_fails_the_sweep(tmp_path: Path):
+def test_a_failing_job_fails_the_sweep_and_quiet_keeps_only_the_errors(tmp_path: Path):
     sweep = tmp_path / "sweep"
-    res = rmp("run", "-m", "task.shape=Sshape,Nope", "profile=smoke", "--sweep-dir", str(sweep), cwd=tmp_path)
+    res = rmp("run", "-m", "task.shape=Sshape,Nope", "profile=smoke", "--sweep-dir", str(sweep), "-q", cwd=tmp_path)
     assert res.returncode == 2
+    printed = res.stdout + res.stderr
+    assert "INFO" not in printed and "Launching" not in printed  # -q: no job or Hydra progress lines
+    assert "[ERROR]" in printed and "Nope" in printed  # ... but the failing job's error
+    assert "INFO" in (sweep / "0/run.log").read_text()  # the job's own log keeps everything
     last = [ln for ln in res.stderr.splitlines() if ln.strip()][-1]
     assert last.startswith("error: 1 job(s) of the sweep") and "job_status.json" in last
     status = json.loads((sweep / "1/job_status.json").read_text())
