@@ -183,6 +183,8 @@ def bench(
     variants: str | None = typer.Option(None, "--variants", help="franka: comma-separated variants (default all)"),
     report_only: bool = typer.Option(False, "--report-only", help="franka: re-read the runs' metrics, rewrite the "
                                      "report (after rmp evaluate --force in them)"),
+    seeds: str = typer.Option("1,2,3,4,5", "--seeds", help="franka: extra seeds for the demo-start runs "
+                              "(run-to-run variation; 'none' for none)"),
     overrides: list[str] | None = typer.Argument(None, help="Hydra overrides for rmp's own runs"),
 ) -> None:
     """Benchmarks (writes JSON next to the Markdown report)."""
@@ -216,7 +218,12 @@ def bench(
     else:
         from rmpcli.bench.franka import run_franka_bench
 
-        run_franka_bench(out, _list(tasks), _list(variants), list(overrides or []), report_only=report_only)
+        try:
+            seed_list = [] if seeds.strip().lower() == "none" else [int(k) for k in _list(seeds) or []]
+        except ValueError:
+            raise RmpError(f"--seeds {seeds!r}: give comma-separated integers, e.g. 1,2,3, or none") from None
+        run_franka_bench(out, _list(tasks), _list(variants), list(overrides or []), report_only=report_only,
+                         seeds=seed_list)
 
 
 def main() -> None:

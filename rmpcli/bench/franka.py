@@ -8,7 +8,9 @@ For each task (drawer_closing, door_reaching) and each variant, a run folder und
 - ``obstacle`` (drawer): a bar across the demonstrated path + a collision RMP, ``scenario=drawer_obstacle``;
 - ``moved`` (door): the handle turns 10° and moves 5 cm at 30 % of the run, ``scenario=door_moved``;
 - ``gripper_only`` (ablation): one learned leaf on the gripper centre, ``tree=<task>_gripper``;
-- ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``.
+- ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``;
+- ``seed_<k>`` (run-to-run variation): ``nominal`` refitted with ``seed=<k>`` (the potential's
+  certificate search and the metric's initialisation and training follow the seed).
 
 Stages a variant shares with ``nominal`` (preprocess, select-nominal, fits, the compiled policy)
 are copied from it rather than recomputed: they are deterministic for the same config and seed
@@ -47,8 +49,18 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
 }
 
 
+SEED_PREFIX = "seed_"
+
+
+def _variant(task: str, variant: str) -> tuple[list[str], str]:
+    """(overrides, first stage to recompute) of a variant, ``seed_<k>`` included."""
+    if variant.startswith(SEED_PREFIX):
+        return [f"seed={int(variant[len(SEED_PREFIX):])}"], "fit_potential"
+    return VARIANTS[task][variant]
+
+
 def _run_variant(task: str, variant: str, root: Path, overrides: list[str]) -> tuple[dict, float]:
-    extra, first = VARIANTS[task][variant]
+    extra, first = _variant(task, variant)
     run_dir = root / task / variant
     cfg = compose([f"task={task}", f"run_dir={run_dir}", *extra, *overrides])
     t0 = time.perf_counter()
@@ -68,8 +80,11 @@ def _run_variant(task: str, variant: str, root: Path, overrides: list[str]) -> t
 
 
 def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] | None, overrides: list[str],
-                     root: Path = Path("outputs/bench/franka"), report_only: bool = False) -> dict:
-    """Run the variants (or, with ``report_only``, re-read their metrics.json) and write the report."""
+                     root: Path = Path("outputs/bench/franka"), report_only: bool = False,
+                     seeds: list[int] | None = None) -> dict:
+    """Run the variants (or, with ``report_only``, re-read their metrics.json) and write the report.
+
+    ``seeds``: extra seeds for ``nominal`` (variants ``seed_<k>``; ``seed=0`` is ``nominal`` itself)."""
     import torch
 
     from rmpcli.errors import ConfigError
@@ -86,7 +101,7 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
         if unknown:
             valid = sorted({v for u in tasks for v in VARIANTS[u]})
             raise ConfigError(f"--variants: unknown variant {unknown[0]!r}; available: {', '.join(valid)}")
-        sel = [v for v in sel if v in VARIANTS[t]]
+        sel = [v for v in sel if v in VARIANTS[t]] + [f"{SEED_PREFIX}{k}" for k in (seeds or []) if k != 0]
         if sel and sel[0] != "nominal" and not (root / t / "nominal" / STAGE_FILES["build_tree"][0]).is_dir():
             sel = ["nominal", *sel]  # the others copy its stages
         jobs += [(t, v) for v in sel]
@@ -103,7 +118,7 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
             else:
                 metrics, wall = _run_variant(t, v, root, overrides)
             results[t][v] = {"aggregate": metrics["aggregate"], "per_subtask": metrics["per_subtask"],
-                             "wall_s": wall, "overrides": VARIANTS[t][v][0]}
+                             "wall_s": wall, "overrides": _variant(t, v)[0]}
             advance(i + 1)
     meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
             "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
@@ -140,6 +155,8 @@ def markdown(results: dict, meta: dict) -> str:
                   "wall (s) |",
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
         for v, r in variants.items():
+            if v.startswith(SEED_PREFIX):
+                continue
             a, ps = r["aggregate"], r["per_subtask"]
             pts = [p for p in ("gripper", "finger_left", "finger_right") if p in ps]
             fin = " / ".join(_mm(ps[p]["mean_final_distance"], ".2f") for p in pts)
@@ -151,9 +168,40 @@ def markdown(results: dict, meta: dict) -> str:
             lines.append(f"| {v} | `{' '.join(r['overrides']) or '—'}` | {a['n_success']}/{a['n_rollouts']} | {fin} | "
                          f"{dtw} | {aligned} | {wr} | {_mm(a.get('min_clearance'))} | {a['min_joint_margin']:.3f} | "
                          f"{stops} | {r['wall_s']:.0f} |")
-        lines.append("")
+        lines += ["", *_seed_table(variants)]
     lines += _targets(results) + NOTES
     return "\n".join(lines) + "\n"
+
+
+def _seed_runs(variants: dict) -> dict[int, dict]:
+    """seed -> result of the demo-start runs (``nominal`` is seed 0 unless overridden)."""
+    runs = {0: variants["nominal"]} if "nominal" in variants else {}
+    runs.update({int(v[len(SEED_PREFIX):]): r for v, r in variants.items() if v.startswith(SEED_PREFIX)})
+    return dict(sorted(runs.items()))
+
+
+def _seed_table(variants: dict) -> list[str]:
+    runs = _seed_runs(variants)
+    if len(runs) < 2:
+        return []
+    lines = ["Run-to-run variation: the demo-start runs refitted with other seeds (`seed=k`).", "",
+             "| seed | success | DTW per point g / fl / fr (mm) | same, demos aligned to the goal (mm) | "
+             "worst point (mm) | wrist error mean (deg) |", "|---|---|---|---|---|---|"]
+    worst = []
+    for k, r in runs.items():
+        a, ps = r["aggregate"], r["per_subtask"]
+        pts = [p for p in ("gripper", "finger_left", "finger_right") if p in ps]
+        worst.append(max(ps[p]["dtw_per_point"] for p in pts))
+        wr = a.get("mean_orientation_error_deg")
+        lines.append(f"| {k} | {a['n_success']}/{a['n_rollouts']} | "
+                     f"{' / '.join(_mm(ps[p]['dtw_per_point']) for p in pts)} | "
+                     f"{' / '.join(_mm(ps[p].get('dtw_aligned_per_point')) for p in pts)} | {_mm(worst[-1])} | "
+                     f"{'—' if wr is None else f'{wr:.2f}'} |")
+    mean = sum(worst) / len(worst)
+    std = (sum((w - mean) ** 2 for w in worst) / (len(worst) - 1)) ** 0.5
+    lines += ["", f"Worst point over {len(runs)} seeds: mean {mean * 1e3:.1f} ± {std * 1e3:.1f} mm (std), "
+              f"range {min(worst) * 1e3:.1f}–{max(worst) * 1e3:.1f} mm.", ""]
+    return lines
 
 
 def _targets(results: dict) -> list[str]:
@@ -171,8 +219,16 @@ def _targets(results: dict) -> list[str]:
             worst = max(p["mean_final_distance"] for p in ps.values())
             add(task, "mean final error of every control point < 5 mm", f"worst point {worst * 1e3:.2f} mm",
                 worst < 5e-3)
+            runs = _seed_runs(vs)
+            dtws = [max(p["dtw_per_point"] for p in r["per_subtask"].values()) for r in runs.values()]
+            over = (f" (seed 0); over {len(runs)} seeds {min(dtws) * 1e2:.2f}–{max(dtws) * 1e2:.2f} cm"
+                    if len(runs) > 1 else "")
             dtw = max(p["dtw_per_point"] for p in ps.values())
-            add(task, "mean DTW per point of every control point < 1 cm", f"worst point {dtw * 1e2:.2f} cm", dtw < 0.01)
+            add(task, "mean DTW per point of every control point < 1 cm", f"worst point {dtw * 1e2:.2f} cm{over}",
+                max(dtws) < 0.01)
+            if len(runs) > 1:
+                n_ok = sum(r["aggregate"]["n_success"] == r["aggregate"]["n_rollouts"] for r in runs.values())
+                add(task, "demo starts: success 6/6 with every seed", f"{n_ok}/{len(runs)} seeds", n_ok == len(runs))
         if "perturbed" in vs:
             a = vs["perturbed"]["aggregate"]
             add(task, "perturbed starts (±0.1 rad): success >= 95 %", f"{a['n_success']}/{a['n_rollouts']}",
