@@ -183,8 +183,9 @@ def bench(
     variants: str | None = typer.Option(None, "--variants", help="franka: comma-separated variants (default all)"),
     report_only: bool = typer.Option(False, "--report-only", help="franka: re-read the runs' metrics, rewrite the "
                                      "report (after rmp evaluate --force in them)"),
-    seeds: str = typer.Option("1,2,3,4,5", "--seeds", help="franka: extra seeds for the demo-start runs "
-                              "(run-to-run variation; 'none' for none)"),
+    seeds: str | None = typer.Option(None, "--seeds", help="extra seeds, run-to-run variation (franka: the "
+                                     "demo-start runs, default 1,2,3,4,5; lasa: rmp on every shape, default "
+                                     "1,2); 'none' for none"),
     overrides: list[str] | None = typer.Argument(None, help="Hydra overrides for rmp's own runs"),
 ) -> None:
     """Benchmarks (writes JSON next to the Markdown report)."""
@@ -211,17 +212,18 @@ def bench(
     def _list(v: str | None) -> list[str] | None:
         return [x.strip() for x in v.split(",") if x.strip()] if v else None
 
+    spec = seeds if seeds is not None else ("1,2" if suite == "lasa" else "1,2,3,4,5")
+    try:
+        seed_list = [] if spec.strip().lower() == "none" else [int(k) for k in _list(spec) or []]
+    except ValueError:
+        raise RmpError(f"--seeds {spec!r}: give comma-separated integers, e.g. 1,2,3, or none") from None
     if suite == "lasa":
         from rmpcli.bench.lasa import run_lasa_bench
 
-        run_lasa_bench(out, _list(shapes_), baselines, list(overrides or []))
+        run_lasa_bench(out, _list(shapes_), baselines, list(overrides or []), seeds=seed_list)
     else:
         from rmpcli.bench.franka import run_franka_bench
 
-        try:
-            seed_list = [] if seeds.strip().lower() == "none" else [int(k) for k in _list(seeds) or []]
-        except ValueError:
-            raise RmpError(f"--seeds {seeds!r}: give comma-separated integers, e.g. 1,2,3, or none") from None
         run_franka_bench(out, _list(tasks), _list(variants), list(overrides or []), report_only=report_only,
                          seeds=seed_list)
 

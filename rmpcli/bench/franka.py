@@ -26,6 +26,7 @@ import shutil
 import time
 from pathlib import Path
 
+from rmpcli.bench.markdown import write_keeping_notes
 from rmpcli.config.compose import compose
 from rmpcli.stages.common import STAGE_FILES
 from rmpcli.stages.pipeline import ORDER, run_all
@@ -124,7 +125,7 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
             "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.with_suffix(".json").write_text(json.dumps({"meta": meta, "tasks": results}, indent=1))
-    out_md.write_text(markdown(results, meta))
+    write_keeping_notes(out_md, markdown(results, meta))
     print(out_md.read_text())
     return results
 

@@ -5,6 +5,11 @@ For each shape: rmp's stages (preprocess -> ... -> evaluate) in a run folder und
 under the identical protocol (both paths resampled to 250 points by arc length; DTW =
 accumulated Euclidean cost; convergence = within 1 mm of the goal after 5x the demo's
 duration). Writes a per-shape Markdown table + means and a JSON file beside it.
+
+``seeds``: rmp is refitted on every shape with each extra seed (run folders under
+``outputs/bench/lasa_seeds/<shape>/seed_<k>``) and a seed-variation table says on how many
+seeds each shape meets the bar (the baselines are fitted once: GMR with its own seed 0, the DMP
+deterministically).
 """
 
 from __future__ import annotations
@@ -13,9 +18,11 @@ import json
 import platform
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from rmpcli.bench.markdown import write_keeping_notes
 from rmpcli.config.compose import compose
 from rmpcli.demos.loaders import LASA_SHAPES, load_lasa
 from rmpcli.eval.curves import compare_paths
@@ -53,40 +60,51 @@ def _baseline_rows(shape: str, tol: float, n: int) -> dict:
     return out
 
 
-def run_lasa_bench(out_md: Path, shapes: list[str] | None, baselines: bool, overrides: list[str]) -> dict:
+def _rmp_row(shape: str, run_dir: str, overrides: list[str]) -> tuple[dict, Any]:
+    cfg = compose([f"task.shape={shape}", f"run_dir={run_dir}", *overrides])
+    t0 = time.perf_counter()
+    metrics = run_all(cfg, force=True, quiet=True)
+    wall = time.perf_counter() - t0
+    pot = json.loads(json.dumps(_attrs(cfg, "fit_potential")))
+    met = _attrs(cfg, "fit_metric")
+    agg = metrics["aggregate"]
+    return {
+        "dtw": agg["mean_dtw"], "frechet": agg["mean_frechet"], "swept_area": agg["mean_swept_area"],
+        "n_converged": agg["n_converged"], "n_rollouts": agg["n_rollouts"],
+        "max_final": agg["max_final_distance"], "wall_s": wall,
+        "fit_potential_s": pot["fit"]["x"]["solve_time_s"],
+        "fit_metric_s": met["fit"]["x"]["train_time_s"],
+    }, cfg
+
+
+def run_lasa_bench(out_md: Path, shapes: list[str] | None, baselines: bool, overrides: list[str],
+                   seeds: list[int] | None = None) -> dict:
     import torch
 
     from rmpcli.progress import progress_bar
 
     sel = shapes or list(LASA_SHAPES)
+    extra = [k for k in (seeds or []) if k != 0]
     results: dict = {}
-    with progress_bar("LASA shapes", len(sel)) as advance:
+    with progress_bar("LASA shapes", len(sel) * (1 + len(extra))) as advance:
         for i, shape in enumerate(sel):
-            cfg = compose([f"task.shape={shape}", f"run_dir=outputs/bench/lasa/{shape}", *overrides])
-            t0 = time.perf_counter()
-            metrics = run_all(cfg, force=True, quiet=True)
-            wall = time.perf_counter() - t0
-            pot = json.loads(json.dumps(_attrs(cfg, "fit_potential")))
-            met = _attrs(cfg, "fit_metric")
-            agg = metrics["aggregate"]
-            row = {
-                "rmp": {
-                    "dtw": agg["mean_dtw"], "frechet": agg["mean_frechet"], "swept_area": agg["mean_swept_area"],
-                    "n_converged": agg["n_converged"], "n_rollouts": agg["n_rollouts"],
-                    "max_final": agg["max_final_distance"], "wall_s": wall,
-                    "fit_potential_s": pot["fit"]["x"]["solve_time_s"],
-                    "fit_metric_s": met["fit"]["x"]["train_time_s"],
-                }
-            }
+            rmp, cfg = _rmp_row(shape, f"outputs/bench/lasa/{shape}", overrides)
+            row: dict = {"rmp": rmp}
             if baselines:
                 row.update(_baseline_rows(shape, float(cfg.evaluate.converge_tolerance), int(cfg.evaluate.n_resample)))
+            if extra:
+                row["rmp_seeds"] = {}
+                for j, k in enumerate(extra):
+                    row["rmp_seeds"][str(k)], _ = _rmp_row(shape, f"outputs/bench/lasa_seeds/{shape}/seed_{k}",
+                                                           [*overrides, f"seed={k}"])
+                    advance(i * (1 + len(extra)) + j + 2)
             results[shape] = row
-            advance(i + 1)
+            advance((i + 1) * (1 + len(extra)))
     meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
             "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.with_suffix(".json").write_text(json.dumps({"meta": meta, "shapes": results}, indent=1))
-    out_md.write_text(_markdown(results, baselines, meta))
+    write_keeping_notes(out_md, _markdown(results, baselines, meta))
     print(out_md.read_text())
     return results
 
@@ -136,4 +154,36 @@ def _markdown(res: dict, baselines: bool, meta: dict) -> str:
     ok = sum(1 for r in res.values() if r["rmp"]["n_converged"] == r["rmp"]["n_rollouts"]
              and (not baselines or all(r["rmp"]["dtw"] < r[c]["dtw"] for c in ("gmr", "dmp"))))
     lines += ["", f"Shapes meeting the bar (all converge, DTW below both baselines): {ok}/{len(res)}."]
+    lines += _seed_table(res, baselines)
     return "\n".join(lines) + "\n"
+
+
+def _meets(rmp: dict, r: dict, baselines: bool) -> bool:
+    return rmp["n_converged"] == rmp["n_rollouts"] and (
+        not baselines or all(rmp["dtw"] < r[c]["dtw"] for c in ("gmr", "dmp")))
+
+
+def _seed_table(res: dict, baselines: bool) -> list[str]:
+    """Per shape: rmp's DTW and convergence for every seed, and on how many seeds it meets the bar."""
+    if not any("rmp_seeds" in r for r in res.values()):
+        return []
+    seeds = ["0", *next(r for r in res.values() if "rmp_seeds" in r)["rmp_seeds"]]
+    lines = ["", "## Seed variation", "",
+             f"rmp refitted with seeds {', '.join(seeds)} (`seed=k`; seed 0 is the table above); the baselines "
+             "are those above.", "",
+             "| shape | " + " | ".join(f"DTW seed {k} (mm)" for k in seeds) + " | conv. per seed | bar met |",
+             "|" + "---|" * (len(seeds) + 3)]
+    every = 0
+    for shape, r in res.items():
+        runs = [r["rmp"], *(r.get("rmp_seeds", {}).get(k) for k in seeds[1:])]
+        if any(x is None for x in runs):
+            continue
+        met = sum(_meets(x, r, baselines) for x in runs)
+        every += met == len(runs)
+        lines.append(f"| {shape} | " + " | ".join(f"{x['dtw']:.0f}" for x in runs) + " | "
+                     + " ".join(f"{x['n_converged']}/{x['n_rollouts']}" for x in runs) + f" | {met}/{len(runs)} |")
+    per_seed = [sum(_meets(r["rmp"] if k == "0" else r["rmp_seeds"][k], r, baselines) for r in res.values()
+                    if "rmp_seeds" in r) for k in seeds]
+    lines += ["", f"Shapes meeting the bar on every seed: {every}/{len(res)}; per seed: "
+              + ", ".join(f"seed {k} {n}/{len(res)}" for k, n in zip(seeds, per_seed, strict=True)) + "."]
+    return lines
