@@ -169,14 +169,15 @@ def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
 
 
 @contextlib.contextmanager
-def _quiet_stdout():
-    """Silence C-level writes to stdout (file descriptor 1) inside the block."""
+def _quiet(stream_name: str = "stdout"):
+    """Silence C-level writes to ``sys.stdout`` or ``sys.stderr``'s file descriptor inside the block."""
+    stream = getattr(sys, stream_name)
     try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stdout (captured): nothing to silence
+        fd = stream.fileno()
+    except (AttributeError, OSError, ValueError):  # no real file (captured): nothing to silence
         yield
         return
-    sys.stdout.flush()
+    stream.flush()
     saved = os.dup(fd)
     try:
         with open(os.devnull, "w") as devnull:
@@ -196,14 +197,15 @@ class Scene:
 
     def __init__(self, objects: list[SceneObject], T_base_object: np.ndarray, urdf: str | None = None,
                  finger_opening: float = 0.04, gui: bool = False) -> None:
-        import pybullet as pb
+        with _quiet("stderr"):  # pybullet's C code prints "pybullet build time" on import (to stderr)
+            import pybullet as pb
         import pybullet_data
         from pybullet_utils.bullet_client import BulletClient
 
         from rmpcli.robots.panda import panda_urdf_path
 
         self._pb = pb
-        with _quiet_stdout():  # pybullet's C code prints "argv[0]=" on connect
+        with _quiet("stdout"):  # ... and "argv[0]=" on connect
             self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
         c = self.client
         c.setAdditionalSearchPath(pybullet_data.getDataPath())

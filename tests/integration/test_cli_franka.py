@@ -46,6 +46,8 @@ def test_drawer_obstacle_smoke_records_clearance_and_no_contact(tmp_path: Path):
     res = rmp("run", "task=drawer_closing", "scenario=drawer_obstacle", "profile=smoke", "simulate.max_starts=1",
               "--run-dir", str(run), "-q")
     assert res.returncode == 0, res.stderr
+    # -q: nothing but the report's path, not even pybullet's C-level banners
+    assert res.stderr == "" and res.stdout.strip() == f"report: {run / 'report/index.html'}"
     ro = read_artifact(run / "06_simulate/rollouts.h5", "rollouts")
     assert ro.attrs["obstacles"] == ["pole"]
     clear = ro.data["clearance"]
