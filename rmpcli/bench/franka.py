@@ -108,7 +108,8 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
         jobs += [(t, v) for v in sel]
     results: dict = {t: {} for t in tasks}
     old_json = out_md.with_suffix(".json")
-    old = json.loads(old_json.read_text())["tasks"] if report_only and old_json.is_file() else {}
+    old_all = json.loads(old_json.read_text()) if report_only and old_json.is_file() else {}
+    old = old_all.get("tasks", {})
     with progress_bar("franka variants", len(jobs)) as advance:
         for i, (t, v) in enumerate(jobs):
             if report_only:
@@ -123,6 +124,8 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
             advance(i + 1)
     meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
             "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
+    if report_only:  # the runs' machine, not this process's
+        meta = {**meta, **{k: v for k, v in old_all.get("meta", {}).items() if k in ("machine", "threads")}}
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.with_suffix(".json").write_text(json.dumps({"meta": meta, "tasks": results}, indent=1))
     write_keeping_notes(out_md, markdown(results, meta))

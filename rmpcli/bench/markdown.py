@@ -11,4 +11,4 @@ def write_keeping_notes(out_md: Path, generated: str) -> None:
     """Write a benchmark report, keeping a hand-written tail after :data:`NOTES_MARKER`."""
     old = out_md.read_text() if out_md.is_file() else ""
     tail = old[old.index(NOTES_MARKER):] if NOTES_MARKER in old else ""
-    out_md.write_text(generated + ("\n" + tail if tail else ""))
+    out_md.write_text(generated.rstrip("\n") + "\n\n" + tail if tail else generated)
