@@ -44,6 +44,7 @@ class MetricCfg:
     weight_decay: float = 3e-5
     n_updates: int = 1000
     loss: str = "l2"
+    max_angle_deg: float = 180.0
 
 
 @dataclass
@@ -199,6 +200,7 @@ def validate(cfg: Any) -> None:
     _need(m.weight_decay >= 0, "metric.weight_decay", m.weight_decay, "must be >= 0")
     _need(m.n_updates >= 0, "metric.n_updates", m.n_updates, "must be >= 0")
     _need(m.loss in ("l2", "smooth_l1"), "metric.loss", m.loss, "use l2 or smooth_l1")
+    _need(0 < m.max_angle_deg <= 180, "metric.max_angle_deg", m.max_angle_deg, "must be in (0, 180] degrees")
     _need(cfg.fit_metric.threads >= 1, "fit_metric.threads", cfg.fit_metric.threads, "must be >= 1")
     _need(cfg.fit_metric.cert_starts >= 1, "fit_metric.cert_starts", cfg.fit_metric.cert_starts, "must be >= 1")
     _need(cfg.fit_metric.cert_dt > 0, "fit_metric.cert_dt", cfg.fit_metric.cert_dt, "must be > 0 (s)")

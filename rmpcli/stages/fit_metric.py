@@ -25,6 +25,21 @@ from rmpcli.stages.common import log, new_artifact, read_input, stage_path, subt
 from rmpcli.stages.fit_potential import load_potential
 
 
+def alignment_mask(grad: np.ndarray, u: np.ndarray, max_angle_deg: float) -> np.ndarray:
+    """Training points to keep, (N,) bool: the angle between -∇Φ (``grad`` (N, m)) and the unit
+    direction ``u`` (N, m) is below ``max_angle_deg`` (180: every point, as in the paper).
+
+    −M⁻¹∇Φ is within 90° of −∇Φ for every positive-definite M, so a point whose direction is
+    90° or more away cannot be fitted: its loss is least when −M⁻¹∇Φ shrinks toward zero, and
+    training pushes M toward singular there, which can stall a rollout (LASA WShape).
+    """
+    if max_angle_deg >= 180.0:
+        return np.ones(len(u), dtype=bool)
+    norm = np.linalg.norm(grad, axis=1)
+    cos = -(grad * u).sum(axis=1) / np.where(norm > 0, norm, 1.0)
+    return (norm > 0) & (cos > np.cos(np.radians(max_angle_deg)))
+
+
 def certification_points(x: np.ndarray, seed: int, n: int = 4000) -> np.ndarray:
     """Dense samples of the demos' bounding box grown by 50 %, and of a box 10x larger that
     contains the metric's input-clamp box (outside it M is constant), (2n, m)."""
@@ -61,8 +76,12 @@ def run(cfg: Any, force: bool = False) -> Path:
         pot = load_potential(pot_art, s)
         with torch.no_grad():
             grad = pot.grad(torch.as_tensor(x, dtype=torch.float64)).numpy()
+        keep = alignment_mask(grad, np.asarray(u), float(mc.max_angle_deg))
+        if not keep.all():
+            log.info("fit-metric[%s]: %d of %d points are %g° or more from -∇Φ; left out of the loss",
+                     s, int((~keep).sum()), len(keep), mc.max_angle_deg)
         with progress_bar(f"fit-metric [{s}]", mc.n_updates) as advance:
-            fit = fit_metric(x, u, grad, hidden=tuple(mc.hidden), eps=mc.eps, lr=mc.lr,
+            fit = fit_metric(x[keep], u[keep], grad[keep], hidden=tuple(mc.hidden), eps=mc.eps, lr=mc.lr,
                              weight_decay=mc.weight_decay, n_updates=mc.n_updates, loss=mc.loss,
                              seed=int(cfg.seed), progress=lambda i, _loss: advance(i + 1))
         arrays = metric_to_arrays(fit.model)
@@ -79,7 +98,8 @@ def run(cfg: Any, force: bool = False) -> Path:
         fits[s] = {"train_time_s": fit.train_time_s, "final_loss": fit.final_loss,
                    "initial_loss": float(fit.loss_history[0]) if len(fit.loss_history) else None,
                    "n_points": fit.n_points, "n_updates": mc.n_updates, "lr": mc.lr,
-                   "weight_decay": mc.weight_decay, "loss": mc.loss}
+                   "weight_decay": mc.weight_decay, "loss": mc.loss, "max_angle_deg": float(mc.max_angle_deg),
+                   "n_left_out": int((~keep).sum())}
         data["subtasks"][s] = {**arrays, "loss_history": fit.loss_history}
         log.info("fit-metric[%s]: loss %.4f -> %.4f in %.2f s", s, fits[s]["initial_loss"] or 0, fit.final_loss,
                  fit.train_time_s)

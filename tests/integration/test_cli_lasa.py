@@ -204,3 +204,24 @@ def test_build_tree_refuses_a_point_task_and_a_missing_artifact(tmp_path: Path):
     assert "learned" in msg and "joint_limit" in msg  # the spec is checked before any artifact is read
     msg = _user_error(rmp("build-tree", "task=drawer_closing", "--run-dir", str(tmp_path / "r")))
     assert "demos.h5" in msg and "rmp preprocess" in msg
+
+
+def test_fit_metric_leaves_out_points_too_far_from_the_gradient(smoke_run: Path, tmp_path: Path):
+    import torch
+
+    from rmpcli.stages.fit_potential import load_potential
+
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    res = rmp("fit-metric", "profile=smoke", "metric.max_angle_deg=30", "--run-dir", str(run), "--force", "-q")
+    assert res.returncode == 0, res.stderr
+    fit = read_artifact(run / STAGE_FILES[3], "metric").attrs["fit"]["x"]
+    # the count, independently: angle between -∇Φ and the unit direction at every training point
+    demos = read_artifact(run / STAGE_FILES[0], "demos").data["subtasks"]["x"]
+    x, u = np.asarray(demos["x"]), np.asarray(demos["u"])
+    g = load_potential(read_artifact(run / STAGE_FILES[2], "potential"), "x").grad(torch.as_tensor(x)).numpy()
+    ang = np.degrees(np.arccos(np.clip((-g * u).sum(1) / np.linalg.norm(g, axis=1), -1, 1)))
+    assert fit["n_left_out"] == int((ang >= 30).sum()) > 0
+    assert fit["n_points"] + fit["n_left_out"] == len(x) and fit["max_angle_deg"] == 30.0
+    full = read_artifact(smoke_run / STAGE_FILES[3], "metric").attrs["fit"]["x"]
+    assert full["n_left_out"] == 0 and full["n_points"] == len(x)  # the default (180°) trains on all

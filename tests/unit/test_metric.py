@@ -127,3 +127,24 @@ def test_training_flushes_denormals_only_while_it_runs():
     fit_metric(x, u, -u, n_updates=3, seed=0, progress=progress)
     assert seen == [0.0, 0.0, 0.0]
     assert float(torch.tensor(1e-40, dtype=torch.float32) * 1.0) > 0.0  # torch's default is back
+
+
+def test_alignment_mask_keeps_what_a_positive_definite_metric_can_fit():
+    from rmpcli.stages.fit_metric import alignment_mask
+
+    grad = np.array([[-1.0, 0.0]] * 5 + [[0.0, 0.0]])  # -∇Φ = +x; the last point is the goal (∇Φ = 0)
+    deg = np.radians([0.0, 60.0, 89.0, 91.0, 180.0, 0.0])
+    u = np.stack([np.cos(deg), np.sin(deg)], axis=1)
+    assert alignment_mask(grad, u, 180.0).all()  # the paper: every point
+    assert alignment_mask(grad, u, 90.0).tolist() == [True, True, True, False, False, False]
+    assert alignment_mask(grad, u, 45.0).tolist() == [True, False, False, False, False, False]
+
+
+def test_no_positive_definite_metric_turns_the_gradient_by_90_degrees_or_more():
+    # why the mask's 90°: for random SPD M and random g, (-M⁻¹g)·(-g) > 0 always
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(2000, 3, 3))
+    m = a @ a.transpose(0, 2, 1) + 1e-6 * np.eye(3)
+    g = rng.normal(size=(2000, 3))
+    p = -np.linalg.solve(m, g[..., None])[..., 0]
+    assert ((p * -g).sum(1) > 0).all()
