@@ -54,6 +54,7 @@ def _baseline_rows(shape: str, tol: float, n: int) -> dict:
             "frechet": float(np.mean([c["frechet"] for c in cmps])),
             "swept_area": float(np.mean([c["swept_area"] for c in cmps])),
             "n_converged": int(sum(f < tol for f in finals)),
+            "n_rollouts": len(paths),
             "max_final": float(max(finals)),
             "time_s": dt,
         }
@@ -86,20 +87,21 @@ def run_lasa_bench(out_md: Path, shapes: list[str] | None, baselines: bool, over
     sel = shapes or list(LASA_SHAPES)
     extra = [k for k in (seeds or []) if k != 0]
     results: dict = {}
-    with progress_bar("LASA shapes", len(sel) * (1 + len(extra))) as advance:
-        for i, shape in enumerate(sel):
+    done = 0
+    with progress_bar("LASA fits", len(sel) * (1 + len(extra))) as advance:
+        for shape in sel:
             rmp, cfg = _rmp_row(shape, f"outputs/bench/lasa/{shape}", overrides)
             row: dict = {"rmp": rmp}
             if baselines:
                 row.update(_baseline_rows(shape, float(cfg.evaluate.converge_tolerance), int(cfg.evaluate.n_resample)))
-            if extra:
-                row["rmp_seeds"] = {}
-                for j, k in enumerate(extra):
-                    row["rmp_seeds"][str(k)], _ = _rmp_row(shape, f"outputs/bench/lasa_seeds/{shape}/seed_{k}",
-                                                           [*overrides, f"seed={k}"])
-                    advance(i * (1 + len(extra)) + j + 2)
+            done += 1
+            advance(done)
+            for k in extra:
+                row.setdefault("rmp_seeds", {})[str(k)], _ = _rmp_row(
+                    shape, f"outputs/bench/lasa_seeds/{shape}/seed_{k}", [*overrides, f"seed={k}"])
+                done += 1
+                advance(done)
             results[shape] = row
-            advance((i + 1) * (1 + len(extra)))
     meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
             "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
     out_md.parent.mkdir(parents=True, exist_ok=True)
@@ -143,16 +145,16 @@ def _markdown(res: dict, baselines: bool, meta: dict) -> str:
         elif baselines and not all(r["rmp"]["dtw"] < r[c]["dtw"] for c in ("gmr", "dmp")):
             verdict = "DTW above a baseline"
         cells = [shape] + [f"{r[c]['dtw']:.0f}" for c in cols] + [f"{r[c]['frechet']:.2f}" for c in cols]
-        cells += [f"{r[c]['n_converged']}/7" for c in cols]
+        cells += [f"{r[c]['n_converged']}/{r[c]['n_rollouts']}" for c in cols]
         cells += [f"{r['rmp']['max_final']:.2g}", f"{r['rmp']['fit_potential_s']:.3f}",
                   f"{r['rmp']['fit_metric_s']:.2f}", verdict]
         lines.append("| " + " | ".join(cells) + " |")
     mean = {c: {k: float(np.mean([r[c][k] for r in res.values()])) for k in ("dtw", "frechet")} for c in cols}
-    conv = {c: sum(r[c]["n_converged"] == 7 for r in res.values()) for c in cols}
-    lines += ["", "| method | mean DTW (mm) | mean Fréchet (mm) | shapes with all 7 converged |", "|---|---|---|---|"]
+    conv = {c: sum(r[c]["n_converged"] == r[c]["n_rollouts"] for r in res.values()) for c in cols}
+    lines += ["", "| method | mean DTW (mm) | mean Fréchet (mm) | shapes with every reproduction converged |",
+              "|---|---|---|---|"]
     lines += [f"| {c} | {mean[c]['dtw']:.1f} | {mean[c]['frechet']:.2f} | {conv[c]}/{len(res)} |" for c in cols]
-    ok = sum(1 for r in res.values() if r["rmp"]["n_converged"] == r["rmp"]["n_rollouts"]
-             and (not baselines or all(r["rmp"]["dtw"] < r[c]["dtw"] for c in ("gmr", "dmp"))))
+    ok = sum(_meets(r["rmp"], r, baselines) for r in res.values())
     lines += ["", f"Shapes meeting the bar (all converge, DTW below both baselines): {ok}/{len(res)}."]
     lines += _seed_table(res, baselines)
     return "\n".join(lines) + "\n"

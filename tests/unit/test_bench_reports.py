@@ -14,7 +14,8 @@ def _rmp(dtw: float, conv: int = 7) -> dict:
 
 
 def _base(dtw: float, conv: int = 7) -> dict:
-    return {"dtw": dtw, "frechet": 3.0, "swept_area": 1.0, "n_converged": conv, "max_final": 1e-3, "time_s": 1.0}
+    return {"dtw": dtw, "frechet": 3.0, "swept_area": 1.0, "n_converged": conv, "n_rollouts": 7, "max_final": 1e-3,
+            "time_s": 1.0}
 
 
 def test_lasa_seed_table_counts_the_bar_per_seed():
@@ -28,6 +29,7 @@ def test_lasa_seed_table_counts_the_bar_per_seed():
     assert "| Sshape | 250 | 260 | 290 | 7/7 7/7 7/7 | 3/3 |" in md
     assert "| WShape | 320 | 330 | 6900 | 7/7 7/7 0/7 | 1/3 |" in md
     assert "on every seed: 1/2; per seed: seed 0 2/2, seed 1 1/2, seed 2 1/2." in md
+    assert "| Sshape | 250 | 900 | 300 | 2.00 | 3.00 | 3.00 | 7/7 | 7/7 | 7/7 |" in md  # the main table
     assert "Seed variation" not in _markdown({k: {c: v for c, v in r.items() if c != "rmp_seeds"}
                                               for k, r in res.items()}, True, META)
 
