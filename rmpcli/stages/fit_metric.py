@@ -77,6 +77,9 @@ def run(cfg: Any, force: bool = False) -> Path:
         with torch.no_grad():
             grad = pot.grad(torch.as_tensor(x, dtype=torch.float64)).numpy()
         keep = alignment_mask(grad, np.asarray(u), float(mc.max_angle_deg))
+        if not keep.any():
+            raise FitError(f"fit-metric[{s}]: metric.max_angle_deg={mc.max_angle_deg:g} leaves none of the "
+                           f"{len(keep)} training points; use a larger angle (90 drops only the unfittable ones)")
         if not keep.all():
             log.info("fit-metric[%s]: %d of %d points are %g° or more from -∇Φ; left out of the loss",
                      s, int((~keep).sum()), len(keep), mc.max_angle_deg)

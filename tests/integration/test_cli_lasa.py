@@ -225,3 +225,8 @@ def test_fit_metric_leaves_out_points_too_far_from_the_gradient(smoke_run: Path,
     assert fit["n_points"] + fit["n_left_out"] == len(x) and fit["max_angle_deg"] == 30.0
     full = read_artifact(smoke_run / STAGE_FILES[3], "metric").attrs["fit"]["x"]
     assert full["n_left_out"] == 0 and full["n_points"] == len(x)  # the default (180°) trains on all
+    before = (run / STAGE_FILES[3]).read_bytes()
+    res = rmp("fit-metric", "profile=smoke", "metric.max_angle_deg=1e-9", "--run-dir", str(run), "--force", "-q")
+    last = [ln for ln in res.stderr.splitlines() if ln.strip()][-1]
+    assert res.returncode != 0 and "metric.max_angle_deg=1e-09 leaves none" in last and "Traceback" not in res.stderr
+    assert (run / STAGE_FILES[3]).read_bytes() == before  # the earlier artifact is untouched
