@@ -55,6 +55,14 @@ def leaf_fields(kind: str) -> dict[str, Any]:
     return {**fields, **extra}
 
 
+def _one_of(value: Any, options) -> bool:
+    """``value in options`` for a dict or set of names; False (not a TypeError) for a list or mapping value."""
+    try:
+        return value in options
+    except TypeError:  # unhashable: a YAML list or mapping where a name belongs
+        return False
+
+
 def _close(word: str, options) -> str:
     m = difflib.get_close_matches(word, list(options), n=1)
     return f" (did you mean {m[0]!r}?)" if m else ""
@@ -75,7 +83,7 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown_top)}; valid: name, leaves, obstacles")
     obstacles = {}
     for oname, o in (spec.get("obstacles") or {}).items():
-        if not isinstance(o, dict) or o.get("shape") not in OBSTACLE_FIELDS:
+        if not isinstance(o, dict) or not _one_of(o.get("shape"), OBSTACLE_FIELDS):
             raise ConfigError(f"{where}.obstacles.{oname}.shape={None if not isinstance(o, dict) else o.get('shape')!r}"
                               f" is not valid; use one of {sorted(OBSTACLE_FIELDS)}")
         allowed = OBSTACLE_FIELDS[o["shape"]]
@@ -93,7 +101,7 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
         if not isinstance(leaf, dict) or "type" not in leaf:
             raise ConfigError(f"{key}: needs a 'type'; one of {sorted(LEAF_SPECS)}")
         kind = leaf["type"]
-        if kind not in LEAF_SPECS:
+        if not _one_of(kind, LEAF_SPECS):
             raise ConfigError(f"{key}.type={kind!r} is not a leaf type{_close(str(kind), LEAF_SPECS)}; "
                               f"valid: {', '.join(sorted(LEAF_SPECS))}")
         fields = leaf_fields(kind)
@@ -124,7 +132,7 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
             if full["frame"] not in ("base", "object"):
                 raise ConfigError(f"{key}.frame={full['frame']!r}; use base or object")
         if kind == "collision":
-            if full["obstacle"] not in obstacles:
+            if not _one_of(full["obstacle"], obstacles):
                 raise ConfigError(f"{key}.obstacle={full['obstacle']!r} is not declared under {where}.obstacles "
                                   f"({', '.join(obstacles) or 'none declared'})")
             if full["points"] != "spheres":

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from rmpcli.errors import ConfigError
@@ -93,6 +93,10 @@ def model():
 
 @SETTINGS
 @given(spec=specs)
+# found by this test on CI: a list or mapping where a name belongs raised TypeError (unhashable)
+@example(spec={"leaves": {"0": {"type": "collision", "obstacle": []}}})
+@example(spec={"leaves": {"0": {"type": ["damping"]}}})
+@example(spec={"leaves": {"0": {"type": "damping"}}, "obstacles": {"o": {"shape": {}}}})
 def test_any_spec_compiles_or_raises_config_error(spec, model):
     try:
         valid = validate_tree_spec(spec, control_points=CPS, n_spheres=model.n_spheres, subtasks=[])
