@@ -26,14 +26,12 @@ import json
 from pathlib import Path
 
 import numpy as np
-import torch
 
+from rmpcli.engine.metric import MetricPack
+from rmpcli.engine.point import LearnedLeaf
 from rmpcli.eval.curves import compare_paths
 from rmpcli.io import read_artifact
-from rmpcli.learn.metric import metric_from_arrays, solve_metric
 from rmpcli.learn.potential import Potential
-from rmpcli.rmp.learned import LearnedLeaf
-from rmpcli.sim.point import rollout
 from rmpcli.stages.common import split
 
 N_RESAMPLE = 250
@@ -56,11 +54,10 @@ def leaf_rows(run: Path) -> list[dict]:
     for name, meta in policy.attrs["learned"].items():
         arr = policy.data["learned"][name]
         s = meta["subtask"]
-        pot = Potential(torch.as_tensor(arr["centers"]), torch.as_tensor(arr["biases"]), meta["sigma"], meta["eta"],
-                        torch.as_tensor(arr["tilt"]))
+        pot = Potential(arr["centers"], arr["biases"], meta["sigma"], meta["eta"], arr["tilt"])
         if "metric" not in arr:
             continue  # identity metric: nothing learned to judge
-        met = metric_from_arrays(meta["metric_arch"], arr["metric"])
+        met = MetricPack.from_arrays(meta["metric_arch"], arr["metric"])
         leaf = LearnedLeaf(pot, met, meta["gain"], meta["damping"])
         sub = demos.data["subtasks"][s]
         goal_shift = np.asarray(arr["goal_shift"])
@@ -68,16 +65,15 @@ def leaf_rows(run: Path) -> list[dict]:
         real = [p + sh - goal_shift for p, sh in zip(trained, np.asarray(sub["shift"]), strict=True)]
         dtw = {}
         for frame, paths in (("real", real), ("training", trained)):
-            ro = rollout(leaf.accel, np.stack([p[0] for p in paths]), dt=DT, n_steps=n_steps, record_every=10)
+            ro = leaf.rollout(np.stack([p[0] for p in paths]), dt=DT, n_steps=n_steps, record_every=10, guard=False)
             dtw[frame] = [compare_paths(ro.x[:, i], p, n=N_RESAMPLE)["dtw"] / N_RESAMPLE for i, p in enumerate(paths)]
-        x = torch.as_tensor(np.asarray(sub["x"]))
+        x = np.asarray(sub["x"])
         u = np.asarray(sub["u"])
         off = np.asarray(sub["offsets"])
-        with torch.no_grad():
-            g = pot.grad(x)
-            pred = (-solve_metric(met(x), g)).numpy()
+        g = pot.grad(x)
+        pred = -np.linalg.solve(met.M(x), g[..., None])[..., 0]
         mid = np.concatenate([np.arange(off[i] + 10, off[i + 1] - 20) for i in range(len(off) - 1)])
-        ang, ang0 = _angles(pred[mid], u[mid]), _angles(-g.numpy()[mid], u[mid])
+        ang, ang0 = _angles(pred[mid], u[mid]), _angles(-g[mid], u[mid])
         rows.append({
             "run": str(run), "task": metrics.get("task"), "leaf": name,
             "leaf_dtw_real_m": float(np.mean(dtw["real"])), "leaf_dtw_training_m": float(np.mean(dtw["training"])),
@@ -119,7 +115,6 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("docs/benchmarks/leaf_tracking.md"))
     args = ap.parse_args()
     runs = args.runs or [Path("outputs/bench/franka") / t / "nominal" for t in ("drawer_closing", "door_reaching")]
-    torch.set_num_threads(1)
     rows = [r for run in runs for r in leaf_rows(run)]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(markdown(rows))

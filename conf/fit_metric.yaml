@@ -1,5 +1,5 @@
 fit_metric:
-  threads: 1   # torch threads for training
+  threads: ${threads}   # torch threads for training (default: the global threads)
   # energy certificate (rmpcli/learn/certificate.py): dE/dt <= 0 along rollouts of system (1)
   cert_starts: 32   # starts sampled in the demos' bounding box grown by 50 %
   cert_dt: 0.01     # s, integration step of the check's rollouts

@@ -19,5 +19,4 @@ simulate:
   max_clearance: 0.5    # m: clearances are capped here
   gui: false            # PyBullet GUI for the first rollout (needs a display)
   events: []            # [{type: move_object, at_fraction: 0.3, translate: [dx, dy, dz] m, rotate_deg: 10}, {type: add_obstacle, obstacle: NAME, at: 2.0}]
-  fast: true            # evaluate the policy with the numpy fast path (falls back to the torch tree if unsupported)
   pybullet: true        # false: no PyBullet scenes (no contacts/clearance; for large batched studies, e.g. 1000 starts)

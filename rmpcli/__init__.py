@@ -1,20 +1,20 @@
 """rmp: learn stable reactive Riemannian Motion Policies from demonstrations.
 
 Implements Rana et al., *Learning Reactive Motion Policies in Multiple Task Spaces
-from Human Demonstrations* (CoRL 2019). Heavy modules (torch, cvxpy, pybullet) are
+from Human Demonstrations* (CoRL 2019). Heavy modules (torch, numba, cvxpy, pybullet) are
 imported lazily so that ``rmp --help`` stays fast.
 """
 
 __version__ = "0.1.0"
 
 
-def load_policy(path, dtype=None):
-    """Load a compiled ``policy.h5``: a callable (q, q̇, object_pose=None) -> q̈, batched.
+def load_policy(path):
+    """Load a compiled ``policy.h5``: ``policy(q, qd, object_pose=None) -> q̈``.
 
-    See :func:`rmpcli.policy.load_policy`.
+    ``q``, ``qd`` (7,) or (B, 7) rad, rad/s (numpy or torch, float32 or float64) -> q̈ rad/s² of the
+    same shape, type and dtype. One call evaluates the whole tree in the engine's compiled kernel on
+    the calling thread (no thread pool). See :class:`rmpcli.policy.Policy`.
     """
-    import torch
-
     from rmpcli.policy import load_policy as _load
 
-    return _load(path, dtype or torch.float64)
+    return _load(path)

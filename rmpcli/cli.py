@@ -229,6 +229,9 @@ def bench(
 
 
 def main() -> None:
+    from rmpcli.threads import set_env_defaults
+
+    set_env_defaults()  # one thread per pool unless RMP_THREADS says otherwise (before numpy/torch load)
     try:
         app()
     except RmpError as exc:

@@ -4,7 +4,8 @@ A tree spec (``conf/tree/*.yaml``, the ``tree`` config group) declares leaves ke
 each with a ``type`` from the closed registry :data:`LEAF_SPECS` and its parameters, plus
 ``obstacles`` keyed by name. ``rmp build-tree`` validates the spec against the robot and the
 run's learned artifacts and writes one self-contained ``policy.h5``; :func:`load_policy`
-rebuilds the :class:`Policy` from it alone.
+rebuilds the :class:`Policy` from it alone. The policy evaluates the whole tree in one compiled
+kernel of :mod:`rmpcli.engine` (float64 inside, one thread).
 
 Frames and units: joint space q (B, 7) rad, q̇ rad/s, q̈ rad/s²; the robot base frame
 ``panda_link0`` (m); an object pose is T_base_object (4, 4) or (B, 4, 4) (the object frame
@@ -16,43 +17,15 @@ moves every learned leaf's goal.
 from __future__ import annotations
 
 import difflib
-import inspect
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
+from rmpcli.engine.registry import LEAF_TYPES, OBSTACLE_SHAPES, leaf_fields, leaf_params, pack_obstacle
 from rmpcli.errors import ArtifactError, ConfigError
-
-# type -> (leaf class name in rmpcli.rmp.leaves, fields set by the builder, extra spec fields)
-LEAF_SPECS: dict[str, tuple[str, set[str], dict[str, Any]]] = {
-    "learned": ("LearnedAdapter", {"leaf"}, {"subtask": None, "damping": 10.0, "speed": "auto"}),
-    "goal_attractor": ("GoalAttractor", {"goal"}, {"point": None, "goal": None, "frame": "object"}),
-    "joint_limit": ("JointLimit", {"lower", "upper"}, {}),
-    "collision": ("CollisionAvoidance", set(), {"obstacle": None, "points": "spheres"}),
-    "damping": ("Damping", set(), {}),
-    "velocity_cap": ("VelocityCap", {"limit"}, {}),
-}
-OBSTACLE_FIELDS = {"sphere": {"center", "radius"}, "box": {"center", "half_extents", "R"},
-                   "cylinder": {"center", "axis", "radius", "half_length"}, "capsule": {"p0", "p1", "radius"}}
-
-
-def _leaf_class(kind: str):
-    from rmpcli.rmp import leaves
-
-    return getattr(leaves, LEAF_SPECS[kind][0])
-
-
-def leaf_fields(kind: str) -> dict[str, Any]:
-    """Spec fields of a leaf type with their defaults (constructor parameters + extras)."""
-    cls_name, builder, extra = LEAF_SPECS[kind]
-    sig = inspect.signature(_leaf_class(kind).__init__)
-    fields = {k: (None if v.default is inspect.Parameter.empty else v.default)
-              for k, v in sig.parameters.items() if k != "self" and k not in builder}
-    return {**fields, **extra}
 
 
 def _one_of(value: Any, options) -> bool:
@@ -83,15 +56,15 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown_top)}; valid: name, leaves, obstacles")
     obstacles = {}
     for oname, o in (spec.get("obstacles") or {}).items():
-        if not isinstance(o, dict) or not _one_of(o.get("shape"), OBSTACLE_FIELDS):
+        if not isinstance(o, dict) or not _one_of(o.get("shape"), OBSTACLE_SHAPES):
             raise ConfigError(f"{where}.obstacles.{oname}.shape={None if not isinstance(o, dict) else o.get('shape')!r}"
-                              f" is not valid; use one of {sorted(OBSTACLE_FIELDS)}")
-        allowed = OBSTACLE_FIELDS[o["shape"]]
+                              f" is not valid; use one of {sorted(OBSTACLE_SHAPES)}")
+        allowed = set(OBSTACLE_SHAPES[o["shape"]][0]) | set(OBSTACLE_SHAPES[o["shape"]][1])
         bad = set(o) - allowed - {"shape"}
         if bad:
             raise ConfigError(f"{where}.obstacles.{oname}: unknown field(s) {sorted(bad)} for a {o['shape']}; "
                               f"valid: {sorted(allowed)}")
-        missing = allowed - set(o) - {"R"}
+        missing = set(OBSTACLE_SHAPES[o["shape"]][0]) - set(o)
         if missing:
             raise ConfigError(f"{where}.obstacles.{oname}: missing {sorted(missing)} for a {o['shape']}")
         obstacles[oname] = dict(o)
@@ -99,11 +72,11 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
     for name, leaf in spec["leaves"].items():
         key = f"{where}.leaves.{name}"
         if not isinstance(leaf, dict) or "type" not in leaf:
-            raise ConfigError(f"{key}: needs a 'type'; one of {sorted(LEAF_SPECS)}")
+            raise ConfigError(f"{key}: needs a 'type'; one of {sorted(LEAF_TYPES)}")
         kind = leaf["type"]
-        if not _one_of(kind, LEAF_SPECS):
-            raise ConfigError(f"{key}.type={kind!r} is not a leaf type{_close(str(kind), LEAF_SPECS)}; "
-                              f"valid: {', '.join(sorted(LEAF_SPECS))}")
+        if not _one_of(kind, LEAF_TYPES):
+            raise ConfigError(f"{key}.type={kind!r} is not a leaf type{_close(str(kind), LEAF_TYPES)}; "
+                              f"valid: {', '.join(sorted(LEAF_TYPES))}")
         fields = leaf_fields(kind)
         unknown = [k for k in leaf if k != "type" and k not in fields]
         if unknown:
@@ -150,8 +123,8 @@ class LearnedParts:
     centers: np.ndarray  # (T, 3) m, subtask frame
     biases: np.ndarray  # (T,) m
     tilt: np.ndarray  # (3,)
-    sigma: float
-    eta: float
+    sigma: float  # m
+    eta: float  # 1/m
     metric_arch: dict
     metric_arrays: dict | None
     gain: float  # m/s²
@@ -159,101 +132,196 @@ class LearnedParts:
     goal_shift: np.ndarray  # (3,) m, object frame
 
 
-class Policy:
-    """(q, q̇, object pose) -> q̈ for the Panda, batched. Built by :func:`build_policy`."""
+def _as_rows(x: Any, n: int, what: str) -> tuple[np.ndarray, bool, Any]:
+    """(B, n) contiguous float64 of ``x`` ((n,) or (B, n), numpy/torch/list), whether it was 1-D,
+    and the torch dtype (None for non-torch input)."""
+    tdt = None
+    if type(x).__module__.startswith("torch"):
+        tdt = x.dtype
+        x = x.detach().cpu().numpy()
+    a = np.asarray(x)
+    if a.ndim == 1 and a.shape[0] == n:
+        return np.ascontiguousarray(a.reshape(1, n), dtype=np.float64), True, tdt
+    if a.ndim == 2 and a.shape[1] == n:
+        return np.ascontiguousarray(a, dtype=np.float64), False, tdt
+    raise ValueError(f"{what} must have shape ({n},) or (B, {n}), got {a.shape}")
 
-    def __init__(self, model, tree, object_maps: list, default_pose: np.ndarray, spec: dict) -> None:
+
+class Policy:
+    """(q, q̇, object pose) -> q̈ for the Panda. Built by :func:`build_policy` / :func:`load_policy`.
+
+    ``policy(q, qd, object_pose=None)``: ``q`` (7,) or (B, 7) rad, ``qd`` the same shape rad/s,
+    numpy, torch or lists; returns q̈ rad/s² of that shape, as a numpy array (torch tensor for
+    torch input), in the input's float dtype (float32 in, float32 out; the arithmetic is float64).
+    ``object_pose``: T_base_object (4, 4), or (B, 4, 4) one per row; it stays in effect for later
+    calls (as :meth:`set_object_pose`). One call evaluates the whole tree in one compiled kernel on
+    the calling thread (no thread pool, no BLAS threads).
+
+    Also :meth:`root_rmp` (f (B, 7), M (B, 7, 7) of a subset of leaves), :meth:`energy` (the
+    tree's Lyapunov function (B,)), ``leaf_names``, ``learned_leaves``, ``model`` (the
+    :class:`~rmpcli.robots.panda.PandaModel`), ``spec`` (the validated tree spec).
+    """
+
+    def __init__(self, model, program, default_pose: np.ndarray, spec: dict) -> None:
         self.model = model
-        self.tree = tree
-        self._object_maps = object_maps
-        self.default_pose = np.asarray(default_pose, dtype=np.float64)
+        self.program = program
         self.spec = spec
+        self.rcond = program.rcond
+        self.n_joints = program.chain.n_joints
+        self.leaf_names: list[str] = list(program.names)
+        self.learned_leaves: list[str] = [n for n, k in zip(program.names, program.kinds, strict=True)
+                                          if k == "learned"]
+        self.default_pose = np.asarray(default_pose, dtype=np.float64)
+        self._all = program.mask()
+        self._masks: dict[tuple, np.ndarray] = {}
         self.set_object_pose(self.default_pose)
 
-    def set_object_pose(self, T_base_object) -> None:
-        """Move the object: ``T_base_object`` (4, 4) or (B, 4, 4); every learned leaf follows."""
-        T = torch.as_tensor(np.asarray(T_base_object), dtype=self.model.dtype)
-        for m in self._object_maps:
-            m.set_pose(T[..., :3, :3], T[..., :3, 3])
+    def leaf_kind(self, name: str) -> str:
+        return self.program.kinds[self.program.leaf_index[name]]
 
-    def __call__(self, q, qd, object_pose=None) -> torch.Tensor:
-        """q̈ (B, 7) rad/s² for q, q̇ (B, 7); ``object_pose`` optional (4, 4) or (B, 4, 4)."""
+    def set_object_pose(self, T_base_object) -> None:
+        """Move the object: ``T_base_object`` (4, 4) or (B, 4, 4) (m); every learned leaf and
+        object-frame goal follows."""
+        T = np.asarray(T_base_object, dtype=np.float64)
+        if T.shape[-2:] != (4, 4) or T.ndim not in (2, 3):
+            raise ValueError(f"object_pose must be (4, 4) or (B, 4, 4), got {T.shape}")
+        T = T.reshape(-1, 4, 4)
+        self._R = np.ascontiguousarray(T[:, :3, :3])
+        self._t = np.ascontiguousarray(T[:, :3, 3])
+
+    @property
+    def object_pose(self) -> np.ndarray:
+        """The current T_base_object, (Bp, 4, 4)."""
+        T = np.zeros((self._R.shape[0], 4, 4))
+        T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = self._R, self._t, 1.0
+        return T
+
+    def _mask(self, leaves) -> np.ndarray:
+        if leaves is None:
+            return self._all
+        key = tuple(leaves)
+        m = self._masks.get(key)
+        if m is None:
+            m = self._masks[key] = self.program.mask(key)
+        return m
+
+    def _check_rows(self, b: int) -> None:
+        if self._R.shape[0] not in (1, b):
+            raise ValueError(f"the object pose has {self._R.shape[0]} rows for a batch of {b}; give one pose "
+                             "or one per row")
+
+    def __call__(self, q, qd, object_pose=None, leaves=None):
+        """q̈ rad/s² for q, q̇ (see the class doc)."""
+        from rmpcli.engine.tree import qdd_batch
+
         if object_pose is not None:
             self.set_object_pose(object_pose)
-        q = torch.as_tensor(q, dtype=self.model.dtype)
-        qd = torch.as_tensor(qd, dtype=self.model.dtype)
-        with torch.no_grad():
-            return self.tree.evaluate(q, qd)
+        Q, one, tdt = _as_rows(q, self.n_joints, "q")
+        QD, _, _ = _as_rows(qd, self.n_joints, "qd")
+        if QD.shape != Q.shape:
+            raise ValueError(f"qd must have the shape of q {Q.shape}, got {QD.shape}")
+        self._check_rows(Q.shape[0])
+        out = np.empty_like(Q)
+        qdd_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays, self.rcond, out)
+        res = out[0] if one else out
+        if tdt is not None:
+            import torch
+
+            return torch.from_numpy(res).to(tdt)
+        in_dt = getattr(q, "dtype", None)
+        return res.astype(in_dt, copy=False) if in_dt in (np.float32, np.float16) else res
+
+    evaluate = __call__
+
+    def root_rmp(self, q, qd, leaves=None) -> tuple[np.ndarray, np.ndarray]:
+        """Root natural RMP of ``leaves`` (default all): f (B, 7), M (B, 7, 7), float64 numpy."""
+        from rmpcli.engine.tree import root_batch
+
+        Q, _, _ = _as_rows(q, self.n_joints, "q")
+        QD, _, _ = _as_rows(qd, self.n_joints, "qd")
+        self._check_rows(Q.shape[0])
+        return root_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays)
+
+    def resolve(self, f, M) -> np.ndarray:
+        """q̈ = M^† f per row for root RMPs f (B, 7), M (B, 7, 7) (e.g. sums of :meth:`root_rmp` of
+        leaf subsets evaluated at different rates), float64 numpy (B, 7)."""
+        from rmpcli.engine.linalg import resolve
+
+        return resolve(np.asarray(f).reshape(-1, self.n_joints), np.asarray(M).reshape(-1, self.n_joints,
+                                                                                      self.n_joints), self.rcond)
+
+    def energy(self, q, qd, leaves=None) -> np.ndarray:
+        """Σ_leaves (½ ẏᵀGẏ + Φ(y)), (B,): the tree's Lyapunov function (float64 numpy)."""
+        from rmpcli.engine.tree import energy_batch
+
+        Q, _, _ = _as_rows(q, self.n_joints, "q")
+        QD, _, _ = _as_rows(qd, self.n_joints, "qd")
+        self._check_rows(Q.shape[0])
+        return energy_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays)
 
 
 def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_pose: np.ndarray) -> Policy:
     """Compile a validated spec into a :class:`Policy` on ``model`` (a PandaModel).
 
-    A leaf whose field values its constructor rejects raises ConfigError naming the leaf."""
-    from rmpcli.rmp.tree import RMPTree
+    A leaf whose field values the registry's checks reject raises ConfigError naming the leaf."""
+    from rmpcli.engine.tree import ProgramBuilder
 
-    tree = RMPTree(model.n_joints)
-    tree.add_shared_map("fk", lambda q, qd: model.forward(q, qd))
-    object_maps: list = []
+    builder = ProgramBuilder(model.chain)
     for name, leaf in spec["leaves"].items():
         try:
-            _add_leaf(tree, name, leaf, spec, model, learned, object_maps)
-        except (TypeError, ValueError, KeyError, IndexError, RuntimeError) as exc:
+            params = leaf_params(leaf["type"], leaf)
+        except ValueError as exc:
             raise ConfigError(f"tree.leaves.{name}: {exc} (fields: {leaf})") from None
-    return Policy(model, tree, object_maps, default_pose, spec)
+        _add_leaf(builder, name, leaf, params, spec, model, learned)
+    return Policy(model, builder.build(), default_pose, spec)
 
 
-def _add_leaf(tree, name: str, leaf: dict, spec: dict, model, learned: dict, object_maps: list) -> None:
-    """Construct one leaf of a validated spec and attach it to ``tree`` (see build_policy)."""
-    from rmpcli.learn.metric import metric_from_arrays
-    from rmpcli.learn.potential import Potential
-    from rmpcli.rmp import leaves as L
-    from rmpcli.rmp.learned import LearnedLeaf
-    from rmpcli.rmp.taskmaps import Identity, RigidTransform, SphereDistance, obstacle_from_params
+def _add_leaf(builder, name: str, leaf: dict, params: dict, spec: dict, model, learned: dict) -> None:
+    """Pack one leaf of a validated spec (see build_policy)."""
+    from rmpcli.engine.metric import MetricPack
 
-    dt = model.dtype
     names = model.point_names
-    n_cp = model.n_control_points
     kind = leaf["type"]
-    kw = {k: v for k, v in leaf.items() if k in leaf_fields(kind) and k not in LEAF_SPECS[kind][2]}
     if kind == "learned":
         parts = learned[name]
-        pot = Potential(torch.as_tensor(parts.centers, dtype=dt), torch.as_tensor(parts.biases, dtype=dt),
-                        parts.sigma, parts.eta, torch.as_tensor(parts.tilt, dtype=dt))
-        metric = None if parts.metric_arrays is None else metric_from_arrays(parts.metric_arch,
-                                                                             parts.metric_arrays, dt)
-        tm = RigidTransform(shift=torch.as_tensor(parts.goal_shift, dtype=dt))
-        object_maps.append(tm)
-        tree.add_leaf(name, tm, L.LearnedAdapter(LearnedLeaf(pot, metric, parts.gain, parts.damping)),
-                      parent=("fk", names.index(leaf["subtask"])))
+        metric = None if parts.metric_arrays is None else MetricPack.from_arrays(parts.metric_arch,
+                                                                                 parts.metric_arrays)
+        # the spec's damping γ_d is the one knob: the gain follows it so that the terminal speed
+        # gain/γ_d stays the fitted one (parts.gain / parts.damping)
+        damping = params["damping"]
+        gain = parts.gain * damping / parts.damping if parts.damping > 0 else parts.gain
+        builder.add_learned(name, names.index(leaf["subtask"]), parts.centers, parts.biases, parts.tilt, parts.sigma,
+                            parts.eta, metric, gain, damping, parts.goal_shift)
     elif kind == "goal_attractor":
-        goal_map = RigidTransform() if leaf["frame"] == "object" else None
-        if goal_map is not None:
-            object_maps.append(goal_map)
-        tree.add_leaf(name, goal_map, L.GoalAttractor(goal=torch.as_tensor(leaf["goal"], dtype=dt), **kw),
-                      parent=("fk", names.index(leaf["point"])))
+        builder.add_goal(name, names.index(leaf["point"]), params, leaf["goal"], leaf["frame"] == "object")
     elif kind == "joint_limit":
-        tree.add_leaf(name, Identity(), L.JointLimit(model.lower, model.upper, **kw))
+        builder.add_joint_limit(name, model.lower, model.upper, params)
     elif kind == "damping":
-        tree.add_leaf(name, Identity(), L.Damping(**kw))
+        builder.add_damping(name, params)
     elif kind == "velocity_cap":
-        tree.add_leaf(name, Identity(), L.VelocityCap(model.velocity_limit, **kw))
+        builder.add_velocity_cap(name, model.velocity_limit, params)
     elif kind == "collision":
-        o = dict(spec["obstacles"][leaf["obstacle"]])  # {"shape": ..., constructor arguments}
-        obst = obstacle_from_params(o)
-        radii = model.sphere_radii.tolist()  # one leaf, all spheres in one pass (rows b·K + i)
-        tree.add_leaf(name, SphereDistance(obst, radii), L.CollisionAvoidance(**kw),
-                      parent=("fk", [n_cp + i for i in range(len(radii))]))
+        try:
+            shape, prm = pack_obstacle(spec["obstacles"][leaf["obstacle"]])
+        except ValueError as exc:
+            raise ConfigError(f"tree.obstacles.{leaf['obstacle']}: {exc}") from None
+        n_cp = model.n_control_points
+        radii = model.sphere_radii.tolist()  # one leaf, all collision spheres
+        builder.add_collision(name, shape, prm, [n_cp + i for i in range(len(radii))], radii, params)
+    else:  # validate_tree_spec admits only registered types
+        raise ConfigError(f"tree.leaves.{name}.type={kind!r} has no builder")
 
 
-def load_policy(path: str | Path, dtype: torch.dtype = torch.float64) -> Policy:
-    """Rebuild the policy from a ``policy.h5`` written by ``rmp build-tree`` (needs no other file)."""
+def load_policy(path: str | Path) -> Policy:
+    """Rebuild the policy from a ``policy.h5`` written by ``rmp build-tree`` (needs no other file).
+
+    The returned :class:`Policy` is called as ``policy(q, qd, object_pose=None)`` (see its doc)."""
     from rmpcli.io import read_artifact
     from rmpcli.robots.panda import PandaModel
 
     art = read_artifact(Path(path), "policy")
     try:
-        model = PandaModel.from_config(art.attrs["robot"], dtype=dtype, urdf_text=str(art.data["urdf"]))
+        model = PandaModel.from_config(art.attrs["robot"], urdf_text=str(art.data["urdf"]))
         learned = {}
         for name, meta in art.attrs["learned"].items():
             arr = art.data["learned"][name]

@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 
-def rk4(tree, q, qd, dt, steps, record=None):
-    """Integrate q̈ = tree.evaluate(q, q̇) with classical RK4; ``record(q, qd)`` after each step."""
+def rk4(accel, q, qd, dt, steps, record=None):
+    """Integrate q̈ = accel(q, q̇) with classical RK4; ``record(q, qd)`` after each step."""
     for _ in range(steps):
-        k1v, k1a = qd, tree.evaluate(q, qd)
+        k1v, k1a = qd, accel(q, qd)
         k2v = qd + 0.5 * dt * k1a
-        k2a = tree.evaluate(q + 0.5 * dt * k1v, k2v)
+        k2a = accel(q + 0.5 * dt * k1v, k2v)
         k3v = qd + 0.5 * dt * k2a
-        k3a = tree.evaluate(q + 0.5 * dt * k2v, k3v)
+        k3a = accel(q + 0.5 * dt * k2v, k3v)
         k4v = qd + dt * k3a
-        k4a = tree.evaluate(q + dt * k3v, k4v)
+        k4a = accel(q + dt * k3v, k4v)
         q = q + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
         qd = qd + dt / 6 * (k1a + 2 * k2a + 2 * k3a + k4a)
         if record is not None:
@@ -23,27 +22,53 @@ def rk4(tree, q, qd, dt, steps, record=None):
     return q, qd
 
 
-def random_metric(m: int = 3, seed: int = 0, scale: float = 2.0, std: float = 0.6):
-    """A float64 CholeskyMetric with N(0, std) weights (seeded), input scale ``scale``; no grad."""
+def random_metric(m: int = 3, seed: int = 0, scale: float = 2.0, std: float = 0.6, hidden=(128, 64)):
+    """A float64 CholeskyMetric (the torch training model) with N(0, std) weights (seeded)."""
+    import torch
+
     from rmpcli.learn.metric import CholeskyMetric
 
     torch.manual_seed(seed)
-    net = CholeskyMetric(m, shift=np.zeros(m), scale=scale).double()
+    net = CholeskyMetric(m, hidden=hidden, shift=np.zeros(m), scale=scale).double()
     with torch.no_grad():
         for p in net.parameters():
             p.normal_(0, std)
     return net.requires_grad_(False)
 
 
-def random_learned_leaf(m: int = 3, seed: int = 0, *, scale: float, std: float, n: int, step: float,
-                        top_bias: float, sigma: float, eta: float, gain: float, damping: float):
-    """A LearnedLeaf: :func:`random_metric` plus a potential on a random walk of ``n`` centres
-    (steps N(0, step)) ending at the origin, biases falling linearly from ``top_bias`` to 0."""
-    from rmpcli.learn.potential import Potential
-    from rmpcli.rmp.learned import LearnedLeaf
+def metric_pack(net):
+    """The engine's MetricPack of a torch CholeskyMetric (its stored arrays)."""
+    from rmpcli.engine.metric import MetricPack
+    from rmpcli.learn.metric import metric_to_arrays
 
-    net = random_metric(m, seed, scale, std)
-    centers = torch.cumsum(torch.randn(n, m, dtype=torch.float64) * step, 0)
-    centers = centers - centers[-1]
-    pot = Potential(centers, torch.linspace(top_bias, 0.0, n, dtype=torch.float64), sigma=sigma, eta=eta)
-    return LearnedLeaf(pot, net, gain=gain, damping=damping)
+    return MetricPack.from_arrays(net.architecture(), metric_to_arrays(net))
+
+
+def random_potential(m: int = 3, seed: int = 0, *, n: int, step: float, top_bias: float, sigma: float, eta: float):
+    """A Potential on a random walk of ``n`` centres (steps N(0, step)) ending at the origin, biases
+    falling linearly from ``top_bias`` to 0."""
+    from rmpcli.learn.potential import Potential
+
+    rng = np.random.default_rng(seed)
+    centers = np.cumsum(rng.normal(size=(n, m)) * step, 0)
+    centers -= centers[-1]
+    return Potential(centers, np.linspace(top_bias, 0.0, n), sigma=sigma, eta=eta)
+
+
+def random_learned_leaf(m: int = 3, seed: int = 0, *, scale: float, std: float, n: int, step: float,
+                        top_bias: float, sigma: float, eta: float, gain: float, damping: float, hidden=(128, 64)):
+    """An engine LearnedLeaf: :func:`random_metric` plus :func:`random_potential`."""
+    from rmpcli.engine.point import LearnedLeaf
+
+    pot = random_potential(m, seed, n=n, step=step, top_bias=top_bias, sigma=sigma, eta=eta)
+    return LearnedLeaf(pot, metric_pack(random_metric(m, seed, scale, std, hidden)), gain=gain, damping=damping)
+
+
+def fd_energy_rate(energy, accel, q, qd, h=1e-6):
+    """dE/dt along q̈ = accel(q, q̇) by central differences with step h and h/2: (rate_h, rate_h/2)."""
+    a = accel(q, qd)
+
+    def rate(s):
+        return (energy(q + s * qd, qd + s * a) - energy(q - s * qd, qd - s * a)) / (2 * s)
+
+    return rate(h), rate(h / 2)

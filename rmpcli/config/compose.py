@@ -70,7 +70,14 @@ def compose(overrides: list[str] | None = None) -> Any:
         raise ConfigError(f"bad configuration: {_one_line(exc)}") from None
     validate(cfg)
     OmegaConf.set_readonly(cfg, True)
+    _threads(cfg)
     return cfg
+
+
+def _threads(cfg: Any) -> None:
+    from rmpcli.threads import apply
+
+    apply(int(cfg.threads))
 
 
 def typed(raw: Any, run_dir: str | None = None) -> Any:
@@ -90,6 +97,7 @@ def typed(raw: Any, run_dir: str | None = None) -> Any:
         raise ConfigError(f"bad configuration: {_one_line(exc)}") from None
     validate(cfg)
     OmegaConf.set_readonly(cfg, True)
+    _threads(cfg)
     return cfg
 
 

@@ -2,49 +2,64 @@
 
 For the learned leaf a = -M⁻¹(k∇Φ + ξ_M) - γ ẋ the energy E(x, ẋ) = ½ ẋᵀM(x)ẋ + kΦ(x)
 obeys, exactly, dE/dt = -γ ẋᵀMẋ ≤ 0 (METHOD.md §1). The check rolls the leaf out from
-sampled starts and, at every recorded state, computes dE/dt = ∇ₓE·ẋ + ∇ẋE·ẍ by automatic
-differentiation of E (independently of the analytic ξ_M and ∇Φ the dynamics use). Any
-inconsistency between Φ, M, ξ_M and the dynamics — a wrong curvature term, a gradient that
-is not Φ's, an indefinite metric — shows up as dE/dt > 0 somewhere.
+sampled starts and, at every recorded state, measures dE/dt along the flow by central finite
+differences of E, (E(x + hẋ, ẋ + ha) − E(x − hẋ, ẋ − ha))/2h — an answer independent of the
+analytic ξ_M and ∇Φ the dynamics use (E needs only Φ and L). Any inconsistency between Φ, M, ξ_M
+and the dynamics — a wrong curvature term, a gradient that is not Φ's, an indefinite metric —
+shows up as dE/dt > 0 somewhere.
 
-Value reported: max over states of dE/dt, divided by the largest dissipation γ ẋᵀMẋ seen
-(dimensionless; ≤ 0 up to rounding for a correct leaf). Shapes: ``starts`` (N, m) in the
-subtask unit; ``dt`` s.
+The metric is piecewise linear (ReLU), so a difference that straddles a kink is not a
+derivative: each state is differenced with h and h/2, and states where the two disagree by more
+than 1e-8 of the largest dissipation are left out and counted (``n_kinks``; typically a few in
+ten thousand). Value reported: max over states of dE/dt, divided by the largest dissipation
+γ ẋᵀMẋ seen (dimensionless; ≤ 0 up to ~1e-9 for a correct leaf). Shapes: ``starts`` (N, m) in
+the subtask unit; ``dt`` s.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import torch
 
-from rmpcli.rmp.learned import LearnedLeaf
-from rmpcli.sim.point import rollout
-
-#: the largest relative dE/dt accepted (rounding only: a correct leaf gives ≤ ~1e-12)
+#: the largest relative dE/dt accepted (a correct leaf gives ≤ ~1e-9 with these differences)
 ENERGY_RATE_LIMIT = 1e-6
 
 
-def energy_rate_check(leaf: LearnedLeaf, starts: np.ndarray, dt: float = 0.01, n_steps: int = 300,
+def energy_rate(leaf, x: np.ndarray, xd: np.ndarray, rel_step: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
+    """dE/dt along the flow at the states (x, ẋ) (S, m) by central differences with h and h/2:
+    returns both estimates (S,), (S,). ``h`` per state moves x by ``rel_step`` × the states' spread."""
+    a = leaf.accel(x, xd)
+    scale = float(np.abs(x).max()) or 1.0
+    speed = np.linalg.norm(xd, axis=1)
+    h = rel_step * scale / np.maximum(speed, 1e-300)
+    h = np.minimum(h, rel_step * np.maximum(speed, 1e-300) / np.maximum(np.linalg.norm(a, axis=1), 1e-300))
+
+    def rate(hh: np.ndarray) -> np.ndarray:
+        d = hh[:, None]
+        return (leaf.energy(x + d * xd, xd + d * a) - leaf.energy(x - d * xd, xd - d * a)) / (2 * hh)
+
+    return rate(h), rate(h / 2)
+
+
+def energy_rate_check(leaf, starts: np.ndarray, dt: float = 0.01, n_steps: int = 300,
                       record_every: int = 3, max_halvings: int = 3) -> dict:
-    """{value, limit, passed, n_states}: the relative max dE/dt along rollouts from ``starts``.
+    """{value, limit, passed, n_states, n_kinks}: the relative max dE/dt along rollouts from
+    ``starts`` (``leaf``: :class:`rmpcli.engine.point.LearnedLeaf`).
 
     The rollouts use the energy-guarded integrator (at most ``max_halvings`` step halvings) only
-    to visit plausible states; dE/dt itself is evaluated analytically at each of them."""
-    ro = rollout(leaf.accel, starts, dt=dt, n_steps=n_steps, energy=leaf.energy, record_every=record_every,
-                 max_halvings=max_halvings)
-    x = torch.as_tensor(ro.x.reshape(-1, ro.x.shape[-1]), dtype=torch.float64)
-    xd = torch.as_tensor(ro.xd.reshape(-1, ro.xd.shape[-1]), dtype=torch.float64)
-    keep = torch.isfinite(x).all(1) & torch.isfinite(xd).all(1) & (xd.abs().sum(1) > 0)
-    x, xd = x[keep].clone().requires_grad_(True), xd[keep].clone().requires_grad_(True)
+    to visit plausible states; dE/dt itself is measured at each of them (see the module doc)."""
+    ro = leaf.rollout(starts, dt=dt, n_steps=n_steps, record_every=record_every, max_halvings=max_halvings)
+    m = ro.x.shape[-1]
+    x = ro.x.reshape(-1, m)
+    xd = ro.xd.reshape(-1, m)
+    keep = np.isfinite(x).all(1) & np.isfinite(xd).all(1) & (np.abs(xd).sum(1) > 0)
+    x, xd = np.ascontiguousarray(x[keep]), np.ascontiguousarray(xd[keep])
     if x.shape[0] == 0:
-        return {"value": 0.0, "limit": ENERGY_RATE_LIMIT, "passed": True, "n_states": 0}
-    with torch.enable_grad():
-        e = leaf.energy(x, xd).sum()
-        gx, gxd = torch.autograd.grad(e, (x, xd))
-    with torch.no_grad():
-        a, M = leaf.accel_and_metric(x, xd)
-        rate = (gx * xd).sum(-1) + (gxd * a).sum(-1)  # dE/dt, (S,)
-        diss = leaf.damping * torch.einsum("bi,bij,bj->b", xd, M, xd)
-        value = float(rate.max() / diss.max().clamp_min(torch.finfo(torch.float64).tiny))
+        return {"value": 0.0, "limit": ENERGY_RATE_LIMIT, "passed": True, "n_states": 0, "n_kinks": 0}
+    r1, r2 = energy_rate(leaf, x, xd)
+    M = leaf.metric_matrix(x)
+    diss = leaf.damping * np.einsum("bi,bij,bj->b", xd, M, xd)
+    dmax = max(float(diss.max()), np.finfo(np.float64).tiny)
+    smooth = np.abs(r1 - r2) <= 1e-8 * dmax
+    value = float(r2[smooth].max() / dmax) if smooth.any() else 0.0
     return {"value": value, "limit": ENERGY_RATE_LIMIT, "passed": bool(value <= ENERGY_RATE_LIMIT),
-            "n_states": int(x.shape[0])}
+            "n_states": int(smooth.sum()), "n_kinks": int((~smooth).sum())}

@@ -13,8 +13,10 @@ rollouts explode; with the clamp M is bounded and uniformly positive definite on
 R^m, so sampling the clamp box certifies the whole space. The last layer's diagonal biases start at 1 - ε so that
 training starts from M ≈ I (the unwarped potential field).
 
-Because the activations are ReLU, L is piecewise linear in x and its Jacobian is computed
-analytically (no autograd at run time), which gives the curvature term ξ_M cheaply.
+This module trains the network (torch autograd, float32); every evaluation after training — L,
+M, the curvature term ξ_M, the certificate's eigenvalues — runs in :mod:`rmpcli.engine.metric` on
+the stored weights (float64), the one implementation. The tests check the engine's L against this
+module's torch forward pass and its ξ_M against finite differences.
 """
 
 from __future__ import annotations
@@ -96,8 +98,7 @@ class CholeskyMetric(nn.Module):
 
     def raw_outputs(self, x: torch.Tensor) -> torch.Tensor:
         """The network's raw outputs (B, m + m(m-1)/2) — diagonal entries first, then the
-        strictly-lower ones in ``tril_indices`` order — without the Jacobian bookkeeping of
-        :meth:`with_jacobian` (the training path)."""
+        strictly-lower ones in ``tril_indices`` order — (the training path)."""
         h = ((x - self.shift) / self.scale).clamp(-self.input_clamp, self.input_clamp)
         for layer in self.layers[:-1]:
             h = torch.relu(layer(h))
@@ -107,7 +108,7 @@ class CholeskyMetric(nn.Module):
         """M⁻¹ rhs (B, m) from :meth:`raw_outputs` by forward and back substitution on the
         entries of L directly (no assembled (B, m, m) tensor, no batched triangular solve: for
         the small m of subtask spaces this is ~25 % of a training step less). Equal to
-        ``solve_metric(self(x), rhs)`` to rounding."""
+        a triangular solve with ``self(x)`` to rounding."""
         m = self.dim
         d = out[:, :m].abs() + self.eps
         low = {(int(r), int(c)): out[:, m + k] for k, (r, c) in enumerate(zip(self.off_rows, self.off_cols,
@@ -125,51 +126,6 @@ class CholeskyMetric(nn.Module):
                 acc = acc - low[(j, i)] * sol[j]
             sol[i] = acc / d[:, i]
         return torch.stack(sol, -1)
-
-    def metric(self, x: torch.Tensor) -> torch.Tensor:
-        """M(x) = L Lᵀ, (B, m, m)."""
-        return metric_from_cholesky(self(x))
-
-    def with_jacobian(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """L(x) (B, m, m) and dL (B, m, m, m), dL[b,i,j,k] = ∂L_ij/∂x_k, analytically."""
-        out, masks = self._raw(x)
-        # Jacobian of the raw outputs w.r.t. x: W_last · D_n · W_n ... D_1 · W_1 · C / scale
-        in_mask, masks = masks[0], masks[1:]
-        jac = self.layers[0].weight.to(x.dtype)[None] * in_mask[:, None, :].to(x.dtype)  # (B, h1, m)
-        for layer, mask in zip(self.layers[1:], masks, strict=True):
-            jac = layer.weight.to(x.dtype) @ (mask[..., None].to(x.dtype) * jac)
-        jac = jac / self.scale
-        m = self.dim
-        diag_sign = torch.sign(out[:, :m])
-        dlow = x.new_zeros(x.shape[0], m, m, m)
-        idx = torch.arange(m, device=x.device)
-        dlow[:, idx, idx, :] = diag_sign[..., None] * jac[:, :m, :]
-        dlow[:, self.off_rows, self.off_cols, :] = jac[:, m:, :]
-        return self._assemble(out), dlow
-
-
-def metric_from_cholesky(low: torch.Tensor) -> torch.Tensor:
-    """M = L Lᵀ, (B, m, m)."""
-    return low @ low.transpose(-1, -2)
-
-
-def solve_metric(low: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
-    """M⁻¹ rhs with M = L Lᵀ via two triangular solves (never an explicit inverse). rhs (B, m)."""
-    y = torch.linalg.solve_triangular(low, rhs[..., None], upper=False)
-    return torch.linalg.solve_triangular(low.transpose(-1, -2), y, upper=True)[..., 0]
-
-
-def curvature(low: torch.Tensor, dlow: torch.Tensor, xd: torch.Tensor) -> torch.Tensor:
-    """ξ_M(x, ẋ) of eq. (2), (B, m): ξ = Ṁ ẋ - ½ ∇_x(ẋᵀ M ẋ), with M = L Lᵀ.
-
-    ``xd`` (B, m) is the subtask velocity (units/s); ξ has units of M·units/s².
-    """
-    ldot = torch.einsum("bijk,bk->bij", dlow, xd)
-    mdot = ldot @ low.transpose(-1, -2) + low @ ldot.transpose(-1, -2)
-    y = torch.einsum("bji,bj->bi", low, xd)  # Lᵀ ẋ
-    half_grad = torch.einsum("bi,bijk,bj->bk", xd, dlow, y)
-    return torch.einsum("bij,bj->bi", mdot, xd) - half_grad
-
 
 @dataclass
 class MetricFit:
@@ -256,22 +212,7 @@ def metric_to_arrays(model: CholeskyMetric) -> dict:
     return {"layers": layers, "shift": model.shift.cpu().numpy(), "scale": np.asarray(float(model.scale))}
 
 
-def metric_from_arrays(arch: dict, arrays: dict, dtype: torch.dtype = torch.float64) -> CholeskyMetric:
-    """Rebuild a :class:`CholeskyMetric` from :func:`metric_to_arrays` output (inference only)."""
-    model = CholeskyMetric(int(arch["dim"]), tuple(arch["hidden"]), float(arch["eps"]),
-                           np.asarray(arrays["shift"]), float(arrays["scale"]), float(arch["input_clamp"]))
-    names = sorted(arrays["layers"])
-    if len(names) != len(model.layers):
-        raise ValueError(f"metric has {len(names)} layers, architecture says {len(model.layers)}")
-    with torch.no_grad():
-        for lyr, name in zip(model.layers, names, strict=True):
-            lyr.weight.copy_(torch.as_tensor(arrays["layers"][name]["weight"]))
-            lyr.bias.copy_(torch.as_tensor(arrays["layers"][name]["bias"]))
-    return model.to(dtype).eval().requires_grad_(False)
-
-
-def min_eigenvalue(model: CholeskyMetric, points: np.ndarray) -> float:
-    """Smallest eigenvalue of M over ``points`` (P, m), evaluated in float64."""
-    with torch.no_grad():
-        M = model.to(torch.float64).metric(torch.as_tensor(points, dtype=torch.float64))
-        return float(torch.linalg.eigvalsh(M).min())
+def min_eigenvalue(metric, points: np.ndarray) -> float:
+    """Smallest eigenvalue of M over ``points`` (P, m); ``metric`` a
+    :class:`~rmpcli.engine.metric.MetricPack` (the stored weights, evaluated in float64)."""
+    return float(np.linalg.eigvalsh(metric.M(np.asarray(points, dtype=np.float64))).min())

@@ -1,6 +1,7 @@
 """The warped-demonstration potential of Rana et al. (2019), METHOD.md §3, and its bias QP.
 
-Notation (one subtask space of dimension m; batch B; T nominal points):
+Notation (one subtask space of dimension m; batch B; T nominal points). The evaluation lives in
+:mod:`rmpcli.engine.potential` (the one implementation); this module holds the fit.
 
 - ``centers`` ζ*: (T, m) nominal demonstration points, subtask units (m or mm), goal last.
 - ``biases`` φ0: (T,) potential offsets, subtask units (the potential is a length: its
@@ -21,97 +22,58 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from rmpcli.errors import FitError
 
 
-@dataclass
-class _Terms:
-    d: torch.Tensor  # (B, T, m) x - ζ_t
-    r: torch.Tensor  # (B, T) distances
-    w: torch.Tensor  # (B, T) normalised Gaussian weights
-    phi_perp: torch.Tensor  # (B, T) log-cosh elements
-    e: torch.Tensor  # (B, T, m) ∇w_t = w_t (d̄ - d_t) / σ²
-
-
 class Potential:
-    """Batched evaluation of Φ and ∇Φ in torch (any float dtype; float64 for fitting/tests)."""
+    """Φ and ∇Φ of one subtask (numpy float64 in and out), evaluated by
+    :mod:`rmpcli.engine.potential`: ``centers`` (T, m), ``biases`` (T,), ``tilt`` (m,) (subtask units;
+    the tilt is dimensionless), ``sigma``, ``1/eta`` lengths in the subtask unit."""
 
-    def __init__(
-        self,
-        centers: torch.Tensor,
-        biases: torch.Tensor,
-        sigma: float,
-        eta: float,
-        tilt: torch.Tensor | None = None,
-    ) -> None:
-        if sigma <= 0 or eta <= 0:
+    def __init__(self, centers, biases, sigma: float, eta: float, tilt=None) -> None:
+        if not (sigma > 0 and eta > 0):
             raise FitError(f"potential.sigma={sigma} and potential.eta={eta} must both be > 0")
-        self.centers = centers
-        self.biases = biases
+        self.centers = np.ascontiguousarray(np.asarray(centers, dtype=np.float64))
+        if self.centers.ndim != 2:
+            raise ValueError(f"centers must be (T, m), got {self.centers.shape}")
+        self.biases = np.ascontiguousarray(np.asarray(biases, dtype=np.float64).reshape(-1))
         self.sigma = float(sigma)
         self.eta = float(eta)
         # goal correction: Φ(x) - tiltᵀ(x - goal) cancels a residual ∇Φ(goal) exactly (see fit_biases)
-        self.tilt = torch.zeros(centers.shape[1], dtype=centers.dtype) if tilt is None else tilt
+        self.tilt = np.zeros(self.dim) if tilt is None else np.ascontiguousarray(
+            np.asarray(tilt, dtype=np.float64).reshape(self.dim))
 
     @property
     def dim(self) -> int:
         return int(self.centers.shape[1])
 
-    def to(self, dtype: torch.dtype) -> Potential:
-        return Potential(
-            self.centers.to(dtype), self.biases.to(dtype), self.sigma, self.eta, self.tilt.to(dtype)
-        )
+    @property
+    def goal(self) -> np.ndarray:
+        return self.centers[-1]
 
-    def _tilt_value(self, x: torch.Tensor) -> torch.Tensor:
-        return (x - self.centers[-1]) @ self.tilt
+    def _rows(self, x) -> np.ndarray:
+        return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, self.dim))
 
-    def _terms(self, x: torch.Tensor) -> _Terms:
-        d = x[:, None, :] - self.centers[None, :, :]
-        r2 = (d * d).sum(-1)
-        r = torch.sqrt(r2 + 1e-300 if x.dtype == torch.float64 else r2 + 1e-30)
-        w = torch.softmax(-r2 / (2.0 * self.sigma**2), dim=1)
-        eta = self.eta
-        # (1/η) log(e^{ηr} + e^{-ηr}) = r + softplus(-2ηr)/η, overflow-free
-        phi_perp = r + torch.nn.functional.softplus(-2.0 * eta * r) / eta
-        dbar = (w[..., None] * d).sum(1, keepdim=True)
-        e = w[..., None] * (dbar - d) / self.sigma**2
-        return _Terms(d, r, w, phi_perp, e)
+    def value_and_grad(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Φ (B,) and ∇Φ (B, m) at x (B, m)."""
+        from rmpcli.engine.potential import value_grad_batch
 
-    def _perp_grad_coef(self, r: torch.Tensor) -> torch.Tensor:
-        """tanh(ηr)/r, with its limit η at r -> 0: ∇φ⊥_t = coef · (x - ζ_t)."""
-        eta = self.eta
-        small = eta * r < 1e-4
-        safe = torch.where(small, torch.ones_like(r), r)
-        return torch.where(small, eta * (1.0 - (eta * r) ** 2 / 3.0), torch.tanh(eta * safe) / safe)
+        return value_grad_batch(self._rows(x), self.centers, self.biases, self.tilt, self.sigma, self.eta)
 
-    def value(self, x: torch.Tensor) -> torch.Tensor:
+    def value(self, x) -> np.ndarray:
         """Φ(x), (B,)."""
-        tm = self._terms(x)
-        return (tm.w * (tm.phi_perp + self.biases[None, :])).sum(1) - self._tilt_value(x)
+        return self.value_and_grad(x)[0]
 
-    def grad_affine(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(c, A) with ∇Φ(x) = c + A @ φ0: c (B, m), A (B, m, T)."""
-        tm = self._terms(x)
-        g_perp = (tm.w[..., None] * self._perp_grad_coef(tm.r)[..., None] * tm.d).sum(1)
-        c = g_perp + (tm.phi_perp[..., None] * tm.e).sum(1) - self.tilt
-        return c, tm.e.transpose(1, 2)
-
-    def grad(self, x: torch.Tensor) -> torch.Tensor:
+    def grad(self, x) -> np.ndarray:
         """∇Φ(x), (B, m)."""
-        tm = self._terms(x)
-        coef = self._perp_grad_coef(tm.r)
-        phi = tm.phi_perp + self.biases[None, :]
-        g = (tm.w[..., None] * coef[..., None] * tm.d).sum(1) + (phi[..., None] * tm.e).sum(1)
-        return g - self.tilt
+        return self.value_and_grad(x)[1]
 
-    def value_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        tm = self._terms(x)
-        phi = tm.phi_perp + self.biases[None, :]
-        coef = self._perp_grad_coef(tm.r)
-        g = (tm.w[..., None] * coef[..., None] * tm.d).sum(1) + (phi[..., None] * tm.e).sum(1)
-        return (tm.w * phi).sum(1) - self._tilt_value(x), g - self.tilt
+    def grad_affine(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(c, A) with ∇Φ(x) = c + A @ φ0: c (B, m), A (B, m, T)."""
+        from rmpcli.engine.potential import grad_affine_batch
+
+        return grad_affine_batch(self._rows(x), self.centers, self.tilt, self.sigma, self.eta)
 
 
 @dataclass
@@ -253,10 +215,8 @@ def _solve(prob, solver: str) -> None:
 
 def _affine_at(centers: np.ndarray, sigma: float, eta: float) -> tuple[np.ndarray, np.ndarray]:
     """(c, A) of ∇Φ at the centers themselves: (T, m), (T, m, T), float64."""
-    ct = torch.as_tensor(centers, dtype=torch.float64)
-    pot = Potential(ct, torch.zeros(ct.shape[0], dtype=torch.float64), sigma, eta)
-    c, a = pot.grad_affine(ct)
-    return c.numpy(), a.numpy()
+    pot = Potential(centers, np.zeros(len(centers)), sigma, eta)
+    return pot.grad_affine(pot.centers)
 
 
 def log2_over_eta(eta: float) -> float:
@@ -276,23 +236,17 @@ def spurious_minima(
     """Ends of a sampled gradient-flow search that stop away from the goal, (F, m).
 
     The equilibria of system (1) are the stationary points of Φ whatever the (positive
-    definite) metric, so the search needs the potential only: x ← x - step·∇Φ(x) from every
-    start (``starts`` (S, m), subtask units; ``step`` in the same unit, since ∇Φ is
-    dimensionless). An end farther than ``goal_tol`` from the goal with ‖∇Φ‖ < ``grad_tol`` is a
-    stationary point other than the goal: a spurious minimum (or a slow saddle) of the field.
+    definite) metric, so the search needs the potential only: x ← x - step·∇Φ(x)/max(‖∇Φ‖, 1)
+    from every start (``starts`` (S, m), subtask units; ``step`` in the same unit, since ∇Φ is
+    dimensionless; the cap keeps the flow from jumping over a basin), each start until it is within
+    ``goal_tol`` of the goal or ‖∇Φ‖ < grad_tol/10 (:func:`rmpcli.engine.potential.gradient_flow`).
+    An end farther than ``goal_tol`` from the goal with ‖∇Φ‖ < ``grad_tol`` is a stationary point
+    other than the goal: a spurious minimum (or a slow saddle) of the field.
     """
-    goal = pot.centers[-1]
-    x = torch.as_tensor(starts, dtype=pot.centers.dtype).clone()
-    with torch.no_grad():
-        for it in range(n_iter):
-            g = pot.grad(x)
-            if it % 25 == 0:  # done when every point has reached the goal or stopped
-                settled = ((x - goal).norm(dim=1) <= goal_tol) | (g.norm(dim=1) < 0.1 * grad_tol)
-                if bool(settled.all()):
-                    break
-            # cap the step where the pull is strong so the flow never jumps over a basin
-            x = x - step * g / torch.clamp(g.norm(dim=1, keepdim=True), min=1.0)
-        g = pot.grad(x)
-    far = (x - goal).norm(dim=1) > goal_tol
-    stuck = far & (g.norm(dim=1) < grad_tol)
-    return x[stuck].numpy()
+    from rmpcli.engine.potential import gradient_flow
+
+    x0 = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, pot.dim))
+    x, gn = gradient_flow(x0, pot.centers, pot.biases, pot.tilt, pot.sigma, pot.eta, float(step), int(n_iter),
+                          float(goal_tol), 0.1 * float(grad_tol))
+    far = np.linalg.norm(x - pot.goal, axis=1) > goal_tol
+    return x[far & (gn < grad_tol)]

@@ -117,9 +117,6 @@ def _paths_figure(figs: _Figures, s: str, demos: list[np.ndarray], repro: list[n
 
 
 def _field_figure(figs: _Figures, s: str, pot_art: Any, met_art: Any, demos: list[np.ndarray], unit: str) -> None:
-    import torch
-
-    from rmpcli.learn.metric import metric_from_cholesky
     from rmpcli.stages.fit_metric import load_metric
     from rmpcli.stages.fit_potential import load_potential
 
@@ -131,15 +128,9 @@ def _field_figure(figs: _Figures, s: str, pot_art: Any, met_art: Any, demos: lis
     pad = 0.15 * (hi - lo)
     gx, gy = np.meshgrid(np.linspace(lo[0] - pad[0], hi[0] + pad[0], 40),
                          np.linspace(lo[1] - pad[1], hi[1] + pad[1], 40))
-    pts = torch.as_tensor(np.stack([gx.ravel(), gy.ravel()], 1))
-    with torch.no_grad():
-        g = pot.grad(pts)
-        if metric is not None:
-            M = metric_from_cholesky(metric(pts))
-            a = -torch.linalg.solve(M, g[..., None])[..., 0]
-        else:
-            a = -g
-    a = a.numpy()
+    pts = np.stack([gx.ravel(), gy.ravel()], 1)
+    g = pot.grad(pts)
+    a = -np.linalg.solve(metric.M(pts), g[..., None])[..., 0] if metric is not None else -g
     fig, ax = plt.subplots(figsize=(5.5, 4.8))
     ax.streamplot(gx, gy, a[:, 0].reshape(gx.shape), a[:, 1].reshape(gx.shape), color="C0", density=1.2,
                   linewidth=0.6, arrowsize=0.7)
@@ -151,8 +142,7 @@ def _field_figure(figs: _Figures, s: str, pot_art: Any, met_art: Any, demos: lis
         th = np.linspace(0, 2 * np.pi, 40)
         circle = np.stack([np.cos(th), np.sin(th)])
         centers = np.concatenate(demos)[:: max(1, len(allp) // 40)]
-        with torch.no_grad():
-            Ms = metric_from_cholesky(metric(torch.as_tensor(centers))).numpy()
+        Ms = metric.M(centers)
         r = 0.04 * float(np.max(hi - lo))
         for c, Mi in zip(centers, Ms, strict=True):
             w, v = np.linalg.eigh(Mi)

@@ -16,33 +16,11 @@ Outputs of :meth:`PandaModel.forward`
 -------------------------------------
 - ``x``    (B, P, 3)     point positions, m, base frame.
 - ``J``    (B, P, 3, 7)  ∂x/∂q, m/rad, base frame.
-- ``Jdqd`` (B, P, 3)     J̇(q, q̇) q̇, m/s², base frame (``None`` without ``qd``).
+- ``Jdqd`` (B, P, 3)     J̇(q, q̇) q̇, m/s², base frame (zero velocity when ``qd`` is None).
 
-Method
-------
-One pytorch-kinematics forward-kinematics pass over the whole URDF tree gives the world pose of
-every link. The point positions are link pose ⊕ offset. For the revolute arm joints (a serial
-chain, checked at construction) with world axis ``a_j`` and origin ``o_j`` (the pose of the
-joint's child link; the axis is fixed in that frame) the geometric Jacobian column of a point
-``x`` on a link below joint ``j`` is
-
-    J_j = a_j × (x − o_j)                                         (zero if j is not an ancestor)
-
-and, differentiating along the motion with ``v_k = a_k q̇_k``,
-
-    ω_j = Σ_{k≤j} v_k                       angular velocity of joint j's child link
-    ȧ_j = ω_j × a_j
-    ȯ_j = Σ_{k≤j} v_k × (o_j − o_k) = ω_j × o_j − Σ_{k≤j} v_k × o_k
-    ẋ   = Σ_j J_j q̇_j
-    J̇q̇  = Σ_j q̇_j [ ȧ_j × (x − o_j) + a_j × (ẋ − ȯ_j) ]
-
-(the k = j terms vanish: a_j × a_j = 0 and o_j − o_j = 0, so inclusive cumulative sums are
-exact). Everything comes from the one FK pass; no autograd is involved, but all operations are
-differentiable torch ops.
-
-Precision: pytorch-kinematics 0.10 parses URDF joint origins in float32 even for a float64 chain
-(~1e-7 m error). This module recomputes the chain's static joint offsets in float64 from the URDF
-values (checked against pytorch-kinematics' own to 1e-6), so a float64 model is float64-accurate.
+The kinematics are those of the engine (:class:`rmpcli.engine.kinematics.Chain`, the one
+implementation, float64 from the URDF text): this class parses and validates the robot
+configuration (URDF, control points, collision spheres, limits) and holds it as numpy arrays.
 """
 
 from __future__ import annotations
@@ -52,7 +30,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import torch
+import numpy as np
 
 from rmpcli.errors import ConfigError
 
@@ -133,12 +111,6 @@ def _rpy_xyz_matrix(rpy: Sequence[float] | None, xyz: Sequence[float] | None) ->
     ]
 
 
-def _origin_matrix(origin: Any, dtype: torch.dtype) -> torch.Tensor:
-    if origin is None:
-        return torch.eye(4, dtype=dtype)
-    return torch.tensor(_rpy_xyz_matrix(origin.rpy, origin.xyz), dtype=dtype)
-
-
 def _vec3(value: Any, what: str) -> tuple[float, float, float]:
     try:
         vals = [float(v) for v in value]
@@ -159,13 +131,6 @@ def _vec7(value: Any, what: str, unit: str) -> list[float]:
     return vals
 
 
-def _skew(a: torch.Tensor) -> torch.Tensor:
-    """(..., 3) -> (..., 3, 3) cross-product matrices: _skew(a) @ b = a × b."""
-    ax, ay, az = a.unbind(-1)
-    z = torch.zeros_like(ax)
-    return torch.stack([z, -az, ay, az, z, -ax, -ay, ax, z], dim=-1).reshape(*a.shape, 3)
-
-
 def _field(cfg: Any, key: str, default: Any) -> Any:
     """``cfg[key]`` for mappings (dict, OmegaConf DictConfig), ``cfg.key`` otherwise; default if absent."""
     if isinstance(cfg, Mapping):
@@ -183,15 +148,14 @@ class PandaModel:
         spheres: sequence of (link, centre offset (3,) m in the link frame, radius m > 0).
         urdf: URDF path; None = pybullet_data's ``franka_panda/panda.urdf``.
         finger_opening: m per finger, the fixed position of every prismatic (finger) joint.
-        dtype: torch float dtype of all tensors (float64 by default).
         lower, upper: (7,) joint limits, rad (default: datasheet). Stored, not enforced here.
         velocity_limit: (7,) rad/s (default: datasheet). Stored, not enforced here.
-        device: torch device.
 
     Attributes:
         n_joints (7), joint_names (7 revolute arm joints, URDF order), link_names (all URDF links),
         point_names (P,), point_links (P,), offsets (P, 3) m, n_control_points, n_spheres, n_points,
-        sphere_radii (S,) m, lower / upper (7,) rad, velocity_limit (7,) rad/s, urdf_path.
+        sphere_radii (S,) m, lower / upper (7,) rad, velocity_limit (7,) rad/s (numpy float64),
+        urdf_path, urdf_text, chain (the engine's :class:`~rmpcli.engine.kinematics.Chain`).
     """
 
     n_joints = N_JOINTS
@@ -202,43 +166,30 @@ class PandaModel:
         spheres: Sequence[tuple[str, Sequence[float], float]] = (),
         urdf: str | None = None,
         finger_opening: float = 0.04,
-        dtype: torch.dtype = torch.float64,
         *,
         lower: Sequence[float] | None = None,
         upper: Sequence[float] | None = None,
         velocity_limit: Sequence[float] | None = None,
-        device: str | torch.device = "cpu",
         urdf_text: str | None = None,
     ) -> None:
-        import pytorch_kinematics as pk
-        from pytorch_kinematics.urdf_parser_py import urdf as pk_urdf
-        from pytorch_kinematics.urdf_parser_py.xml_reflection import core as xml_core
+        from rmpcli.engine.kinematics import Chain, parse_urdf
 
-        self.dtype = dtype
-        self.device = torch.device(device)
         # urdf_text (e.g. from a compiled policy.h5) wins over the path: no file needed
         self.urdf_path = Path("<policy>") if urdf_text is not None else panda_urdf_path(urdf)
         text = urdf_text if urdf_text is not None else self.urdf_path.read_text()
         self.urdf_text = text
 
-        # parse quietly (the Panda URDF has <contact>/<material> tags the parser does not know)
-        saved_on_error = xml_core.on_error
-        xml_core.on_error = lambda message: None
-        try:
-            robot = pk_urdf.URDF.from_xml_string(text)
-            chain = pk.build_chain_from_urdf(text).to(dtype=dtype, device=self.device)
+        try:  # quietly: the Panda URDF has <contact>/<material> tags the parser does not know
+            robot = parse_urdf(text)
         except Exception as exc:  # a malformed user URDF
             raise ConfigError(f"robot.urdf = {str(self.urdf_path)!r} cannot be parsed as a URDF: {exc}") from None
-        finally:
-            xml_core.on_error = saved_on_error
-        self._chain = chain
 
         self.link_names: list[str] = [link.name for link in robot.links]
         joints = {j.name: j for j in robot.joints}
         parent_of = {j.child: j for j in robot.joints}  # child link -> joint
-        chain_params = chain.get_joint_parameter_names()
-        arm = [n for n in chain_params if joints[n].type in ("revolute", "continuous")]
-        fingers = [n for n in chain_params if joints[n].type == "prismatic"]
+        movable = [j.name for j in robot.joints if j.type != "fixed"]  # URDF order
+        arm = [n for n in movable if joints[n].type in ("revolute", "continuous")]
+        fingers = [n for n in movable if joints[n].type == "prismatic"]
         if len(arm) != N_JOINTS:
             raise ConfigError(
                 f"robot.urdf = {str(self.urdf_path)!r} has {len(arm)} revolute joints ({', '.join(arm)}); "
@@ -328,8 +279,8 @@ class PandaModel:
         self.n_points = len(names)
         self.point_names: list[str] = names
         self.point_links: list[str] = links
-        self.offsets = torch.tensor(offsets, dtype=dtype, device=self.device)  # (P, 3) m, link frames
-        self.sphere_radii = torch.tensor(radii, dtype=dtype, device=self.device).reshape(-1)  # (S,) m
+        self.offsets = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)  # (P, 3) m, link frames
+        self.sphere_radii = np.asarray(radii, dtype=np.float64).reshape(-1)  # (S,) m
 
         # --- limits ---------------------------------------------------------------------------
         lo_v = _vec7(DATASHEET_LOWER if lower is None else lower, "robot.lower", "rad")
@@ -341,54 +292,16 @@ class PandaModel:
         vel = _vec7(DATASHEET_VELOCITY if velocity_limit is None else velocity_limit, "robot.velocity_limit", "rad/s")
         if not all(v > 0 for v in vel):
             raise ConfigError(f"robot.velocity_limit = {vel} must be > 0 (rad/s) for every joint")
-        self.lower = torch.tensor(lo_v, dtype=dtype, device=self.device)  # (7,) rad
-        self.upper = torch.tensor(hi_v, dtype=dtype, device=self.device)  # (7,) rad
-        self.velocity_limit = torch.tensor(vel, dtype=dtype, device=self.device)  # (7,) rad/s
-
-        # --- precomputed indices ------------------------------------------------------------
-        self._n_chain = len(chain_params)
-        self._arm_cols = torch.tensor([chain_params.index(n) for n in arm], device=self.device)  # (7,)
-        self._finger_cols = torch.tensor([chain_params.index(n) for n in fingers], device=self.device, dtype=torch.long)
-        fidx = chain.frame_to_idx
-        self._point_frames = torch.tensor([fidx[link] for link in links], device=self.device)  # (P,)
-        self._joint_frames = torch.tensor([fidx[joints[n].child] for n in arm], device=self.device)  # (7,)
-        # joint axes in their child link frames, (7, 3), float64 from the URDF text
-        self._axes = torch.tensor([[float(v) for v in joints[n].axis] for n in arm], dtype=dtype, device=self.device)
-        # mask[p, j] = 1 if arm joint j moves point p, (P, 7)
-        above = {link: set(ancestors(link)) for link in set(links)}
-        self._mask = torch.tensor(
-            [[1.0 if n in above[link] else 0.0 for n in arm] for link in links], dtype=dtype, device=self.device
-        )
-        self._fix_static_offsets(robot, chain)
-
-    def _fix_static_offsets(self, robot: Any, chain: Any) -> None:
-        """Replace pytorch-kinematics' float32-parsed static offsets by float64 ones from the URDF.
-
-        pytorch-kinematics 0.10 keeps per-frame ``link_offset @ joint_offset`` in
-        ``chain._static_offsets`` (num_frames, 4, 4). Skipped (float32 accuracy, ~1e-7 m) when the
-        attribute is missing or does not match the URDF to 1e-6 (another pytorch-kinematics layout).
-        """
-        current = getattr(chain, "_static_offsets", None)
-        if not isinstance(current, torch.Tensor) or current.dim() != 3 or current.shape[0] != len(chain.idx_to_frame):
-            return
-        joint_of_child = {j.child: j for j in robot.joints}
-        link_map = robot.link_map
-        mats = []
-        for i in range(current.shape[0]):
-            name = chain.idx_to_frame[i]
-            link = link_map.get(name)
-            lo = _origin_matrix(getattr(link, "origin", None), torch.float64)
-            joint = joint_of_child.get(name)
-            jo = _origin_matrix(joint.origin if joint is not None else None, torch.float64)
-            mats.append(lo @ jo)
-        exact = torch.stack(mats).to(dtype=current.dtype, device=current.device)
-        if torch.allclose(exact, current, rtol=0.0, atol=1e-6):
-            chain._static_offsets = exact
+        self.lower = np.asarray(lo_v, dtype=np.float64)  # (7,) rad
+        self.upper = np.asarray(hi_v, dtype=np.float64)  # (7,) rad
+        self.velocity_limit = np.asarray(vel, dtype=np.float64)  # (7,) rad/s
+        try:
+            self.chain = Chain(text, arm, self.finger_opening, links, self.offsets)
+        except ValueError as exc:
+            raise ConfigError(f"robot.urdf = {str(self.urdf_path)!r}: {exc}") from None
 
     @classmethod
-    def from_config(
-        cls, robot_cfg: Any, dtype: torch.dtype = torch.float64, urdf_text: str | None = None
-    ) -> PandaModel:
+    def from_config(cls, robot_cfg: Any, urdf_text: str | None = None) -> PandaModel:
         """Build from the ``robot`` config group (conf/robot/panda.yaml): a dict, an OmegaConf node or
         any attribute-style object with the yaml's fields. Missing fields take the defaults of this
         module (which equal the yaml's). Raises ConfigError naming the bad value.
@@ -408,7 +321,6 @@ class PandaModel:
             spheres,
             urdf=_field(robot_cfg, "urdf", None),
             finger_opening=_field(robot_cfg, "finger_opening", 0.04),
-            dtype=dtype,
             lower=_field(robot_cfg, "lower", None),
             upper=_field(robot_cfg, "upper", None),
             velocity_limit=_field(robot_cfg, "velocity_limit", None),
@@ -422,64 +334,29 @@ class PandaModel:
         return model
 
     # ------------------------------------------------------------------------------------------
-    def forward(
-        self, q: torch.Tensor, qd: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    def forward(self, q, qd=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, Jacobians and J̇q̇ of all P points (base frame ``panda_link0``).
 
         Args:
-            q: (B, 7) joint positions, rad.
-            qd: (B, 7) joint velocities, rad/s, or None.
+            q: (B, 7) joint positions, rad (numpy, torch or lists).
+            qd: (B, 7) joint velocities, rad/s, or None (zero velocity).
 
         Returns:
-            x (B, P, 3) m; J (B, P, 3, 7) m/rad; Jdqd (B, P, 3) m/s² (None when qd is None).
+            x (B, P, 3) m; J (B, P, 3, 7) m/rad; Jdqd (B, P, 3) m/s² (float64 numpy).
         """
-        q = torch.as_tensor(q, dtype=self.dtype, device=self.device)
-        if q.dim() != 2 or q.shape[1] != N_JOINTS:
+        q = _numpy(q)
+        if q.ndim != 2 or q.shape[1] != N_JOINTS:
             raise ValueError(f"q must have shape (B, {N_JOINTS}), got {tuple(q.shape)}")
-        B = q.shape[0]
-        th = q.new_empty(B, self._n_chain)
-        th[:, self._arm_cols] = q
-        if len(self._finger_cols):
-            th[:, self._finger_cols] = self.finger_opening
-
-        T = self._chain.forward_kinematics_tensor(th, analytical_grad=False)  # (F, B, 4, 4) link -> base
-
-        Tp = T[self._point_frames]  # (P, B, 4, 4)
-        x = torch.einsum("pbij,pj->bpi", Tp[:, :, :3, :3], self.offsets) + Tp[:, :, :3, 3].transpose(0, 1)  # (B,P,3)
-
-        Tj = T[self._joint_frames]  # (7, B, 4, 4): child link frames of the arm joints
-        a = torch.einsum("jbik,jk->bji", Tj[:, :, :3, :3], self._axes)  # (B, 7, 3) world joint axes
-        o = Tj[:, :, :3, 3].transpose(0, 1)  # (B, 7, 3) world joint origins, m
-        mask = self._mask  # (P, 7)
-
-        # J_pj = m_pj (a_j × x_p − a_j × o_j): one batched matmul with the skew matrices [a_j]×
-        ao = torch.linalg.cross(a, o)  # (B, 7, 3)
-        J = torch.einsum("bjik,bpk->bpij", _skew(a), x) - ao.transpose(1, 2).unsqueeze(1)  # (B, P, 3, 7)
-        J = J * mask.unsqueeze(1)
-
-        if qd is None:
-            return x, J, None
-        qd = torch.as_tensor(qd, dtype=self.dtype, device=self.device)
-        if qd.shape != q.shape:
-            raise ValueError(f"qd must have the shape of q {tuple(q.shape)}, got {tuple(qd.shape)}")
-
-        # the sums over j of the module doc, regrouped per point so that every cross product is
-        # (B, 7, 3) or (B, P, 3):  J̇q̇_p = A_p × x_p − C_p + W_p × ẋ_p  with
-        #   W_p = Σ_j m_pj v_j (angular velocity of the point's link), A_p = Σ_j m_pj q̇_j ȧ_j,
-        #   C_p = Σ_j m_pj q̇_j (ȧ_j × o_j + a_j × ȯ_j),  ẋ_p = W_p × x_p − Σ_j m_pj v_j × o_j
-        qd3 = qd.unsqueeze(-1)  # (B, 7, 1)
-        v = a * qd3  # (B, 7, 3) a_k q̇_k, rad/s
-        w = torch.cumsum(v, dim=1)  # (B, 7, 3) ω_j, angular velocity of joint j's child link
-        vo = torch.linalg.cross(v, o)  # (B, 7, 3)
-        od = torch.linalg.cross(w, o) - torch.cumsum(vo, dim=1)  # (B, 7, 3) ȯ_j, m/s
-        ad = torch.linalg.cross(w, a)  # (B, 7, 3) ȧ_j, 1/s
-        per_joint = torch.cat(
-            [v, vo, ad * qd3, (torch.linalg.cross(ad, o) + torch.linalg.cross(a, od)) * qd3], dim=-1
-        )  # (B, 7, 12)
-        W, Vo, A, C = torch.einsum("pj,bjk->bpk", mask, per_joint).split(3, dim=-1)  # each (B, P, 3)
-        xd = torch.linalg.cross(W, x) - Vo  # (B, P, 3) ẋ, m/s
-        Jdqd = torch.linalg.cross(A, x) - C + torch.linalg.cross(W, xd)  # (B, P, 3) m/s²
-        return x, J, Jdqd
+        if qd is not None:
+            qd = _numpy(qd)
+            if qd.shape != q.shape:
+                raise ValueError(f"qd must have the shape of q {tuple(q.shape)}, got {tuple(qd.shape)}")
+        return self.chain.forward(q, qd)
 
     __call__ = forward
+
+
+def _numpy(a: Any) -> np.ndarray:
+    if type(a).__module__.startswith("torch"):
+        a = a.detach().cpu().numpy()
+    return np.asarray(a, dtype=np.float64)

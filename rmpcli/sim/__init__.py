@@ -1,1 +1,1 @@
-"""Simulation: point-robot rollouts in torch; the PyBullet Panda comes with the robot issue."""
+"""Simulation: PyBullet scenes and whole-robot rollouts (the integration runs in :mod:`rmpcli.engine`)."""

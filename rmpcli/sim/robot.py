@@ -1,9 +1,10 @@
 """Whole-robot rollouts of a compiled policy: batched kinematic integration + PyBullet scenes.
 
 The policy's joint accelerations q̈ (rad/s²) are integrated with semi-implicit Euler at ``dt``
-(s, default 1 ms = 1 kHz) for all R rollouts at once in torch, and applied kinematically to
-each rollout's own PyBullet world (the URDF's inertias are placeholders, so no dynamics is
-simulated). Two rates, as on the real robot:
+(s, default 1 ms = 1 kHz) for all R rollouts by the engine (:func:`rmpcli.engine.integrate.robot_steps`,
+one compiled loop between scene checks) and applied kinematically to each rollout's own PyBullet
+world (the URDF's inertias are placeholders, so no dynamics is simulated). Two rates, as on the
+real robot:
 
 - the **learned** leaves are evaluated every ``learned_every`` steps (default 20 = 50 Hz) and
   their pulled-back root RMP (f (R, 7), M (R, 7, 7)) is held in between (zero-order hold);
@@ -20,7 +21,7 @@ its position limit -> ``limit``; a joint velocity above its limit -> ``velocity`
 
 Events (per rollout, at ``at`` s after its start): ``move_object`` (the object frame — and the
 learned leaves' goals with it — is moved by a rigid transform) and ``add_obstacle`` (an
-obstacle body appears and its collision leaves switch on).
+obstacle body appears and its collision leaves switch on for that rollout).
 """
 
 from __future__ import annotations
@@ -29,9 +30,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
-
-from rmpcli.rmp.core import resolve
 
 STOP_REASONS = ("converged", "timeout", "collision", "limit", "velocity", "diverged")
 
@@ -74,22 +72,17 @@ class RobotRollout:
     contacts: list[tuple[int, float, str, float]] = field(default_factory=list)
 
 
-class _Dynamics:
-    """Root RMPs of leaf subsets from the torch tree, or from a FastPolicy (numpy) when given."""
+_CODES = {0: "timeout", 3: "limit", 4: "velocity", 5: "diverged"}
 
-    def __init__(self, policy, fast=None) -> None:
-        self.policy, self.fast = policy, fast
 
-    def set_object_pose(self, poses: np.ndarray) -> None:
-        self.policy.set_object_pose(poses)
-        if self.fast is not None:
-            self.fast.set_object_pose(poses)
-
-    def root_rmp(self, q: torch.Tensor, qd: torch.Tensor, leaves: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
-        if self.fast is None:
-            return self.policy.tree.root_rmp(q, qd, include=leaves)
-        f, M = self.fast.root_rmp(q.numpy(), qd.numpy(), leaves)
-        return torch.from_numpy(np.asarray(f, dtype=np.float64)), torch.from_numpy(np.asarray(M, dtype=np.float64))
+def _event_step(at: float, dt: float) -> int:
+    """The first step k with k·dt ≥ at − 1e-12."""
+    k = max(int(np.ceil((at - 1e-12) / dt)), 0)
+    while k * dt < at - 1e-12:
+        k += 1
+    while k > 0 and (k - 1) * dt >= at - 1e-12:
+        k -= 1
+    return k
 
 
 def rollout_robot(
@@ -114,20 +107,19 @@ def rollout_robot(
     contact_distance: float = 0.0,
     max_clearance: float = 0.5,
     progress: Callable[[int], None] | None = None,
-    fast=None,
 ) -> RobotRollout:
-    """Roll out ``policy`` (rmpcli.policy.Policy) from rest at ``q0`` (R, 7) rad.
+    """Roll out ``policy`` (:class:`rmpcli.policy.Policy`) from rest at ``q0`` (R, 7) rad.
 
     ``poses`` (R, 4, 4) each rollout's T_base_object; ``horizon`` (R,) s. ``point_leaves``:
     recorded control points {name: index in the model's points}; ``goal_shift`` {name: (3,) m}
     the goal of each in object coordinates (the learned leaves' goals); ``stop_points``: the
     names whose distance decides convergence (default all: give the learned ones). Obstacles named in an
-    ``add_obstacle`` event are absent (no leaf, no body check) until it fires. ``fast``: a
-    :class:`rmpcli.rmp.fast.FastPolicy` of the same policy evaluates the leaves (numpy, equal
-    to the torch tree to rounding); the torch tree still gives the recorded energy.
+    ``add_obstacle`` event are absent (no leaf, no body check) until it fires. ``progress(k)`` gets
+    the cumulative number of integrated steps.
     """
-    model, tree = policy.model, policy.tree
-    dtype = model.dtype
+    from rmpcli.engine.integrate import robot_steps
+
+    model, prog = policy.model, policy.program
     R = q0.shape[0]
     poses = np.array(poses, dtype=np.float64, copy=True)
     point_leaves = dict(point_leaves or {})
@@ -137,27 +129,26 @@ def rollout_robot(
     stop_cols = [names.index(n) for n in (names if stop_points is None else stop_points)]
     shifts = np.stack([goal_shift.get(n, np.zeros(3)) for n in names]) if names else np.zeros((0, 3))
 
-    learned = [n for n in tree.leaf_names if type(tree.leaf(n)).__name__ == "LearnedAdapter"]
-    hand_all = [n for n in tree.leaf_names if n not in learned]
+    learned = list(policy.learned_leaves)
+    hand_all = [n for n in policy.leaf_names if n not in learned]
     pending = {e.obstacle for e in events if e.kind == "add_obstacle"}
+    obstacle_of = {n: policy.spec["leaves"].get(n, {}).get("obstacle") for n in hand_all}
 
-    def hand_leaves(active_obstacles: set[str]) -> list[str]:
-        out = []
-        for n in hand_all:
-            obst = policy.spec["leaves"].get(n, {}).get("obstacle")
-            if obst is not None and obst in pending and obst not in active_obstacles:
-                continue
-            out.append(n)
-        return out
+    def hand_mask(active: set[str]) -> np.ndarray:
+        return policy.program.mask([n for n in hand_all if not (obstacle_of[n] in pending
+                                                                and obstacle_of[n] not in active)])
 
     n_steps = int(np.ceil(float(np.max(horizon)) / dt))
     n_rec = n_steps // record_every + 1
-    q = torch.as_tensor(q0, dtype=dtype).clone()
-    qd = torch.zeros_like(q)
-    lower, upper, vmax = model.lower, model.upper, model.velocity_limit
+    q = np.array(q0, dtype=np.float64, copy=True)
+    qd = np.zeros_like(q)
+    lower, upper = model.lower, model.upper
+    vmax = model.velocity_limit
     alive = np.ones(R, dtype=bool)
+    code = np.zeros(R, dtype=np.int64)
     reasons = ["timeout"] * R
     stop_time = np.asarray(horizon, dtype=np.float64).copy()
+    horizon = np.asarray(horizon, dtype=np.float64)
     n_obs = len(obstacle_names)
     rec_q = np.full((R, n_rec, 7), np.nan)
     rec_qd = np.full((R, n_rec, 7), np.nan)
@@ -166,111 +157,90 @@ def rollout_robot(
     rec_clear = np.full((R, n_rec, n_obs), np.nan)
     last_clear = np.full((R, n_obs), np.nan)
     contacts: list[tuple[int, float, str, float]] = []
-    min_margin = torch.minimum(q - lower, upper - q).amin(1).numpy().copy()
+    min_margin = np.minimum(q - lower, upper - q).min(1)
     max_ratio = np.zeros(R)
     fired = [np.zeros(R, dtype=bool) for _ in events]
+    ev_steps = [np.array([_event_step(float(a), dt) for a in np.broadcast_to(ev.at, (R,))]) for ev in events]
     active_obst: list[set[str]] = [set() for _ in range(R)]
-    dyn = _Dynamics(policy, fast)
-    dyn.set_object_pose(poses)
+    en_learned = prog.mask(learned)
+    en_hand = np.stack([hand_mask(set())] * R)
+    boundaries = {n_steps}
+    for st in ev_steps:
+        boundaries.update(int(k) for k in st if k < n_steps)
+    FL, FH = np.zeros((R, 7)), np.zeros((R, 7))
+    ML, MH = np.zeros((R, 7, 7)), np.zeros((R, 7, 7))
 
-    def points_object_frame(qn: torch.Tensor) -> np.ndarray:
-        with torch.no_grad():
-            x, _, _ = model.forward(qn)
-        x = x.numpy()[:, idx_pts]  # (R, C, 3) base frame
+    def points_object_frame(qn: np.ndarray) -> np.ndarray:
+        x = prog.chain.forward(qn)[0][:, idx_pts]  # (R, C, 3) base frame
         rot, trans = poses[:, :3, :3], poses[:, :3, 3]
         return np.einsum("rji,rcj->rci", rot, x - trans[:, None]) - shifts[None]
 
-    fl = torch.zeros(R, 7, dtype=dtype)
-    ml = torch.zeros(R, 7, 7, dtype=dtype)
-    fh = torch.zeros(R, 7, dtype=dtype)
-    mh = torch.zeros(R, 7, 7, dtype=dtype)
-    hand_sets: dict[frozenset, list[str]] = {}
-    with torch.no_grad():
-        for k in range(n_steps + 1):
-            t = k * dt
-            # -- events ----------------------------------------------------------------------
-            moved = False
-            for ei, ev in enumerate(events):
-                due = alive & ~fired[ei] & (t >= ev.at - 1e-12)
-                if not due.any():
-                    continue
-                fired[ei] |= due
-                for r in np.flatnonzero(due):
-                    if ev.kind == "move_object" and ev.T is not None:
-                        poses[r] = (ev.T[r] if ev.T.ndim == 3 else ev.T) @ poses[r]
-                        if scenes is not None:
-                            scenes[int(r)].place_objects(poses[r])
-                        moved = True
-                    else:
-                        active_obst[r].add(str(ev.obstacle))
-            if moved:
-                dyn.set_object_pose(poses)
-            # -- record / check --------------------------------------------------------------
-            qn = q.numpy()
-            checking = k % check_every == 0
-            recording = k % record_every == 0
-            if checking or recording:
-                pts = points_object_frame(q) if names else np.zeros((R, 0, 3))
-            if checking:
-                speed = np.abs(qd.numpy()).max(1)
-                for r in np.flatnonzero(alive):
+    policy.set_object_pose(poses)
+    k = 0
+    while True:
+        t = k * dt
+        # -- events ------------------------------------------------------------------------
+        for ei, ev in enumerate(events):
+            due = alive & ~fired[ei] & (ev_steps[ei] <= k)
+            if not due.any():
+                continue
+            fired[ei] |= due
+            for r in np.flatnonzero(due):
+                if ev.kind == "move_object" and ev.T is not None:
+                    poses[r] = (ev.T[r] if ev.T.ndim == 3 else ev.T) @ poses[r]
                     if scenes is not None:
-                        sc = scenes[int(r)]
-                        sc.set_q(qn[r])
-                        for o in sc.objects:
-                            if o.name in pending and o.name not in active_obst[r]:
-                                continue
-                            d = sc.distance(o.name, max_clearance if o.role == "obstacle" else 0.05)
-                            if o.role == "obstacle":
-                                last_clear[r, obstacle_names.index(o.name)] = d
-                            if d <= contact_distance:
-                                contacts.append((int(r), t, o.name, float(d)))
-                                if o.role != "target" and alive[r]:
-                                    alive[r], reasons[r], stop_time[r] = False, "collision", t
-                    if alive[r] and stop_cols and np.linalg.norm(pts[r, stop_cols], axis=-1).max() < stop_tolerance \
-                            and speed[r] < stop_speed:
-                        alive[r], reasons[r], stop_time[r] = False, "converged", t
-            if recording:
-                i = k // record_every
-                rows = alive | (stop_time >= t - 1e-12)  # the stopping sample itself is kept
-                rec_q[rows, i] = qn[rows]
-                rec_qd[rows, i] = qd.numpy()[rows]
-                rec_pts[rows, i] = pts[rows]
-                rec_clear[rows, i] = last_clear[rows]
-                rec_e[rows, i] = tree.energy(q, qd).numpy()[rows]
-            over = alive & (t >= np.asarray(horizon) - 1e-12)
-            alive &= ~over
-            if not alive.any() or k == n_steps:
-                break
-            # -- policy ----------------------------------------------------------------------
-            if k % learned_every == 0 and learned:
-                fl, ml = dyn.root_rmp(q, qd, learned)
-            if k % hand_every == 0:
-                key = frozenset().union(*active_obst) if pending else frozenset()
-                inc = hand_sets.setdefault(key, hand_leaves(set(key)))
-                fh, mh = dyn.root_rmp(q, qd, inc) if inc else (fh.zero_(), mh.zero_())
-            qdd = resolve(fl + fh, ml + mh, tree.rcond)
-            live = torch.as_tensor(alive)
-            qd_new = torch.where(live[:, None], qd + dt * qdd, qd)
-            q_new = torch.where(live[:, None], q + dt * qd_new, q)
-            # -- guards ----------------------------------------------------------------------
-            bad = ~torch.isfinite(q_new).all(1) | ~torch.isfinite(qd_new).all(1)
-            lim = ((q_new < lower) | (q_new > upper)).any(1)
-            vel = (qd_new.abs() > vmax).any(1)
+                        scenes[int(r)].place_objects(poses[r])
+                else:
+                    active_obst[r].add(str(ev.obstacle))
+                    en_hand[r] = hand_mask(active_obst[r])
+            policy.set_object_pose(poses)
+        # -- record / check ----------------------------------------------------------------
+        checking = k % check_every == 0
+        recording = k % record_every == 0
+        if checking or recording:
+            pts = points_object_frame(q) if names else np.zeros((R, 0, 3))
+        if checking:
+            speed = np.abs(qd).max(1)
             for r in np.flatnonzero(alive):
-                why = "diverged" if bad[r] else "limit" if lim[r] else "velocity" if vel[r] else None
-                if why:
-                    alive[r], reasons[r], stop_time[r] = False, why, t + dt
-            keep = torch.as_tensor(alive)[:, None] | lim[:, None] | vel[:, None]
-            keep &= ~bad[:, None]  # a limit/velocity stop keeps its offending state; NaN never
-            q = torch.where(keep, q_new, q)
-            qd = torch.where(keep, qd_new, qd)
-            ok = torch.isfinite(q).all(1)
-            np.minimum(min_margin, torch.where(ok, torch.minimum(q - lower, upper - q).amin(1), torch.inf).numpy(),
-                       out=min_margin)
-            np.maximum(max_ratio, torch.nan_to_num((qd.abs() / vmax).amax(1), nan=0.0).numpy(), out=max_ratio)
-            if progress is not None:
-                progress(1)
+                if scenes is not None:
+                    sc = scenes[int(r)]
+                    sc.set_q(q[r])
+                    for o in sc.objects:
+                        if o.name in pending and o.name not in active_obst[r]:
+                            continue
+                        d = sc.distance(o.name, max_clearance if o.role == "obstacle" else 0.05)
+                        if o.role == "obstacle":
+                            last_clear[r, obstacle_names.index(o.name)] = d
+                        if d <= contact_distance:
+                            contacts.append((int(r), t, o.name, float(d)))
+                            if o.role != "target" and alive[r]:
+                                alive[r], reasons[r], stop_time[r] = False, "collision", t
+                if alive[r] and stop_cols and np.linalg.norm(pts[r, stop_cols], axis=-1).max() < stop_tolerance \
+                        and speed[r] < stop_speed:
+                    alive[r], reasons[r], stop_time[r] = False, "converged", t
+        if recording:
+            i = k // record_every
+            rows = alive | (stop_time >= t - 1e-12)  # the stopping sample itself is kept
+            rec_q[rows, i] = q[rows]
+            rec_qd[rows, i] = qd[rows]
+            rec_pts[rows, i] = pts[rows]
+            rec_clear[rows, i] = last_clear[rows]
+            rec_e[rows, i] = policy.energy(q, qd)[rows]
+        alive &= ~(t >= horizon - 1e-12)
+        if not alive.any() or k == n_steps:
+            break
+        # -- policy and integration up to the next check, record or event --------------------------
+        nxt = min([n_steps, (k // check_every + 1) * check_every, (k // record_every + 1) * record_every]
+                  + [b for b in boundaries if b > k])
+        live_before = alive.copy()
+        robot_steps(q, qd, alive, code, stop_time, horizon, k, nxt, float(dt), int(learned_every), int(hand_every),
+                    policy._R, policy._t, en_learned, en_hand, prog.arrays, policy.rcond, lower, upper, vmax,
+                    FL, ML, FH, MH, min_margin, max_ratio)
+        for r in np.flatnonzero(live_before & ~alive & (code > 0)):
+            reasons[r] = _CODES[int(code[r])]
+        k = nxt
+        if progress is not None:
+            progress(k)
     return RobotRollout(t=np.arange(n_rec) * record_every * dt, q=rec_q, qd=rec_qd, points=rec_pts, energy=rec_e,
                         clearance=rec_clear, object_pose=poses, stop_reason=reasons, stop_time=stop_time,
                         min_margin=min_margin, max_speed_ratio=max_ratio, contacts=contacts)

@@ -95,11 +95,11 @@ def run(cfg: Any, force: bool = False) -> Path:
     policy = build_policy(spec, model, learned, poses[0])  # compile once here: errors surface now
     if len(q0):
         qdd = policy(q0[:1], np.zeros((1, model.n_joints)))
-        if not bool(np.isfinite(qdd.numpy()).all()):
+        if not bool(np.isfinite(qdd).all()):
             raise FitError("build-tree: the compiled policy gives a non-finite acceleration at the first demo start")
     robot = _plain(cfg.robot)
     attrs = {"task": cfg.task.name, "spec": spec, "robot": robot, "learned": meta, "certificates": certs,
-             "leaves": policy.tree.leaf_names}
+             "leaves": policy.leaf_names}
     write_artifact(out, new_artifact("policy", cfg, inputs, attrs, data), force=force)
-    log.info("build-tree: %d leaves (%d learned) -> %s", len(policy.tree.leaf_names), len(learned), out)
+    log.info("build-tree: %d leaves (%d learned) -> %s", len(policy.leaf_names), len(learned), out)
     return out

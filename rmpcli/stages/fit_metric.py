@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from rmpcli.engine.metric import MetricPack
 from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
-from rmpcli.learn.metric import fit_metric, metric_from_arrays, metric_to_arrays, min_eigenvalue
+from rmpcli.learn.metric import fit_metric, metric_to_arrays, min_eigenvalue
 from rmpcli.progress import progress_bar
 from rmpcli.stages.common import log, new_artifact, read_input, stage_path, subtasks
 from rmpcli.stages.fit_potential import load_potential
@@ -74,8 +75,7 @@ def run(cfg: Any, force: bool = False) -> Path:
             data["subtasks"][s] = {"loss_history": np.zeros(0)}
             continue
         pot = load_potential(pot_art, s)
-        with torch.no_grad():
-            grad = pot.grad(torch.as_tensor(x, dtype=torch.float64)).numpy()
+        grad = pot.grad(x)
         keep = alignment_mask(grad, np.asarray(u), float(mc.max_angle_deg))
         if not keep.any():
             raise FitError(f"fit-metric[{s}]: metric.max_angle_deg={mc.max_angle_deg:g} leaves none of the "
@@ -90,7 +90,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         arrays = metric_to_arrays(fit.model)
         arch[s] = fit.model.architecture()
         # certificate on the model as stored (float32 weights evaluated in float64)
-        model = metric_from_arrays(arch[s], arrays)
+        model = MetricPack.from_arrays(arch[s], arrays)
         lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
         certs[s] = {"min_eigenvalue": {"value": lam, "limit": 0.0, "passed": bool(lam > 0)},
                     "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x)}
@@ -116,8 +116,8 @@ def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: n
     """dE/dt ≤ 0 along rollouts of the leaf (rmpcli.learn.certificate) from
     ``fit_metric.cert_starts`` starts sampled in the demos' box grown by 50 %, with the gain and
     damping the rollouts use (simulate.damping × the mean demonstrated speed)."""
+    from rmpcli.engine.point import LearnedLeaf
     from rmpcli.learn.certificate import energy_rate_check
-    from rmpcli.rmp.learned import LearnedLeaf
 
     fm = cfg.fit_metric
     sub = demos.data["subtasks"][s]
@@ -129,9 +129,9 @@ def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: n
     return energy_rate_check(leaf, starts, dt=float(fm.cert_dt), n_steps=int(fm.cert_steps))
 
 
-def load_metric(art: Any, s: str, dtype: torch.dtype = torch.float64):
-    """The metric model of subtask ``s`` (``None`` for the identity metric)."""
+def load_metric(art: Any, s: str) -> MetricPack | None:
+    """The metric of subtask ``s`` as the engine evaluates it (``None`` for the identity metric)."""
     arch = art.attrs["architecture"][s]
     if arch["type"] == "identity":
         return None
-    return metric_from_arrays(arch, art.data["subtasks"][s], dtype)
+    return MetricPack.from_arrays(arch, art.data["subtasks"][s])

@@ -8,12 +8,12 @@ correction (dimensionless). attrs ``fit`` {s: {sigma, eta, ridge, grad_goal_norm
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
@@ -52,15 +52,19 @@ def run(cfg: Any, force: bool = False) -> Path:
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) or 1.0
         starts = np.concatenate(split(sub["x"], sub["offsets"]))[:: max(1, len(sub["x"]) // 200)]
         tried = []
+        t_sub = time.perf_counter()
+        t_search = 0.0
         for factor in fc.sigma_escalation:  # the configured σ first, larger ones only if it fails
             sigma = float(pc.sigma) * float(factor)
             fit = fit_biases(x, u, sigma=sigma, eta=pc.eta, ridge=pc.ridge, solver=fc.solver.upper(),
                              goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight,
                              min_slope=pc.min_slope, max_slope=pc.max_slope)
-            pot = Potential(torch.as_tensor(x), torch.as_tensor(fit.biases), sigma, pc.eta, torch.as_tensor(fit.tilt))
+            pot = Potential(x, fit.biases, sigma, pc.eta, fit.tilt)
             step = sigma / 2
+            t0 = time.perf_counter()
             stuck = spurious_minima(pot, starts, step=step, n_iter=int(3 * length / step) + 50,
                                     goal_tol=fc.goal_tolerance_sigmas * sigma)
+            t_search += time.perf_counter() - t0
             tried.append({"sigma": sigma, "n_spurious": int(len(stuck)), "direction_error": fit.direction_error})
             if len(stuck) == 0:
                 break
@@ -81,19 +85,19 @@ def run(cfg: Any, force: bool = False) -> Path:
                    "max_slope": pc.max_slope, "nominal": idx, **info}
         certs[s] = cert
         data["subtasks"][s] = {"centers": x, "biases": fit.biases, "tilt": fit.tilt}
-        log.info("fit-potential[%s]: %s in %.0f ms, |grad(goal)|=%.1e, direction error %.3f", s, fit.status,
-                 fit.solve_time_s * 1e3, fit.grad_goal_norm, fit.direction_error)
+        fits[s]["stage_time_s"] = time.perf_counter() - t_sub
+        log.info("fit-potential[%s]: %.2f s (QP %s in %.0f ms, stationary-point search from %d starts in %.0f ms); "
+                 "|grad Φ(goal)| %.1e from the QP, cancelled by a tilt of norm %.1e; direction error %.3f", s,
+                 fits[s]["stage_time_s"], fit.status, fit.solve_time_s * 1e3, len(starts), t_search * 1e3,
+                 fit.qp_grad_goal_norm, float(np.linalg.norm(fit.tilt)), fit.direction_error)
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "units": demos.attrs["units"],
              "fit": fits, "certificate": certs}
     write_artifact(out, new_artifact("potential", cfg, [src, nsrc], attrs, data), force=force)
     return out
 
 
-def load_potential(art: Any, s: str, dtype: torch.dtype = torch.float64):
+def load_potential(art: Any, s: str):
     """The :class:`~rmpcli.learn.potential.Potential` of subtask ``s`` of a potential artifact."""
-    from rmpcli.learn.potential import Potential
-
     sub = art.data["subtasks"][s]
     fit = art.attrs["fit"][s]
-    return Potential(torch.as_tensor(sub["centers"], dtype=dtype), torch.as_tensor(sub["biases"], dtype=dtype),
-                     float(fit["sigma"]), float(fit["eta"]), torch.as_tensor(sub["tilt"], dtype=dtype))
+    return Potential(sub["centers"], sub["biases"], float(fit["sigma"]), float(fit["eta"]), sub["tilt"])

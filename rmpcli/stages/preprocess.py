@@ -204,7 +204,6 @@ def _robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, 
     resampled joints to each control point (base frame, m), the object frame's inverse maps
     them into the object's frame, and each demo is shifted to end at the origin.
     """
-    import torch
 
     from rmpcli.demos.frames import measured_frame, to_object_frame, virtual_frame
     from rmpcli.robots.panda import PandaModel
@@ -234,9 +233,8 @@ def _robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, 
     idx = [model.point_names.index(n) for n in names]
 
     def fk(q: np.ndarray) -> np.ndarray:  # (T, 7) -> (T, C, 3) base frame, m
-        with torch.no_grad():
-            x, _, _ = model.forward(torch.as_tensor(q, dtype=torch.float64))
-        return x[:, idx].numpy()
+        x, _, _ = model.forward(q)
+        return x[:, idx]
 
     x_proc = [fk(q) for q in q_proc]
     x_raw = [fk(q) for q in q_raw]

@@ -15,13 +15,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
+from rmpcli.engine.point import LearnedLeaf
 from rmpcli.errors import ConfigError
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.progress import progress_bar
-from rmpcli.rmp.learned import LearnedLeaf
-from rmpcli.sim.point import rollout
 from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
 from rmpcli.stages.fit_metric import load_metric
 from rmpcli.stages.fit_potential import load_potential
@@ -38,7 +36,6 @@ def run(cfg: Any, force: bool = False) -> Path:
     pot_art = read_input(cfg, "fit_potential")
     met_art = read_input(cfg, "fit_metric")
     sc = cfg.simulate
-    torch.set_num_threads(1)
     n_demos = len(demos.data["demo_names"])
     idx = np.arange(n_demos if sc.max_starts is None else min(n_demos, int(sc.max_starts)))
     durations = np.asarray(demos.data["duration"])[idx]
@@ -60,8 +57,8 @@ def run(cfg: Any, force: bool = False) -> Path:
         leaf = LearnedLeaf(load_potential(pot_art, s), load_metric(met_art, s), gain=gain, damping=sc.damping)
         scale = float(np.abs(sub["raw_x"]).max())
         with progress_bar(f"simulate [{s}]", n_steps) as advance:
-            ro = rollout(leaf.accel, starts, dt=sc.dt, n_steps=n_steps, energy=leaf.energy,
-                         record_every=sc.record_every, diverge_radius=1e3 * scale, progress=advance)
+            ro = leaf.rollout(starts, dt=sc.dt, n_steps=n_steps, record_every=sc.record_every,
+                              diverge_radius=1e3 * scale, progress=advance)
         t = ro.t
         data["subtasks"][s] = {"x": ro.x.transpose(1, 0, 2), "xd": ro.xd.transpose(1, 0, 2),
                                "energy": ro.energy.T}
@@ -155,27 +152,6 @@ def _events(sc: Any, poses: np.ndarray, durations: np.ndarray, obstacles: dict) 
     return out
 
 
-def _fast_path(policy: Any, enabled: bool) -> tuple[Any, Any]:
-    """(FastPolicy or None, a context limiting BLAS to one thread). Trees the fast path does not
-    support run on the torch tree (logged)."""
-    import contextlib
-
-    if not enabled:
-        return None, contextlib.nullcontext()
-    from rmpcli.rmp.fast import FastPolicy
-
-    try:
-        fast = FastPolicy.from_policy(policy, np.float64)
-    except NotImplementedError as exc:
-        log.info("simulate: torch tree (%s)", exc)
-        return None, contextlib.nullcontext()
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return fast, contextlib.nullcontext()
-    return fast, threadpool_limits(1)
-
-
 def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     """Whole-robot rollouts of the compiled policy in PyBullet scenes (rmpcli.sim.robot).
 
@@ -204,9 +180,8 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     demos = read_input(cfg, "preprocess")
     pol_art = read_input(cfg, "build_tree")
     policy = load_policy(tsrc)
-    torch.set_num_threads(1)
     model = policy.model
-    lower, upper = model.lower.numpy(), model.upper.numpy()
+    lower, upper = model.lower, model.upper
     durations = np.asarray(demos.data["duration"])
     q0, idx, horizon = robot_starts(sc, np.asarray(pol_art.data["start_q"]), durations, lower, upper, int(cfg.seed))
     all_poses = np.asarray(pol_art.data["object_poses"])
@@ -220,16 +195,15 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     scenes = [Scene(objects, poses[r], urdf=scene_urdf(cfg.robot), finger_opening=model.finger_opening,
                     gui=bool(sc.gui) and r == 0) for r in range(len(q0))] if sc.pybullet else None
     n_steps = int(np.ceil(horizon.max() / sc.dt))
-    fast, limits = _fast_path(policy, bool(sc.fast))
     try:
-        with limits, progress_bar("simulate [panda]", n_steps) as advance:
+        with progress_bar("simulate [panda]", n_steps) as advance:
             ro = rollout_robot(policy, q0, poses, horizon, dt=sc.dt, learned_every=learned_every,
                                hand_every=hand_every, check_every=check_every, record_every=sc.record_every,
                                scenes=scenes, obstacle_names=list(obstacles), events=events,
                                point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift,
                                stop_points=learned or None, stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed,
                                contact_distance=sc.contact_distance, max_clearance=sc.max_clearance,
-                               progress=advance, fast=fast)
+                               progress=advance)
     finally:
         for s_ in scenes or []:
             s_.close()
@@ -250,9 +224,8 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
              "obstacles": list(obstacles), "objects": {o.name: o.role for o in objects}, "starts": sc.starts,
              "rates_hz": {"integration": 1.0 / sc.dt, "learned": sc.learned_rate, "hand_designed": sc.hand_rate,
                           "scene_checks": sc.check_rate},
-             "integration": "kinematic: semi-implicit Euler of the policy's q̈ in torch, joints set in PyBullet",
-             "pybullet": bool(sc.pybullet),
-             "evaluator": "numpy fast path (rmpcli.rmp.fast)" if fast is not None else "torch tree"}
+             "integration": "kinematic: semi-implicit Euler of the policy's q̈ (rmpcli.engine), joints set in PyBullet",
+             "pybullet": bool(sc.pybullet), "evaluator": "rmpcli.engine"}
     write_artifact(out, new_artifact("rollouts", cfg, [src, tsrc], attrs, data), force=force)
     counts = {r: ro.stop_reason.count(r) for r in sorted(set(ro.stop_reason))}
     log.info("simulate[panda]: %d rollouts (%s), min joint margin %.3f rad, %d contacts", len(q0), counts,

@@ -207,8 +207,6 @@ def test_build_tree_refuses_a_point_task_and_a_missing_artifact(tmp_path: Path):
 
 
 def test_fit_metric_leaves_out_points_too_far_from_the_gradient(smoke_run: Path, tmp_path: Path):
-    import torch
-
     from rmpcli.stages.fit_potential import load_potential
 
     run = tmp_path / "run"
@@ -219,7 +217,7 @@ def test_fit_metric_leaves_out_points_too_far_from_the_gradient(smoke_run: Path,
     # the count, independently: angle between -∇Φ and the unit direction at every training point
     demos = read_artifact(run / STAGE_FILES[0], "demos").data["subtasks"]["x"]
     x, u = np.asarray(demos["x"]), np.asarray(demos["u"])
-    g = load_potential(read_artifact(run / STAGE_FILES[2], "potential"), "x").grad(torch.as_tensor(x)).numpy()
+    g = load_potential(read_artifact(run / STAGE_FILES[2], "potential"), "x").grad(x)
     ang = np.degrees(np.arccos(np.clip((-g * u).sum(1) / np.linalg.norm(g, axis=1), -1, 1)))
     assert fit["n_left_out"] == int((ang >= 30).sum()) > 0
     assert fit["n_points"] + fit["n_left_out"] == len(x) and fit["max_angle_deg"] == 30.0

@@ -4,27 +4,29 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from helpers import metric_pack
 
+from rmpcli.engine.metric import MetricPack
+from rmpcli.engine.point import LearnedLeaf
 from rmpcli.learn.certificate import ENERGY_RATE_LIMIT, energy_rate_check
-from rmpcli.learn.metric import CholeskyMetric, curvature, min_eigenvalue, solve_metric
+from rmpcli.learn.metric import CholeskyMetric, min_eigenvalue
 from rmpcli.learn.potential import Potential, spurious_minima
-from rmpcli.rmp.learned import LearnedLeaf
 
 
 def _potential(biases=None) -> Potential:
     t = np.linspace(0, 1, 40)
     centers = np.stack([np.cos(2 * t) - np.cos(2.0), np.sin(3 * t) - np.sin(3.0)], 1)[::-1].copy()  # goal last
     b = np.linspace(1.0, 0.0, 40) if biases is None else biases
-    return Potential(torch.as_tensor(centers), torch.as_tensor(b), sigma=0.1, eta=20.0)
+    return Potential(centers, b, sigma=0.1, eta=20.0)
 
 
-def _metric(seed=0) -> CholeskyMetric:
+def _metric(seed=0) -> MetricPack:
     torch.manual_seed(seed)
     m = CholeskyMetric(2, hidden=(32, 16), shift=np.zeros(2), scale=1.0).double()
     with torch.no_grad():
         for layer in m.layers:
             layer.weight.mul_(10.0)  # a strongly varying metric (eigenvalues 0.05-175 over the starts)
-    return m.requires_grad_(False)
+    return metric_pack(m)
 
 
 STARTS = np.random.default_rng(0).uniform(-1.5, 1.5, (16, 2))
@@ -33,25 +35,25 @@ STARTS = np.random.default_rng(0).uniform(-1.5, 1.5, (16, 2))
 def test_a_correct_leaf_dissipates_energy():
     res = energy_rate_check(LearnedLeaf(_potential(), _metric(), gain=1.0, damping=3.0), STARTS)
     assert res["passed"] and res["value"] <= 1e-9 and res["n_states"] > 1000
+    assert res["n_kinks"] < 0.01 * res["n_states"]  # differences straddling a ReLU kink are rare
 
 
 class _NoCurvature(LearnedLeaf):
-    """Broken: the curvature term ξ_M is left out of the dynamics."""
+    """Broken: the curvature term ξ_M is left out of the dynamics, a = −M⁻¹k∇Φ − γẋ."""
 
-    def accel_and_metric(self, x, xd):
-        low, _ = self.metric.with_jacobian(x)
-        a = -solve_metric(low, self.gain * self.potential.grad(x)) - self.damping * xd
-        return a, low @ low.transpose(-1, -2)
+    def accel(self, x, xd):
+        M = self.metric_matrix(x)
+        return -np.linalg.solve(M, self.gain * self.potential.grad(x)[..., None])[..., 0] - self.damping * xd
 
 
 class _WrongGradient(LearnedLeaf):
     """Broken: the dynamics descend a bowl around (0.8, 0.8), not the energy's potential."""
 
-    def accel_and_metric(self, x, xd):
-        low, dlow = self.metric.with_jacobian(x)
-        g = self.gain * (x - 0.8)
-        a = -solve_metric(low, g + curvature(low, dlow, xd)) - self.damping * xd
-        return a, low @ low.transpose(-1, -2)
+    def accel(self, x, xd):
+        x = np.asarray(x, dtype=np.float64)
+        true_grad = self.gain * self.potential.grad(x)
+        return super().accel(x, xd) + np.linalg.solve(self.metric_matrix(x), (true_grad - self.gain * (x - 0.8))[
+            ..., None])[..., 0]
 
 
 def test_a_leaf_without_its_curvature_term_fails():
@@ -64,17 +66,16 @@ def test_dynamics_that_do_not_descend_the_energy_fail():
     assert not res["passed"]
 
 
-class _NegativeDiagonal(CholeskyMetric):
-    """Broken: M = L Lᵀ − 2 I has negative diagonal entries where L is small."""
-
-    def metric(self, x):
-        return super().metric(x) - 2.0 * torch.eye(self.dim, dtype=x.dtype)
-
-
 def test_a_metric_with_a_negative_diagonal_fails_the_eigenvalue_check():
     good = _metric()
-    bad = _NegativeDiagonal(2, hidden=(32, 16), shift=np.zeros(2), scale=1.0).double()
-    bad.load_state_dict(good.state_dict())
+
+    class _NegativeDiagonal(MetricPack):
+        """Broken: M = L Lᵀ − 2 I has negative diagonal entries where L is small."""
+
+        def M(self, Y):
+            return super().M(Y) - 2.0 * np.eye(2)
+
+    bad = _NegativeDiagonal(good.w, good.layers, good.shift, good.scale, good.clamp, good.eps)
     pts = np.random.default_rng(1).uniform(-10, 10, (2000, 2))
     assert min_eigenvalue(good, pts) > 0
     assert min_eigenvalue(bad, pts) < 0
@@ -85,10 +86,10 @@ def test_a_potential_with_its_minimum_away_from_the_goal_fails():
     b = np.abs(np.linspace(-1.0, 1.0, 40))[::-1].copy() * 0.5
     bad = _potential(b)
     good = _potential()
-    goal = bad.centers[-1:].clone()
-    assert float(torch.linalg.norm(good.grad(goal))) < float(torch.linalg.norm(bad.grad(goal)))
+    goal = bad.centers[-1:].copy()
+    assert float(np.linalg.norm(good.grad(goal))) < float(np.linalg.norm(bad.grad(goal)))
     starts = np.random.default_rng(2).uniform(-1.0, 1.5, (200, 2))
     kw = {"step": 0.05, "n_iter": 400, "goal_tol": 0.2}
     assert len(spurious_minima(good, starts, **kw)) == 0
     stuck = spurious_minima(bad, starts, **kw)
-    assert len(stuck) > 0 and np.linalg.norm(stuck - goal.numpy(), axis=1).min() > 0.2
+    assert len(stuck) > 0 and np.linalg.norm(stuck - goal, axis=1).min() > 0.2

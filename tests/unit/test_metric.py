@@ -1,22 +1,13 @@
-"""The Cholesky metric, its analytic Jacobian, the curvature term and the learned leaf."""
+"""The Cholesky metric: the engine's L and ξ_M (rmpcli.engine.metric) against the torch training
+model and finite differences; training; the learned leaf's energy along rollouts."""
 
 import numpy as np
+import pytest
 import torch
-from helpers import random_metric
+from helpers import metric_pack, random_metric, random_potential
 
-from rmpcli.learn.metric import (
-    CholeskyMetric,
-    curvature,
-    fit_metric,
-    metric_from_arrays,
-    metric_from_cholesky,
-    metric_to_arrays,
-    min_eigenvalue,
-    solve_metric,
-)
-from rmpcli.learn.potential import Potential
-from rmpcli.rmp.learned import LearnedLeaf
-from rmpcli.sim.point import rollout
+from rmpcli.engine.point import LearnedLeaf
+from rmpcli.learn.metric import CholeskyMetric, fit_metric, metric_to_arrays, min_eigenvalue
 
 
 def _random_metric(m=3, seed=0):
@@ -24,53 +15,43 @@ def _random_metric(m=3, seed=0):
 
 
 def test_positive_definite_far_outside_the_data():
-    net = _random_metric()
+    pack = metric_pack(_random_metric())
     pts = np.random.default_rng(0).normal(size=(2000, 3)) * 1e4
-    assert min_eigenvalue(net, pts) > 0
+    assert min_eigenvalue(pack, pts) > 0
 
 
-def test_analytic_jacobian_matches_autograd():
-    net = _random_metric()
-    x = torch.randn(6, 3, dtype=torch.float64)
-    _, dlow = net.with_jacobian(x)
-    ref = torch.func.vmap(torch.func.jacrev(lambda xx: net(xx[None])[0]))(x)
-    assert torch.allclose(dlow, ref, atol=1e-12)
+@pytest.mark.parametrize("m", [2, 3])
+def test_engine_L_equals_the_torch_training_model(m):
+    net = _random_metric(m, seed=m)
+    x = np.random.default_rng(m).normal(size=(200, m)) * 3.0  # inside and outside the input clamp
+    with torch.no_grad():
+        ref = net(torch.as_tensor(x)).numpy()
+    np.testing.assert_allclose(metric_pack(net).L(x), ref, atol=1e-12, rtol=1e-12)
 
 
-def test_curvature_matches_finite_differences_of_the_metric():
-    net = _random_metric()
+@pytest.mark.parametrize("m", [2, 3])
+def test_curvature_matches_finite_differences_of_the_metric(m):
+    pack = metric_pack(_random_metric(m, seed=10 + m))
     rng = np.random.default_rng(1)
-    x = torch.tensor(rng.normal(size=(5, 3)))
-    xd = torch.tensor(rng.normal(size=(5, 3)))
-    low, dlow = net.with_jacobian(x)
-    xi = curvature(low, dlow, xd)
+    x = rng.normal(size=(20, m))
+    xd = rng.normal(size=(20, m))
+    _, xi = pack.L_xi(x, xd)
     h = 1e-6
-
-    def mfun(p):
-        return metric_from_cholesky(net(p))
-
-    # dM[b, i, j, k] = ∂M_ij/∂x_k by central differences (independent of the analytic Jacobian)
-    dm = torch.stack([(mfun(x + h * e) - mfun(x - h * e)) / (2 * h) for e in torch.eye(3, dtype=x.dtype)], -1)
-    ref = 0.5 * (torch.einsum("bijk,bj,bk->bi", dm, xd, xd) + torch.einsum("bkij,bj,bk->bi", dm, xd, xd)
-                 - torch.einsum("bjki,bj,bk->bi", dm, xd, xd))
-    assert torch.allclose(xi, ref, atol=1e-6, rtol=1e-6)
+    # dM[b, i, j, k] = ∂M_ij/∂x_k by central differences of M alone (independent of the network's Jacobian)
+    dm = np.stack([(pack.M(x + h * e) - pack.M(x - h * e)) / (2 * h) for e in np.eye(m)], -1)
+    ref = 0.5 * (np.einsum("bijk,bj,bk->bi", dm, xd, xd) + np.einsum("bkij,bj,bk->bi", dm, xd, xd)
+                 - np.einsum("bjki,bj,bk->bi", dm, xd, xd))
+    np.testing.assert_allclose(xi, ref, atol=1e-6, rtol=1e-6)
 
 
-def test_solve_matches_a_direct_solve():
-    net = _random_metric()
-    x = torch.randn(4, 3, dtype=torch.float64)
-    g = torch.randn(4, 3, dtype=torch.float64)
-    low = net(x)
-    ref = torch.linalg.solve(metric_from_cholesky(low), g[..., None])[..., 0]
-    assert torch.allclose(solve_metric(low, g), ref, atol=1e-10)
-
-
-def test_weights_round_trip_through_arrays():
+def test_float32_weights_round_trip_through_the_stored_arrays():
     net = _random_metric().float()
-    arrays = metric_to_arrays(net)
-    back = metric_from_arrays(net.architecture(), arrays, torch.float32)
-    x = torch.randn(5, 3)
-    assert torch.equal(back(x), net(x))
+    assert metric_to_arrays(net)["layers"]["00"]["weight"].dtype == np.float32
+    pack = metric_pack(net)  # float32 arrays, evaluated in float64
+    x = np.random.default_rng(2).normal(size=(5, 3)).astype(np.float32)
+    with torch.no_grad():
+        ref = net.double()(torch.as_tensor(x, dtype=torch.float64)).numpy()
+    np.testing.assert_allclose(pack.L(x), ref, atol=1e-12)
 
 
 def test_fit_reduces_the_loss_and_is_seeded():
@@ -86,18 +67,16 @@ def test_fit_reduces_the_loss_and_is_seeded():
 
 def test_energy_never_increases_along_a_finely_integrated_rollout():
     rng = np.random.default_rng(4)
-    centers = np.stack([np.linspace(-3, 0, 40), np.sin(np.linspace(0, 3, 40))], 1)
-    centers -= centers[-1]
-    biases = np.linspace(3, 0, 40)
-    pot = Potential(torch.tensor(centers), torch.tensor(biases), 0.5, 4.0)
-    leaf = LearnedLeaf(pot, _random_metric(2, seed=5), gain=2.0, damping=1.5)
+    pot = random_potential(2, 4, n=40, step=0.1, top_bias=3.0, sigma=0.5, eta=4.0)
+    leaf = LearnedLeaf(pot, metric_pack(_random_metric(2, seed=5)), gain=2.0, damping=1.5)
     x0 = rng.normal(size=(8, 2)) * 2
-    # max_halvings=0: a plain fixed-step integration (the guard would enforce monotonicity itself)
-    ro = rollout(leaf.accel, x0, dt=2e-4, n_steps=5000, energy=leaf.energy, record_every=10, max_halvings=0)
-    de = np.diff(ro.energy, axis=0)
-    assert np.isfinite(ro.energy).all()
-    assert de.max() <= 1e-6 * np.abs(ro.energy).max()
-    assert (ro.energy[-1] < ro.energy[0]).all()
+    # guard=False: a plain fixed-step integration (the guard would enforce monotonicity itself)
+    ro = leaf.rollout(x0, dt=2e-4, n_steps=5000, record_every=10, guard=False)
+    e = np.stack([leaf.energy(ro.x[k], ro.xd[k]) for k in range(len(ro.t))])
+    de = np.diff(e, axis=0)
+    assert np.isfinite(e).all()
+    assert de.max() <= 1e-6 * np.abs(e).max()
+    assert (e[-1] < e[0]).all()
 
 
 def test_the_training_solve_matches_the_assembled_one():
@@ -141,10 +120,12 @@ def test_alignment_mask_keeps_what_a_positive_definite_metric_can_fit():
 
 
 def test_no_positive_definite_metric_turns_the_gradient_by_90_degrees_or_more():
-    # why the mask's 90°: for random SPD M and random g, (-M⁻¹g)·(-g) > 0 always
+    # why the mask's 90°: the learned leaf at rest accelerates along -M⁻¹∇Φ, which is within 90° of
+    # -∇Φ for every positive-definite M (here: strongly varying random metrics, the engine's leaf)
     rng = np.random.default_rng(0)
-    a = rng.normal(size=(2000, 3, 3))
-    m = a @ a.transpose(0, 2, 1) + 1e-6 * np.eye(3)
-    g = rng.normal(size=(2000, 3))
-    p = -np.linalg.solve(m, g[..., None])[..., 0]
-    assert ((p * -g).sum(1) > 0).all()
+    pot = random_potential(3, 1, n=30, step=0.3, top_bias=2.0, sigma=0.4, eta=3.0)
+    for seed in range(5):
+        leaf = LearnedLeaf(pot, metric_pack(random_metric(3, seed, scale=1.0, std=1.5)), gain=1.0, damping=0.0)
+        x = rng.normal(size=(400, 3)) * 1.5
+        a = leaf.accel(x, np.zeros_like(x))
+        assert ((a * -pot.grad(x)).sum(1) > 0).all()

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 import yaml
 
 from rmpcli.errors import ConfigError
@@ -33,12 +32,11 @@ def model(cfg) -> PandaModel:
 
 
 @pytest.fixture(scope="module")
-def configs(model) -> tuple[torch.Tensor, torch.Tensor]:
+def configs(model) -> tuple[np.ndarray, np.ndarray]:
     """(N, 7) rad uniformly within the datasheet limits, (N, 7) rad/s within the velocity limits."""
-    g = torch.Generator().manual_seed(0)
-    u = torch.rand(N_CONFIGS, 7, generator=g, dtype=torch.float64)
-    q = model.lower + u * (model.upper - model.lower)
-    qd = (2 * torch.rand(N_CONFIGS, 7, generator=g, dtype=torch.float64) - 1) * model.velocity_limit
+    g = np.random.default_rng(0)
+    q = model.lower + g.uniform(size=(N_CONFIGS, 7)) * (model.upper - model.lower)
+    qd = g.uniform(-1, 1, size=(N_CONFIGS, 7)) * model.velocity_limit
     return q, qd
 
 
@@ -81,24 +79,24 @@ def test_points_and_defaults_match_yaml(model):
     assert model.point_names[3:] == [f"sphere_{i}" for i in range(len(DEFAULT_SPHERES))]
     assert model.point_links == [v[0] for v in DEFAULT_CONTROL_POINTS.values()] + [s[0] for s in DEFAULT_SPHERES]
     expected = [v[1] for v in DEFAULT_CONTROL_POINTS.values()] + [s[1] for s in DEFAULT_SPHERES]
-    assert torch.equal(model.offsets, torch.tensor(expected, dtype=torch.float64))
-    assert torch.equal(model.sphere_radii, torch.tensor([s[2] for s in DEFAULT_SPHERES], dtype=torch.float64))
+    assert np.array_equal(model.offsets, np.asarray(expected, dtype=np.float64))
+    assert np.array_equal(model.sphere_radii, np.asarray([s[2] for s in DEFAULT_SPHERES], dtype=np.float64))
     assert bool((model.sphere_radii >= 0.06).all() and (model.sphere_radii <= 0.1).all())
     assert "panda_hand" in model.link_names and "panda_link0" in model.link_names
     # missing fields fall back to the same defaults
     default = PandaModel.from_config({"name": "panda"})
-    assert default.point_names == model.point_names and torch.equal(default.offsets, model.offsets)
-    assert torch.equal(default.lower, model.lower) and torch.equal(default.upper, model.upper)
+    assert default.point_names == model.point_names and np.array_equal(default.offsets, model.offsets)
+    assert np.array_equal(default.lower, model.lower) and np.array_equal(default.upper, model.upper)
 
 
 def test_shapes_and_no_qd(model, configs):
     q, qd = configs
     x, J, Jdqd = model.forward(q[:3])
     P = model.n_points
-    assert x.shape == (3, P, 3) and J.shape == (3, P, 3, 7) and Jdqd is None
-    assert x.dtype == torch.float64
+    assert x.shape == (3, P, 3) and J.shape == (3, P, 3, 7) and Jdqd.shape == (3, P, 3)
+    assert x.dtype == np.float64 and not Jdqd.any()  # no velocity: J̇q̇ = 0
     x2, J2, Jdqd2 = model.forward(q[:3], qd[:3])
-    assert torch.equal(x, x2) and torch.equal(J, J2) and Jdqd2.shape == (3, P, 3)
+    assert np.array_equal(x, x2) and np.array_equal(J, J2) and np.abs(Jdqd2).max() > 0
     with pytest.raises(ValueError, match="shape"):
         model.forward(q[:, :6])
 
@@ -107,11 +105,11 @@ def _compare_with_pybullet(model, q, bullet) -> tuple[float, float]:
     """Max |x − x_pybullet| (m) and max |J − J_pybullet| over all points and configurations."""
     p, cid, body, link_index, _, _ = bullet
     x, J, _ = model.forward(q)
-    offsets = model.offsets.numpy()
+    offsets = model.offsets
     zeros = [0.0] * 9
     max_x = max_j = 0.0
     for b in range(q.shape[0]):
-        positions = _set(bullet, q[b].numpy(), model.finger_opening)
+        positions = _set(bullet, q[b], model.finger_opening)
         for k, link in enumerate(model.point_links):
             li = link_index[link]
             if li < 0:
@@ -124,15 +122,15 @@ def _compare_with_pybullet(model, q, bullet) -> tuple[float, float]:
                 pos, orn = st[4], st[5]
             R = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
             ref_x = np.array(pos) + R @ offsets[k]
-            max_x = max(max_x, float(np.abs(x[b, k].numpy() - ref_x).max()))
+            max_x = max(max_x, float(np.abs(x[b, k] - ref_x).max()))
             if li >= 0:
                 lin, _ang = p.calculateJacobian(
                     body, li, offsets[k].tolist(), positions, zeros, zeros, physicsClientId=cid
                 )
                 ref_J = np.array(lin)[:, :7]
-                max_j = max(max_j, float(np.abs(J[b, k].numpy() - ref_J).max()))
+                max_j = max(max_j, float(np.abs(J[b, k] - ref_J).max()))
             else:  # the base does not move
-                max_j = max(max_j, float(J[b, k].abs().max()))
+                max_j = max(max_j, float(np.abs(J[b, k]).max()))
     return max_x, max_j
 
 
@@ -162,14 +160,14 @@ def test_jacobian_vs_finite_differences(model, configs):
     q, _ = configs
     h = 1e-6
     N = q.shape[0]
-    E = torch.eye(7, dtype=torch.float64) * h
+    E = np.eye(7) * h
     qp = (q[:, None, :] + E).reshape(-1, 7)  # (N*7, 7)
     qm = (q[:, None, :] - E).reshape(-1, 7)
     xp, _, _ = model.forward(qp)
     xm, _, _ = model.forward(qm)
-    fd = ((xp - xm) / (2 * h)).reshape(N, 7, model.n_points, 3).permute(0, 2, 3, 1)  # (N, P, 3, 7)
+    fd = ((xp - xm) / (2 * h)).reshape(N, 7, model.n_points, 3).transpose(0, 2, 3, 1)  # (N, P, 3, 7)
     _, J, _ = model.forward(q)
-    err = (J - fd).abs().max().item()
+    err = float(np.abs(J - fd).max())
     assert err < 1e-6, err
 
 
@@ -178,32 +176,41 @@ def test_jdqd_vs_finite_differences(model, configs):
     h = 1e-6
     _, Jp, _ = model.forward(q + h * qd)
     _, Jm, _ = model.forward(q - h * qd)
-    ref = torch.einsum("bpij,bj->bpi", (Jp - Jm) / (2 * h), qd)  # (N, P, 3) m/s²
+    ref = np.einsum("bpij,bj->bpi", (Jp - Jm) / (2 * h), qd)  # (N, P, 3) m/s²
     _, _, Jdqd = model.forward(q, qd)
-    rel = ((Jdqd - ref).flatten(1).norm(dim=1) / ref.flatten(1).norm(dim=1)).max().item()
+    rel = float((np.linalg.norm((Jdqd - ref).reshape(len(q), -1), axis=1)
+                 / np.linalg.norm(ref.reshape(len(q), -1), axis=1)).max())
     assert rel < 1e-5, rel
     # per point too, relative to the configuration's scale (points near the base move slowly)
-    scale = ref.flatten(1).norm(dim=1)[:, None, None]
-    assert ((Jdqd - ref).abs() / scale).max().item() < 1e-5
+    scale = np.linalg.norm(ref.reshape(len(q), -1), axis=1)[:, None, None]
+    assert float((np.abs(Jdqd - ref) / scale).max()) < 1e-5
 
 
-def test_jdqd_vs_autograd(model, configs):
-    """J̇q̇ = (d/dt J) q̇ with d/dt J the forward-mode derivative of J along q̇ (exact, no step)."""
+def test_jdqd_is_the_second_time_derivative_of_the_positions(model, configs):
+    """J̇q̇ = d²/dt² x(q + t q̇) at t = 0: a central second difference of positions alone (no J)."""
     q, qd = configs
-    _, dJ = torch.autograd.functional.jvp(lambda qq: model.forward(qq)[1], q, qd)
-    ref = torch.einsum("bpij,bj->bpi", dJ, qd)
-    _, _, Jdqd = model.forward(q, qd)
-    assert torch.allclose(Jdqd, ref, rtol=0.0, atol=1e-12 * ref.abs().max().item())
+    h = 1e-4
+    xp, _, _ = model.forward(q + h * qd)
+    x0, _, Jdqd = model.forward(q, qd)
+    xm, _, _ = model.forward(q - h * qd)
+    ref = (xp - 2 * x0 + xm) / h**2
+    scale = np.abs(ref).max()
+    assert float(np.abs(Jdqd - ref).max()) < 1e-5 * scale
 
 
-def test_gripper_on_demo_configuration(model):
+@pytest.mark.sim
+def test_gripper_on_demo_configuration_vs_pybullet(model, bullet):
+    """The gripper point on a recorded demo configuration, against pybullet's panda_hand pose."""
     row = np.loadtxt(DEMO, delimiter=",", skiprows=1, max_rows=1)  # t, q1..q7, finger1, finger2, record_on
-    q = torch.tensor(row[1:8], dtype=torch.float64)[None]
+    q = row[1:8][None]
     x, _, _ = model.forward(q)
     gripper = x[0, model.point_names.index("gripper")]
-    # no stored reference position exists for the authors' model: plausibility only
-    assert torch.isfinite(gripper).all()
-    assert gripper.norm().item() < 1.2
+    p, cid, body, link_index, _, _ = bullet
+    _set(bullet, q[0], model.finger_opening)
+    st = p.getLinkState(body, link_index["panda_hand"], computeForwardKinematics=True, physicsClientId=cid)
+    R = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)
+    ref = np.array(st[4]) + R @ np.array(DEFAULT_CONTROL_POINTS["gripper"][1])
+    assert float(np.abs(gripper - ref).max()) < 1e-6
 
 
 def test_unknown_link_lists_valid_links(cfg):

@@ -2,13 +2,12 @@
 
 import numpy as np
 import pytest
-import torch
 
 from rmpcli.config.compose import compose
+from rmpcli.engine.registry import LEAF_TYPES
 from rmpcli.errors import ConfigError
-from rmpcli.policy import LEAF_SPECS, build_policy, validate_tree_spec
+from rmpcli.policy import build_policy, validate_tree_spec
 from rmpcli.robots.panda import PandaModel
-from rmpcli.sim.point import rollout
 
 CPS = ["gripper", "finger_left", "finger_right"]
 
@@ -38,7 +37,7 @@ def test_bad_tree_specs_name_the_leaf_and_what_is_valid(leaves, needle):
 def test_unknown_leaf_type_lists_the_registry():
     with pytest.raises(ConfigError) as exc:
         _validate({"a": {"type": "magic"}})
-    for kind in LEAF_SPECS:
+    for kind in LEAF_TYPES:
         assert kind in str(exc.value)
 
 
@@ -69,14 +68,18 @@ def test_hand_designed_tree_reaches_the_goal_within_joint_limits(hand_policy):
     model = policy.model
     goal = np.asarray(spec["leaves"]["reach"]["goal"])
     rng = np.random.default_rng(0)
-    lo, hi = model.lower.numpy(), model.upper.numpy()
-    q0 = lo + (hi - lo) * rng.uniform(0.25, 0.75, size=(4, 7))
-    ro = rollout(lambda q, qd: policy.tree.evaluate(q, qd), q0, dt=0.005, n_steps=2000, record_every=20)
-    q = ro.x  # (S, B, 7)
-    assert np.isfinite(q).all()
-    margin = np.minimum(q - lo, hi - q).min()
+    lo, hi = model.lower, model.upper
+    q = lo + (hi - lo) * rng.uniform(0.25, 0.75, size=(4, 7))
+    qd = np.zeros_like(q)
+    traj = []
+    for _ in range(2000):  # semi-implicit Euler, dt = 5 ms, 10 s
+        qd = qd + 0.005 * policy(q, qd)
+        q = q + 0.005 * qd
+        traj.append(q)
+    traj = np.stack(traj)
+    assert np.isfinite(traj).all()
+    margin = np.minimum(traj - lo, hi - traj).min()
     assert margin > 0, f"joint-limit violation: margin {margin}"
-    with torch.no_grad():
-        x, _, _ = model.forward(torch.as_tensor(q[-1]))
-    dist = np.linalg.norm(x[:, 0].numpy() - goal, axis=1)
+    x, _, _ = model.forward(q)
+    dist = np.linalg.norm(x[:, 0] - goal, axis=1)
     assert dist.max() < 0.02, dist  # m, after 10 s

@@ -1,8 +1,8 @@
-"""The potential and its bias QP against independent answers."""
+"""The potential (rmpcli.engine.potential) and its bias QP against independent answers."""
 
 import numpy as np
 import pytest
-import torch
+from scipy.special import logsumexp, softmax
 
 from rmpcli.errors import FitError
 from rmpcli.learn.potential import Potential, _affine_at, fit_biases
@@ -19,46 +19,69 @@ def _arc(n=80, radius=10.0):
 def _random_potential(rng, m=3, t=30):
     c = rng.normal(size=(t, m))
     b = np.sort(rng.uniform(0, 5, t))[::-1].copy()
-    return Potential(torch.tensor(c), torch.tensor(b), 0.7, 3.0, torch.tensor(rng.normal(size=m) * 0.1))
+    return Potential(c, b, 0.7, 3.0, rng.normal(size=m) * 0.1)
+
+
+def _direct_value(pot, x):
+    """Φ(x) straight from METHOD.md §3 with numpy/scipy (every centre, no window)."""
+    d = x[:, None, :] - pot.centers[None]
+    r = np.linalg.norm(d, axis=-1)
+    w = softmax(-(r**2) / (2 * pot.sigma**2), axis=1)
+    perp = logsumexp(np.stack([pot.eta * r, -pot.eta * r]), axis=0) / pot.eta
+    return (w * (perp + pot.biases)).sum(1) - (x - pot.centers[-1]) @ pot.tilt
+
+
+def test_value_matches_the_formula_evaluated_directly():
+    rng = np.random.default_rng(3)
+    pot = _random_potential(rng)
+    x = rng.normal(size=(50, 3)) * 2
+    np.testing.assert_allclose(pot.value(x), _direct_value(pot, x), rtol=1e-12, atol=1e-12)
+    # a realistic potential (200 centres 3 mm apart, σ = 1 cm): the skipped far centres change nothing
+    t = np.linspace(0, 1, 200)[:, None]
+    c = np.hstack([0.6 * (1 - t), 0.1 * np.sin(3 * t), 0.05 * t])
+    real = Potential(c, np.linspace(0.7, 0, 200), 0.01, 100.0)
+    y = c[rng.integers(0, 200, 40)] + rng.normal(0, 0.01, (40, 3))
+    np.testing.assert_allclose(real.value(y), _direct_value(real, y), rtol=1e-13)
 
 
 def test_gradient_matches_central_differences():
     rng = np.random.default_rng(0)
     pot = _random_potential(rng)
-    x = torch.tensor(rng.normal(size=(20, 3)) * 2)
+    x = rng.normal(size=(20, 3)) * 2
     g = pot.grad(x)
     h = 1e-6
-    fd = torch.stack([(pot.value(x + h * e) - pot.value(x - h * e)) / (2 * h) for e in torch.eye(3, dtype=x.dtype)], 1)
-    assert torch.allclose(g, fd, atol=1e-7, rtol=1e-6)
+    fd = np.stack([(_direct_value(pot, x + h * e) - _direct_value(pot, x - h * e)) / (2 * h) for e in np.eye(3)], 1)
+    np.testing.assert_allclose(g, fd, atol=1e-7, rtol=1e-6)
     v, g2 = pot.value_and_grad(x)
-    assert torch.allclose(v, pot.value(x)) and torch.allclose(g2, g)
+    np.testing.assert_array_equal(v, pot.value(x))
+    np.testing.assert_array_equal(g2, g)
 
 
 def test_gradient_is_affine_in_biases():
     rng = np.random.default_rng(1)
     pot = _random_potential(rng)
-    x = torch.tensor(rng.normal(size=(7, 3)))
+    x = rng.normal(size=(7, 3))
     c, a = pot.grad_affine(x)
-    assert torch.allclose(c + a @ pot.biases, pot.grad(x), atol=1e-12)
+    np.testing.assert_allclose(c + a @ pot.biases, pot.grad(x), atol=1e-12)
 
 
 def test_gradient_finite_at_a_centre_and_far_away():
     rng = np.random.default_rng(2)
     pot = _random_potential(rng)
-    x = torch.cat([pot.centers[:3], 1e6 * torch.ones(1, 3, dtype=torch.float64)])
+    x = np.concatenate([pot.centers[:3], 1e6 * np.ones((1, 3))])
     g = pot.grad(x)
-    assert torch.isfinite(g).all()
+    assert np.isfinite(g).all()
     # far away the pull has unit slope (minus the small tilt): |∇Φ| -> ~1
-    assert abs(float(g[-1].norm()) - 1.0) < 0.2
+    assert abs(float(np.linalg.norm(g[-1])) - 1.0) < 0.2
 
 
 def _check_constraints(fit, x, sigma, eta):
     b = fit.biases
     assert b[-1] >= -1e-9
     assert np.all(b[1:] <= b[:-1] + 1e-9)
-    pot = Potential(torch.tensor(x), torch.tensor(b), sigma, eta, torch.tensor(fit.tilt))
-    g_goal = pot.grad(torch.tensor(x[-1:]))
-    assert float(g_goal.norm()) < 1e-9
+    pot = Potential(x, b, sigma, eta, fit.tilt)
+    g_goal = pot.grad(x[-1:])
+    assert float(np.linalg.norm(g_goal)) < 1e-9
 
 
 def test_qp_satisfies_every_constraint_and_matches_an_independent_bvls_solve():
@@ -100,8 +123,8 @@ def test_exact_goal_constraint_on_a_straight_line_needs_no_tilt():
 def test_fitted_field_follows_the_demonstration():
     x, u = _arc()
     fit = fit_biases(x, u, sigma=1.0, eta=2.0, ridge=1e-6)
-    pot = Potential(torch.tensor(x), torch.tensor(fit.biases), 1.0, 2.0, torch.tensor(fit.tilt))
-    g = pot.grad(torch.tensor(x[:-10])).numpy()
+    pot = Potential(x, fit.biases, 1.0, 2.0, fit.tilt)
+    g = pot.grad(x[:-10])
     cos = -(g * u[:-10]).sum(1) / np.linalg.norm(g, axis=1)
     assert np.median(cos) > 0.9
 
@@ -111,4 +134,4 @@ def test_bad_parameters_raise_fit_error():
     with pytest.raises(FitError, match="goal_constraint"):
         fit_biases(x, u, sigma=1.0, eta=2.0, ridge=0.0, goal_constraint="nope")
     with pytest.raises(FitError, match="sigma"):
-        Potential(torch.tensor(x), torch.zeros(len(x), dtype=torch.float64), -1.0, 1.0)
+        Potential(x, np.zeros(len(x)), -1.0, 1.0)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from rmpcli.policy import build_policy, validate_tree_spec
 from rmpcli.robots.panda import PandaModel
@@ -43,11 +42,10 @@ def test_a_moved_object_moves_the_goal_and_the_rollout_follows(model):
                        record_every=10, events=[Event("move_object", np.array([0.5]), T=move)],
                        point_leaves={"gripper": 0}, stop_tolerance=1e-3)
     assert np.allclose(ro.object_pose[0], move @ T0[0])
-    with torch.no_grad():
-        x, _, _ = model.forward(torch.as_tensor(ro.q[0][np.isfinite(ro.q[0]).all(1)][-1:]))
+    x, _, _ = model.forward(ro.q[0][np.isfinite(ro.q[0]).all(1)][-1:])
     # the gripper ends at the *moved* object origin (base frame), and the recorded point (object
     # frame current at each sample) says the same
-    assert np.linalg.norm(x[0, 0].numpy() - (move @ T0[0])[:3, 3]) < 2e-3
+    assert np.linalg.norm(x[0, 0] - (move @ T0[0])[:3, 3]) < 2e-3
     pts = ro.points[0, :, 0]
     last = pts[np.isfinite(pts).all(1)][-1]
     assert np.linalg.norm(last) < 2e-3
@@ -56,44 +54,33 @@ def test_a_moved_object_moves_the_goal_and_the_rollout_follows(model):
     assert ro.stop_reason == ["converged"] and ro.min_margin[0] > 0
 
 
-class _ConstantTree:
-    """A test double of RMPTree: the same (f, M = I) everywhere (q̈ = f)."""
-
-    rcond = 1e-10
-    leaf_names = ["push"]  # one hand-designed leaf, evaluated every step
-
-    def __init__(self, f):
-        self.f = torch.as_tensor(f, dtype=torch.float64)
-
-    def root_rmp(self, q, qd, include=None):
-        return self.f.expand(q.shape[0], 7).clone(), torch.eye(7, dtype=q.dtype).expand(q.shape[0], 7, 7).clone()
-
-    def leaf(self, name):
-        return object()
-
-    def energy(self, q, qd):
-        return torch.zeros(q.shape[0], dtype=q.dtype)
-
-
-class _FakePolicy:
-    def __init__(self, model, f):
-        self.model, self.tree, self.spec = model, _ConstantTree(f), {"leaves": {}}
-
-    def set_object_pose(self, T):
-        pass
+def _guard_case(reason: str):
+    """A real policy and robot model that stop a rollout for ``reason``: a strong pull to a far goal
+    with no joint-limit leaf, on a model with a tight velocity limit (velocity) or a tight joint window
+    around the start (limit); a NaN object pose under an object-frame goal (diverged); damping only,
+    which never moves (timeout)."""
+    lo, hi = Q0[0] - 2.0, Q0[0] + 2.0
+    vel = None
+    if reason == "limit":
+        lo, hi = Q0[0] - 0.02, Q0[0] + 0.02
+    if reason == "velocity":
+        vel = [0.2] * 7
+    model = PandaModel.from_config({"lower": np.maximum(lo, -2.9).tolist(), "upper": np.minimum(hi, 2.9).tolist(),
+                                    "velocity_limit": vel})
+    leaves = {"damping": {"type": "damping"}}
+    if reason != "timeout":
+        leaves["reach"] = {"type": "goal_attractor", "point": "gripper", "goal": [0.3, 0.4, 0.1],
+                           "frame": "object" if reason == "diverged" else "base", "gain": 20.0, "damping": 0.5}
+    spec = validate_tree_spec({"leaves": leaves, "obstacles": {}}, control_points=model.point_names[:3],
+                              n_spheres=model.n_spheres, subtasks=[])
+    pose = np.full((4, 4), np.nan) if reason == "diverged" else np.eye(4)
+    return model, build_policy(spec, model, {}, np.eye(4)), pose
 
 
-@pytest.mark.parametrize("f,reason", [
-    ([0, 0, 0, 0, 0, 0, 40.0], "velocity"),        # joint 7 accelerates past 2.61 rad/s before its limit
-    ([0, 0, 0, 0, 0, -1.0, 0], "limit"),           # joint 6 (lower -0.0175) reached at 2 rad/s: a limit stop
-    ([0, 0, 0, float("nan"), 0, 0, 0], "diverged"),
-    ([0, 0, 0, 0, 0, 0, 0], "timeout"),
-])
-def test_guards_stop_a_rollout_and_keep_its_data(model, f, reason):
-    q0 = np.repeat(Q0, 2, axis=0)
-    q0[1, 5] = 1.0
-    ro = rollout_robot(_FakePolicy(model, f), q0, np.repeat(np.eye(4)[None], 2, 0), np.array([3.0, 3.0]),
-                       dt=1e-3, record_every=10, check_every=10)
+@pytest.mark.parametrize("reason", ["velocity", "limit", "diverged", "timeout"])
+def test_guards_stop_a_rollout_and_keep_its_data(reason):
+    model, policy, pose = _guard_case(reason)
+    ro = rollout_robot(policy, Q0, pose[None], np.array([3.0]), dt=1e-3, record_every=10, check_every=10)
     assert ro.stop_reason[0] == reason
     q = ro.q[0]
     finite = np.isfinite(q).all(1)
@@ -103,7 +90,7 @@ def test_guards_stop_a_rollout_and_keep_its_data(model, f, reason):
     else:
         assert not finite[-1] and ro.stop_time[0] < 3.0
     if reason == "limit":
-        assert ro.min_margin[0] < 0 < ro.min_margin[1] or ro.stop_reason[1] == "limit"
+        assert ro.min_margin[0] < 0  # the offending state is kept
     if reason == "velocity":
         assert ro.max_speed_ratio[0] > 1.0
 
@@ -113,9 +100,8 @@ def test_contact_with_a_fixture_stops_the_rollout_but_a_target_does_not(model):
     spec = policy.spec
     spec["leaves"]["reach"]["goal"] = [0.5, 0.0, 0.3]
     policy = build_policy(spec, model, {}, np.eye(4))
-    with torch.no_grad():
-        x, _, _ = model.forward(torch.as_tensor(Q0))
-    start = x[0, 0].numpy()
+    x, _, _ = model.forward(Q0)
+    start = x[0, 0]
     mid = (start + np.array([0.5, 0.0, 0.3])) / 2
     out = {}
     for role in ("fixture", "target"):
@@ -156,16 +142,18 @@ def test_an_added_obstacle_appears_at_its_time(model):
     assert 0 < np.nanmin(clear) < 0.5  # m, PyBullet distance once the ball exists
 
 
-def test_the_fast_path_gives_the_same_rollout(model):
-    from rmpcli.rmp.fast import FastPolicy
-
+def test_the_compiled_integrator_equals_a_python_loop_over_the_public_api(model):
+    """rollout_robot's engine loop (two rates, held learned RMP) against semi-implicit Euler written
+    here with policy(q, qd) — every leaf every step (the goal attractor counts as hand-designed)."""
     policy = _policy(model)
     T0 = np.repeat(_pose([0.45, 0.1, 0.35])[None], 2, 0)
     q0 = np.repeat(Q0, 2, axis=0)
     q0[1, 0] += 0.3
-    kw = {"dt": 2e-3, "learned_every": 10, "check_every": 5, "record_every": 10, "point_leaves": {"gripper": 0}}
-    slow = rollout_robot(policy, q0, T0, np.array([3.0, 3.0]), **kw)
-    fast = rollout_robot(policy, q0, T0, np.array([3.0, 3.0]), fast=FastPolicy.from_policy(policy), **kw)
-    assert slow.stop_reason == fast.stop_reason
-    both = np.isfinite(slow.q) & np.isfinite(fast.q)
-    assert both.sum() > 100 and np.abs(slow.q[both] - fast.q[both]).max() < 1e-9  # rad
+    ro = rollout_robot(policy, q0, T0, np.array([1.0, 1.0]), dt=2e-3, check_every=5, record_every=10)
+    policy.set_object_pose(T0)
+    q, qd = q0.copy(), np.zeros_like(q0)
+    for k in range(1, 501):
+        qd = qd + 2e-3 * policy(q, qd)
+        q = q + 2e-3 * qd
+        if k % 10 == 0:
+            np.testing.assert_allclose(ro.q[:, k // 10], q, atol=1e-10)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from rmpcli.errors import ConfigError
 from rmpcli.robots.panda import PandaModel
@@ -14,8 +13,8 @@ Q = np.array([0.1, -0.4, 0.2, -2.1, 0.1, 1.8, 0.6])
 
 
 def _hand_point(q: np.ndarray) -> np.ndarray:
-    x, _, _ = PandaModel.from_config({}).forward(torch.as_tensor(q[None]))
-    return x[0, 0].numpy()  # gripper centre, base frame (m)
+    x, _, _ = PandaModel.from_config({}).forward(q[None])
+    return x[0, 0]  # gripper centre, base frame (m)
 
 
 def test_object_frame_bodies_follow_the_object_pose():
@@ -41,8 +40,8 @@ def test_distance_to_a_sphere_matches_the_geometry():
     """A sphere centred 10 cm beyond the fingertips (along the hand's approach axis): the closest
     robot surface is the fingertip pad, so the distance is 10 cm − radius − (pad beyond the point)."""
     model = PandaModel.from_config({})
-    x, _, _ = model.forward(torch.as_tensor(Q[None]))
-    g, fl, fr = (x[0, k].numpy() for k in range(3))
+    x, _, _ = model.forward(Q[None])
+    g, fl, fr = (x[0, k] for k in range(3))
     mid = (fl + fr) / 2
     approach = (mid - g) / np.linalg.norm(mid - g)
     centre = mid + 0.10 * approach
@@ -61,7 +60,7 @@ def test_distance_to_a_sphere_matches_the_geometry():
         assert sc2.distance("ball", 0.5) < 0  # the left fingertip is inside it: penetration
 
 
-def test_scene_kinematics_agree_with_the_torch_model():
+def test_scene_kinematics_agree_with_the_engine_model():
     """pybullet's own FK of panda_hand vs PandaModel's gripper point (0.1 m along the hand's z)."""
     with Scene([], np.eye(4)) as sc:
         sc.set_q(Q)

@@ -8,8 +8,9 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
+from rmpcli.engine.registry import LEAF_TYPES, OBSTACLE_SHAPES, leaf_fields
 from rmpcli.errors import ConfigError
-from rmpcli.policy import LEAF_SPECS, OBSTACLE_FIELDS, build_policy, leaf_fields, validate_tree_spec
+from rmpcli.policy import build_policy, validate_tree_spec
 from rmpcli.robots.panda import PandaModel
 
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
@@ -43,10 +44,10 @@ def _valid(draw, key, default):
 
 @st.composite
 def leaves(draw):
-    kind = draw(st.sampled_from(sorted(LEAF_SPECS) + ["magic"]))
+    kind = draw(st.sampled_from(sorted(LEAF_TYPES) + ["magic"]))
     if kind == "learned":  # no learned artifacts in these tests: the parser must refuse it cleanly
         return {"type": kind, "subtask": draw(st.sampled_from(CPS))}
-    fields = leaf_fields(kind) if kind in LEAF_SPECS else {"x": 1}
+    fields = leaf_fields(kind) if kind in LEAF_TYPES else {"x": 1}
     out = {"type": kind}
     if kind == "goal_attractor":
         out.update(point=draw(st.sampled_from(CPS)), goal=draw(vec3))
@@ -60,9 +61,10 @@ def leaves(draw):
 
 @st.composite
 def obstacles(draw):
-    shape = draw(st.sampled_from(sorted(OBSTACLE_FIELDS) + ["cone"]))
+    shape = draw(st.sampled_from(sorted(OBSTACLE_SHAPES) + ["cone"]))
     out = {"shape": shape}
-    for k in OBSTACLE_FIELDS.get(shape, {"radius"}):
+    req, opt = OBSTACLE_SHAPES.get(shape, (("radius",), ()))
+    for k in (*req, *opt):
         if k == "R" and draw(st.booleans()):
             continue
         if draw(st.integers(0, 5)) == 0:
@@ -106,4 +108,4 @@ def test_any_spec_compiles_or_raises_config_error(spec, model):
     q = np.zeros((1, 7))
     q[0, 3], q[0, 5] = -1.5, 1.5
     qdd = policy(q, np.zeros((1, 7)))
-    assert qdd.shape == (1, 7) and np.isfinite(qdd.numpy()).all()
+    assert qdd.shape == (1, 7) and np.isfinite(qdd).all()

@@ -1,0 +1,359 @@
+"""RMPflow over a robot: the leaves' natural RMPs pulled back to joint space and resolved.
+
+A :class:`Program` is the packed form of a compiled tree (everything :func:`root_row` needs, in
+float64 arrays): the arm's :class:`~rmpcli.engine.kinematics.Chain` with its P points (control
+points first, then collision-sphere centres), and the leaves grouped by type. Leaves have one
+global index each, in the order learned, goal attractors, joint limits, dampings, velocity caps,
+collisions (``Program.names``); a boolean ``enable`` (n_leaves,) selects which are summed.
+
+Pullback of a leaf on task map y = ψ(q) with J = ∂ψ/∂q and J̇q̇: f_root += Jᵀ(f − M J̇q̇),
+M_root += Jᵀ M J (METHOD.md §2). Task maps: learned leaves and object-frame goal attractors see
+their control point in the object frame shifted by ``goal_shift``, y = Rᵀ(x − t) − shift (R, t
+the object pose T_base_object; J = RᵀJ_x, J̇q̇ = RᵀJ̇_xq̇: the pose is constant within a call);
+base-frame goal attractors see x − goal; collision leaves see the clearance d(x) − radius of
+each collision sphere, J = ∇dᵀJ_x, J̇q̇ = ∇dᵀJ̇_xq̇ + ẋᵀ∇²dẋ; joint leaves act on q directly.
+
+Object poses: ``R`` (Bp, 3, 3), ``t`` (Bp, 3) with Bp = 1 (one pose for every row) or B.
+Shapes: ``Q``, ``QD`` (B, n) rad, rad/s -> q̈ (B, n) rad/s², root f (B, n), M (B, n, n).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rmpcli.engine._jit import njit
+from rmpcli.engine.kinematics import Chain, fk_row
+from rmpcli.engine.leaves import (
+    barrier_1d,
+    damping_row,
+    goal_row,
+    joint_limit_row,
+    learned_energy_row,
+    learned_row,
+    obstacle_distance,
+    velocity_cap_row,
+)
+from rmpcli.engine.linalg import resolve_row
+
+KIND_ORDER = ("learned", "goal_attractor", "joint_limit", "damping", "velocity_cap", "collision")
+
+
+@dataclass
+class Program:
+    """Packed tree (see the module doc). Built with :class:`ProgramBuilder`."""
+
+    chain: Chain
+    names: list[str]
+    kinds: list[str]
+    arrays: tuple  # the tuple the kernels take (order: see ``_ARRAYS``)
+    rcond: float = 1e-10
+    leaf_index: dict[str, int] = field(default_factory=dict)
+
+    def mask(self, leaves=None) -> np.ndarray:
+        """``enable`` (n_leaves,) bool for the named leaves (None = all)."""
+        if leaves is None:
+            return np.ones(len(self.names), dtype=np.bool_)
+        out = np.zeros(len(self.names), dtype=np.bool_)
+        for n in leaves:
+            if n not in self.leaf_index:
+                raise KeyError(f"unknown leaf {n!r}; the tree's leaves are {self.names}")
+            out[self.leaf_index[n]] = True
+        return out
+
+
+_ARRAYS = ("S", "pt_frame", "pt_local", "lrn_i", "lrn_f", "lrn_ms", "lrn_tilt", "lrn_C", "lrn_b", "lrn_w",
+           "lrn_layers", "goal_i", "goal_f", "goal_off", "jl_lo", "jl_hi", "jl_p", "dm_p", "vc_lim", "vc_p",
+           "col_i", "col_prm", "col_bar", "sph_pt", "sph_rad")
+
+# lrn_i columns: point, centre offset, n centres, first layer row, n layers, has metric
+# lrn_f columns: gain (m/s²), damping (1/s), sigma (m), eta (1/m), metric scale (m), clamp, eps, goal shift (3, m)
+
+
+class ProgramBuilder:
+    """Collects leaves (``add_*``) and packs them into a :class:`Program` (:meth:`build`)."""
+
+    def __init__(self, chain: Chain, rcond: float = 1e-10) -> None:
+        self.chain = chain
+        self.rcond = float(rcond)
+        self._by_kind: dict[str, list] = {k: [] for k in KIND_ORDER}
+
+    def add_learned(self, name: str, point: int, centers, biases, tilt, sigma: float, eta: float, metric,
+                    gain: float, damping: float, goal_shift) -> None:
+        """``metric``: a :class:`~rmpcli.engine.metric.MetricPack` or None (identity metric)."""
+        self._by_kind["learned"].append((name, int(point), np.asarray(centers, np.float64).reshape(-1, 3),
+                                         np.asarray(biases, np.float64).reshape(-1),
+                                         np.asarray(tilt, np.float64).reshape(3), float(sigma), float(eta), metric,
+                                         float(gain), float(damping), np.asarray(goal_shift, np.float64).reshape(3)))
+
+    def add_goal(self, name: str, point: int, params: dict, goal, object_frame: bool, goal_shift=None) -> None:
+        off = np.asarray(goal, np.float64).reshape(3) + (0.0 if goal_shift is None else np.asarray(goal_shift))
+        row = [params[k] for k in ("gain", "alpha", "damping", "metric_scalar", "metric_length", "min_metric")]
+        self._by_kind["goal_attractor"].append((name, int(point), bool(object_frame), row, off))
+
+    def add_joint_limit(self, name: str, lower, upper, params: dict) -> None:
+        self._by_kind["joint_limit"].append((name, np.asarray(lower, np.float64), np.asarray(upper, np.float64),
+                                             _barrier_row(params)))
+
+    def add_damping(self, name: str, params: dict) -> None:
+        self._by_kind["damping"].append((name, [params["gain"], params["weight"]]))
+
+    def add_velocity_cap(self, name: str, limit, params: dict) -> None:
+        self._by_kind["velocity_cap"].append((name, np.asarray(limit, np.float64),
+                                              [params["gain"], params["weight"], params["max_ratio"]]))
+
+    def add_collision(self, name: str, shape: int, obstacle_params: np.ndarray, points, radii, params: dict) -> None:
+        prm = np.zeros(16)
+        prm[: len(obstacle_params)] = obstacle_params
+        self._by_kind["collision"].append((name, int(shape), prm, [int(p) for p in points],
+                                           [float(r) for r in radii], _barrier_row(params)))
+
+    def build(self) -> Program:
+        n = self.chain.n_joints
+        names: list[str] = []
+        kinds: list[str] = []
+        for k in KIND_ORDER:
+            for item in self._by_kind[k]:
+                names.append(item[0])
+                kinds.append(k)
+        if len(set(names)) != len(names):
+            raise ValueError(f"duplicate leaf names in {names}")
+        lr = self._by_kind["learned"]
+        lrn_i, lrn_f, ms, tilts, Cs, bs, ws, lays = [], [], [], [], [], [], [], []
+        c_off = l_off = w_off = 0
+        for (_, pt, C, b, tilt, sigma, eta, met, gain, damp, shift) in lr:
+            nl = 0 if met is None else met.layers.shape[0]
+            lrn_i.append([pt, c_off, C.shape[0], l_off, nl, 0 if met is None else 1])
+            lrn_f.append([gain, damp, sigma, eta, 1.0 if met is None else met.scale,
+                          1.0 if met is None else met.clamp, 0.0 if met is None else met.eps, *shift])
+            ms.append(np.zeros(3) if met is None else met.shift)
+            tilts.append(tilt)
+            Cs.append(C)
+            bs.append(b)
+            if met is not None:
+                lay = met.layers.copy()
+                lay[:, 2:] += w_off
+                lays.append(lay)
+                ws.append(met.w)
+                w_off += met.w.shape[0]
+            c_off += C.shape[0]
+            l_off += nl
+        gl = self._by_kind["goal_attractor"]
+        jl = self._by_kind["joint_limit"]
+        dm = self._by_kind["damping"]
+        vc = self._by_kind["velocity_cap"]
+        co = self._by_kind["collision"]
+        sph_pt: list[int] = []
+        sph_rad: list[float] = []
+        col_i = []
+        for (_, shape, _, pts, radii, _) in co:
+            col_i.append([shape, len(sph_pt), len(pts)])
+            sph_pt += pts
+            sph_rad += radii
+
+        def arr(rows, width, dtype=np.float64):
+            return np.ascontiguousarray(np.asarray(rows, dtype=dtype).reshape(-1, width))
+
+        a = {
+            "S": self.chain.S, "pt_frame": self.chain.point_frame, "pt_local": self.chain.point_local,
+            "lrn_i": arr(lrn_i, 6, np.int64), "lrn_f": arr(lrn_f, 10), "lrn_ms": arr(ms, 3),
+            "lrn_tilt": arr(tilts, 3), "lrn_C": arr(np.concatenate(Cs) if Cs else [], 3),
+            "lrn_b": np.ascontiguousarray(np.concatenate(bs) if bs else np.zeros(0)),
+            "lrn_w": np.ascontiguousarray(np.concatenate(ws) if ws else np.zeros(0)),
+            "lrn_layers": arr(np.concatenate(lays) if lays else [], 5, np.int64),
+            "goal_i": arr([[g[1], int(g[2])] for g in gl], 2, np.int64), "goal_f": arr([g[3] for g in gl], 6),
+            "goal_off": arr([g[4] for g in gl], 3),
+            "jl_lo": arr([j[1] for j in jl], n), "jl_hi": arr([j[2] for j in jl], n),
+            "jl_p": arr([j[3] for j in jl], 7), "dm_p": arr([d[1] for d in dm], 2),
+            "vc_lim": arr([v[1] for v in vc], n), "vc_p": arr([v[2] for v in vc], 3),
+            "col_i": arr(col_i, 3, np.int64), "col_prm": arr([c[2] for c in co], 16),
+            "col_bar": arr([c[5] for c in co], 7),
+            "sph_pt": np.asarray(sph_pt, dtype=np.int64), "sph_rad": np.asarray(sph_rad, dtype=np.float64),
+        }
+        arrays = tuple(a[k] for k in _ARRAYS)
+        return Program(self.chain, names, kinds, arrays, self.rcond, {nm: i for i, nm in enumerate(names)})
+
+
+def _barrier_row(p: dict) -> list[float]:
+    return [p[k] for k in ("active_distance", "min_distance", "weight", "gain", "damping", "epsilon",
+                           "switch_velocity")]
+
+
+# ---------------------------------------------------------------------------------------------
+# kernels
+
+
+@njit
+def _to_leaf(R, t, obj, x, xd, Jx, jd, off, y, yd, J, hh) -> None:
+    """Leaf coordinates of a point: object frame (Rᵀ(x − t) − off) or base frame (x − off)."""
+    n = Jx.shape[1]
+    if obj:
+        for i in range(3):
+            y[i] = R[0, i] * (x[0] - t[0]) + R[1, i] * (x[1] - t[1]) + R[2, i] * (x[2] - t[2]) - off[i]
+            yd[i] = R[0, i] * xd[0] + R[1, i] * xd[1] + R[2, i] * xd[2]
+            hh[i] = R[0, i] * jd[0] + R[1, i] * jd[1] + R[2, i] * jd[2]
+            for j in range(n):
+                J[i, j] = R[0, i] * Jx[0, j] + R[1, i] * Jx[1, j] + R[2, i] * Jx[2, j]
+    else:
+        for i in range(3):
+            y[i] = x[i] - off[i]
+            yd[i] = xd[i]
+            hh[i] = jd[i]
+            for j in range(n):
+                J[i, j] = Jx[i, j]
+
+
+@njit
+def _pullback(J, hh, fl, Ml, f, M) -> None:
+    """f += Jᵀ(fl − Ml hh), M += Jᵀ Ml J for a leaf of dimension m (J (m, n))."""
+    m, n = J.shape
+    g = np.empty(m)
+    for i in range(m):
+        s = fl[i]
+        for k in range(m):
+            s -= Ml[i, k] * hh[k]
+        g[i] = s
+    T = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            s = 0.0
+            for k in range(m):
+                s += Ml[i, k] * J[k, j]
+            T[i, j] = s
+    for j in range(n):
+        s = 0.0
+        for i in range(m):
+            s += J[i, j] * g[i]
+        f[j] += s
+        for l in range(j, n):
+            s = 0.0
+            for i in range(m):
+                s += J[i, j] * T[i, l]
+            M[j, l] += s
+            if l != j:
+                M[l, j] += s
+
+
+@njit
+def root_row(q, qd, R, t, en, A, f, M, X, XD, J, JD, want_energy) -> float:
+    """Root natural RMP (f (n,), M (n, n)) of the enabled leaves at (q, q̇); returns the summed
+    leaf energy when ``want_energy`` (else 0). X, XD (P, 3), J (P, 3, n), JD (P, 3) scratch."""
+    (S, ptf, ptl, lrn_i, lrn_f, lrn_ms, lrn_tilt, lrn_C, lrn_b, lrn_w, lrn_layers, goal_i, goal_f, goal_off,
+     jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, col_i, col_prm, col_bar, sph_pt, sph_rad) = A
+    n = q.shape[0]
+    fk_row(q, qd, S, ptf, ptl, X, XD, J, JD)
+    f[:] = 0.0
+    M[:, :] = 0.0
+    energy = 0.0
+    y = np.empty(3)
+    yd = np.empty(3)
+    hh = np.empty(3)
+    Jl = np.empty((3, n))
+    fl = np.empty(3)
+    Ml = np.empty((3, 3))
+    k = 0
+    for g in range(lrn_i.shape[0]):
+        if en[k]:
+            p, c0, nc, l0, nl, hm = lrn_i[g, 0], lrn_i[g, 1], lrn_i[g, 2], lrn_i[g, 3], lrn_i[g, 4], lrn_i[g, 5]
+            _to_leaf(R, t, True, X[p], XD[p], J[p], JD[p], lrn_f[g, 7:10], y, yd, Jl, hh)
+            C = lrn_C[c0:c0 + nc]
+            b = lrn_b[c0:c0 + nc]
+            lays = lrn_layers[l0:l0 + nl]
+            learned_row(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, lrn_w, lays, lrn_ms[g],
+                        lrn_f[g, 4], lrn_f[g, 5], lrn_f[g, 6], lrn_f[g, 0], lrn_f[g, 1], fl, Ml)
+            _pullback(Jl, hh, fl, Ml, f, M)
+            if want_energy:
+                energy += learned_energy_row(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, lrn_w,
+                                             lays, lrn_ms[g], lrn_f[g, 4], lrn_f[g, 5], lrn_f[g, 6], lrn_f[g, 0])
+        k += 1
+    for g in range(goal_i.shape[0]):
+        if en[k]:
+            p = goal_i[g, 0]
+            _to_leaf(R, t, goal_i[g, 1] == 1, X[p], XD[p], J[p], JD[p], goal_off[g], y, yd, Jl, hh)
+            e = goal_row(y, yd, goal_f[g], fl, Ml)
+            _pullback(Jl, hh, fl, Ml, f, M)
+            energy += e
+        k += 1
+    mdiag = np.zeros(n)
+    for g in range(jl_lo.shape[0]):
+        if en[k]:
+            energy += joint_limit_row(q, qd, jl_lo[g], jl_hi[g], jl_p[g], f, mdiag)
+        k += 1
+    for g in range(dm_p.shape[0]):
+        if en[k]:
+            energy += damping_row(qd, dm_p[g, 0], dm_p[g, 1], f, mdiag)
+        k += 1
+    for g in range(vc_lim.shape[0]):
+        if en[k]:
+            energy += velocity_cap_row(qd, vc_lim[g], vc_p[g, 0], vc_p[g, 1], vc_p[g, 2], f, mdiag)
+        k += 1
+    for i in range(n):
+        M[i, i] += mdiag[i]
+    grad = np.empty(3)
+    jr = np.empty(n)
+    for g in range(col_i.shape[0]):
+        if en[k]:
+            shape, s0, ns = col_i[g, 0], col_i[g, 1], col_i[g, 2]
+            for s in range(s0, s0 + ns):
+                p = sph_pt[s]
+                d, curv = obstacle_distance(shape, col_prm[g], X[p], XD[p], grad)
+                sd = grad[0] * XD[p, 0] + grad[1] * XD[p, 1] + grad[2] * XD[p, 2]
+                h2 = grad[0] * JD[p, 0] + grad[1] * JD[p, 1] + grad[2] * JD[p, 2] + curv
+                fb, mb, e = barrier_1d(d - sph_rad[s], sd, col_bar[g])
+                energy += e
+                fb -= mb * h2
+                for j in range(n):
+                    jr[j] = grad[0] * J[p, 0, j] + grad[1] * J[p, 1, j] + grad[2] * J[p, 2, j]
+                for j in range(n):
+                    f[j] += jr[j] * fb
+                    for l in range(n):
+                        M[j, l] += mb * jr[j] * jr[l]
+        k += 1
+    return energy if want_energy else 0.0
+
+
+@njit
+def root_batch(Q, QD, R, t, en, A):
+    """Root f (B, n), M (B, n, n) of the enabled leaves."""
+    b, n = Q.shape
+    P = A[1].shape[0]
+    X, XD, J, JD = np.empty((P, 3)), np.empty((P, 3)), np.empty((P, 3, n)), np.empty((P, 3))
+    F = np.empty((b, n))
+    Ms = np.empty((b, n, n))
+    one = R.shape[0] == 1
+    for r in range(b):
+        i = 0 if one else r
+        root_row(Q[r], QD[r], R[i], t[i], en, A, F[r], Ms[r], X, XD, J, JD, False)
+    return F, Ms
+
+
+@njit
+def qdd_batch(Q, QD, R, t, en, A, rcond, out) -> None:
+    """q̈ (B, n) into ``out``: the enabled leaves' root RMP resolved per row."""
+    b, n = Q.shape
+    P = A[1].shape[0]
+    X, XD, J, JD = np.empty((P, 3)), np.empty((P, 3)), np.empty((P, 3, n)), np.empty((P, 3))
+    f = np.empty(n)
+    M = np.empty((n, n))
+    one = R.shape[0] == 1
+    for r in range(b):
+        i = 0 if one else r
+        root_row(Q[r], QD[r], R[i], t[i], en, A, f, M, X, XD, J, JD, False)
+        resolve_row(f, M, rcond, out[r])
+
+
+@njit
+def energy_batch(Q, QD, R, t, en, A):
+    """Σ_leaves (½ ẏᵀGẏ + Φ(y)) (B,): the tree's Lyapunov function."""
+    b, n = Q.shape
+    P = A[1].shape[0]
+    X, XD, J, JD = np.empty((P, 3)), np.empty((P, 3)), np.empty((P, 3, n)), np.empty((P, 3))
+    f = np.empty(n)
+    M = np.empty((n, n))
+    E = np.empty(b)
+    one = R.shape[0] == 1
+    for r in range(b):
+        i = 0 if one else r
+        E[r] = root_row(Q[r], QD[r], R[i], t[i], en, A, f, M, X, XD, J, JD, True)
+    return E

@@ -1,1 +1,0 @@
-"""RMP algebra and leaf policies in torch (batched: every state is (B, n))."""

@@ -1,0 +1,56 @@
+"""Thread pools, set on purpose: every stage's problems are small, so one thread is the default.
+
+On a 2-core machine that another job shares, torch's default thread count made ``fit-potential`` 8x
+slower (75 s vs 9.7 s): the pools spin against each other. :func:`apply` limits, to ``n`` threads,
+torch's intra-op pool, the BLAS/OpenMP pools of numpy and scipy (threadpoolctl) and numba's pool,
+and sets ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` and
+``NUMBA_NUM_THREADS`` for libraries loaded later and for child processes. The ``rmp`` command calls
+it with the config key ``threads`` (default 1; e.g. ``rmp run threads=2``) before any stage runs;
+``RMP_THREADS`` sets the default the command starts with. The engine's kernels themselves never
+start a thread: :func:`rmpcli.load_policy` runs on the calling thread whatever these settings are.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+_limits = None  # the global threadpoolctl limit, kept alive
+
+
+def default_threads() -> int:
+    try:
+        return max(1, int(os.environ.get("RMP_THREADS", "1")))
+    except ValueError:
+        return 1
+
+
+def set_env_defaults(n: int | None = None) -> None:
+    """Before heavy imports: the pools' sizes for libraries not loaded yet (existing values kept)."""
+    n = default_threads() if n is None else int(n)
+    for k in _ENV:
+        os.environ.setdefault(k, str(n))
+
+
+def apply(n: int) -> None:
+    """Limit torch, BLAS/OpenMP and numba to ``n`` threads now (see the module doc)."""
+    global _limits
+    n = int(n)
+    for k in _ENV:
+        os.environ[k] = str(n)
+    if "torch" in sys.modules:
+        import torch
+
+        if torch.get_num_threads() != n:
+            torch.set_num_threads(n)
+    try:
+        from threadpoolctl import threadpool_limits
+
+        _limits = threadpool_limits(limits=n)
+    except ImportError:  # BLAS keeps the size OPENBLAS_NUM_THREADS gave it at load
+        pass
+    if "numba" in sys.modules:
+        import numba
+
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]

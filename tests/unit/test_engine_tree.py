@@ -1,0 +1,267 @@
+"""RMPflow in the engine (rmpcli.engine.tree) and the policy a user loads (rmpcli.policy.Policy).
+
+Pullbacks are checked against an independent assembly: each leaf's own (f, M) from its kernel,
+the task map's Jacobian and J̇q̇ by finite differences of forward-kinematics positions, and
+f_r = Σ Jᵀ(f − M J̇q̇), M_r = Σ JᵀMJ in numpy. The whole tree's energy must not rise along RK4
+rollouts; the API must keep shapes, array types and dtypes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from helpers import rk4
+
+from rmpcli.bench.synthetic import READY_Q, synthetic_policy
+from rmpcli.engine.leaves import barrier_1d, goal_row, learned_row
+from rmpcli.policy import build_policy, validate_tree_spec
+from rmpcli.robots.panda import PandaModel
+
+
+@pytest.fixture(scope="module")
+def policy():
+    model = PandaModel.from_config({})
+    x = model.forward(np.asarray([READY_Q]))[0][0, model.n_control_points + 6]  # a collision sphere on link5
+    pole = {"shape": "cylinder", "center": (x + [0.0, 0.2, 0.0]).tolist(), "axis": [1.0, 0.0, 0.0], "radius": 0.03,
+            "half_length": 0.1}
+    return synthetic_policy(obstacles={"pole": pole}, extra_leaves={
+        "reach": {"type": "goal_attractor", "point": "finger_left", "goal": [0.45, 0.05, 0.35], "frame": "base"},
+        "caps": {"type": "velocity_cap"}})
+
+
+def _states(rng, n=8):
+    return np.asarray(READY_Q) + rng.normal(0, 0.2, (n, 7)), rng.normal(0, 0.5, (n, 7))
+
+
+def _fd_map(fn, q, qd, h=1e-6, h2=1e-4):
+    """y = fn(q) (B, m): its Jacobian (B, m, 7) and J̇q̇ = d²/dt² y(q + t q̇) by central differences."""
+    J = np.stack([(fn(q + h * e) - fn(q - h * e)) / (2 * h) for e in np.eye(7)], -1)
+    jd = (fn(q + h2 * qd) - 2 * fn(q) + fn(q - h2 * qd)) / h2**2
+    return J, jd
+
+
+def _pull(J, jd, f, M):
+    g = f - np.einsum("bij,bj->bi", M, jd)
+    return np.einsum("bij,bi->bj", J, g), np.einsum("bki,bkl,blj->bij", J, M, J)
+
+
+def test_goal_collision_and_learned_pullbacks_match_an_independent_assembly(policy):
+    rng = np.random.default_rng(0)
+    q, qd = _states(rng)
+    chain = policy.model.chain
+    names = policy.model.point_names
+
+    def pts(qq):
+        return chain.forward(qq)[0]
+
+    # goal attractor on finger_left, base frame: y = x − goal
+    k = names.index("finger_left")
+    spec = policy.spec["leaves"]["reach"]
+    goal = np.asarray(spec["goal"])
+    J, jd = _fd_map(lambda qq: pts(qq)[:, k] - goal, q, qd)
+    y, yd = pts(q)[:, k] - goal, np.einsum("bij,bj->bi", J, qd)
+    p = np.array([spec[n] for n in ("gain", "alpha", "damping", "metric_scalar", "metric_length", "min_metric")])
+    f, M = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
+    for b in range(len(q)):
+        goal_row(y[b], yd[b], p, f[b], M[b])
+    ref = _pull(J, jd, f, M)
+    got = policy.root_rmp(q, qd, leaves=["reach"])
+    for a, r in zip(got, ref, strict=True):
+        np.testing.assert_allclose(a, r, rtol=1e-5, atol=1e-5 * np.abs(r).max())
+
+    # collision of every collision sphere with the pole (cylinder): y_s = d(x_s) − r_s, summed
+    from rmpcli.engine.leaves import obstacle_distance
+    from rmpcli.engine.registry import pack_obstacle
+
+    shape, prm = pack_obstacle(policy.spec["obstacles"]["pole"])
+    prm = np.r_[prm, np.zeros(16 - len(prm))]
+    cspec = policy.spec["leaves"]["avoid_pole"]
+    bar = np.array([cspec[n] for n in ("active_distance", "min_distance", "weight", "gain", "damping", "epsilon",
+                                       "switch_velocity")])
+    f_r, M_r = np.zeros((len(q), 7)), np.zeros((len(q), 7, 7))
+    ncp = policy.model.n_control_points
+    for s, rad in enumerate(policy.model.sphere_radii):
+        def dist(qq, s=s, rad=rad):
+            x = pts(qq)[:, ncp + s]
+            g = np.empty(3)
+            return np.array([[obstacle_distance(shape, prm, xi, np.zeros(3), g)[0] - rad] for xi in x])
+        J, jd = _fd_map(dist, q, qd)
+        d = dist(q)
+        dd = np.einsum("bij,bj->bi", J, qd)
+        fm = np.array([barrier_1d(d[b, 0], dd[b, 0], bar)[:2] for b in range(len(q))])
+        a, m = _pull(J, jd, fm[:, :1], fm[:, 1][:, None, None])
+        f_r += a
+        M_r += m
+    got = policy.root_rmp(q, qd, leaves=["avoid_pole"])
+    assert np.abs(M_r).max() > 0  # the pole is within reach of some sphere
+    np.testing.assert_allclose(got[0], f_r, rtol=1e-4, atol=1e-4 * (np.abs(f_r).max() + 1e-9))
+    np.testing.assert_allclose(got[1], M_r, rtol=1e-4, atol=1e-4 * (np.abs(M_r).max() + 1e-9))
+
+    # learned leaf on the gripper, object frame: y = Rᵀ(x − t) − shift
+    T = policy.object_pose[0]
+    a = policy.program.arrays
+    names_arr = dict(zip(("S", "pt_frame", "pt_local", "lrn_i", "lrn_f", "lrn_ms", "lrn_tilt", "lrn_C", "lrn_b",
+                          "lrn_w", "lrn_layers"), a[:11], strict=False))
+    g0 = policy.program.leaf_index["gripper"]
+    li, lf = names_arr["lrn_i"][g0], names_arr["lrn_f"][g0]
+    kp, c0, nc, l0, nl = li[:5]
+    shift = lf[7:10]
+
+    def ymap(qq):
+        return (pts(qq)[:, kp] - T[:3, 3]) @ T[:3, :3] - shift
+    J, jd = _fd_map(ymap, q, qd)
+    y, yd = ymap(q), np.einsum("bij,bj->bi", J, qd)
+    f, M = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
+    for b in range(len(q)):
+        learned_row(y[b], yd[b], names_arr["lrn_C"][c0:c0 + nc], names_arr["lrn_b"][c0:c0 + nc],
+                    names_arr["lrn_tilt"][g0], lf[2], lf[3], True, names_arr["lrn_w"],
+                    names_arr["lrn_layers"][l0:l0 + nl], names_arr["lrn_ms"][g0], lf[4], lf[5], lf[6], lf[0], lf[1],
+                    f[b], M[b])
+    ref = _pull(J, jd, f, M)
+    got = policy.root_rmp(q, qd, leaves=["gripper"])
+    for a_, r in zip(got, ref, strict=True):
+        np.testing.assert_allclose(a_, r, rtol=1e-4, atol=1e-4 * np.abs(r).max())
+
+
+def test_the_root_is_the_sum_of_its_leaves_and_resolve_solves_it(policy):
+    q, qd = _states(np.random.default_rng(1))
+    f, M = policy.root_rmp(q, qd)
+    parts = [policy.root_rmp(q, qd, leaves=[n]) for n in policy.leaf_names]
+    np.testing.assert_allclose(f, sum(p[0] for p in parts), rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(M, sum(p[1] for p in parts), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(policy(q, qd), np.linalg.solve(M, f[..., None])[..., 0], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(policy.resolve(f, M), policy(q, qd), rtol=1e-12, atol=1e-12)
+
+
+def test_the_object_pose_moves_the_learned_goals(policy):
+    """Energy at rest of the learned gripper leaf = gain·Φ(y), y from FK and the pose in numpy."""
+    from rmpcli.io import read_artifact  # noqa: F401  (only the arrays of the program are used)
+
+    q = np.asarray(READY_Q)[None] + 0.05
+    g0 = policy.program.leaf_index["gripper"]
+    a = policy.program.arrays
+    li, lf = a[3][g0], a[4][g0]
+    from rmpcli.learn.potential import Potential
+
+    pot = Potential(a[7][li[1]:li[1] + li[2]], a[8][li[1]:li[1] + li[2]], lf[2], lf[3], a[6][g0])
+    x = policy.model.forward(q)[0][0, li[0]]
+    base = policy.object_pose[0]
+    for shift in ([0.0, 0.0, 0.0], [0.05, -0.02, 0.03]):
+        T = base.copy()
+        T[:3, 3] += shift
+        policy.set_object_pose(T)
+        y = (x - T[:3, 3]) @ T[:3, :3] - lf[7:10]
+        np.testing.assert_allclose(policy.energy(q, np.zeros((1, 7)), leaves=["gripper"]),
+                                   lf[0] * pot.value(y[None]), rtol=1e-12)
+    # one pose per row = each row evaluated with its own pose
+    T2 = np.stack([base, T])
+    qq, qdd = np.repeat(q, 2, 0), np.full((2, 7), 0.1)
+    both = policy(qq, qdd, object_pose=T2)
+    np.testing.assert_allclose(both[0], policy(q, qdd[:1], object_pose=base)[0], rtol=1e-12)
+    np.testing.assert_allclose(both[1], policy(q, qdd[:1], object_pose=T)[0], rtol=1e-12)
+    policy.set_object_pose(base)
+
+
+def test_energy_never_increases_along_rk4_rollouts_of_every_leaf_type(policy):
+    rng = np.random.default_rng(2)
+    q, qd = _states(rng, 6)
+    q = np.clip(q, policy.model.lower + 0.05, policy.model.upper - 0.05)  # starts inside every barrier
+    energies = [policy.energy(q, qd)]
+    rk4(policy, q, qd, 1e-3, 400, record=lambda a, b: energies.append(policy.energy(a, b)))
+    e = np.stack(energies)
+    assert np.isfinite(e).all()
+    assert np.diff(e, axis=0).max() <= 1e-6 * np.abs(e).max()
+    assert (e[-1] < e[0]).all()
+
+
+def test_the_api_keeps_shapes_array_types_and_dtypes(policy):
+    q, qd = _states(np.random.default_rng(3), 4)
+    ref = policy(q, qd)
+    assert ref.shape == (4, 7) and ref.dtype == np.float64
+    one = policy(q[0], qd[0])
+    assert one.shape == (7,)
+    np.testing.assert_allclose(one, ref[0], rtol=1e-14)
+    np.testing.assert_allclose(policy(q.tolist(), qd.tolist()), ref, rtol=1e-14)
+    f32 = policy(q.astype(np.float32), qd.astype(np.float32))
+    assert f32.dtype == np.float32
+    t = policy(torch.as_tensor(q), torch.as_tensor(qd))
+    assert isinstance(t, torch.Tensor) and t.dtype == torch.float64
+    np.testing.assert_allclose(t.numpy(), ref, rtol=1e-14)
+    t32 = policy(torch.as_tensor(q[0], dtype=torch.float32), torch.as_tensor(qd[0], dtype=torch.float32))
+    assert t32.dtype == torch.float32 and t32.shape == (7,)
+    with pytest.raises(ValueError, match="shape"):
+        policy(q[:, :6], qd[:, :6])
+    with pytest.raises(ValueError, match="shape of q"):
+        policy(q, qd[:2])
+    with pytest.raises(ValueError, match="rows"):
+        policy(q[:3], qd[:3], object_pose=np.repeat(np.eye(4)[None], 2, 0))
+    policy.set_object_pose(policy.default_pose)
+
+
+def test_a_hand_designed_policy_builds_from_a_spec_without_learned_leaves():
+    model = PandaModel.from_config({})
+    spec = validate_tree_spec({"leaves": {"limits": {"type": "joint_limit"}, "damping": {"type": "damping"}}},
+                              control_points=model.point_names[:3], n_spheres=model.n_spheres, subtasks=None)
+    pol = build_policy(spec, model, {}, np.eye(4))
+    q = (model.lower + model.upper) / 2
+    np.testing.assert_allclose(pol(q, np.zeros(7)), np.zeros(7), atol=1e-12)  # at rest, far from the limits
+    assert pol.learned_leaves == [] and pol.leaf_kind("limits") == "joint_limit"
+
+
+def _hand_policy(model, leaves: dict, obstacles: dict | None = None):
+    spec = validate_tree_spec({"leaves": leaves, "obstacles": obstacles or {}},
+                              control_points=model.point_names[:3], n_spheres=model.n_spheres, subtasks=None)
+    return build_policy(spec, model, {}, np.eye(4))
+
+
+def test_the_joint_limit_barrier_stops_a_joint_thrown_at_its_limit():
+    from rmpcli.engine.integrate import robot_steps
+
+    model = PandaModel.from_config({})
+    pol = _hand_policy(model, {"limits": {"type": "joint_limit"}, "damping": {"type": "damping", "gain": 0.0}})
+    q0 = np.tile((model.lower + model.upper) / 2, (3, 1))
+    q0[:, 3] = model.upper[3] - 0.25  # joint 4, 0.25 rad below its limit, thrown at it at 0.5, 1, 2 rad/s
+    q, qd = q0.copy(), np.zeros((3, 7))
+    qd[:, 3] = [0.5, 1.0, 2.0]
+    alive, code = np.ones(3, dtype=bool), np.zeros(3, dtype=np.int64)
+    stop, horizon = np.full(3, 2.0), np.full(3, 2.0)
+    mm, mr = np.full(3, np.inf), np.zeros(3)
+    F, Mz = np.zeros((3, 7)), np.zeros((3, 7, 7))
+    robot_steps(q, qd, alive, code, stop, horizon, 0, 2000, 1e-3, 20, 1, pol._R, pol._t, pol.program.mask([]),
+                np.stack([pol.program.mask(None)] * 3), pol.program.arrays, pol.rcond, model.lower, model.upper,
+                np.full(7, 10.0), F.copy(), Mz.copy(), F.copy(), Mz.copy(), mm, mr)
+    assert (code == 0).all() and (mm > 0).all()  # never reached the limit
+    assert (mm < 0.2).all()  # it did move toward it
+
+
+def test_collision_avoidance_keeps_every_sphere_out_of_an_obstacle_on_the_way_to_a_goal():
+    from rmpcli.engine.leaves import obstacle_distance
+    from rmpcli.engine.registry import pack_obstacle
+    from rmpcli.sim.robot import rollout_robot
+
+    model = PandaModel.from_config({})
+    x0 = model.forward(np.asarray([READY_Q]))[0][0, 0]
+    goal = x0 + [0.0, 0.35, 0.0]
+    ball = {"shape": "sphere", "center": (x0 + [0.0, 0.17, 0.0]).tolist(), "radius": 0.04}
+    leaves = {"reach": {"type": "goal_attractor", "point": "gripper", "goal": goal.tolist(), "frame": "base"},
+              "avoid": {"type": "collision", "obstacle": "ball"}, "limits": {"type": "joint_limit"},
+              "damping": {"type": "damping"}}
+    free = _hand_policy(model, {k: v for k, v in leaves.items() if k != "avoid"})
+    pol = _hand_policy(model, leaves, {"ball": ball})
+    q0 = np.asarray(READY_Q)[None]
+    shape, prm = pack_obstacle(ball)
+    prm = np.r_[prm, np.zeros(16 - len(prm))]
+
+    def min_clearance(ro):
+        q = ro.q[0][np.isfinite(ro.q[0]).all(1)]
+        x = model.forward(q)[0][:, model.n_control_points:]
+        g = np.empty(3)
+        d = np.array([[obstacle_distance(shape, prm, xs, np.zeros(3), g)[0] for xs in row] for row in x])
+        return float((d - model.sphere_radii).min())
+
+    kw = {"record_every": 5}
+    hit = rollout_robot(free, q0, np.eye(4)[None], np.array([4.0]), **kw)
+    ok = rollout_robot(pol, q0, np.eye(4)[None], np.array([4.0]), **kw)
+    assert min_clearance(hit) < 0  # without the leaf the arm goes through the ball
+    assert min_clearance(ok) > 0
