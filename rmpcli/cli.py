@@ -6,7 +6,6 @@ Heavy libraries are imported inside the commands so that ``rmp --help`` stays fa
 
 from __future__ import annotations
 
-import json
 import logging
 import sys
 from pathlib import Path
@@ -174,7 +173,8 @@ def bench(
     suite: str = typer.Argument("lasa", help="lasa: all 26 LASA shapes with the GMR and DMP baselines; "
                                 "franka: the drawer and door experiments and ablations on the simulated Panda; "
                                 "smoke: the CI batch (smoke runs + reports + thresholds); perf: policy latency/"
-                                "throughput, pipeline and rollout timings"),
+                                "throughput (idle and busy), pipeline and rollout timings; loop: the policy in a "
+                                "Python loop paced to 1 kHz"),
     out: Path | None = typer.Option(None, "--out", help="Markdown report to write (default "
                                     "docs/benchmarks/<suite>.md)"),
     shapes_: str | None = typer.Option(None, "--shapes", help="lasa: comma-separated subset of shapes"),
@@ -186,20 +186,28 @@ def bench(
     seeds: str | None = typer.Option(None, "--seeds", help="extra seeds, run-to-run variation (franka: the "
                                      "demo-start runs, default 1,2,3,4,5; lasa: rmp on every shape, default "
                                      "1,2); 'none' for none"),
+    policy: Path | None = typer.Option(None, "--policy", help="perf, loop: a policy.h5 (default: the drawer "
+                                       "pipeline's, run first by perf; loop: the synthetic drawer-sized tree)"),
+    duration: float = typer.Option(60.0, "--duration", help="loop: seconds per variant (s)"),
     overrides: list[str] | None = typer.Argument(None, help="Hydra overrides for rmp's own runs"),
 ) -> None:
     """Benchmarks (writes JSON next to the Markdown report)."""
     _setup_logging(False, True)
-    if suite not in ("lasa", "franka", "smoke", "perf"):
-        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka, smoke, perf")
-    if suite == "perf":
-        from rmpcli.bench.perf import pipeline_markdown, pipeline_timings, run_perf_bench
+    if suite not in ("lasa", "franka", "smoke", "perf", "loop"):
+        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka, smoke, perf, loop")
+    if suite in ("perf", "loop"):
+        from rmpcli.bench.perf import pipeline_timings, run_perf_bench, write_performance
 
         out = out or Path("docs/benchmarks/performance.md")
-        res = run_perf_bench(out)
-        pipe = pipeline_timings(Path("outputs/bench/perf/drawer_closing"))
-        out.write_text(out.read_text() + pipeline_markdown(pipe))
-        out.with_suffix(".json").write_text(json.dumps({**res, "pipeline": pipe}, indent=1))
+        if suite == "perf":
+            run = Path("outputs/bench/perf/drawer_closing")
+            pipe = pipeline_timings(run) if policy is None else None
+            res = run_perf_bench(out, policy or run / "05_build_tree" / "policy.h5")
+            write_performance(out, perf=res, pipeline=pipe)
+        else:
+            from rmpcli.bench.loop import run_loop_bench
+
+            write_performance(out, loop=run_loop_bench(policy, duration_s=duration))
         typer.echo(out.read_text())
         return
     if suite == "smoke":  # the CI batch: a folder of runs and reports, thresholds enforced

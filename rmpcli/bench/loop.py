@@ -1,9 +1,10 @@
 """``rmp bench loop``: the policy a user loads, called from a Python loop paced to wall-clock 1 kHz.
 
-Each tick waits for its deadline on a fixed grid (``time.sleep`` until ~300 µs before it, then a
-spin on ``time.perf_counter``), evaluates the policy on the current state and integrates it
-(semi-implicit Euler at the tick period: a kinematic robot, so the states are the ones the
-policy itself produces, from a demonstration start). Two variants:
+Each tick waits for its deadline on a fixed grid — ``spin``: busy-waiting on ``time.perf_counter``
+(a real-time loop on its own core); ``sleep``: ``time.sleep`` until ~300 µs before it, then a
+spin (the core is free in between, the cache and clock cool down) — evaluates the policy on the
+current state and integrates it (semi-implicit Euler at the tick period: a kinematic robot, so
+the states are the ones the policy itself produces, from a demonstration start). Two variants:
 
 - ``full``: ``policy(q, qd)`` — the whole tree — every tick;
 - ``split``: the learned leaves' root RMP (``policy.root_rmp(q, qd, leaves=learned)``) every
@@ -22,7 +23,7 @@ import numpy as np
 
 
 def paced_loop(policy, q0: np.ndarray, *, duration_s: float, rate_hz: float = 1000.0, variant: str = "full",
-               learned_every: int = 20, pose=None) -> dict:
+               learned_every: int = 20, pose=None, wait: str = "spin") -> dict:
     """Run one variant (see the module doc); returns its statistics."""
     period = 1.0 / rate_hz
     n = int(round(duration_s * rate_hz))
@@ -32,9 +33,13 @@ def paced_loop(policy, q0: np.ndarray, *, duration_s: float, rate_hz: float = 10
     qd = np.zeros(7)
     if pose is not None:
         policy.set_object_pose(pose)
+    # warm every call the loop makes (kernels loaded, masks cached) before the clock starts
+    fl, ml = policy.root_rmp(q, qd, leaves=learned)
+    fh, mh = policy.root_rmp(q, qd, leaves=hand)
+    policy.resolve(fl + fh, ml + mh)
+    policy(q, qd)
     work = np.empty(n)
     late = np.empty(n)
-    fl = ml = None
     misses = 0
     t_tick = time.perf_counter() + 0.01
     for k in range(n):
@@ -43,7 +48,7 @@ def paced_loop(policy, q0: np.ndarray, *, duration_s: float, rate_hz: float = 10
             rest = t_tick - now
             if rest <= 0:
                 break
-            if rest > 3e-4:
+            if wait == "sleep" and rest > 3e-4:
                 time.sleep(rest - 3e-4)
         start = time.perf_counter()
         if variant == "full":
@@ -62,7 +67,8 @@ def paced_loop(policy, q0: np.ndarray, *, duration_s: float, rate_hz: float = 10
             misses += 1
         t_tick += period
     us, lus = work * 1e6, late * 1e6
-    return {"variant": variant, "ticks": n, "rate_hz": rate_hz, "missed": int(misses), "missed_frac": misses / n,
+    return {"variant": variant, "wait": wait, "ticks": n, "rate_hz": rate_hz, "missed": int(misses),
+            "missed_frac": misses / n,
             "work_p50_us": float(np.percentile(us, 50)), "work_p99_us": float(np.percentile(us, 99)),
             "work_max_us": float(us.max()), "jitter_p50_us": float(np.percentile(lus, 50)),
             "jitter_p99_us": float(np.percentile(lus, 99)), "jitter_max_us": float(lus.max()),
@@ -91,8 +97,8 @@ def run_loop_bench(policy_path=None, *, duration_s: float = 60.0, rate_hz: float
     res = {"meta": {"policy": str(policy_path) if policy_path else "synthetic", "cpu": cpu_model(),
                     "platform": platform.platform(), "python": platform.python_version(),
                     "duration_s": duration_s, "leaves": policy.leaf_names},
-           "variants": [paced_loop(policy, q0, duration_s=duration_s, rate_hz=rate_hz, variant=v)
-                        for v in ("full", "split")]}
+           "variants": [paced_loop(policy, q0, duration_s=duration_s, rate_hz=rate_hz, variant=v, wait=w)
+                        for w in ("spin", "sleep") for v in ("full", "split")]}
     return res
 
 
@@ -100,13 +106,14 @@ def loop_markdown(res: dict) -> str:
     m = res["meta"]
     lines = ["", "## Real-time loop (`rmp bench loop`)", "",
              f"A Python loop paced to wall-clock {res['variants'][0]['rate_hz']:.0f} Hz for {m['duration_s']:.0f} s "
-             f"per variant (sleep, then spin to each deadline on a fixed grid), policy {m['policy']}, integrating "
-             "its own q̈ (kinematic robot). full = `policy(q, qd)` every tick; split = learned leaves at 50 Hz "
-             "held + hand-designed leaves every tick + `policy.resolve`.", "",
-             "| variant | ticks | missed deadlines | work p50 (µs) | p99 (µs) | max (µs) | jitter p50 (µs) | "
-             "p99 (µs) | max (µs) |", "|---|---|---|---|---|---|---|---|---|"]
+             f"per variant (spin, or sleep then spin, to each deadline on a fixed grid), policy {m['policy']}, "
+             "integrating its own q̈ (kinematic robot). full = `policy(q, qd)` every tick; split = learned "
+             "leaves at 50 Hz held + hand-designed leaves every tick + `policy.resolve`.", "",
+             "| wait | variant | ticks | missed deadlines | work p50 (µs) | p99 (µs) | max (µs) | jitter p50 (µs) | "
+             "p99 (µs) | max (µs) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for v in res["variants"]:
-        lines.append(f"| {v['variant']} | {v['ticks']} | {v['missed']} ({100 * v['missed_frac']:.3f} %) | "
+        lines.append(f"| {v['wait']} | {v['variant']} | {v['ticks']} | "
+                     f"{v['missed']} ({100 * v['missed_frac']:.3f} %) | "
                      f"{v['work_p50_us']:.1f} | {v['work_p99_us']:.1f} | {v['work_max_us']:.0f} | "
                      f"{v['jitter_p50_us']:.1f} | {v['jitter_p99_us']:.1f} | {v['jitter_max_us']:.0f} |")
     lines.append("")

@@ -131,11 +131,40 @@ def run_perf_bench(out_md: Path, policy_path: str | Path | None = None, *, n_cal
             "python": platform.python_version(), "numpy": np.__version__, "numba": _version("numba"),
             "policy": str(policy_path) if policy_path else "synthetic", "leaves": policy.leaf_names,
             "seed": seed, "load_and_first_call_s": load_s, "busy_processes": busy}
-    result = {"meta": meta, "runs": runs}
+    return {"meta": meta, "runs": runs}
+
+
+_MARKER = "<!-- hand-written notes below this line are kept when the bench reruns -->"
+
+
+def write_performance(out_md: Path, **parts) -> dict:
+    """Merge ``parts`` (perf=..., pipeline=..., loop=...) into ``out_md``'s JSON and rewrite the
+    Markdown from every part present, keeping the hand-written tail below the marker."""
+    out_md = Path(out_md)
+    js = out_md.with_suffix(".json")
+    try:
+        data = json.loads(js.read_text())
+        if "perf" not in data and "pipeline" not in data and "loop" not in data:
+            data = {}
+    except (OSError, ValueError):
+        data = {}
+    data.update({k: v for k, v in parts.items() if v is not None})
+    tail = ""
+    if out_md.exists() and _MARKER in out_md.read_text():
+        tail = out_md.read_text().split(_MARKER, 1)[1]
+    from rmpcli.bench.loop import loop_markdown
+
+    text = ""
+    if "perf" in data:
+        text += markdown(data["perf"])
+    if "pipeline" in data:
+        text += pipeline_markdown(data["pipeline"])
+    if "loop" in data:
+        text += loop_markdown(data["loop"])
     out_md.parent.mkdir(parents=True, exist_ok=True)
-    out_md.with_suffix(".json").write_text(json.dumps(result, indent=1))
-    out_md.write_text(markdown(result))
-    return result
+    js.write_text(json.dumps(data, indent=1))
+    out_md.write_text(text + "\n" + _MARKER + (tail or "\n"))
+    return data
 
 
 def _version(mod: str) -> str | None:

@@ -37,8 +37,8 @@ def _origin4(origin: Any) -> np.ndarray:
     out = np.eye(4)
     if origin is None:
         return out
-    r, p, y = (float(v) for v in (origin.rpy if origin.rpy is not None else (0.0, 0.0, 0.0)))
-    xyz = origin.xyz if origin.xyz is not None else (0.0, 0.0, 0.0)
+    r, p, y = (float(v) for v in origin.rpy)
+    xyz = origin.xyz
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
     out[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                    [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
@@ -48,16 +48,10 @@ def _origin4(origin: Any) -> np.ndarray:
 
 
 def parse_urdf(text: str) -> Any:
-    """The URDF object of ``text`` (pytorch-kinematics' parser, unknown tags ignored)."""
-    from pytorch_kinematics.urdf_parser_py import urdf as pk_urdf
-    from pytorch_kinematics.urdf_parser_py.xml_reflection import core as xml_core
+    """The URDF robot of ``text`` (:func:`rmpcli.robots.urdf.parse_urdf`)."""
+    from rmpcli.robots.urdf import parse_urdf as _parse
 
-    saved = xml_core.on_error
-    xml_core.on_error = lambda message: None  # the Panda URDF has tags the parser does not know
-    try:
-        return pk_urdf.URDF.from_xml_string(text)
-    finally:
-        xml_core.on_error = saved
+    return _parse(text)
 
 
 class Chain:

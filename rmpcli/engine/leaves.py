@@ -340,3 +340,42 @@ def obstacle_distance(shape, p, x, xd, grad):
     for i in range(3):
         grad[i] = R[3 * i] * gl[0] + R[3 * i + 1] * gl[1] + R[3 * i + 2] * gl[2]
     return d, curv
+
+
+@njit
+def learned_accel_energy_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, mshift, scale, clamp, eps,
+                             gain, damp, a) -> float:
+    """:func:`learned_accel_row` into ``a`` and the energy ½ẏᵀMẏ + kΦ (returned) at the same state,
+    sharing one potential and one metric evaluation (the point rollouts need both every step)."""
+    m = y.shape[0]
+    grad = np.empty(m)
+    pot = value_grad_row(y, C, bias, tilt, sigma, eta, grad)
+    if not has_metric:
+        ke = 0.0
+        for i in range(m):
+            a[i] = -gain * grad[i] - damp * yd[i]
+            ke += yd[i] * yd[i]
+        return 0.5 * ke + gain * pot
+    L = np.empty((m, m))
+    xi = np.empty(m)
+    metric_row(y, yd, w, layers, mshift, scale, clamp, eps, True, L, xi)
+    z = np.empty(m)
+    for i in range(m):  # L z = k∇Φ + ξ
+        s = gain * grad[i] + xi[i]
+        for k in range(i):
+            s -= L[i, k] * z[k]
+        z[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):  # Lᵀ a' = z
+        s = z[i]
+        for k in range(i + 1, m):
+            s -= L[k, i] * a[k]
+        a[i] = s / L[i, i]
+    ke = 0.0
+    for j in range(m):
+        u = 0.0
+        for i in range(m):
+            u += L[i, j] * yd[i]
+        ke += u * u
+    for i in range(m):
+        a[i] = -a[i] - damp * yd[i]
+    return 0.5 * ke + gain * pot

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rmpcli.engine._jit import njit
-from rmpcli.engine.leaves import learned_accel_row, learned_energy_row
+from rmpcli.engine.leaves import learned_accel_energy_row, learned_accel_row, learned_energy_row
 from rmpcli.engine.metric import MetricPack, metric_batch
 
 # fparams: sigma, eta, metric scale, clamp, eps, gain, damping, has_metric
@@ -42,6 +42,13 @@ def _energy(x, xd, P) -> float:
 
 
 @njit
+def _accel_energy(x, xd, P, a) -> float:
+    C, bias, tilt, w, layers, mshift, fp = P
+    return learned_accel_energy_row(x, xd, C, bias, tilt, fp[_F_SIGMA], fp[_F_ETA], fp[_F_HAS] > 0.5, w, layers,
+                                    mshift, fp[_F_SCALE], fp[_F_CLAMP], fp[_F_EPS], fp[_F_GAIN], fp[_F_DAMP], a)
+
+
+@njit
 def accel_batch(X, XD, P):
     b, m = X.shape
     out = np.empty((b, m))
@@ -60,48 +67,43 @@ def energy_batch(X, XD, P):
 
 
 @njit
-def _euler(x, xd, dt, P, xo, xdo) -> None:
-    a = np.empty(x.shape[0])
-    _accel(x, xd, P, a)
-    for i in range(x.shape[0]):
+def _step(x, xd, a, e, dt, depth, guard, P, xo, xdo, ao) -> float:
+    """One semi-implicit Euler step of size dt from (x, ẋ) with acceleration ``a`` and energy ``e``
+    there, into (xo, ẋo) with their acceleration ``ao``; returns their energy. With ``guard``, a step
+    whose energy would rise is redone as two half steps, down to ``depth`` halvings."""
+    m = x.shape[0]
+    for i in range(m):
         xdo[i] = xd[i] + dt * a[i]
         xo[i] = x[i] + dt * xdo[i]
+    eo = _accel_energy(xo, xdo, P, ao)
+    if not guard or depth <= 0 or eo <= e + 1e-12 * max(abs(e), 1.0):
+        return eo
+    xm = np.empty(m)
+    xdm = np.empty(m)
+    am = np.empty(m)
+    em = _step(x, xd, a, e, 0.5 * dt, depth - 1, guard, P, xm, xdm, am)
+    return _step(xm, xdm, am, em, 0.5 * dt, depth - 1, guard, P, xo, xdo, ao)
 
 
 @njit
-def _guarded(x, xd, dt, depth, P, xo, xdo) -> None:
-    """One step of size dt into (xo, xdo); redone as two half steps while the energy would rise."""
-    _euler(x, xd, dt, P, xo, xdo)
-    if depth <= 0:
-        return
-    e0 = _energy(x, xd, P)
-    e1 = _energy(xo, xdo, P)
-    if e1 <= e0 + 1e-12 * max(abs(e0), 1.0):
-        return
-    xm = np.empty_like(x)
-    xdm = np.empty_like(x)
-    _guarded(x, xd, 0.5 * dt, depth - 1, P, xm, xdm)
-    _guarded(xm, xdm, 0.5 * dt, depth - 1, P, xo, xdo)
-
-
-@njit
-def rollout_steps(X, XD, alive, diverged, k0, k1, dt, guard, max_halvings, diverge_radius, record_every, P,
+def rollout_steps(X, XD, A, E, alive, diverged, k0, k1, dt, guard, max_halvings, diverge_radius, record_every, P,
                   xs, xds, es) -> None:
-    """Advance every row from step k0 to k1 in place (see the module doc); records steps that are
-    multiples of ``record_every`` into xs, xds (S, B, m) and es (S, B)."""
+    """Advance every row from step k0 to k1 in place (see the module doc); ``A`` (B, m) and ``E``
+    (B,) carry each row's acceleration and energy at its current state (one fused evaluation of the
+    leaf per accepted step). Records steps that are multiples of ``record_every`` into xs, xds
+    (S, B, m) and es (S, B)."""
     b, m = X.shape
     xn = np.empty(m)
     xdn = np.empty(m)
+    an = np.empty(m)
     for r in range(b):
         x = X[r]
         xd = XD[r]
+        a = A[r]
         for k in range(k0 + 1, k1 + 1):
             if alive[r]:
-                if guard:
-                    _guarded(x, xd, dt, max_halvings, P, xn, xdn)
-                else:
-                    _euler(x, xd, dt, P, xn, xdn)
-                ok = True
+                en = _step(x, xd, a, E[r], dt, max_halvings, guard, P, xn, xdn, an)
+                ok = np.isfinite(en)
                 nrm = 0.0
                 for i in range(m):
                     if not (np.isfinite(xn[i]) and np.isfinite(xdn[i])):
@@ -111,14 +113,27 @@ def rollout_steps(X, XD, alive, diverged, k0, k1, dt, guard, max_halvings, diver
                     alive[r] = False
                     diverged[r] = True
                     xd[:] = 0.0
+                    E[r] = _accel_energy(x, xd, P, a)
                 else:
                     x[:] = xn
                     xd[:] = xdn
+                    a[:] = an
+                    E[r] = en
             if k % record_every == 0:
                 s = k // record_every
                 xs[s, r] = x
                 xds[s, r] = xd
-                es[s, r] = _energy(x, xd, P) if guard else np.nan
+                es[s, r] = E[r]
+
+
+@njit
+def accel_energy_batch(X, XD, P):
+    b, m = X.shape
+    A = np.empty((b, m))
+    E = np.empty(b)
+    for r in range(b):
+        E[r] = _accel_energy(X[r], XD[r], P, A[r])
+    return A, E
 
 
 @dataclass
@@ -184,14 +199,14 @@ class LearnedLeaf:
         xds = np.full_like(xs, np.nan)
         es = np.full((n_rec, b), np.nan)
         xs[0], xds[0] = X, XD
-        if guard:
-            es[0] = self.energy(X, XD)
+        A, E = accel_energy_batch(X, XD, self._P)
+        es[0] = E
         alive = np.ones(b, dtype=np.bool_)
         diverged = np.zeros(b, dtype=np.bool_)
         k = 0
         while k < n_steps:
             k1 = min(n_steps, k + chunk)
-            rollout_steps(X, XD, alive, diverged, k, k1, float(dt), bool(guard), int(max_halvings),
+            rollout_steps(X, XD, A, E, alive, diverged, k, k1, float(dt), bool(guard), int(max_halvings),
                           float(diverge_radius), int(record_every), self._P, xs, xds, es)
             k = k1
             if progress is not None:

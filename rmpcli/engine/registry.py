@@ -136,16 +136,22 @@ def pack_obstacle(o: dict) -> tuple[int, list[float]]:
     :func:`rmpcli.engine.leaves.obstacle_distance` (codes and layouts documented there)."""
     import numpy as np
 
-    def vec(k: str, n: int = 3) -> list[float]:
-        v = np.asarray(o[k], dtype=np.float64).reshape(-1)
-        if v.shape != (n,) or not np.isfinite(v).all():
-            raise ValueError(f"{k}={o[k]!r} must be {n} finite numbers")
-        return v.tolist()
+    def arr(k: str, shape: tuple[int, ...], what: str) -> np.ndarray:
+        try:
+            v = np.asarray(o.get(k), dtype=np.float64)
+        except (TypeError, ValueError):
+            v = np.full(1, np.nan)
+        if v.shape != shape or not np.isfinite(v).all():
+            raise ValueError(f"{k}={o.get(k)!r} must be {what}")
+        return v
+
+    def vec(k: str) -> list[float]:
+        return arr(k, (3,), "3 finite numbers (m)").tolist()
 
     def pos(k: str) -> float:
-        v = float(o[k])
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{k}={o[k]!r} must be a finite number > 0 (m)")
+        v = float(arr(k, (), "a finite number > 0 (m)"))
+        if not v > 0:
+            raise ValueError(f"{k}={o.get(k)!r} must be a finite number > 0 (m)")
         return v
 
     shape = o["shape"]
@@ -160,8 +166,8 @@ def pack_obstacle(o: dict) -> tuple[int, list[float]]:
             raise ValueError("axis must not be zero")
         return 2, vec("center") + (ax / nrm).tolist() + [pos("radius"), pos("half_length")]
     if shape == "box":
-        R = np.eye(3) if o.get("R") is None else np.asarray(o["R"], dtype=np.float64)
-        if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+        R = np.eye(3) if o.get("R") is None else arr("R", (3, 3), "a 3x3 rotation matrix")
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
             raise ValueError(f"R={o.get('R')!r} must be a 3x3 rotation matrix (columns = the box axes)")
         he = vec("half_extents")
         if min(he) <= 0:

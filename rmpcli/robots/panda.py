@@ -95,22 +95,6 @@ def panda_urdf_path(urdf: str | None = None) -> Path:
     return path
 
 
-def _rpy_xyz_matrix(rpy: Sequence[float] | None, xyz: Sequence[float] | None) -> list[list[float]]:
-    """4×4 homogeneous transform (python floats, float64) of a URDF <origin rpy xyz>.
-
-    URDF convention: R = Rz(yaw) Ry(pitch) Rx(roll) (fixed axes x, y, z).
-    """
-    r, p, y = (float(v) for v in (rpy if rpy is not None else (0.0, 0.0, 0.0)))
-    tx, ty, tz = (float(v) for v in (xyz if xyz is not None else (0.0, 0.0, 0.0)))
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return [
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr, tx],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr, ty],
-        [-sp, cp * sr, cp * cr, tz],
-        [0.0, 0.0, 0.0, 1.0],
-    ]
-
-
 def _vec3(value: Any, what: str) -> tuple[float, float, float]:
     try:
         vals = [float(v) for v in value]

@@ -240,3 +240,23 @@ def test_unknown_link_lists_valid_links(cfg):
 def test_config_errors(cfg, change, needle):
     with pytest.raises(ConfigError, match=needle.replace(".", r"\.")):
         PandaModel.from_config(dict(cfg, **change))
+
+
+def test_fk_matches_pytorch_kinematics(model, configs):
+    """A second independent implementation: pytorch-kinematics' forward kinematics of the same URDF
+    (float64; it parses joint origins in float32, hence 1e-6 m)."""
+    import pytorch_kinematics as pk
+    import torch
+
+    chain = pk.build_chain_from_urdf(model.urdf_text).to(dtype=torch.float64)
+    names = chain.get_joint_parameter_names()
+    q, _ = configs
+    th = torch.zeros(len(q), len(names), dtype=torch.float64)
+    for j, n in enumerate(names):
+        th[:, j] = torch.as_tensor(q[:, model.joint_names.index(n)]) if n in model.joint_names else model.finger_opening
+    frames = chain.forward_kinematics(th)
+    x, _, _ = model.forward(q)
+    for k, (link, off) in enumerate(zip(model.point_links, model.offsets, strict=True)):
+        T = frames[link].get_matrix().numpy()  # (N, 4, 4) link -> base
+        ref = T[:, :3, :3] @ off + T[:, :3, 3]
+        assert np.abs(x[:, k] - ref).max() < 1e-6, link

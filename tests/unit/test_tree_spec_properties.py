@@ -99,6 +99,9 @@ def model():
 @example(spec={"leaves": {"0": {"type": "collision", "obstacle": []}}})
 @example(spec={"leaves": {"0": {"type": ["damping"]}}})
 @example(spec={"leaves": {"0": {"type": "damping"}}, "obstacles": {"o": {"shape": {}}}})
+# found by this test after the engine rewrite: a mapping where a box's R belongs raised TypeError
+@example(spec={"leaves": {"0": {"type": "collision", "obstacle": "wall"}},
+               "obstacles": {"wall": {"shape": "box", "center": None, "half_extents": None, "R": {}}}})
 def test_any_spec_compiles_or_raises_config_error(spec, model):
     try:
         valid = validate_tree_spec(spec, control_points=CPS, n_spheres=model.n_spheres, subtasks=[])
