@@ -78,32 +78,43 @@ def _rmp_row(shape: str, run_dir: str, overrides: list[str]) -> tuple[dict, Any]
     }, cfg
 
 
+def _shape_job(shape: str, baselines: bool, overrides: list[str], extra: list[int]) -> tuple[str, dict]:
+    """Every run of one shape (rmp, the baselines, rmp with each extra seed): one worker's job."""
+    rmp, cfg = _rmp_row(shape, f"outputs/bench/lasa/{shape}", overrides)
+    row: dict = {"rmp": rmp}
+    if baselines:
+        row.update(_baseline_rows(shape, float(cfg.evaluate.converge_tolerance), int(cfg.evaluate.n_resample)))
+    for k in extra:
+        row.setdefault("rmp_seeds", {})[str(k)], _ = _rmp_row(
+            shape, f"outputs/bench/lasa_seeds/{shape}/seed_{k}", [*overrides, f"seed={k}"])
+    return shape, row
+
+
 def run_lasa_bench(out_md: Path, shapes: list[str] | None, baselines: bool, overrides: list[str],
-                   seeds: list[int] | None = None) -> dict:
+                   seeds: list[int] | None = None, jobs: int | None = None) -> dict:
+    """Every shape's runs; shapes in ``jobs`` worker processes at once (default: one per core), each
+    single-threaded (the results do not depend on the number of workers)."""
+    import os
+
     import torch
+    from joblib import Parallel, delayed
 
     from rmpcli.progress import progress_bar
 
     sel = shapes or list(LASA_SHAPES)
     extra = [k for k in (seeds or []) if k != 0]
+    n_jobs = max(1, int(jobs or os.cpu_count() or 1))
     results: dict = {}
-    done = 0
-    with progress_bar("LASA fits", len(sel) * (1 + len(extra))) as advance:
-        for shape in sel:
-            rmp, cfg = _rmp_row(shape, f"outputs/bench/lasa/{shape}", overrides)
-            row: dict = {"rmp": rmp}
-            if baselines:
-                row.update(_baseline_rows(shape, float(cfg.evaluate.converge_tolerance), int(cfg.evaluate.n_resample)))
-            done += 1
-            advance(done)
-            for k in extra:
-                row.setdefault("rmp_seeds", {})[str(k)], _ = _rmp_row(
-                    shape, f"outputs/bench/lasa_seeds/{shape}/seed_{k}", [*overrides, f"seed={k}"])
-                done += 1
-                advance(done)
+    with progress_bar("LASA shapes", len(sel)) as advance:
+        runs = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
+            delayed(_shape_job)(shape, baselines, overrides, extra) for shape in sel)
+        for i, (shape, row) in enumerate(runs):
             results[shape] = row
+            advance(i + 1)
+    results = {s: results[s] for s in sel}
     meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
-            "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
+            "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides,
+            "worker_processes": n_jobs}
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.with_suffix(".json").write_text(json.dumps({"meta": meta, "shapes": results}, indent=1))
     write_keeping_notes(out_md, _markdown(results, baselines, meta))
@@ -133,7 +144,8 @@ def _markdown(res: dict, baselines: bool, meta: dict) -> str:
         "ending within 1 mm of the goal. Baselines run in the same process: GMR on [x, ẋ] (8 components,",
         "RK4 on E[ẋ|x]) and a DMP (50 weights/dim, weight ridge 1e-4) fitted to the index-wise mean",
         "demonstration, rolled out from each demo's start.",
-        f"Machine: {meta['machine']}, Python {meta['python']}, torch {meta['torch']}, {meta['threads']} thread(s).",
+        f"Machine: {meta['machine']}, Python {meta['python']}, torch {meta['torch']}, {meta['threads']} thread(s) "
+        f"per process, {meta.get('worker_processes', 1)} worker process(es).",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),

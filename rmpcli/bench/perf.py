@@ -123,14 +123,19 @@ def run_perf_bench(out_md: Path, policy_path: str | Path | None = None, *, n_cal
     policy(q1[0], qd1[0])  # compile / load the kernels
     load_s = time.perf_counter() - t0
     qb, qdb = _states(policy.model, batch, rng)
-    runs = {"idle": _measure(policy, q1, qd1, qb, qdb, n_calls)}
+    sets = {"uniform": (q1, qd1, qb, qdb)}
+    ro = _rollout_states(policy_path, batch, rng)
+    if ro is not None:
+        sets["rollouts"] = (ro[0][:64], ro[1][:64], ro[0], ro[1])
+    runs = {f"idle, {k} states": _measure(policy, *v, n_calls) for k, v in sets.items()}
     if busy:
         with Busy(busy):
-            runs[f"busy_{busy}"] = _measure(policy, q1, qd1, qb, qdb, n_calls)
+            runs.update({f"busy ({busy} other processes), {k} states": _measure(policy, *v, n_calls)
+                         for k, v in sets.items()})
     meta = {"machine": platform.processor() or platform.machine(), "cpu": cpu_model(), "platform": platform.platform(),
             "python": platform.python_version(), "numpy": np.__version__, "numba": _version("numba"),
             "policy": str(policy_path) if policy_path else "synthetic", "leaves": policy.leaf_names,
-            "seed": seed, "load_and_first_call_s": load_s, "busy_processes": busy}
+            "seed": seed, "load_and_first_call_s": load_s, "busy_processes": busy, "n_calls": n_calls}
     return {"meta": meta, "runs": runs}
 
 
@@ -167,6 +172,25 @@ def write_performance(out_md: Path, **parts) -> dict:
     return data
 
 
+def _rollout_states(policy_path, n: int, rng) -> tuple[np.ndarray, np.ndarray] | None:
+    """n (q, q̇) samples along the run's own rollouts (``06_simulate/rollouts.h5`` beside the policy),
+    shuffled: the states the policy meets in use (near the demonstrations, where more potential
+    centres are within reach than at uniform random states)."""
+    if policy_path is None:
+        return None
+    path = Path(policy_path).parent.parent / "06_simulate" / "rollouts.h5"
+    if not path.exists():
+        return None
+    from rmpcli.io import read_artifact
+
+    art = read_artifact(path, "rollouts")
+    q = np.asarray(art.data["q"]).reshape(-1, 7)
+    qd = np.asarray(art.data["qd"]).reshape(-1, 7)
+    ok = np.isfinite(q).all(1) & np.isfinite(qd).all(1)
+    idx = rng.permutation(np.flatnonzero(ok))[:n]
+    return np.ascontiguousarray(q[idx]), np.ascontiguousarray(qd[idx])
+
+
 def _version(mod: str) -> str | None:
     try:
         return __import__(mod).__version__
@@ -195,11 +219,12 @@ def markdown(result: dict) -> str:
         f"Policy: {m['policy']} ({len(m['leaves'])} leaves: {', '.join(m['leaves'])}).",
         f"Machine: {m['machine']}, {m.get('cpu') or 'unknown CPU'} ({m['platform']}), Python {m['python']}, "
         f"numpy {m['numpy']}, numba {m['numba']}; the call runs on the calling thread only.",
-        "States: q uniform within the joint limits, q̇ ~ N(0, 0.5) rad/s; latency per call of q (7,), q̇ (7,) "
-        "after a warm-up (`time.perf_counter`, GC paused); 'busy' = while "
-        f"{m['busy_processes']} other CPU-bound processes run. Load + first call: {m['load_and_first_call_s']:.2f} s.",
+        "States: 'uniform' = q uniform within the joint limits, q̇ ~ N(0, 0.5) rad/s; 'rollouts' = samples "
+        "of the run's own rollouts (the states met in use, near the demonstrations). Latency per call of q (7,), "
+        "q̇ (7,) after a warm-up (`time.perf_counter`, GC paused); 'busy' = while "
+        f"{m['busy_processes']} other CPU-bound processes run on the 2 cores.",
         "",
-        "| machine | input | batch-1 p50 (µs) | p99 (µs) | max (µs) | batch-1000 evaluations/s |",
+        "| machine, states | input | batch-1 p50 (µs) | p99 (µs) | max (µs) | batch-1000 evaluations/s |",
         "|---|---|---|---|---|---|",
     ]
     for run, r in result["runs"].items():

@@ -154,6 +154,14 @@ class RootCfg:
 SOLVERS = ("CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP")
 
 
+def has_display() -> bool:
+    """Whether a GUI window can open: an X11 or Wayland display is set (PyBullet's GUI waits forever
+    for an X server otherwise)."""
+    import os
+
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def _need(cond: bool, key: str, value: Any, valid: str) -> None:
     if not cond:
         raise ConfigError(f"{key}={value!r} is not valid; {valid}")
@@ -208,6 +216,8 @@ def validate(cfg: Any) -> None:
     _need(cfg.fit_metric.cert_steps >= 1, "fit_metric.cert_steps", cfg.fit_metric.cert_steps, "must be >= 1")
     s = cfg.simulate
     _need(s.dt > 0, "simulate.dt", s.dt, "must be > 0 (s)")
+    _need(not s.gui or has_display(), "simulate.gui", s.gui,
+          "a PyBullet window needs a display and DISPLAY is not set (run under xvfb-run, or leave simulate.gui=false)")
     _need(s.horizon_factor > 0, "simulate.horizon_factor", s.horizon_factor, "must be > 0")
     _need(s.damping > 0, "simulate.damping", s.damping, "must be > 0 (1/s)")
     _need(s.speed == "auto" or (isinstance(s.speed, (int, float)) and s.speed > 0), "simulate.speed",

@@ -189,32 +189,12 @@ def learned_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, mshift,
 
 
 @njit
-def learned_accel_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, mshift, scale, clamp, eps, gain,
-                      damp, a) -> None:
-    """Canonical form of :func:`learned_row`: a = −M⁻¹(k∇Φ + ξ_M) − γẏ by two triangular solves."""
-    m = y.shape[0]
-    grad = np.empty(m)
-    value_grad_row(y, C, bias, tilt, sigma, eta, grad)
-    if not has_metric:
-        for i in range(m):
-            a[i] = -gain * grad[i] - damp * yd[i]
-        return
-    L = np.empty((m, m))
-    xi = np.empty(m)
-    metric_row(y, yd, w, layers, mshift, scale, clamp, eps, True, L, xi)
-    z = np.empty(m)
-    for i in range(m):  # L z = k∇Φ + ξ
-        s = gain * grad[i] + xi[i]
-        for k in range(i):
-            s -= L[i, k] * z[k]
-        z[i] = s / L[i, i]
-    for i in range(m - 1, -1, -1):  # Lᵀ a' = z
-        s = z[i]
-        for k in range(i + 1, m):
-            s -= L[k, i] * a[k]
-        a[i] = s / L[i, i]
-    for i in range(m):
-        a[i] = -a[i] - damp * yd[i]
+def learned_accel_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, mshift, scale, clamp, eps, gain, damp,
+                      a) -> None:
+    """Canonical form of :func:`learned_row`: a = −M⁻¹(k∇Φ + ξ_M) − γẏ by two triangular solves
+    (:func:`learned_accel_energy_row`, its energy dropped)."""
+    learned_accel_energy_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, mshift, scale, clamp, eps, gain,
+                             damp, a)
 
 
 @njit

@@ -46,11 +46,9 @@ def _perp(r, eta):
 
 
 @njit
-def value_grad_row(y, C, bias, tilt, sigma, eta, grad) -> float:
-    """Φ(y) (returned) and ∇Φ(y) into ``grad`` (m,)."""
+def _sq_dists(y, C, k, r2) -> float:
+    """r2[t] = ‖y − ζ_t‖² for every centre; returns the largest softmax logit max_t(−k r2[t])."""
     T, m = C.shape
-    k = 0.5 / (sigma * sigma)
-    r2 = np.empty(T)
     lmax = -np.inf
     for t in range(T):
         s = 0.0
@@ -58,8 +56,17 @@ def value_grad_row(y, C, bias, tilt, sigma, eta, grad) -> float:
             d = y[i] - C[t, i]
             s += d * d
         r2[t] = s
-        if -s * k > lmax:
-            lmax = -s * k
+        lmax = max(lmax, -s * k)
+    return lmax
+
+
+@njit
+def value_grad_row(y, C, bias, tilt, sigma, eta, grad) -> float:
+    """Φ(y) (returned) and ∇Φ(y) into ``grad`` (m,)."""
+    T, m = C.shape
+    k = 0.5 / (sigma * sigma)
+    r2 = np.empty(T)
+    lmax = _sq_dists(y, C, k, r2)
     z = 0.0
     sphi = 0.0
     sd = np.zeros(m)
@@ -94,14 +101,7 @@ def grad_affine_row(y, C, tilt, sigma, eta, c, A) -> None:
     T, m = C.shape
     k = 0.5 / (sigma * sigma)
     r2 = np.empty(T)
-    lmax = -np.inf
-    for t in range(T):
-        s = 0.0
-        for i in range(m):
-            d = y[i] - C[t, i]
-            s += d * d
-        r2[t] = s
-        lmax = max(lmax, -s * k)
+    lmax = _sq_dists(y, C, k, r2)
     w = np.empty(T)
     z = 0.0
     for t in range(T):

@@ -205,6 +205,13 @@ class Scene:
         from rmpcli.robots.panda import panda_urdf_path
 
         self._pb = pb
+        if gui:
+            from rmpcli.config.schema import has_display
+            from rmpcli.errors import ConfigError
+
+            if not has_display():
+                raise ConfigError("simulate.gui=true: a PyBullet window needs a display and DISPLAY is not set "
+                                  "(run under xvfb-run, or leave simulate.gui=false)")
         with _quiet("stdout"):  # ... and "argv[0]=" on connect
             self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
         c = self.client

@@ -217,6 +217,16 @@ def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys
     assert not (tmp_path / "r").exists()
 
 
+def test_a_gui_without_a_display_is_refused_at_once(tmp_path: Path, capsys, monkeypatch):
+    """simulate.gui=true with no X server used to hang for ever in PyBullet's connect."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    msg = run_cli(["simulate", "task=drawer_closing", "simulate.gui=true", "--run-dir", str(tmp_path / "r")],
+                  capsys, monkeypatch)
+    assert "simulate.gui" in msg and "DISPLAY is not set" in msg and "xvfb-run" in msg
+    assert not (tmp_path / "r").exists()
+
+
 def _ok(args: list[str], monkeypatch) -> None:
     monkeypatch.setattr(sys, "argv", ["rmp", *args])
     with pytest.raises(SystemExit) as exc:
