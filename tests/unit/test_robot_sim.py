@@ -157,3 +157,13 @@ def test_the_compiled_integrator_equals_a_python_loop_over_the_public_api(model)
         q = q + 2e-3 * qd
         if k % 10 == 0:
             np.testing.assert_allclose(ro.q[:, k // 10], q, atol=1e-10)
+
+
+def test_progress_is_reported_as_a_cumulative_step_count(model):
+    """The simulate progress bar gets the number of integrated steps so far (it stayed at 0 when
+    it was given 1 per step)."""
+    policy = _policy(model)
+    seen: list[int] = []
+    rollout_robot(policy, Q0, _pose([0.45, 0.1, 0.35])[None], np.array([0.5]), dt=1e-3, check_every=10,
+                  record_every=20, progress=seen.append)
+    assert seen == sorted(seen) and len(set(seen)) == len(seen) and seen[-1] == 500 and len(seen) >= 25
