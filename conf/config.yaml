@@ -21,6 +21,6 @@ defaults:
 # resolve against the current directory.
 run_dir: outputs/${task.name}
 seed: 0
-# Threads of torch, BLAS/OpenMP and numba for every stage (rmpcli/threads.py). The problems are small:
+# Threads of torch and BLAS/OpenMP for every stage (rmpcli/threads.py). The problems are small:
 # one thread is fastest, and more spin against each other on a shared machine.
 threads: 1

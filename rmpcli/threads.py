@@ -2,11 +2,14 @@
 
 On a 2-core machine that another job shares, torch's default thread count made ``fit-potential`` 8x
 slower (75 s vs 9.7 s): the pools spin against each other. :func:`apply` limits, to ``n`` threads,
-torch's intra-op pool, the BLAS/OpenMP pools of numpy and scipy (threadpoolctl) and numba's pool,
-and sets ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` and
-``NUMBA_NUM_THREADS`` for libraries loaded later and for child processes. The ``rmp`` command calls
-it with the config key ``threads`` (default 1; e.g. ``rmp run threads=2``) before any stage runs;
-``RMP_THREADS`` sets the default the command starts with. The engine's kernels themselves never
+torch's intra-op pool and the BLAS/OpenMP pools of numpy and scipy (threadpoolctl), and sets
+``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` for libraries loaded later and
+for child processes. numba's own pool serves only ``parallel=True`` kernels, which the engine has
+none of: ``NUMBA_NUM_THREADS`` is set once, before numba loads (:func:`set_env_defaults`), and never
+changed afterwards (numba refuses a changed value at its next compilation once its pool exists).
+The ``rmp`` command calls :func:`apply` with the config key ``threads`` (default 1; e.g.
+``rmp run threads=2``) before any stage runs; ``RMP_THREADS`` sets the default the command starts
+with. The engine's kernels themselves never
 start a thread: :func:`rmpcli.load_policy` runs on the calling thread whatever these settings are.
 """
 
@@ -15,7 +18,7 @@ from __future__ import annotations
 import os
 import sys
 
-_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _limits = None  # the global threadpoolctl limit, kept alive
 
 
@@ -31,10 +34,12 @@ def set_env_defaults(n: int | None = None) -> None:
     n = default_threads() if n is None else int(n)
     for k in _ENV:
         os.environ.setdefault(k, str(n))
+    if "numba" not in sys.modules:
+        os.environ.setdefault("NUMBA_NUM_THREADS", str(n))
 
 
 def apply(n: int) -> None:
-    """Limit torch, BLAS/OpenMP and numba to ``n`` threads now (see the module doc)."""
+    """Limit torch and BLAS/OpenMP to ``n`` threads now (see the module doc)."""
     global _limits
     n = int(n)
     for k in _ENV:
@@ -50,7 +55,3 @@ def apply(n: int) -> None:
         _limits = threadpool_limits(limits=n)
     except ImportError:  # BLAS keeps the size OPENBLAS_NUM_THREADS gave it at load
         pass
-    if "numba" in sys.modules:
-        import numba
-
-        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]

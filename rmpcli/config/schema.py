@@ -146,7 +146,7 @@ class RootCfg:
     evaluate: EvaluateCfg = field(default_factory=EvaluateCfg)
     run_dir: str = "outputs/run"
     seed: int = 0
-    threads: int = 1  # torch, BLAS/OpenMP and numba pools (rmpcli.threads); small problems: 1
+    threads: int = 1  # torch and BLAS/OpenMP pools (rmpcli.threads); small problems: 1
     profile_name: str = "full"
     scenario_name: str = "nominal"
 
@@ -210,7 +210,7 @@ def validate(cfg: Any) -> None:
     _need(m.loss in ("l2", "smooth_l1"), "metric.loss", m.loss, "use l2 or smooth_l1")
     _need(0 < m.max_angle_deg <= 180, "metric.max_angle_deg", m.max_angle_deg, "must be in (0, 180] degrees")
     _need(cfg.fit_metric.threads >= 1, "fit_metric.threads", cfg.fit_metric.threads, "must be >= 1")
-    _need(cfg.threads >= 1, "threads", cfg.threads, "must be >= 1 (threads of torch, BLAS and numba)")
+    _need(cfg.threads >= 1, "threads", cfg.threads, "must be >= 1 (threads of torch and BLAS)")
     _need(cfg.fit_metric.cert_starts >= 1, "fit_metric.cert_starts", cfg.fit_metric.cert_starts, "must be >= 1")
     _need(cfg.fit_metric.cert_dt > 0, "fit_metric.cert_dt", cfg.fit_metric.cert_dt, "must be > 0 (s)")
     _need(cfg.fit_metric.cert_steps >= 1, "fit_metric.cert_steps", cfg.fit_metric.cert_steps, "must be >= 1")
