@@ -5,11 +5,11 @@ Network (the one :class:`rmpcli.learn.metric.CholeskyMetric` trains): y -> z = c
 |o_i| + eps (i < m), its strictly lower entries o_{m+k} in row-major order (1,0), (2,0), (2,1), …
 (``torch.tril_indices(m, m, -1)``). ``y`` (m,) subtask units, ``yd`` (m,) units/s.
 
-Packed weights (:class:`MetricPack`): one float64 buffer ``w`` with, per layer, W (n_out, n_in)
-row-major, Wᵀ (n_in, n_out) row-major and the bias (n_out,); ``layers`` (L, 5) int rows [n_in,
-n_out, offset of W, offset of Wᵀ, offset of the bias]; ``shift`` (m,), ``scale``, ``clamp``,
-``eps``. Both orientations are kept so that the forward (W) and the reverse (Wᵀ) products are
-contiguous dot products with their sums in registers (3x faster than accumulating into memory).
+Packed weights (:class:`MetricPack`): one float64 buffer ``w`` with, per layer, Wᵀ (n_in, n_out)
+row-major and the bias (n_out,); ``layers`` (L, 4) int rows [n_in, n_out, offset of Wᵀ, offset of
+the bias]; ``shift`` (m,), ``scale``, ``clamp``, ``eps``. With Wᵀ's rows contiguous, the forward
+pass adds one row per *live* input (a ReLU unit that is off contributes nothing and is skipped,
+about half of them) and the reverse pass computes one dot product per live input.
 
 :func:`metric_row` computes, in one forward pass carrying the values and their rate along ẏ
 and one reverse pass (a vector–Jacobian product):
@@ -19,9 +19,9 @@ and one reverse pass (a vector–Jacobian product):
   c_o = s_o ẏ_i (Lᵀẏ)_j for the output o that is L_ij (s_o the sign of a diagonal output, 1
   off the diagonal). ReLU makes L piecewise linear in y, so this is exact between kinks.
 
-Cost: for the 3→128→64→6 network ~24k multiply-adds (forward with one tangent, then reverse);
-the dot products are vectorised (a forward pass with all m Jacobian columns instead, 32k
-multiply-adds, measured 1.4x slower).
+Cost: for the 3→128→64→6 network at most ~24k multiply-adds (forward with one tangent, then
+reverse), about half of it skipped with the ReLU units that are off; the loops are vectorised (a
+forward pass with all m Jacobian columns instead, 32k multiply-adds, measured 1.4x slower).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ class MetricPack:
     """One metric's packed arrays (see the module doc)."""
 
     w: np.ndarray  # (W,) float64
-    layers: np.ndarray  # (L, 5) int64
+    layers: np.ndarray  # (L, 4) int64
     shift: np.ndarray  # (m,) subtask units
     scale: float  # subtask units
     clamp: float  # dimensionless
@@ -62,9 +62,9 @@ class MetricPack:
             W = np.asarray(arrays["layers"][name]["weight"], dtype=np.float64)
             b = np.asarray(arrays["layers"][name]["bias"], dtype=np.float64).reshape(-1)
             n_out, n_in = W.shape
-            rows.append((n_in, n_out, off, off + n_in * n_out, off + 2 * n_in * n_out))
-            chunks += [np.ascontiguousarray(W).reshape(-1), np.ascontiguousarray(W.T).reshape(-1), b]
-            off += 2 * n_in * n_out + n_out
+            rows.append((n_in, n_out, off, off + n_in * n_out))
+            chunks += [np.ascontiguousarray(W.T).reshape(-1), b]
+            off += n_in * n_out + n_out
         m = int(arch["dim"])
         if rows[0][0] != m or rows[-1][1] != m + m * (m - 1) // 2:
             raise ValueError(f"metric layers {rows} do not fit a {m}-D Cholesky factor")
@@ -91,30 +91,36 @@ class MetricPack:
 
 
 @fastjit
-def _layer(w, wo, bo, n_in, n_out, h, t, hn, tn) -> None:
-    """hn = Wh + b, tn = Wt (W (n_out, n_in) row-major at ``wo``). The 2-D view lets LLVM prove the
-    indices non-negative and vectorise the dot products (flat offsets kept them scalar)."""
-    W = w[wo:wo + n_out * n_in].reshape((n_out, n_in))
+def _layer(w, wto, bo, n_in, n_out, h, t, hn, tn) -> None:
+    """hn = Wh + b, tn = Wt, one row of Wᵀ (at ``wto``) per input that is not zero in both. The 2-D
+    view lets LLVM prove the indices non-negative and vectorise the row updates."""
+    WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
     b = w[bo:bo + n_out]
     for i in range(n_out):
-        s = b[i]
-        u = 0.0
-        for j in range(n_in):
-            s += W[i, j] * h[j]
-            u += W[i, j] * t[j]
-        hn[i] = s
-        tn[i] = u
+        hn[i] = b[i]
+        tn[i] = 0.0
+    for j in range(n_in):
+        hj = h[j]
+        tj = t[j]
+        if hj == 0.0 and tj == 0.0:
+            continue
+        for i in range(n_out):
+            hn[i] += WT[j, i] * hj
+            tn[i] += WT[j, i] * tj
 
 
 @fastjit
-def _back(w, wto, n_in, n_out, g, gin) -> None:
-    """gin = Wᵀ g (Wᵀ (n_in, n_out) row-major at ``wto``)."""
+def _back(w, wto, n_in, n_out, g, gin, live) -> None:
+    """gin = (Wᵀ g) ⊙ live: a dot product per input j with live[j] ≠ 0, zero for the others."""
     WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
     for j in range(n_in):
+        if live[j] == 0.0:
+            gin[j] = 0.0
+            continue
         s = 0.0
         for i in range(n_out):
             s += WT[j, i] * g[i]
-        gin[j] = s
+        gin[j] = s * live[j]
 
 
 @njit
@@ -135,8 +141,8 @@ def metric_row(y, yd, w, layers, shift, scale, clamp, eps, want_xi, L, xi) -> No
         h[i] = min(max(z, -clamp), clamp)
         t[i] = inm[i] * yd[i] / scale
     for li in range(nl):
-        n_in, n_out, wo, bo = layers[li, 0], layers[li, 1], layers[li, 2], layers[li, 4]
-        _layer(w, wo, bo, n_in, n_out, h, t, hn, tn)
+        n_in, n_out, wto, bo = layers[li, 0], layers[li, 1], layers[li, 2], layers[li, 3]
+        _layer(w, wto, bo, n_in, n_out, h, t, hn, tn)
         if li < nl - 1:
             for i in range(n_out):
                 if hn[i] > 0.0:
@@ -184,14 +190,11 @@ def metric_row(y, yd, w, layers, shift, scale, clamp, eps, want_xi, L, xi) -> No
             g[k] = yd[r] * u[c]
             k += 1
     for li in range(nl - 1, -1, -1):
-        n_in, n_out, wto = layers[li, 0], layers[li, 1], layers[li, 3]
-        _back(w, wto, n_in, n_out, g, gin)
-        if li > 0:
-            for j in range(n_in):
-                gin[j] *= masks[li - 1, j]
+        n_in, n_out, wto = layers[li, 0], layers[li, 1], layers[li, 2]
+        _back(w, wto, n_in, n_out, g, gin, masks[li - 1] if li > 0 else inm)
         g, gin = gin, g
     for i in range(m):
-        xi[i] -= g[i] * inm[i] / scale
+        xi[i] -= g[i] / scale  # g already carries the clamp's derivative (inm)
 
 
 @njit

@@ -164,7 +164,7 @@ class LearnedLeaf:
                        self.damping, 0.0 if metric is None else 1.0])
         self._P = (potential.centers, potential.biases, potential.tilt,
                    np.zeros(1) if metric is None else metric.w,
-                   np.zeros((0, 5), dtype=np.int64) if metric is None else metric.layers,
+                   np.zeros((0, 4), dtype=np.int64) if metric is None else metric.layers,
                    np.zeros(m) if metric is None else metric.shift, fp)
         self.dim = m
 

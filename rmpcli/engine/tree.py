@@ -161,7 +161,7 @@ class ProgramBuilder:
             "lrn_tilt": arr(tilts, 3), "lrn_C": arr(np.concatenate(Cs) if Cs else [], 3),
             "lrn_b": np.ascontiguousarray(np.concatenate(bs) if bs else np.zeros(0)),
             "lrn_w": np.ascontiguousarray(np.concatenate(ws) if ws else np.zeros(0)),
-            "lrn_layers": arr(np.concatenate(lays) if lays else [], 5, np.int64),
+            "lrn_layers": arr(np.concatenate(lays) if lays else [], 4, np.int64),
             "goal_i": arr([[g[1], int(g[2])] for g in gl], 2, np.int64), "goal_f": arr([g[3] for g in gl], 6),
             "goal_off": arr([g[4] for g in gl], 3),
             "jl_lo": arr([j[1] for j in jl], n), "jl_hi": arr([j[2] for j in jl], n),
