@@ -153,7 +153,10 @@ def report(run_dir: Path = typer.Argument(..., help="a run folder (every stage d
     if sweep:
         from rmpcli.report.sweep import build_sweep_report
 
-        typer.echo(str(build_sweep_report(run_dir)))
+        out_html = build_sweep_report(run_dir)
+        md = (out_html.parent / "sweep.md").read_text().splitlines()
+        typer.echo("\n".join(ln for ln in md if ln.startswith("|") or ln.startswith("Sweep folder")))
+        typer.echo(str(out_html))
         return
     from rmpcli.report import build_report
 

@@ -52,7 +52,7 @@ def summarise(df: Any) -> Any:
     out = g.size().rename("n_jobs").to_frame()
     for c in cols:
         out[f"{c}_mean"] = g[c].mean()
-        out[f"{c}_std"] = g[c].std(ddof=0)
+        out[f"{c}_std"] = g[c].std(ddof=1)  # the sample standard deviation (NaN for a single job)
     return out.reset_index()
 
 
@@ -72,7 +72,8 @@ def build_sweep_report(sweep: Path) -> Path:
     write_text_atomic(sweep / "sweep_summary.csv", summ.to_csv(index=False), force=True)
     metric_cols = [c[:-5] for c in summ.columns if c.endswith("_mean")]
     head = ["variant", "jobs"] + metric_cols
-    md = ["# Sweep comparison", "", f"Sweep folder: `{sweep}`; mean ± std over the jobs (seeds) of each variant.",
+    md = ["# Sweep comparison", "",
+          f"Sweep folder: `{sweep}`; mean ± sample std (n − 1) over the jobs (seeds) of each variant.",
           "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for _, r in summ.iterrows():
         cells = [str(r["variant"]), str(int(r["n_jobs"]))]
@@ -95,7 +96,8 @@ def build_sweep_report(sweep: Path) -> Path:
                    for line in md[4:6 + len(summ)] if not line.startswith("|---"))
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rmp sweep</title><style>body{{font-family:"
             f"sans-serif;margin:2em}}td{{border:1px solid #ccc;padding:2px 6px;font-size:12px}}</style></head><body>"
-            f"<h1>Sweep comparison</h1><p>{html.escape(str(sweep))}: mean ± std over seeds.</p><table>{rows}</table>"
+            f"<h1>Sweep comparison</h1><p>{html.escape(str(sweep))}: mean ± sample std (n − 1) over seeds.</p>"
+            f"<table>{rows}</table>"
             f"<img alt='{html.escape(key)} per variant' src='{uri}'></body></html>")
     out = sweep / "sweep.html"
     write_text_atomic(out, page, force=True)

@@ -190,5 +190,10 @@ def run(cfg: Any, force: bool = False) -> Path:
         df = df.merge(extra, on="rollout", how="left")
     write_text_atomic(csv, df.to_csv(index=False), force=force)
     write_json_atomic(out, result, force=force)
-    log.info("evaluate: %d/%d converged, mean DTW %.4g", agg["n_converged"], agg["n_rollouts"], agg["mean_dtw"])
+    unit = result["units"] or "units"
+    scale, unit = (1e3, "mm") if unit == "m" else (1.0, unit)
+    n = agg["n_rollouts"]
+    log.info("evaluate: %d/%d rollout%s converged, mean DTW per point %.3g %s (%d points per path)",
+             agg["n_converged"], n, "" if n == 1 else "s", agg["mean_dtw_per_point"] * scale, unit,
+             int(cfg.evaluate.n_resample))
     return out

@@ -88,6 +88,12 @@ def _robot_lines(metrics: dict) -> list[str]:
     return lines
 
 
+def _small(v: float, tol: float, unit: str) -> str:
+    """A distance that should be tiny, with no float noise: below tol/1000 it reads "< tol/1000"."""
+    floor = tol * 1e-3
+    return f"< {floor:g} {unit}" if v < floor else f"{v:.3g} {unit}"
+
+
 def _summary(cfg: Any, metrics: dict, times: dict) -> str:
     agg = metrics["aggregate"]
     u = metrics.get("units") or ""
@@ -108,7 +114,8 @@ def _summary(cfg: Any, metrics: dict, times: dict) -> str:
             f"| mean DTW per point | {agg['mean_dtw_per_point']:.3g} {u} |",
             f"| mean discrete Fréchet | {agg['mean_frechet']:.4g} {u} |",
             f"| mean swept area | {agg['mean_swept_area']:.4g} {u}² |",
-            f"| max final distance to goal | {agg['max_final_distance']:.3g} {u} |",
+            "| max final distance to goal | "
+            f"{_small(agg['max_final_distance'], metrics['converge_tolerance'], u)} |",
             "",
         ]
     lines += ["| stage | output | time (s) |", "|---|---|---|"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from test_cli_lasa import rmp
 
@@ -32,7 +33,11 @@ def test_two_variants_two_seeds_in_parallel_give_one_table(tmp_path: Path):
     for v, g in per_job.groupby("variant"):  # the table's mean is the mean over that variant's seeds
         row = summ[summ["variant"] == v].iloc[0]
         assert abs(row["mean_dtw_mean"] - g["mean_dtw"].mean()) < 1e-9
-    assert "sweep.png" in (sweep / "sweep.md").read_text()
+        ref = float(np.std(g["mean_dtw"].to_numpy(), ddof=1))  # the sample std, by numpy
+        assert abs(row["mean_dtw_std"] - ref) < 1e-12
+    assert "sweep.png" in (sweep / "sweep.md").read_text() and "sample std" in (sweep / "sweep.md").read_text()
+    # the comparison table is printed in the terminal too, not only a path
+    assert "variant" in res.stdout and "metric=identity" in res.stdout and "sweep.html" in res.stdout
 
 
 def test_a_failing_job_fails_the_sweep_and_quiet_keeps_only_the_errors(tmp_path: Path):
