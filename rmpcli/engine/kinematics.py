@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from rmpcli.engine._jit import njit
+from rmpcli.engine.urdf import parse_urdf
 
 
 def _origin4(origin: Any) -> np.ndarray:
@@ -45,13 +46,6 @@ def _origin4(origin: Any) -> np.ndarray:
                    [-sp, cp * sr, cp * cr]]
     out[:3, 3] = [float(v) for v in xyz]
     return out
-
-
-def parse_urdf(text: str) -> Any:
-    """The URDF robot of ``text`` (:func:`rmpcli.robots.urdf.parse_urdf`)."""
-    from rmpcli.robots.urdf import parse_urdf as _parse
-
-    return _parse(text)
 
 
 class Chain:

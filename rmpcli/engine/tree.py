@@ -87,8 +87,9 @@ class ProgramBuilder:
                                          np.asarray(tilt, np.float64).reshape(3), float(sigma), float(eta), metric,
                                          float(gain), float(damping), np.asarray(goal_shift, np.float64).reshape(3)))
 
-    def add_goal(self, name: str, point: int, params: dict, goal, object_frame: bool, goal_shift=None) -> None:
-        off = np.asarray(goal, np.float64).reshape(3) + (0.0 if goal_shift is None else np.asarray(goal_shift))
+    def add_goal(self, name: str, point: int, params: dict, goal, object_frame: bool) -> None:
+        """``goal`` (3,) m in the object frame (``object_frame``) or the base frame."""
+        off = np.asarray(goal, np.float64).reshape(3)
         row = [params[k] for k in ("gain", "alpha", "damping", "metric_scalar", "metric_length", "min_metric")]
         self._by_kind["goal_attractor"].append((name, int(point), bool(object_frame), row, off))
 

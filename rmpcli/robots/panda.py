@@ -156,7 +156,8 @@ class PandaModel:
         velocity_limit: Sequence[float] | None = None,
         urdf_text: str | None = None,
     ) -> None:
-        from rmpcli.engine.kinematics import Chain, parse_urdf
+        from rmpcli.engine.kinematics import Chain
+        from rmpcli.engine.urdf import parse_urdf
 
         # urdf_text (e.g. from a compiled policy.h5) wins over the path: no file needed
         self.urdf_path = Path("<policy>") if urdf_text is not None else panda_urdf_path(urdf)

@@ -136,8 +136,6 @@ def test_the_root_is_the_sum_of_its_leaves_and_resolve_solves_it(policy):
 
 def test_the_object_pose_moves_the_learned_goals(policy):
     """Energy at rest of the learned gripper leaf = gain·Φ(y), y from FK and the pose in numpy."""
-    from rmpcli.io import read_artifact  # noqa: F401  (only the arrays of the program are used)
-
     q = np.asarray(READY_Q)[None] + 0.05
     g0 = policy.program.leaf_index["gripper"]
     a = policy.program.arrays
