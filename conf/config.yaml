@@ -20,6 +20,9 @@ defaults:
 # Folder of this run's stage outputs (<run_dir>/01_preprocess/demos.h5, ...). Relative paths
 # resolve against the current directory.
 run_dir: outputs/${task.name}
+# A variant of the task (a scenario, tree, metric, potential or profile chosen on the command line)
+# runs in outputs/<task>/<group>-<choice> instead (rmpcli/config/compose.py); variant=NAME names it.
+variant: ""
 seed: 0
 # Threads of torch and BLAS/OpenMP for every stage (rmpcli/threads.py). The problems are small:
 # one thread is fastest, and more spin against each other on a shared machine.

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import typer
+from typer.core import TyperCommand
 
 from rmpcli.errors import RmpError
 
@@ -21,13 +22,39 @@ app = typer.Typer(
     help="Learn stable reactive motion policies (RMPs) from demonstrations, stage by stage.",
 )
 
-OVERRIDES = typer.Argument(None, help="Hydra overrides key=value, e.g. task.shape=Angle profile=smoke")
-FORCE = typer.Option(False, "--force", help="overwrite this stage's existing outputs")
-RUN_DIR = typer.Option(None, "--run-dir", help="run folder (default: outputs/<task name>)")
-VERBOSE = typer.Option(False, "-v", "--verbose", help="debug logging")
-QUIET = typer.Option(False, "-q", "--quiet", help="warnings and errors only")
+OVERRIDES = typer.Argument(None, metavar="KEY=VALUE...",
+                           help="Hydra overrides key=value, e.g. task.shape=Angle profile=smoke")
+FORCE = typer.Option(False, "--force", metavar="", help="overwrite this stage's existing outputs")
+RUN_DIR = typer.Option(None, "--run-dir", metavar="DIR",
+                       help="run folder (default: outputs/<task name>, or outputs/<task name>/<variant>)")
+VERBOSE = typer.Option(False, "-v", "--verbose", metavar="", help="debug logging")
+QUIET = typer.Option(False, "-q", "--quiet", metavar="", help="warnings and errors only")
+CFG = typer.Option(None, "--cfg", metavar="job", help="print the composed config (as Hydra's --cfg job) and exit "
+                   "without doing any work")
 
-STAGES = ("preprocess", "select_nominal", "fit_potential", "fit_metric", "simulate", "evaluate")
+
+class StageCommand(TyperCommand):
+    """A command whose ``--help`` ends with the config keys it reads: their defaults (the default
+    task's) and units, generated from the schema (:mod:`rmpcli.config.keys`)."""
+
+    def format_help(self, ctx, formatter):
+        for p in self.get_params(ctx):  # flags take no value: show no type
+            if getattr(p, "is_flag", False) and p.metavar is None:
+                p.metavar = ""
+        super().format_help(ctx, formatter)
+        from rich.console import Console
+        from rich.table import Table
+
+        from rmpcli.config.keys import stage_keys
+
+        stage = (self.name or "").replace("-", "_")
+        table = Table(title=f"config keys of rmp {self.name} (defaults of the default task; a task's own: "
+                      f"rmp {self.name} task=NAME --cfg job)", title_justify="left", show_edge=False)
+        for col in ("key", "default", "unit and meaning"):
+            table.add_column(col, overflow="fold")
+        for row in stage_keys(stage):
+            table.add_row(*row)
+        Console().print(table)
 
 
 def _setup_logging(verbose: bool, quiet: bool) -> None:
@@ -38,78 +65,66 @@ def _setup_logging(verbose: bool, quiet: bool) -> None:
     logging.getLogger("rmpcli").setLevel(level)
 
 
-def _config(overrides: list[str] | None, run_dir: Path | None):
-    from rmpcli.config.compose import compose
+def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None = None):
+    """Compose the config; with ``--cfg job`` print it and exit (no work, nothing written)."""
+    from rmpcli.config.compose import compose, to_yaml
 
+    if cfg_ is not None and cfg_ != "job":
+        raise RmpError(f"--cfg {cfg_} is not supported; use --cfg job (the composed config of this command)")
     ov = list(overrides or [])
     if run_dir is not None:
         ov.append(f"run_dir={run_dir}")
-    return compose(ov)
+    cfg = compose(ov)
+    if cfg_ is not None:
+        typer.echo(to_yaml(cfg), nl=False)
+        raise typer.Exit(0)
+    return cfg
 
 
-def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool) -> None:
+def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool, cfg_: str | None) -> None:
     import importlib
 
     _setup_logging(verbose, quiet)
-    cfg = _config(overrides, run_dir)
+    cfg = _config(overrides, run_dir, cfg_)
     out = importlib.import_module(f"rmpcli.stages.{name}").run(cfg, force=force)
     typer.echo(str(out))
 
 
-@app.command()
-def preprocess(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
-               run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Load demonstrations; remove static segments; smooth; resample; shift to the origin."""
-    _stage("preprocess", overrides, force, run_dir, verbose, quiet)
+def _stage_command(name: str, doc: str) -> None:
+    """Register ``rmp <name>`` (hyphens) running stage ``name``."""
+
+    def command(overrides: list[str] | None = OVERRIDES, force: bool = FORCE, run_dir: Path | None = RUN_DIR,
+                verbose: bool = VERBOSE, quiet: bool = QUIET, cfg_: str | None = CFG) -> None:
+        _stage(name, overrides, force, run_dir, verbose, quiet, cfg_)
+
+    command.__doc__ = doc
+    app.command(name.replace("_", "-"), cls=StageCommand)(command)
 
 
-@app.command("select-nominal")
-def select_nominal(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
-                   run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Pairwise DTW between demonstrations; the nominal has the least mean DTW."""
-    _stage("select_nominal", overrides, force, run_dir, verbose, quiet)
+_stage_command("preprocess", "Load demonstrations; remove static segments; smooth; resample; shift to the origin.")
+_stage_command("select_nominal", "Pairwise DTW between demonstrations; the nominal has the least mean DTW.")
+_stage_command("fit_potential", "Fit the potential's biases on the nominal (QP, eq. 7).")
+_stage_command("fit_metric", "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations.")
 
 
-@app.command("fit-potential")
-def fit_potential(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
-                  run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Fit the potential's biases on the nominal (QP, eq. 7)."""
-    _stage("fit_potential", overrides, force, run_dir, verbose, quiet)
-
-
-@app.command("fit-metric")
-def fit_metric(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
-               run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations."""
-    _stage("fit_metric", overrides, force, run_dir, verbose, quiet)
-
-
-@app.command("build-tree")
+@app.command("build-tree", cls=StageCommand)
 def build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET,
-               allow_uncertified: bool = typer.Option(False, "--allow-uncertified",
+               allow_uncertified: bool = typer.Option(False, "--allow-uncertified", metavar="",
                                                       help="accept learned leaves whose stability certificate "
-                                                      "failed (= build_tree.allow_uncertified=true)")) -> None:
+                                                      "failed (= build_tree.allow_uncertified=true)"),
+               cfg_: str | None = CFG) -> None:
     """Compile the tree YAML and the learned leaves into one self-contained policy.h5."""
     extra = ["build_tree.allow_uncertified=true"] if allow_uncertified else []
-    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet)
+    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_)
 
 
-@app.command()
-def simulate(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
-             run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene (robot=panda)."""
-    _stage("simulate", overrides, force, run_dir, verbose, quiet)
+_stage_command("simulate", "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene "
+               "(robot=panda).")
+_stage_command("evaluate", "Compare reproductions with demonstrations: DTW, Fréchet, swept area, convergence.")
 
 
-@app.command()
-def evaluate(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
-             run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Compare reproductions with demonstrations: DTW, Fréchet, swept area, convergence."""
-    _stage("evaluate", overrides, force, run_dir, verbose, quiet)
-
-
-@app.command()
+@app.command(cls=StageCommand)
 def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
         run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET,
         multirun: bool = typer.Option(False, "--multirun", "-m", help="Hydra multirun: sweep comma lists "
@@ -118,7 +133,8 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
         sweep_dir: Path | None = typer.Option(None, "--sweep-dir", help="multirun: folder of the jobs "
                                               "(default multirun/<date>/<time>)"),
         report: bool = typer.Option(True, "--report/--no-report", help="build RUN_DIR/report/index.html at the end "
-                                    "(rmp report)")) -> None:
+                                    "(rmp report)"),
+        cfg_: str | None = CFG) -> None:
     """Run every stage in order into one run folder and print a summary (or sweep with -m)."""
     from rmpcli.stages.pipeline import run_all
 
@@ -131,7 +147,7 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
         level = "DEBUG" if verbose else "WARNING" if quiet else "INFO"
         typer.echo(str(launch(list(overrides or []), sweep_dir, console_level=level)))
         return
-    cfg = _config(overrides, run_dir)
+    cfg = _config(overrides, run_dir, cfg_)
     run_all(cfg, force=force, quiet=quiet)
     if report:
         from rmpcli.report import build_report

@@ -36,7 +36,7 @@ def _job(raw: Any) -> dict:
     torch.set_num_threads(1)
     overrides = list(HydraConfig.get().overrides.task)
     try:
-        cfg = typed(raw, run_dir=str(out))
+        cfg = typed(raw, run_dir=str(out), variant=" ".join(overrides))
         metrics = run_all(cfg, force=True, quiet=True)
         status = {"ok": True, "overrides": overrides}
     except RmpError as exc:
@@ -64,7 +64,10 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
         sweep_dir = Path("multirun") / datetime.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
     args.append(f"hydra.sweep.dir={sweep_dir}")
     args += ["hydra.job.chdir=false", "hydra.job_logging.handlers.file.filename=${hydra.runtime.output_dir}/run.log",
-             f"+hydra.job_logging.handlers.console.level={console_level}"]
+             f"+hydra.job_logging.handlers.console.level={console_level}",
+             # parallel jobs interleave their lines: each console line starts with its job's number
+             "+hydra.job_logging.formatters.job.format='[job ${hydra.job.num}][%(levelname)s] %(message)s'",
+             "hydra.job_logging.handlers.console.formatter=job"]
     if logging.getLevelName(console_level) > logging.INFO:  # -q: Hydra's "Launching job #i" lines too
         args.append(f"hydra.hydra_logging.root.level={console_level}")
     main = hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")(_job)

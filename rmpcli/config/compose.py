@@ -63,7 +63,15 @@ def compose(overrides: list[str] | None = None) -> Any:
             raise ConfigError(f"override {ov!r} is not key=value (e.g. task.shape=Angle)")
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
-            raw = hydra_compose(config_name="config", overrides=overrides)
+            raw = hydra_compose(config_name="config", overrides=overrides, return_hydra_config=True)
+            variant = _variant(overrides, raw, lambda ov: hydra_compose(
+                config_name="config", overrides=ov, return_hydra_config=True))
+        OmegaConf.set_struct(raw, False)
+        del raw["hydra"]
+        OmegaConf.set_struct(raw, True)
+        raw.variant = raw.get("variant") or variant  # variant=NAME on the command line wins
+        if raw.variant and not any(_key(ov) == "run_dir" for ov in overrides):  # a chosen folder is kept
+            raw.run_dir = f"{raw.run_dir}/{raw.variant}"
         OmegaConf.resolve(raw)
         cfg = OmegaConf.merge(OmegaConf.structured(RootCfg), raw)
     except (HydraException, OmegaConfBaseException) as exc:
@@ -74,15 +82,39 @@ def compose(overrides: list[str] | None = None) -> Any:
     return cfg
 
 
+#: config groups whose choice makes a run a variant of its task: a variant gets its own run folder
+#: ``outputs/<task>/<group>-<choice>[+...]`` so that it never collides with (or overwrites) the task's
+#: nominal run. ``task`` itself names the folder; ``robot`` follows the task.
+VARIANT_GROUPS = ("scenario", "tree", "metric", "potential", "profile")
+
+
+def _key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~").removeprefix("override ").strip()
+
+
+def _variant(overrides: list[str], raw: Any, compose_with: Any) -> str:
+    """The variant name of a run: every group of :data:`VARIANT_GROUPS` chosen on the command line
+    with a choice other than the task's own default, as ``group-choice`` joined by ``+`` in that
+    order (``scenario-door_moved``, ``tree-drawer_gripper+profile-smoke``); "" for the task's
+    nominal run. The defaults come from composing the same command line without those groups."""
+    chosen = [g for g in VARIANT_GROUPS if any(_key(ov) == g for ov in overrides)]
+    if not chosen:
+        return ""
+    base = compose_with([ov for ov in overrides if _key(ov) not in VARIANT_GROUPS])
+    now, was = raw.hydra.runtime.choices, base.hydra.runtime.choices
+    return "+".join(f"{g}-{now.get(g)}" for g in chosen if now.get(g) != was.get(g))
+
+
 def _threads(cfg: Any) -> None:
     from rmpcli.threads import apply
 
     apply(int(cfg.threads))
 
 
-def typed(raw: Any, run_dir: str | None = None) -> Any:
+def typed(raw: Any, run_dir: str | None = None, variant: str | None = None) -> Any:
     """A composed (raw) config -> the validated, read-only ``RootCfg`` config (as :func:`compose`
-    returns), optionally with ``run_dir`` replaced. Used for configs Hydra composed itself (multiruns)."""
+    returns), optionally with ``run_dir`` and ``variant`` replaced. Used for configs Hydra composed
+    itself (multiruns)."""
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
@@ -92,6 +124,8 @@ def typed(raw: Any, run_dir: str | None = None) -> Any:
         raw = OmegaConf.create(OmegaConf.to_container(raw, resolve=True))
         if run_dir is not None:
             raw.run_dir = run_dir
+        if variant is not None and not raw.get("variant"):
+            raw.variant = variant
         cfg = OmegaConf.merge(OmegaConf.structured(RootCfg), raw)
     except OmegaConfBaseException as exc:
         raise ConfigError(f"bad configuration: {_one_line(exc)}") from None

@@ -15,11 +15,11 @@ from rmpcli.errors import ConfigError
 
 @dataclass
 class TaskCfg:
-    name: str = "lasa_Sshape"
+    name: str = "lasa_Sshape"  # names the run folder outputs/<name>
     source: str = "lasa"  # lasa | point | franka
-    shape: str | None = None
+    shape: str | None = None  # task=lasa: the LASA shape (rmp shapes lists them)
     demos: str | None = None  # folder of demonstration CSVs
-    units: str = "m"
+    units: str = "m"  # length unit of the demonstrations: m or mm
     object_frame: str = "none"  # robot tasks: virtual | measured
     frame_point: str = "gripper"  # control point whose mean end point places a virtual frame
     control_points: list[str] | None = None  # subtasks of a robot task (null = all of the robot's)
@@ -28,47 +28,47 @@ class TaskCfg:
 
 @dataclass
 class PotentialCfg:
-    sigma: float = 0.02
-    eta: float = 100.0
-    ridge: float = 1e-6
-    min_slope: float = 0.0
-    max_slope: float = float("inf")
+    sigma: float = 0.02  # task units: width of each Gaussian basis of the potential
+    eta: float = 100.0  # 1/task unit: sharpness of the soft-min over the bases (1/eta is a length)
+    ridge: float = 1e-6  # ridge on the QP weights (dimensionless)
+    min_slope: float = 0.0  # dimensionless: least bias drop per path length / nominal length
+    max_slope: float = float("inf")  # dimensionless: largest bias drop per path length / nominal length
 
 
 @dataclass
 class MetricCfg:
-    type: str = "cholesky_mlp"
-    hidden: list[int] = field(default_factory=lambda: [128, 64])
-    eps: float = 1e-3
-    lr: float = 5e-3
-    weight_decay: float = 3e-5
-    n_updates: int = 1000
-    loss: str = "l2"
-    max_angle_deg: float = 180.0
+    type: str = "cholesky_mlp"  # cholesky_mlp | identity
+    hidden: list[int] = field(default_factory=lambda: [128, 64])  # hidden layer widths of the MLP
+    eps: float = 1e-3  # added to the metric's diagonal: M >= eps I (dimensionless)
+    lr: float = 5e-3  # Adam learning rate
+    weight_decay: float = 3e-5  # Adam weight decay
+    n_updates: int = 1000  # optimizer steps
+    loss: str = "l2"  # l2 | smooth_l1: penalty on the direction error of eq. 8
+    max_angle_deg: float = 180.0  # deg: demo directions further than this from -grad Phi are dropped
 
 
 @dataclass
 class RobotCfg:
-    name: str = "point"
-    urdf: str | None = None
-    finger_opening: float = 0.04
-    joint_names: list[str] = field(default_factory=list)
-    lower: list[float] = field(default_factory=list)
-    upper: list[float] = field(default_factory=list)
-    velocity_limit: list[float] = field(default_factory=list)
-    control_points: dict[str, Any] = field(default_factory=dict)
-    collision_spheres: list[Any] = field(default_factory=list)
+    name: str = "point"  # point (the learned leaves alone) | panda
+    urdf: str | None = None  # the robot's URDF (null = pybullet_data's Panda)
+    finger_opening: float = 0.04  # m, each finger's opening
+    joint_names: list[str] = field(default_factory=list)  # the arm's joints, in order
+    lower: list[float] = field(default_factory=list)  # rad, joint lower limits
+    upper: list[float] = field(default_factory=list)  # rad, joint upper limits
+    velocity_limit: list[float] = field(default_factory=list)  # rad/s per joint
+    control_points: dict[str, Any] = field(default_factory=dict)  # name -> {link, offset (m)}
+    collision_spheres: list[Any] = field(default_factory=list)  # (link, offset m, radius m) for obstacles
 
 
 @dataclass
 class PreprocessCfg:
-    static_threshold: float = 1e-3
-    smooth_window: int = 15
-    smooth_order: int = 3
-    n_points: int = 200
-    goal_shift: str = "per_demo"
-    min_demos: int = 2
-    endpoint_tolerance: float | None = None
+    static_threshold: float = 1e-3  # task units (rad for robots): samples moving less are static
+    smooth_window: int = 15  # samples, Savitzky-Golay window
+    smooth_order: int = 3  # Savitzky-Golay polynomial order
+    n_points: int = 200  # samples per demo after resampling
+    goal_shift: str = "per_demo"  # per_demo | mean: subtract each demo's own end point, or their mean
+    min_demos: int = 2  # fewer usable demos is an error
+    endpoint_tolerance: float | None = None  # task units: demos ending further from the goal are refused
 
 
 @dataclass
@@ -78,55 +78,55 @@ class SelectNominalCfg:
 
 @dataclass
 class FitPotentialCfg:
-    solver: str = "CLARABEL"
-    goal_constraint: str = "penalty"
-    goal_weight: float = 1e3
-    sigma_escalation: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.0])
-    goal_tolerance_sigmas: float = 2.0
+    solver: str = "CLARABEL"  # cvxpy QP solver: CLARABEL | OSQP | SCS | ECOS | PIQP | PROXQP
+    goal_constraint: str = "penalty"  # penalty | exact: grad Phi(goal) = 0 as a penalty or a constraint
+    goal_weight: float = 1e3  # weight of the goal penalty
+    sigma_escalation: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.0])  # x sigma tried in turn
+    goal_tolerance_sigmas: float = 2.0  # sigmas: the only stationary point must lie this close to the goal
 
 
 @dataclass
 class FitMetricCfg:
-    threads: int = 1
-    cert_starts: int = 32  # energy certificate: sampled starts ...
-    cert_dt: float = 0.01  # s, ... integration step ...
-    cert_steps: int = 300  # ... and steps of each rollout
+    threads: int = 1  # torch threads of the training
+    cert_starts: int = 32  # energy certificate: sampled starts of its rollouts
+    cert_dt: float = 0.01  # s, energy certificate: integration step of its rollouts
+    cert_steps: int = 300  # energy certificate: steps of each rollout
 
 
 @dataclass
 class BuildTreeCfg:
-    allow_uncertified: bool = False
-    goal: str = "mean_shift"
+    allow_uncertified: bool = False  # build a policy from a leaf whose certificate failed
+    goal: str = "mean_shift"  # mean_shift: goals at the demos' mean end points in the object frame
 
 
 @dataclass
 class SimulateCfg:
-    dt: float = 0.005
-    horizon_factor: float = 5.0
-    damping: float = 10.0
-    speed: Any = "auto"  # "auto" or a float
+    dt: float = 0.005  # s, integration step
+    horizon_factor: float = 5.0  # timeout = this x the demo's duration
+    damping: float = 10.0  # 1/s, damping of the learned leaves
+    speed: Any = "auto"  # "auto" or a float: task units/s, the learned leaves' terminal speed
     starts: str = "demos"  # demos | perturbed | explicit (robot tasks)
-    max_starts: int | None = None
-    record_every: int = 4
-    n_perturbed: int = 20
+    max_starts: int | None = None  # at most this many rollouts (null = one per start)
+    record_every: int = 4  # steps between stored samples
+    n_perturbed: int = 20  # starts for starts=perturbed
     perturbation: float = 0.1  # rad, per joint, uniform
-    start_q: list[Any] = field(default_factory=list)
-    learned_rate: float = 50.0  # Hz
-    hand_rate: float = 1000.0  # Hz
-    check_rate: float = 100.0  # Hz
-    stop_tolerance: float = 0.002  # m
-    stop_speed: float = 0.01  # rad/s
-    contact_distance: float = 0.0  # m
-    max_clearance: float = 0.5  # m
-    gui: bool = False
-    events: list[Any] = field(default_factory=list)
+    start_q: list[Any] = field(default_factory=list)  # rad, (N, 7) joint starts for starts=explicit
+    learned_rate: float = 50.0  # Hz, robot: rate of the learned leaves (held between updates)
+    hand_rate: float = 1000.0  # Hz, robot: rate of the hand-designed leaves
+    check_rate: float = 100.0  # Hz, robot: rate of the PyBullet contact and clearance checks
+    stop_tolerance: float = 0.002  # m, robot: converged when every control point is this close ...
+    stop_speed: float = 0.01  # rad/s, robot: ... and every joint this slow
+    contact_distance: float = 0.0  # m, robot: closer than this counts as a contact
+    max_clearance: float = 0.5  # m, robot: clearances are computed up to this distance
+    gui: bool = False  # watch the first rollout in PyBullet's window (needs a display)
+    events: list[Any] = field(default_factory=list)  # scripted events (move_object at a time or fraction)
     pybullet: bool = True  # robot rollouts: PyBullet scenes (contacts, clearance); false = kinematics only
 
 
 @dataclass
 class EvaluateCfg:
-    n_resample: int = 250
-    converge_tolerance: float = 1e-3
+    n_resample: int = 250  # points per path (even in arc length) for DTW and Frechet
+    converge_tolerance: float = 1e-3  # task units: point tasks converge this close to the goal
     success_tolerance: float = 0.01  # m, robot tasks: every control point this close to its goal
 
 
@@ -144,11 +144,15 @@ class RootCfg:
     simulate: SimulateCfg = field(default_factory=SimulateCfg)
     tree: Any = field(default_factory=dict)
     evaluate: EvaluateCfg = field(default_factory=EvaluateCfg)
-    run_dir: str = "outputs/run"
-    seed: int = 0
+    run_dir: str = "outputs/run"  # this run's folder (default outputs/<task>[/<variant>])
+    seed: int = 0  # seeds every random draw (torch, numpy)
     threads: int = 1  # torch and BLAS/OpenMP pools (rmpcli.threads); small problems: 1
-    profile_name: str = "full"
-    scenario_name: str = "nominal"
+    profile_name: str = "full"  # set by profile=...: full | smoke
+    scenario_name: str = "nominal"  # set by scenario=...
+    # name of this run's variant of its task (set by compose from the groups chosen on the command
+    # line, e.g. "tree-drawer_gripper"; "" = the task's nominal run). Given by hand (variant=NAME),
+    # it names the run folder outputs/<task>/NAME.
+    variant: str = ""  # this run's variant of its task (e.g. tree-drawer_gripper; "" = nominal)
 
 
 SOLVERS = ("CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP")

@@ -388,10 +388,15 @@ def ensure_outputs_free(paths: list[Path], force: bool) -> None:
     if force:
         return
     existing = [p for p in paths if p.exists() or p.is_symlink()]
-    if existing:
-        names = ", ".join(str(p) for p in existing)
-        verb = "already exists" if len(existing) == 1 else "already exist"
-        raise OutputExistsError(f"output {names} {verb}; use --force to overwrite")
+    if len(existing) == 1:
+        raise OutputExistsError(f"output {existing[0]} already exists; use --force to overwrite")
+    if existing:  # a whole run: name the folder, not every file
+        import os
+
+        root = Path(os.path.commonpath([str(p) for p in existing]))
+        raise OutputExistsError(f"{root} already holds a run ({len(existing)} of these outputs exist, e.g. "
+                                f"{existing[0].relative_to(root)}); use --force to overwrite it, or --run-dir "
+                                "for another folder")
 
 
 def write_text_atomic(path: Path, text: str, force: bool = False) -> Path:

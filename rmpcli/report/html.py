@@ -87,7 +87,7 @@ def _paths_figure(figs: _Figures, s: str, demos: list[np.ndarray], repro: list[n
         ax.legend(fontsize=7)
         figs.add(fig, f"{s}: demonstrations vs reproductions", f"paths_{s}.png")
         return
-    fig = plt.figure(figsize=(12, 3.4))
+    fig = plt.figure(figsize=(14, 3.6), layout="constrained")  # constrained: no label runs into a neighbour
     ax3 = fig.add_subplot(1, 4, 1, projection="3d")
     for p in demos:
         ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="0.6", lw=0.8)
@@ -97,6 +97,8 @@ def _paths_figure(figs: _Figures, s: str, demos: list[np.ndarray], repro: list[n
         closed = np.vstack([tri, tri[:1]])
         ax3.plot(closed[:, 0], closed[:, 1], closed[:, 2], color="C3", lw=1)
     ax3.set_title("3-D", fontsize=9)
+    for axis, name in zip((ax3.set_xlabel, ax3.set_ylabel, ax3.set_zlabel), "xyz", strict=True):
+        axis(f"{name} ({unit})", fontsize=8)
     for k, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
         ax = fig.add_subplot(1, 4, k + 2)
         for i, p in enumerate(demos):
@@ -199,6 +201,36 @@ def _time_figures(figs: _Figures, ro: Any, policy: Any) -> None:
     figs.add(fig, "energy, joint-limit margin and clearance over time", "time.png")
 
 
+_FOV_DEG = 40.0
+
+
+def snapshot_camera(q: np.ndarray, scene: Any, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Camera eye and target (3,) m, world frame, that frame the whole rollout and the scene.
+
+    The points framed: the robot's link origins over the rollout's joint states ``q`` (T, 7) rad, the
+    base, and the scene objects' centres (``pose``: (4, 4) object pose, m). The camera looks at their
+    bounding box centre from the side — horizontally at right angles to the line from the base to the
+    objects, so that robot and object stand side by side — 20° above, at the distance where the
+    box's largest extent fills ~80 % of the field of view."""
+    found = [np.zeros(3)]
+    for k in np.linspace(0, len(q) - 1, min(len(q), 12)).astype(int):
+        scene.set_q(q[k])
+        found += scene.link_positions()
+    scene.place_objects(pose)
+    centres = [scene.pose(o.name)[:3, 3] for o in scene.objects]
+    pts = np.asarray(found + centres)
+    lo, hi = pts.min(0), pts.max(0)
+    target = 0.5 * (lo + hi)
+    ahead = (np.mean(centres, axis=0) if centres else target)[:2]
+    ahead = ahead / (np.linalg.norm(ahead) or 1.0)
+    side = np.array([-ahead[1], ahead[0]])
+    elev = np.radians(20.0)
+    direction = np.array([side[0] * np.cos(elev), side[1] * np.cos(elev), np.sin(elev)])
+    extent = float(np.max(hi - lo)) + 0.3  # m, a margin for the links' bodies around their origins
+    dist = 0.5 * extent / np.tan(np.radians(_FOV_DEG) / 2) / 0.8
+    return target + dist * direction, target
+
+
 def _snapshots(figs: _Figures, run: Path, ro: Any, policy: Any, cfg_yaml: str) -> None:
     """PyBullet TinyRenderer images of rollout 0 at 4 moments (robot runs)."""
     import yaml
@@ -221,9 +253,10 @@ def _snapshots(figs: _Figures, run: Path, ro: Any, policy: Any, cfg_yaml: str) -
     urdf = (policy.attrs.get("robot") or {}).get("urdf") if policy is not None else None
     with Scene(objects, pose0, urdf=urdf) as sc:
         c = sc.client
-        view = c.computeViewMatrix(cameraEyePosition=[1.6, -1.1, 1.1], cameraTargetPosition=[0.35, -0.1, 0.35],
+        eye, target = snapshot_camera(q[keep], sc, pose0)
+        view = c.computeViewMatrix(cameraEyePosition=eye.tolist(), cameraTargetPosition=target.tolist(),
                                    cameraUpVector=[0, 0, 1])
-        proj = c.computeProjectionMatrixFOV(fov=45, aspect=1.0, nearVal=0.05, farVal=5.0)
+        proj = c.computeProjectionMatrixFOV(fov=_FOV_DEG, aspect=1.0, nearVal=0.05, farVal=8.0)
         for ax, k in zip(axes[0], moments, strict=True):
             sc.set_q(q[k])
             sc.place_objects(pose0 if k == moments[0] else pose1)  # a moved object: shown at its final pose
@@ -234,6 +267,27 @@ def _snapshots(figs: _Figures, run: Path, ro: Any, policy: Any, cfg_yaml: str) -
             ax.set_title(f"t = {t[k]:.1f} s", fontsize=9)
             ax.axis("off")
     figs.add(fig, "PyBullet snapshots of rollout 0 (TinyRenderer)", "snapshots.png")
+
+
+def metric_unit(key: str, unit: str) -> str:
+    """The unit of an aggregate metric of ``metrics.json`` (``unit``: the task's length unit)."""
+    if key.startswith("n_") or key in ("stop_reasons",):
+        return "count"
+    if key.endswith("_rate"):
+        return "fraction"
+    if key.endswith("_ratio"):
+        return "× the limit"
+    if key.endswith("_deg"):
+        return "deg"
+    if "time" in key or key == "horizon":
+        return "s"
+    if "joint_margin" in key:
+        return "rad"
+    if key in ("mean_dtw", "dtw"):
+        return f"{unit} (accumulated over the resampled points)"
+    if "swept_area" in key:
+        return f"{unit}²"
+    return unit
 
 
 def _table(rows: list[dict], cols: list[str] | None = None, limit: int = 60) -> str:
@@ -301,10 +355,17 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
 
     out_dir = Path(out_dir) if out_dir is not None else run / "report"
     out_dir.mkdir(parents=True, exist_ok=True)
-    agg = [{"metric": k, "value": v if not isinstance(v, dict) else json.dumps(v)}
-           for k, v in metrics["aggregate"].items()]
-    per_sub = [{"control point": s, **v} for s, v in metrics.get("per_subtask", {}).items()]
-    per_roll = metrics.get("per_rollout") or metrics.get("rollouts", [])
+    agg = [{"metric": k, "value": ", ".join(f"{a} {b}" for a, b in v.items()) if isinstance(v, dict) else v,
+            "unit": metric_unit(k, unit)} for k, v in metrics["aggregate"].items()]
+    def with_units(row: dict) -> dict:  # column headers carry their unit
+        out = {}
+        for k, v in row.items():
+            plain = isinstance(v, (str, bool, list)) or k in ("rollout", "demo", "n", "nearest_demo", "subtask")
+            out[k if plain else f"{k} ({metric_unit(k, unit)})"] = v
+        return out
+
+    per_sub = [with_units({"control point": s, **v}) for s, v in metrics.get("per_subtask", {}).items()]
+    per_roll = [with_units(r) for r in (metrics.get("per_rollout") or metrics.get("rollouts", []))]
     prov_rows, prov_cfg = [], []
     for stage, kind in STAGE_KIND.items():
         art = _load(run, stage)
@@ -322,13 +383,14 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
            "table{border-collapse:collapse;font-size:12px;margin:0.5em 0}td,th{border:1px solid #ccc;"
            "padding:2px 6px;text-align:left}img{max-width:100%;border:1px solid #eee}"
            "pre{background:#f6f6f6;padding:0.5em;font-size:11px;overflow:auto;max-height:300px}")
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rmp report: {html.escape(metrics['task'])}"
+    name = str(metrics["task"]) + (f" — variant {metrics['variant']}" if metrics.get("variant") else "")
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rmp report: {html.escape(name)}"
              f"</title><style>{css}</style></head><body>",
-             f"<h1>rmp report: {html.escape(str(metrics['task']))}</h1>",
+             f"<h1>rmp report: {html.escape(name)}</h1>",
              f"<p>Run folder: <code>{html.escape(str(run))}</code>. Units: {html.escape(unit)}.</p>",
              "<h2>Metrics</h2>", _table(agg), "<h3>Per control point</h3>", _table(per_sub),
              "<h3>Per rollout</h3>", _table(per_roll), "<h2>Figures</h2>"]
-    md = [f"# rmp report: {metrics['task']}", "", f"Run folder: `{run}`.", "", "## Metrics", "", *_md_table(agg), "",
+    md = [f"# rmp report: {name}", "", f"Run folder: `{run}`.", "", "## Metrics", "", *_md_table(agg), "",
           "### Per control point", "", *_md_table(per_sub), "", "## Figures", ""]
     for title, png, name in figs.items:
         uri = "data:image/png;base64," + base64.b64encode(png).decode()

@@ -272,6 +272,11 @@ class Scene:
         for j, v in zip(self.arm_joints, q, strict=True):
             self.client.resetJointState(self.robot, j, float(v))
 
+    def link_positions(self) -> list[np.ndarray]:
+        """World positions (3,) m of every link frame of the robot at its current joint state."""
+        c = self.client
+        return [np.asarray(c.getLinkState(self.robot, j)[4]) for j in range(c.getNumJoints(self.robot))]
+
     def distance(self, name: str, max_distance: float) -> float:
         """Smallest distance (m) between the robot and object ``name`` (negative: penetration),
         or ``max_distance`` when nothing is closer."""

@@ -63,7 +63,8 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
     ``time_to_converge`` (s, first time after which every point stays within the tolerance),
     ``min_clearance`` (m, over the obstacles), ``min_joint_margin`` (rad), ``orientation_error_deg``
     (angle between the final and the demonstrated fingertip axis, when both fingertips are
-    recorded), ``n_target_contacts``, ``stop_reason``.
+    recorded), ``target_contact_s`` (s touching a target body: intended contact, not a collision),
+    ``contact_bodies``, ``stop_reason``.
     """
     n = int(cfg.evaluate.n_resample)
     tol = float(cfg.evaluate.success_tolerance)
@@ -76,6 +77,8 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
         paths = split(sub_d["raw_x"], sub_d["raw_offsets"])
         demo_paths[s] = [p + sub_d["shift"][i] - shifts[s] for i, p in enumerate(paths)]
     contacts = ro.data.get("contacts", {})
+    roles = {str(k): str(v) for k, v in (ro.attrs.get("objects") or {}).items()}  # body name -> role
+    check_hz = float((ro.attrs.get("rates_hz") or {}).get("scene_checks", cfg.simulate.check_rate))
     c_roll = np.asarray(contacts.get("rollout", np.zeros(0, dtype=np.int64)))
     clearance = np.asarray(ro.data["clearance"]) if "clearance" in ro.data else None
     rows, per_rollout = [], []
@@ -120,15 +123,21 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
             axis = finals["finger_left"] + shifts["finger_left"] - finals["finger_right"] - shifts["finger_right"]
             cosang = float(np.dot(goal_axis, axis) / (np.linalg.norm(goal_axis) * np.linalg.norm(axis)))
             orient = float(np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))))
-        bodies = np.asarray(contacts.get("body", []))[c_roll == r] if c_roll.size else np.zeros(0)
+        mine = c_roll == r
+        bodies = np.asarray(contacts.get("body", []))[mine] if c_roll.size else np.zeros(0)
+        names = [b.decode() if isinstance(b, bytes) else str(b) for b in bodies]
+        times = np.asarray(contacts.get("time", np.zeros(0)))[mine] if c_roll.size else np.zeros(0)
+        on_target = {float(tk) for tk, b in zip(times, names, strict=True) if roles.get(b) == "target"}
         per_rollout.append({
             "rollout": r, "demo": int(di), "success": bool(within and why in ("converged", "timeout") and margin >= 0),
             "stop_reason": why, "stop_time": float(ro.data["stop_time"][r]), "time_to_converge": t_conv,
             "max_final_distance": float(max(np.linalg.norm(v) for v in finals.values())),
             "min_clearance": clear, "min_joint_margin": margin,
             "max_speed_ratio": float(np.asarray(ro.data["max_speed_ratio"])[r]),
-            "orientation_error_deg": orient, "n_contacts": int(len(bodies)),
-            "contact_bodies": sorted({b.decode() if isinstance(b, bytes) else str(b) for b in bodies}),
+            "orientation_error_deg": orient,
+            # s: how long the hand touched a target (the drawer front: intended), from the contact checks
+            "target_contact_s": len(on_target) / check_hz,
+            "contact_bodies": sorted(set(names)),
         })
     return rows, per_rollout
 
@@ -181,7 +190,8 @@ def run(cfg: Any, force: bool = False) -> Path:
             **({"dtw_aligned_per_point": float(g["dtw_aligned_per_point"].mean())} if robot else {})}
         for s, g in df.groupby("subtask", sort=False)
     }
-    result = {"task": ro.attrs["task"], "per_subtask": per_sub, "units": ro.attrs.get("units"), "aggregate": agg,
+    result = {"task": ro.attrs["task"], "variant": str(cfg.variant), "per_subtask": per_sub,
+              "units": ro.attrs.get("units"), "aggregate": agg,
               "rollouts": rows, "per_rollout": per_rollout,
               "converge_tolerance": float(cfg.evaluate.success_tolerance if robot else cfg.evaluate.converge_tolerance),
               "n_resample": int(cfg.evaluate.n_resample)}

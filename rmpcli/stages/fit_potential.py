@@ -87,7 +87,8 @@ def run(cfg: Any, force: bool = False) -> Path:
         data["subtasks"][s] = {"centers": x, "biases": fit.biases, "tilt": fit.tilt}
         fits[s]["stage_time_s"] = time.perf_counter() - t_sub
         log.info("fit-potential[%s]: %.2f s (QP %s in %.0f ms, stationary-point search from %d starts in %.0f ms); "
-                 "|grad Φ(goal)| %.1e from the QP, cancelled by a tilt of norm %.1e; direction error %.3f", s,
+                 "|grad Φ(goal)| %.1e from the QP, cancelled by a tilt of norm %.1e; direction error (mean |û + ∇Φ| on "
+                 "the nominal) %.3f; all three dimensionless", s,
                  fits[s]["stage_time_s"], fit.status, fit.solve_time_s * 1e3, len(starts), t_search * 1e3,
                  fit.qp_grad_goal_norm, float(np.linalg.norm(fit.tilt)), fit.direction_error)
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "units": demos.attrs["units"],

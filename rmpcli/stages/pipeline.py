@@ -21,9 +21,12 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     outs = [stage_path(cfg, s) for s in order]
     outs.append(stage_path(cfg, "evaluate").with_name("metrics.csv"))
     ensure_outputs_free(outs, force)  # refuse before any work
-    times = {}
-    Path(cfg.run_dir).mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(Path(cfg.run_dir) / "rmp.log", mode="w", encoding="utf-8")
+    times: dict[str, float] = {}
+    run_dir = Path(cfg.run_dir)
+    new_dirs = [p for p in (run_dir, *run_dir.parents) if not p.exists()]
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log_path = run_dir / "rmp.log"
+    handler = logging.FileHandler(log_path, mode="w", encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     handler.setLevel(logging.DEBUG)
     level = log.level
@@ -35,11 +38,17 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
             t0 = time.perf_counter()
             importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=force)
             times[stage] = time.perf_counter() - t0
-            log.info("%s: %.2f s", stage, times[stage])
+            log.info("%s: %.2f s", stage.replace("_", "-"), times[stage])
+    except BaseException:
+        if not times:  # refused before any stage wrote: leave nothing behind, not even the log
+            _close(handler, level)
+            log_path.unlink(missing_ok=True)
+            for d in new_dirs:  # innermost first; only folders this run created and left empty
+                if d.is_dir() and not any(d.iterdir()):
+                    d.rmdir()
+        raise
     finally:
-        log.removeHandler(handler)
-        log.setLevel(level)
-        handler.close()
+        _close(handler, level)
     metrics = json.loads(stage_path(cfg, "evaluate").read_text())
     summary = _summary(cfg, metrics, times)
     (stage_path(cfg, "evaluate").parent / "summary.md").write_text(summary)
@@ -51,7 +60,13 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     return metrics
 
 
-def _robot_lines(metrics: dict) -> list[str]:
+def _close(handler: logging.Handler, level: int) -> None:
+    log.removeHandler(handler)
+    log.setLevel(level)
+    handler.close()
+
+
+def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
     agg = metrics["aggregate"]
     mm = 1e3
 
@@ -73,9 +88,10 @@ def _robot_lines(metrics: dict) -> list[str]:
         "",
         "| outcome | value |",
         "|---|---|",
-        f"| success (every point < {metrics['converge_tolerance'] * mm:g} mm, no collision, no limit) | "
-        f"{agg['n_success']}/{agg['n_rollouts']} |",
-        f"| stop reasons | {reasons} |",
+        f"| success (every point < {metrics['converge_tolerance'] * mm:g} mm at the stop, whether converged or "
+        f"timed out; no collision, no limit) | {agg['n_success']}/{agg['n_rollouts']} |",
+        f"| why each rollout stopped (converged: still within {cfg.simulate.stop_tolerance * mm:g} mm and "
+        f"slow; timeout: at the horizon) | {reasons} |",
         f"| mean time to converge | {opt(agg.get('mean_time_to_converge'), '.2f', unit=' s')} |",
         f"| min clearance to obstacles | {opt(agg.get('min_clearance'), '.1f', mm, ' mm')} |",
         f"| collisions | {agg['n_collisions']} |",
@@ -97,9 +113,11 @@ def _small(v: float, tol: float, unit: str) -> str:
 def _summary(cfg: Any, metrics: dict, times: dict) -> str:
     agg = metrics["aggregate"]
     u = metrics.get("units") or ""
-    head = [f"# rmp run: {metrics['task']} ({cfg.profile_name} profile)", "", f"Run folder: `{cfg.run_dir}`", ""]
+    variant = f" — variant {cfg.variant}" if cfg.variant else ""
+    head = [f"# rmp run: {metrics['task']}{variant} ({cfg.profile_name} profile)", "",
+            f"Run folder: `{cfg.run_dir}`", ""]
     if cfg.robot.name == "panda":
-        lines = head + _robot_lines(metrics)
+        lines = head + _robot_lines(cfg, metrics)
     else:
         lines = head + [
             "Per subtask: " + ", ".join(
@@ -119,5 +137,5 @@ def _summary(cfg: Any, metrics: dict, times: dict) -> str:
             "",
         ]
     lines += ["| stage | output | time (s) |", "|---|---|---|"]
-    lines += [f"| {s} | `{'/'.join(STAGE_FILES[s])}` | {times[s]:.2f} |" for s in ORDER if s in times]
+    lines += [f"| {s.replace('_', '-')} | `{'/'.join(STAGE_FILES[s])}` | {times[s]:.2f} |" for s in ORDER if s in times]
     return "\n".join(lines) + "\n"

@@ -52,7 +52,10 @@ def run(cfg: Any, force: bool = False) -> Path:
         nominal[s] = idx
         outliers[s] = [int(i) for i in np.flatnonzero(outlier)]
         data["subtasks"][s] = {"dtw": dmat, "mean_dtw": mean}
-        log.info("select-nominal[%s]: demo %d (mean DTW %.3g)", s, idx, mean[idx])
+        n_pts = int(np.median([len(p) for p in paths]))
+        unit = demos.attrs.get("units", "units")
+        log.info("select-nominal[%s]: demo %d (mean DTW to the others %.3g %s, accumulated over ~%d points per "
+                 "path: %.3g %s per point)", s, idx, mean[idx], unit, n_pts, mean[idx] / max(n_pts, 1), unit)
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "nominal": nominal, "outliers": outliers}
     write_artifact(out, new_artifact("nominal", cfg, [src], attrs, data), force=force)
     return out

@@ -65,8 +65,9 @@ def run(cfg: Any, force: bool = False) -> Path:
         for r, why in enumerate(ro.stop_reason):
             if why != "timeout":
                 reasons[r] = why
-        log.info("simulate[%s]: %d rollouts x %d steps (dt=%g s, gain %.3g, damping %.3g)", s, len(idx),
-                 n_steps, sc.dt, gain, sc.damping)
+        u = demos.attrs["units"]
+        log.info("simulate[%s]: %d rollout%s x %d steps (dt=%g s, gain %.3g %s/s², damping %.3g 1/s)", s, len(idx),
+                 "" if len(idx) == 1 else "s", n_steps, sc.dt, gain, u, sc.damping)
     data["t"] = t
     data["stop_reason"] = reasons.astype(str)
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "robot": "point",
@@ -227,7 +228,11 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
              "integration": "kinematic: semi-implicit Euler of the policy's q̈ (rmpcli.engine), joints set in PyBullet",
              "pybullet": bool(sc.pybullet), "evaluator": "rmpcli.engine"}
     write_artifact(out, new_artifact("rollouts", cfg, [src, tsrc], attrs, data), force=force)
-    counts = {r: ro.stop_reason.count(r) for r in sorted(set(ro.stop_reason))}
-    log.info("simulate[panda]: %d rollouts (%s), min joint margin %.3f rad, %d contacts", len(q0), counts,
-             ro.min_margin.min(), len(cont))
+    counts = ", ".join(f"{r} {ro.stop_reason.count(r)}" for r in sorted(set(ro.stop_reason)))
+    roles = {o.name: o.role for o in objects}
+    n_target = sum(1 for c in cont if roles.get(c[2]) == "target")
+    log.info("simulate[panda]: %d rollout%s (stopped: %s), min joint margin %.3f rad; of the contact checks "
+             "(%g Hz), %d found the hand on a target (intended) and %d on another body", len(q0),
+             "" if len(q0) == 1 else "s", counts,
+             ro.min_margin.min(), sc.check_rate, n_target, len(cont) - n_target)
     return out

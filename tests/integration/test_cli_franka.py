@@ -38,7 +38,7 @@ def test_door_smoke_reaches_the_moved_handle(door_moved: Path):
     assert row["success"] == (row["max_final_distance"] < 0.01 and row["min_joint_margin"] >= 0)
     assert metrics["aggregate"]["n_limit_violations"] == 0
     summary = (door_moved / "07_evaluate/summary.md").read_text()
-    assert "success" in summary and "stop reasons" in summary
+    assert "success" in summary and "why each rollout stopped" in summary
 
 
 def test_drawer_obstacle_smoke_records_clearance_and_no_contact(tmp_path: Path):

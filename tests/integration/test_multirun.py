@@ -15,6 +15,8 @@ def test_two_variants_two_seeds_in_parallel_give_one_table(tmp_path: Path):
     res = rmp("run", "-m", "metric=default,identity", "seed=0,1", "profile=smoke", "simulate.max_starts=1",
               "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "--sweep-dir", str(sweep), cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
+    printed = res.stdout + res.stderr  # parallel jobs' lines interleave: each says whose it is
+    assert "[job 0][INFO] rmp run" in printed and "[job 3][INFO] rmp run" in printed
     jobs = sorted(p for p in sweep.iterdir() if p.is_dir())
     assert [p.name for p in jobs] == ["0", "1", "2", "3"]
     for job in jobs:  # each job: its own run folder, config, log and status
@@ -52,3 +54,22 @@ def test_a_failing_job_fails_the_sweep_and_quiet_keeps_only_the_errors(tmp_path:
     assert last.startswith("error: 1 job(s) of the sweep") and "job_status.json" in last
     status = json.loads((sweep / "1/job_status.json").read_text())
     assert status["ok"] is False and "Nope" in status["error"]
+
+
+def test_a_sweep_through_the_submitit_launcher_runs_locally(tmp_path: Path):
+    """The cluster path (hydra-submitit-launcher, the `cluster` extra) with its local executor: the
+    same pickling, submission and result collection as on SLURM, without a cluster."""
+    import pytest
+
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    sweep = tmp_path / "sweep"
+    res = rmp("run", "-m", "seed=0,1", "profile=smoke", "simulate.max_starts=1", "hydra/launcher=submitit_local",
+              "hydra.launcher.timeout_min=20", "--sweep-dir", str(sweep), "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    for job in ("0", "1"):
+        assert json.loads((sweep / job / "job_status.json").read_text())["ok"] is True
+        assert (sweep / job / "07_evaluate/metrics.json").is_file()
+    logs = sorted((sweep / ".submitit").glob("*/*_log.out"))  # submitit's own per-job logs
+    assert len(logs) == 2, sorted(p.name for p in (sweep / ".submitit").rglob("*"))
+    a, b = (json.loads((sweep / j / "07_evaluate/metrics.json").read_text()) for j in ("0", "1"))
+    assert a["aggregate"]["mean_dtw"] != b["aggregate"]["mean_dtw"]  # two seeds, two fits

@@ -269,8 +269,11 @@ def test_ensure_outputs_free(tmp_path: Path) -> None:
     c.write_bytes(b"3")
     with pytest.raises(OutputExistsError) as exc:
         ensure_outputs_free([a, b, c], force=False)
-    msg = str(exc.value)
-    assert str(a) in msg and str(c) in msg and str(b) not in msg and "--force" in msg
+    msg = str(exc.value)  # several outputs of one run: the folder, the count and one example, on one line
+    assert f"{tmp_path} already holds a run (2 of these outputs exist, e.g. a.h5)" in msg and "--force" in msg
+    assert "c.csv" not in msg and "\n" not in msg and len(msg) < 250
+    with pytest.raises(OutputExistsError, match="c.csv already exists"):  # one output: named in full
+        ensure_outputs_free([b, c], force=False)
     ensure_outputs_free([a, b, c], force=True)
     ensure_outputs_free([b], force=False)
     with pytest.raises(ArtifactError, match="directory"):

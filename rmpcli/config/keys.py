@@ -1,0 +1,75 @@
+"""The config keys of each stage, with their default values and units, for ``rmp <stage> --help``.
+
+Generated, never hand-listed: the keys and types come from the schema's dataclasses
+(:mod:`rmpcli.config.schema`), each key's unit and meaning from the comment on its line there, and
+the values from composing ``conf/`` (the default task's values; a task's own are printed by
+``rmp <stage> task=NAME --cfg job``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import re
+from typing import Any
+
+#: the config sections each command reads (``run`` reads every section)
+STAGE_SECTIONS = {
+    "preprocess": ("task", "preprocess"),
+    "select_nominal": ("select_nominal",),
+    "fit_potential": ("potential", "fit_potential"),
+    "fit_metric": ("metric", "fit_metric"),
+    "build_tree": ("build_tree",),
+    "simulate": ("simulate",),
+    "evaluate": ("evaluate",),
+    "run": ("",),
+}
+
+_COMMENT = re.compile(r"^\s+(\w+)\s*:[^#]*?#\s*(.+?)\s*$")
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """``{field name: the comment on its line}`` of a schema dataclass (fields without one are absent)."""
+    docs = {}
+    for line in inspect.getsource(cls).splitlines():
+        m = _COMMENT.match(line)
+        if m:
+            docs[m.group(1)] = m.group(2)
+    return docs
+
+
+def _section_class(section: str) -> type:
+    from rmpcli.config.schema import RootCfg
+
+    if not section:
+        return RootCfg
+    return type(getattr(RootCfg(), section))
+
+
+def _short(value: Any, width: int = 28) -> str:
+    text = "null" if value is None else str(value)
+    return text if len(text) <= width else text[: width - 1] + "…"
+
+
+def stage_keys(stage: str, cfg: Any | None = None) -> list[tuple[str, str, str]]:
+    """``(key, default, unit and meaning)`` for every scalar or list key ``stage`` reads; nested
+    dictionaries (the scene, the tree, control points) are left to ``--cfg job``."""
+    from omegaconf import OmegaConf
+
+    if cfg is None:
+        from rmpcli.config.compose import compose
+
+        cfg = compose([])
+    values: dict[str, Any] = OmegaConf.to_container(cfg, resolve=True)  # type: ignore[assignment]
+    rows = []
+    for section in STAGE_SECTIONS[stage]:
+        cls = _section_class(section)
+        docs = field_docs(cls)
+        vals = values[section] if section else values
+        for f in dataclasses.fields(cls):
+            v = vals.get(f.name)
+            if isinstance(v, dict):  # a section or a nested mapping
+                continue
+            key = f"{section}.{f.name}" if section else f.name
+            rows.append((key, _short(v), docs.get(f.name, "")))
+    return rows

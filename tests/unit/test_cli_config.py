@@ -1,0 +1,90 @@
+"""Variant run folders, ``--cfg job`` and the config keys in ``rmp <stage> --help``."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import yaml
+from omegaconf import OmegaConf
+from typer.testing import CliRunner
+
+from rmpcli.cli import app
+from rmpcli.config.compose import compose
+from rmpcli.config.keys import STAGE_SECTIONS, field_docs, stage_keys
+from rmpcli.config.schema import RootCfg
+
+runner = CliRunner()
+
+
+@pytest.mark.parametrize("overrides,run_dir,variant", [
+    (["task=drawer_closing"], "outputs/drawer_closing", ""),
+    (["task=drawer_closing", "tree=drawer"], "outputs/drawer_closing", ""),  # the task's own tree: nominal
+    (["task=drawer_closing", "tree=drawer_gripper"], "outputs/drawer_closing/tree-drawer_gripper",
+     "tree-drawer_gripper"),
+    (["task=door_reaching", "scenario=door_moved"], "outputs/door_reaching/scenario-door_moved",
+     "scenario-door_moved"),
+    (["task=drawer_closing", "profile=smoke", "metric=identity"],
+     "outputs/drawer_closing/metric-identity+profile-smoke", "metric-identity+profile-smoke"),
+    (["task=drawer_closing", "variant=mine", "simulate.dt=0.002"], "outputs/drawer_closing/mine", "mine"),
+    (["task=drawer_closing", "metric=identity", "run_dir=/tmp/x"], "/tmp/x", "metric-identity"),
+    (["task=drawer_closing", "simulate.dt=0.002"], "outputs/drawer_closing", ""),  # a plain key: same run
+])
+def test_variants_get_their_own_run_folder(overrides, run_dir, variant):
+    cfg = compose(overrides)
+    assert (cfg.run_dir, cfg.variant) == (run_dir, variant)
+
+
+def test_variant_choice_is_kept_in_the_config():
+    cfg = compose(["task=drawer_closing", "scenario=drawer_obstacle"])
+    assert cfg.scenario_name == "drawer_obstacle" and "obstacle" in cfg.tree.leaves
+
+
+def test_cfg_job_prints_the_composed_config_and_does_nothing(tmp_path: Path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, ["run", "task=drawer_closing", "tree=drawer_gripper", "--cfg", "job"])
+    assert res.exit_code == 0, res.output
+    printed = yaml.safe_load(res.output)
+    want = OmegaConf.to_container(compose(["task=drawer_closing", "tree=drawer_gripper"]), resolve=True)
+    assert printed == want
+    assert not (tmp_path / "outputs").exists()
+    res = runner.invoke(app, ["simulate", "--cfg", "hydra"])
+    assert res.exit_code != 0 and "--cfg job" in str(res.exception)
+
+
+@pytest.mark.parametrize("stage", [s for s in STAGE_SECTIONS if s != "run"])
+def test_stage_help_lists_every_key_of_its_sections_with_default_and_unit(stage):
+    res = runner.invoke(app, [stage.replace("_", "-"), "--help"], env={"COLUMNS": "200"})
+    assert res.exit_code == 0, res.output
+    assert "<bool>" not in res.output
+    cfg = compose([])
+    for section in STAGE_SECTIONS[stage]:
+        cls = type(getattr(RootCfg(), section))
+        docs = field_docs(cls)
+        for f in dataclasses.fields(cls):
+            value = cfg[section][f.name]
+            if OmegaConf.is_dict(value):
+                continue
+            key = f"{section}.{f.name}"
+            assert key in res.output, key
+            assert f.name in docs, f"{key} has no comment (unit and meaning) in rmpcli/config/schema.py"
+    rows = {k: (v, d) for k, v, d in stage_keys(stage, cfg)}
+    if stage == "fit_metric":  # the default task's composed value, with the schema's comment
+        assert rows["metric.lr"] == ("0.005", "Adam learning rate")
+    if stage == "simulate":
+        assert rows["simulate.dt"][1].startswith("s,")
+
+
+def test_a_run_refused_before_its_first_stage_leaves_nothing_behind(tmp_path: Path):
+    from rmpcli.errors import RmpError
+
+    run = tmp_path / "new" / "run"
+    res = runner.invoke(app, ["run", "task=drawer_closing", f"task.demos={tmp_path / 'missing'}", "--run-dir",
+                              str(run)])
+    assert isinstance(res.exception, RmpError) and "demo folder not found" in str(res.exception)
+    assert not (tmp_path / "new").exists()  # no rmp.log, no empty folders
+    (tmp_path / "kept").mkdir()  # a folder that was there before is kept, and stays empty
+    res = runner.invoke(app, ["run", "task=drawer_closing", f"task.demos={tmp_path / 'missing'}", "--run-dir",
+                              str(tmp_path / "kept")])
+    assert isinstance(res.exception, RmpError) and list((tmp_path / "kept").iterdir()) == []
