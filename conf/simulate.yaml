@@ -20,3 +20,13 @@ simulate:
   gui: false            # PyBullet GUI for the first rollout (needs a display)
   events: []            # [{type: move_object, at_fraction: 0.3, translate: [dx, dy, dz] m, rotate_deg: 10}, {type: add_obstacle, obstacle: NAME, at: 2.0}]
   pybullet: true        # false: no PyBullet scenes (no contacts/clearance; for large batched studies, e.g. 1000 starts)
+  # robot=panda, simulate.mode=dynamics (rmpcli/sim/dynamics.py, docs/control.md): PyBullet physics
+  # at 1/dt Hz, the policy's q̈ integrated into a desired (q, q̇) tracked by computed torque + joint PD
+  mode: kinematic       # kinematic | dynamics
+  kp: 900.0             # 1/s², PD stiffness per unit inertia (ω = 30 rad/s)
+  kd: 60.0              # 1/s, PD damping per unit inertia (2ω: critically damped)
+  delay_ticks: 0        # 0 or 1: the torque reaches the joints one control tick late
+  encoder_noise: 0.0    # rad, std of seeded Gaussian noise on the measured joint angles
+  pushes: []            # [{at_fraction: 0.3 | random, force: 20 N, duration: 0.2 s, direction: random | [x, y, z]}]
+  settle_time: 1.0      # s: a converged rollout runs on this long under control (a pushed drawer comes to rest)
+  reference: desired    # desired: the policy runs on the desired state (open loop), the arm tracks it; integrated: policy on the measured state, desired open loop (winds up in contact); anchored: desired one tick ahead of the measured state (stalls on friction)

@@ -1,5 +1,6 @@
 # @package _global_
-# A seconds-long end-to-end run through every stage (CI, tests): same code paths, less work
+# A seconds-long end-to-end run through every stage (CI, tests): same code paths, less work.
+# The simulation keeps the task's rates (1 kHz for the robot tasks: the dynamics mode needs them).
 profile_name: smoke
 preprocess:
   n_points: 100
@@ -8,7 +9,3 @@ metric:
 simulate:
   max_starts: 2
   horizon_factor: 2.0
-  dt: 0.01
-  record_every: 4
-  hand_rate: 100.0    # dt = 0.01 s: every step
-  check_rate: 50.0

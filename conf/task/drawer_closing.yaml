@@ -13,13 +13,26 @@ task:
   object_frame: virtual
   frame_point: gripper
   control_points: null   # all of robot.control_points: gripper, finger_left, finger_right
-  # PyBullet scene (rmpcli/sim/scene.py), object frame = the virtual drawer frame. The front's
-  # face is 2.6 cm beyond the mean demonstrated gripper end point along the demonstrated closing
-  # direction (0.633, -0.774, 0) (yaw -50.7°), so that the 6 demonstrated end configurations
-  # touch it within -2.4..+13 mm; the cabinet body behind it clears every demonstration by >= 17 mm.
+  # PyBullet scene (rmpcli/sim/scene.py), object frame = the virtual drawer frame. The drawer
+  # front faces the demonstrated closing direction (0.633, -0.774, 0) (yaw -50.7°) and is placed
+  # so that the drawer is closed exactly when the hand is at its goal (the mean demonstrated end
+  # points of the three control points): on the final configurations of the kinematic demo-start
+  # rollouts, which stop within 2 mm of that goal, the hand-front distance is -0.1..+0.8 mm
+  # (median 0.0); the 6 demonstrated end configurations are -9.3..+6.0 mm from it (their end points
+  # spread about the mean). The closed front sits flush against the cabinet body, which clears
+  # every demonstration by >= 10 mm. (Until December 2026 both were 7.5 mm further along the
+  # closing direction, so the hand at its goal stopped 7.5 mm short of the closed front: harmless
+  # kinematically, but the dynamics mode's drawer then stayed 0-5.5 mm open.)
   scene:
-    drawer_front: {shape: box, role: target, frame: object, position: [0.0228, -0.0279, -0.06], rpy_deg: [0, 0, -50.7], half_extents: [0.01, 0.2, 0.08]}
-    cabinet: {shape: box, role: fixture, frame: object, position: [0.1557, -0.1904, -0.18], rpy_deg: [0, 0, -50.7], half_extents: [0.2, 0.25, 0.2]}
+    drawer_front: {shape: box, role: target, frame: object, position: [0.0181, -0.0221, -0.06], rpy_deg: [0, 0, -50.7], half_extents: [0.01, 0.2, 0.08]}
+    cabinet: {shape: box, role: fixture, frame: object, position: [0.1510, -0.1846, -0.18], rpy_deg: [0, 0, -50.7], half_extents: [0.2, 0.25, 0.2]}
+  # simulate.mode=dynamics (rmpcli/sim/articulated.py): the drawer front slides on a prismatic joint
+  # out of the cabinet. Opening along the demonstrated closing direction reversed; `auto` starts it
+  # open by the demonstrated final push (the stretch over which the gripper stays within 2 cm of
+  # the closing line: 0.147-0.231 m over the 6 demos, median 0.195 m). A kitchen drawer's
+  # front: 2 kg, 2 N of sliding friction, 5 N·s/m of viscous damping (chosen, not measured).
+  articulated:
+    drawer: {fixed: cabinet, moving: drawer_front, axis: [-0.633, 0.774, 0.0], mass: 2.0, friction: 2.0, damping: 5.0, opening: auto, max_opening: 0.4, closed_tolerance: 0.005}
 potential:
   sigma: 0.01
   eta: 100.0

@@ -10,7 +10,11 @@ For each task (drawer_closing, door_reaching) and each variant, a run folder und
 - ``gripper_only`` (ablation): one learned leaf on the gripper centre, ``tree=<task>_gripper``;
 - ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``;
 - ``seed_<k>`` (run-to-run variation): ``nominal`` refitted with ``seed=<k>`` (the potential's
-  certificate search and the metric's initialisation and training follow the seed).
+  certificate search and the metric's initialisation and training follow the seed);
+- ``dynamics`` (``scenario=dynamics``), ``dynamics_perturbed`` (drawer, 20 perturbed starts),
+  ``dynamics_push`` (drawer, ``scenario=push``), ``dynamics_moved`` (door,
+  ``scenario=[door_moved,dynamics]``): the same policies under physics (docs/control.md), each
+  compared with its kinematic twin (:data:`KINEMATIC_TWIN`).
 
 Stages a variant shares with ``nominal`` (preprocess, select-nominal, fits, the compiled policy)
 are copied from it rather than recomputed: they are deterministic for the same config and seed
@@ -39,6 +43,9 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
         "obstacle": (["scenario=drawer_obstacle"], "build_tree"),
         "gripper_only": (["tree=drawer_gripper"], "build_tree"),
         "identity_metric": (["metric=identity"], "fit_metric"),
+        "dynamics": (["scenario=dynamics"], "simulate"),
+        "dynamics_perturbed": (["scenario=dynamics", "simulate.starts=perturbed"], "simulate"),
+        "dynamics_push": (["scenario=push"], "simulate"),
     },
     "door_reaching": {
         "nominal": ([], "preprocess"),
@@ -46,8 +53,14 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
         "moved": (["scenario=door_moved"], "simulate"),
         "gripper_only": (["tree=door_gripper"], "build_tree"),
         "identity_metric": (["metric=identity"], "fit_metric"),
+        "dynamics": (["scenario=dynamics"], "simulate"),
+        "dynamics_moved": (["scenario=[door_moved,dynamics]"], "simulate"),
     },
 }
+
+#: a dynamics variant -> the kinematic variant whose hand paths it is compared with
+KINEMATIC_TWIN = {"dynamics": "nominal", "dynamics_perturbed": "perturbed", "dynamics_push": "nominal",
+                  "dynamics_moved": "moved"}
 
 
 SEED_PREFIX = "seed_"
@@ -74,10 +87,44 @@ def _run_variant(task: str, variant: str, root: Path, overrides: list[str]) -> t
             (run_dir / sub).mkdir(parents=True, exist_ok=True)
             shutil.copy2(base / sub / name, run_dir / sub / name)
         for stage in ORDER[ORDER.index(first):]:
+            t_stage = time.perf_counter()
             importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=True)
+            if stage == "simulate":
+                metrics_sim_s = time.perf_counter() - t_stage
         sub, name = STAGE_FILES["evaluate"]
         metrics = json.loads((run_dir / sub / name).read_text())
+        if first == "simulate":
+            metrics["simulate_wall_s"] = metrics_sim_s
     return metrics, time.perf_counter() - t0
+
+
+def dynamics_extras(root: Path, task: str, variant: str, metrics: dict) -> dict:
+    """For a dynamics variant: simulated time (s, over every rollout), simulate's wall time per
+    simulated second, and the DTW per point (m, 250 arc-length points) between each rollout's
+    gripper path and the same start's path in the kinematic twin (:data:`KINEMATIC_TWIN`)."""
+    import numpy as np
+
+    from rmpcli.eval.curves import compare_paths
+    from rmpcli.io import read_artifact
+
+    sub, name = STAGE_FILES["simulate"]
+    ro = read_artifact(root / task / variant / sub / name, "rollouts")
+    sim_s = float(np.asarray(ro.data["stop_time"]).sum())
+    out: dict = {"simulated_s": sim_s}
+    if "simulate_wall_s" in metrics:
+        out["wall_per_simulated_s"] = metrics["simulate_wall_s"] / max(sim_s, 1e-9)
+    twin = root / task / KINEMATIC_TWIN.get(variant, "") / sub / name
+    if KINEMATIC_TWIN.get(variant) and twin.is_file():
+        kin = read_artifact(twin, "rollouts")
+        a, b = np.asarray(ro.data["subtasks"]["gripper"]["x"]), np.asarray(kin.data["subtasks"]["gripper"]["x"])
+        d = []
+        for r in range(min(len(a), len(b))):
+            pa, pb = a[r][np.isfinite(a[r]).all(1)], b[r][np.isfinite(b[r]).all(1)]
+            if len(pa) > 1 and len(pb) > 1:
+                d.append(compare_paths(pa, pb, n=250)["dtw"] / 250)
+        out["dtw_vs_kinematic_per_point"] = float(np.mean(d)) if d else None
+        out["dtw_vs_kinematic_max"] = float(np.max(d)) if d else None
+    return out
 
 
 def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] | None, overrides: list[str],
@@ -121,6 +168,10 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
                 metrics, wall = _run_variant(t, v, root, overrides)
             results[t][v] = {"aggregate": metrics["aggregate"], "per_subtask": metrics["per_subtask"],
                              "wall_s": wall, "overrides": _variant(t, v)[0]}
+            if v in KINEMATIC_TWIN:
+                prev = old.get(t, {}).get(v, {}).get("dynamics", {})
+                results[t][v]["dynamics"] = {**prev, **dynamics_extras(root, t, v, metrics)} if report_only \
+                    else dynamics_extras(root, t, v, metrics)
             advance(i + 1)
     meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
             "torch": torch.__version__, "threads": torch.get_num_threads(), "overrides": overrides}
@@ -172,9 +223,35 @@ def markdown(results: dict, meta: dict) -> str:
             lines.append(f"| {v} | `{' '.join(r['overrides']) or '—'}` | {a['n_success']}/{a['n_rollouts']} | {fin} | "
                          f"{dtw} | {aligned} | {wr} | {_mm(a.get('min_clearance'))} | {a['min_joint_margin']:.3f} | "
                          f"{stops} | {r['wall_s']:.0f} |")
-        lines += ["", *_seed_table(variants)]
+        lines += ["", *_seed_table(variants), *_dynamics_table(variants)]
     lines += _targets(results) + NOTES
     return "\n".join(lines) + "\n"
+
+
+def _dynamics_table(variants: dict) -> list[str]:
+    dyn = {v: r for v, r in variants.items() if v in KINEMATIC_TWIN}
+    if not dyn:
+        return []
+    lines = ["With physics (`simulate.mode=dynamics`, docs/control.md): the torque-controlled Panda at 1 kHz "
+             "(computed torque + joint PD tracking the policy, identified masses, gravity, torques clipped to the "
+             "datasheet limits), articulated objects on their joints (the drawer's prismatic joint).", "",
+             "| variant | success | drawer closed (≤ 5 mm), worst final opening | peak contact force (N) | "
+             "ticks with a clipped torque, worst rollout | tracking error p50 / worst p99 (rad) | hand path vs "
+             "kinematic: DTW per point mean / max (mm) | wall per simulated s | wall (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for v, r in dyn.items():
+        a, x = r["aggregate"], r.get("dynamics", {})
+        closed = "—" if "n_drawer_closed" not in a else \
+            f"{a['n_drawer_closed']}/{a['n_rollouts']}, {max(a['max_drawer_opening_final'], 0.0) * 1e3:.1f} mm"
+        forces = ", ".join(f"{k[len('max_peak_force_'):]} {val:.0f}" for k, val in a.items()
+                           if k.startswith("max_peak_force_"))
+        per_s = x.get("wall_per_simulated_s")
+        lines.append(f"| {v} | {a['n_success']}/{a['n_rollouts']} | {closed} | {forces or '—'} | "
+                     f"{a.get('max_clipped_fraction', 0) * 100:.2f} % | {a.get('tracking_p50', float('nan')):.1e} / "
+                     f"{a.get('max_tracking_p99', float('nan')):.1e} | {_mm(x.get('dtw_vs_kinematic_per_point'))} / "
+                     f"{_mm(x.get('dtw_vs_kinematic_max'))} | {'—' if per_s is None else f'{per_s:.2f} s'} | "
+                     f"{r['wall_s']:.0f} |")
+    return [*lines, ""]
 
 
 def _seed_runs(variants: dict) -> dict[int, dict]:
@@ -247,6 +324,28 @@ def _targets(results: dict) -> list[str]:
             a = vs["moved"]["aggregate"]
             add(task, "handle moved 5 cm / 10° at 30 %: success 6/6", f"{a['n_success']}/{a['n_rollouts']}",
                 a["n_success"] == a["n_rollouts"])
+        if "dynamics" in vs:
+            a = vs["dynamics"]["aggregate"]
+            if "n_drawer_closed" in a:
+                add(task, "dynamics, demo starts: drawer closed (≤ 5 mm) 6/6", f"{a['n_drawer_closed']}/"
+                    f"{a['n_rollouts']}", a["n_drawer_closed"] == a["n_rollouts"])
+            else:
+                add(task, "dynamics, demo starts: 6/6 reach the handle (every point < 1 cm)",
+                    f"{a['n_success']}/{a['n_rollouts']}", a["n_success"] == a["n_rollouts"])
+            add(task, "dynamics: no torque clipped for more than 1 % of the ticks",
+                f"worst rollout {a['max_clipped_fraction'] * 100:.2f} %", a["max_clipped_fraction"] <= 0.01)
+        if "dynamics_perturbed" in vs:
+            a = vs["dynamics_perturbed"]["aggregate"]
+            add(task, "dynamics, 20 perturbed starts: >= 19/20 drawer closed", f"{a['n_drawer_closed']}/"
+                f"{a['n_rollouts']}", a["n_drawer_closed"] >= 19 and a["n_rollouts"] == 20)
+        if "dynamics_push" in vs:
+            a = vs["dynamics_push"]["aggregate"]
+            add(task, "dynamics + a 20 N push at 30 %: drawer closed 6/6", f"{a['n_drawer_closed']}/"
+                f"{a['n_rollouts']}", a["n_drawer_closed"] == a["n_rollouts"])
+        if "dynamics_moved" in vs:
+            a = vs["dynamics_moved"]["aggregate"]
+            add(task, "dynamics, handle moved at 30 %: 6/6 reach it", f"{a['n_success']}/{a['n_rollouts']}",
+                a["n_success"] == a["n_rollouts"])
         viol = sum(v["aggregate"]["n_limit_violations"] for v in vs.values())
         add(task, "no joint-limit violation in any rollout", f"{viol} violations", viol == 0)
     return ["## Targets", "", "| task | target | measured | verdict |", "|---|---|---|---|", *rows, ""]
@@ -267,5 +366,12 @@ NOTES = [
     "  to the nearest demonstration translated so that it ends at the leaf's goal.",
     "- The gripper-only ablation learns the same gripper leaf; its fingertip rows measure what the",
     "  missing fingertip leaves would have held (the wrist's orientation).",
+    "- Dynamics (docs/control.md): the policy runs on the controller's desired state and the",
+    "  simulated arm tracks it by computed torque with the same model, so in free motion the",
+    "  tracking error is numerical (1e-17-1e-11 rad): the p99 comes from contact (the drawer",
+    "  front) and the pushes. The drawer starts open by the demonstrated final push (195 mm); its",
+    "  opening cannot go below 0 (closed: the joint's limit). The wall time per simulated second",
+    "  is the simulate stage's over the rollouts' simulated time (one PyBullet world per rollout,",
+    "  a Python loop at 1 kHz).",
     "",
 ]

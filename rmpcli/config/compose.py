@@ -102,7 +102,14 @@ def _variant(overrides: list[str], raw: Any, compose_with: Any) -> str:
         return ""
     base = compose_with([ov for ov in overrides if _key(ov) not in VARIANT_GROUPS])
     now, was = raw.hydra.runtime.choices, base.hydra.runtime.choices
-    return "+".join(f"{g}-{now.get(g)}" for g in chosen if now.get(g) != was.get(g))
+
+    def choice(g: str) -> str:  # a list of configs (scenario=[door_moved,dynamics]) has no single choice
+        if now.get(g) is not None:
+            return str(now.get(g))
+        value = next(ov.split("=", 1)[1] for ov in overrides if _key(ov) == g)
+        return ",".join(v.strip() for v in value.strip("[]").split(","))
+
+    return "+".join(f"{g}-{choice(g)}" for g in chosen if now.get(g) is None or now.get(g) != was.get(g))
 
 
 def _threads(cfg: Any) -> None:

@@ -24,6 +24,7 @@ class TaskCfg:
     frame_point: str = "gripper"  # control point whose mean end point places a virtual frame
     control_points: list[str] | None = None  # subtasks of a robot task (null = all of the robot's)
     scene: dict[str, Any] = field(default_factory=dict)  # PyBullet scene objects (rmpcli/sim/scene.py)
+    articulated: dict[str, Any] = field(default_factory=dict)  # jointed bodies, dynamics mode (sim/articulated.py)
 
 
 @dataclass
@@ -121,6 +122,14 @@ class SimulateCfg:
     gui: bool = False  # watch the first rollout in PyBullet's window (needs a display)
     events: list[Any] = field(default_factory=list)  # scripted events (move_object at a time or fraction)
     pybullet: bool = True  # robot rollouts: PyBullet scenes (contacts, clearance); false = kinematics only
+    mode: str = "kinematic"  # robot: kinematic (q̈ integrated) | dynamics (torque control in PyBullet physics)
+    kp: float = 900.0  # 1/s², dynamics: joint PD stiffness of the computed-torque tracking (per unit inertia)
+    kd: float = 60.0  # 1/s, dynamics: joint PD damping of the computed-torque tracking
+    delay_ticks: int = 0  # dynamics: torque applied this many control ticks late (0 or 1)
+    encoder_noise: float = 0.0  # rad, dynamics: std of the seeded Gaussian noise on the measured q
+    pushes: list[Any] = field(default_factory=list)  # dynamics: external forces on the hand (sim/dynamics.py)
+    settle_time: float = 1.0  # s, dynamics: a converged rollout runs on this long (pushed objects come to rest)
+    reference: str = "desired"  # dynamics: where the policy runs: desired | integrated | anchored (sim/dynamics.py)
 
 
 @dataclass
@@ -237,6 +246,29 @@ def validate(cfg: Any) -> None:
     _need(s.max_clearance > 0, "simulate.max_clearance", s.max_clearance, "must be > 0 (m)")
     _need(s.max_starts is None or s.max_starts >= 1, "simulate.max_starts", s.max_starts, "null or >= 1")
     _need(s.record_every >= 1, "simulate.record_every", s.record_every, "must be >= 1")
+    _need(s.mode in ("kinematic", "dynamics"), "simulate.mode", s.mode, "use kinematic or dynamics")
+    _need(s.mode == "kinematic" or cfg.robot.name == "panda", "simulate.mode", s.mode,
+          "dynamics needs a robot task (robot=panda)")
+    _need(s.kp > 0, "simulate.kp", s.kp, "must be > 0 (1/s²)")
+    _need(s.kd > 0, "simulate.kd", s.kd, "must be > 0 (1/s)")
+    _need(s.delay_ticks in (0, 1), "simulate.delay_ticks", s.delay_ticks, "use 0 or 1 (control ticks)")
+    _need(s.encoder_noise >= 0, "simulate.encoder_noise", s.encoder_noise, "must be >= 0 (rad)")
+    _need(s.settle_time >= 0, "simulate.settle_time", s.settle_time, "must be >= 0 (s)")
+    _need(s.reference in ("anchored", "integrated", "desired"), "simulate.reference", s.reference,
+          "use anchored, integrated or desired")
+    _need(s.mode == "kinematic" or s.dt <= 0.002, "simulate.dt", s.dt,
+          "dynamics steps PyBullet's contacts at 1/dt: use dt <= 0.002 s (500 Hz or more; 0.001 = the robot's 1 kHz)")
+    _need(not s.pushes or s.mode == "dynamics", "simulate.pushes", list(s.pushes),
+          "pushes are forces: they need simulate.mode=dynamics (or scenario=push)")
+    if s.mode == "dynamics":
+        from rmpcli.sim.dynamics import parse_pushes
+
+        parse_pushes(s.pushes)  # ConfigError naming the push and field
+        _need(bool(s.pybullet), "simulate.pybullet", s.pybullet, "dynamics runs in PyBullet: leave it true")
+    if t.articulated:
+        from rmpcli.sim.articulated import parse_articulated
+
+        parse_articulated(t.articulated, list(t.scene or {}))
     _need(cfg.build_tree.goal == "mean_shift", "build_tree.goal", cfg.build_tree.goal, "use mean_shift")
     e = cfg.evaluate
     _need(e.n_resample >= 2, "evaluate.n_resample", e.n_resample, "must be >= 2")

@@ -231,6 +231,43 @@ def snapshot_camera(q: np.ndarray, scene: Any, pose: np.ndarray) -> tuple[np.nda
     return target + dist * direction, target
 
 
+def _dynamics_figure(figs: _Figures, ro: Any) -> None:
+    """Dynamics runs: each articulation's opening (mm) over time beside the gripper's distance to
+    its goal (mm), the joint tracking error (rad) and the applied torque of the most loaded joint
+    relative to its limit."""
+    objects = ro.data.get("objects") or {}
+    plt = _plt()
+    t = np.asarray(ro.data["t"])
+    n = 3 + bool(objects)
+    fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.0), layout="constrained")
+    k = 0
+    for name, obj in objects.items():
+        for r, qo in enumerate(np.asarray(obj["q"])):
+            axes[k].plot(t, qo * 1e3, lw=1, label=f"rollout {r}" if r < 6 else None)
+        axes[k].set_title(f"{name}: opening (0 = closed)", fontsize=9)
+        axes[k].set_ylabel("opening (mm)")
+    k += bool(objects)
+    x = np.asarray(ro.data["subtasks"]["gripper"]["x"]) if "gripper" in ro.data["subtasks"] else None
+    if x is not None:
+        for r in range(len(x)):
+            axes[k].plot(t, np.linalg.norm(x[r], axis=-1) * 1e3, lw=1)
+        axes[k].set_title("gripper: distance to its goal", fontsize=9)
+        axes[k].set_ylabel("distance (mm)")
+    dyn = ro.data["dynamics"]
+    for r, e in enumerate(np.asarray(dyn["tracking_error"])):
+        axes[k + 1].semilogy(t, np.maximum(e, 1e-9), lw=1)
+    axes[k + 1].set_title("tracking error max_j |q − q_desired|", fontsize=9)
+    axes[k + 1].set_ylabel("rad")
+    limit = np.asarray(ro.attrs["controller"]["torque_limit"])
+    for r, tau in enumerate(np.asarray(dyn["tau_applied"])):
+        axes[k + 2].plot(t, np.abs(tau / limit).max(axis=-1), lw=1)
+    axes[k + 2].set_title("applied torque / limit, most loaded joint", fontsize=9)
+    axes[k + 2].set_ylim(0, 1.05)
+    for ax in axes:
+        ax.set_xlabel("t (s)")
+    figs.add(fig, "dynamics: the drawer, the hand, tracking and torques over time", "dynamics.png")
+
+
 def _snapshots(figs: _Figures, run: Path, ro: Any, policy: Any, cfg_yaml: str) -> None:
     """PyBullet TinyRenderer images of rollout 0 at 4 moments (robot runs)."""
     import yaml
@@ -251,7 +288,15 @@ def _snapshots(figs: _Figures, run: Path, ro: Any, policy: Any, cfg_yaml: str) -
     moments = np.unique(np.linspace(0, keep[-1], 4).astype(int))
     fig, axes = plt.subplots(1, len(moments), figsize=(3.2 * len(moments), 3.0), squeeze=False)
     urdf = (policy.attrs.get("robot") or {}).get("urdf") if policy is not None else None
-    with Scene(objects, pose0, urdf=urdf) as sc:
+    arts, openings = [], {}
+    if ro.attrs.get("mode") == "dynamics":  # show the drawer as open as it was at each moment
+        from rmpcli.sim.articulated import parse_articulated
+
+        spec = {k: {kk: vv for kk, vv in v.items() if kk != "opening"} for k, v in
+                (ro.attrs.get("articulated") or {}).items()}
+        arts = parse_articulated(spec, [o.name for o in objects])
+        openings = {a: np.asarray(ro.data["objects"][a]["q"])[0] for a in spec}
+    with Scene(objects, pose0, urdf=urdf, dynamics=bool(arts), articulations=arts) as sc:
         c = sc.client
         eye, target = snapshot_camera(q[keep], sc, pose0)
         view = c.computeViewMatrix(cameraEyePosition=eye.tolist(), cameraTargetPosition=target.tolist(),
@@ -260,6 +305,8 @@ def _snapshots(figs: _Figures, run: Path, ro: Any, policy: Any, cfg_yaml: str) -
         for ax, k in zip(axes[0], moments, strict=True):
             sc.set_q(q[k])
             sc.place_objects(pose0 if k == moments[0] else pose1)  # a moved object: shown at its final pose
+            for a, series in openings.items():
+                sc.set_joint_position(a, float(series[k]))
             w, h, rgb, _, _ = c.getCameraImage(320, 320, viewMatrix=view, projectionMatrix=proj,
                                                renderer=c.ER_TINY_RENDERER)[:5]
             img = np.reshape(np.asarray(rgb, dtype=np.uint8), (h, w, 4))[:, :, :3]
@@ -273,8 +320,14 @@ def metric_unit(key: str, unit: str) -> str:
     """The unit of an aggregate metric of ``metrics.json`` (``unit``: the task's length unit)."""
     if key.startswith("n_") or key in ("stop_reasons",):
         return "count"
-    if key.endswith("_rate"):
+    if key.endswith(("_rate", "_fraction")):
         return "fraction"
+    if "peak_force" in key:
+        return "N"
+    if "tracking" in key:
+        return "rad"
+    if "opening" in key:
+        return "m"
     if key.endswith("_ratio"):
         return "× the limit"
     if key.endswith("_deg"):
@@ -352,6 +405,8 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
     _time_figures(figs, ro, policy)
     if robot and snapshots:
         _snapshots(figs, run, ro, policy, ro.provenance.get("config_yaml", ""))
+    if robot and ro.attrs.get("mode") == "dynamics":
+        _dynamics_figure(figs, ro)
 
     out_dir = Path(out_dir) if out_dir is not None else run / "report"
     out_dir.mkdir(parents=True, exist_ok=True)

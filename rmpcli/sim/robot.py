@@ -3,8 +3,8 @@
 The policy's joint accelerations q̈ (rad/s²) are integrated with semi-implicit Euler at ``dt``
 (s, default 1 ms = 1 kHz) for all R rollouts by the engine (:func:`rmpcli.engine.integrate.robot_steps`,
 one compiled loop between scene checks) and applied kinematically to each rollout's own PyBullet
-world (the URDF's inertias are placeholders, so no dynamics is simulated). Two rates, as on the
-real robot:
+world (no dynamics: :mod:`rmpcli.sim.dynamics` is the torque-controlled mode). Two rates, as on
+the real robot:
 
 - the **learned** leaves are evaluated every ``learned_every`` steps (default 20 = 50 Hz) and
   their pulled-back root RMP (f (R, 7), M (R, 7, 7)) is held in between (zero-order hold);

@@ -15,8 +15,11 @@ Each object has
   a collision; clearance is recorded).
 
 Geometry comes from pybullet primitives only (no files fetched). The robot is pybullet_data's
-``franka_panda/panda.urdf`` (or ``robot.urdf``) with a fixed base; its joints are *set*
-(kinematic), never simulated, because the bundled URDF's inertias are placeholders.
+``franka_panda/panda.urdf`` (or ``robot.urdf``) with a fixed base. In a kinematic world its
+joints are *set*, never simulated (the bundled URDF's inertias are placeholders); a dynamics world
+(``dynamics=True``, ``simulate.mode=dynamics``) loads it with the identified inertials of
+:mod:`rmpcli.robots.panda_dynamics`, turns gravity on and builds the articulated objects
+(:mod:`rmpcli.sim.articulated`) as jointed bodies.
 
 Distances come from ``getClosestPoints`` between the robot's collision meshes and an object:
 a contact is a closest distance ≤ ``contact_distance`` (m); a clearance is the smallest distance
@@ -29,7 +32,7 @@ import contextlib
 import math
 import os
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -196,7 +199,13 @@ class Scene:
     """
 
     def __init__(self, objects: list[SceneObject], T_base_object: np.ndarray, urdf: str | None = None,
-                 finger_opening: float = 0.04, gui: bool = False) -> None:
+                 finger_opening: float = 0.04, gui: bool = False, dynamics: bool = False, dt: float = 1e-3,
+                 articulations: Sequence[Any] = ()) -> None:
+        """``dynamics``: a physics world (gravity, time step ``dt`` s, the Panda with its identified
+        inertials — :mod:`rmpcli.robots.panda_dynamics` — and its arm's velocity motors off, for
+        torque control; the fingers held at ``finger_opening`` by position control) with the
+        ``articulations`` (:class:`rmpcli.sim.articulated.Articulation`) built as jointed bodies.
+        Otherwise a kinematic world: joints are set, nothing is simulated."""
         with _quiet("stderr"):  # pybullet's C code prints "pybullet build time" on import (to stderr)
             import pybullet as pb
         import pybullet_data
@@ -217,7 +226,16 @@ class Scene:
         c = self.client
         c.setAdditionalSearchPath(pybullet_data.getDataPath())
         path = panda_urdf_path(urdf)
-        self.robot = c.loadURDF(str(path), useFixedBase=True)
+        self.dynamics = bool(dynamics)
+        if self.dynamics:
+            from rmpcli.robots.panda_dynamics import dynamics_urdf
+
+            self.robot = c.loadURDF(str(dynamics_urdf(path)), useFixedBase=True,
+                                    flags=pb.URDF_USE_INERTIA_FROM_FILE)
+            c.setGravity(0.0, 0.0, -9.81)
+            c.setTimeStep(float(dt))
+        else:
+            self.robot = c.loadURDF(str(path), useFixedBase=True)
         self.arm_joints: list[int] = []
         self.finger_joints: list[int] = []
         for j in range(c.getNumJoints(self.robot)):
@@ -230,12 +248,66 @@ class Scene:
             raise ConfigError(f"robot URDF {path} has {len(self.arm_joints)} revolute joints; the Panda scene needs 7")
         for j in self.finger_joints:
             c.resetJointState(self.robot, j, float(finger_opening))
+        if self.dynamics:
+            for j in range(-1, c.getNumJoints(self.robot)):  # no hidden damping: the model is the URDF's
+                c.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0)
+            c.setJointMotorControlArray(self.robot, self.arm_joints, pb.VELOCITY_CONTROL, forces=[0.0] * 7)
+            c.setJointMotorControlArray(self.robot, self.finger_joints, pb.POSITION_CONTROL,
+                                        targetPositions=[float(finger_opening)] * len(self.finger_joints),
+                                        forces=[20.0] * len(self.finger_joints))
         self.objects = list(objects)
         self.bodies: dict[str, int] = {}
+        self.links: dict[str, int] = {}  # body name -> link index in its multibody (-1: the base)
+        self.articulations = list(articulations) if self.dynamics else []
+        self.joint_of: dict[str, Any] = {}  # articulation name -> (multibody id, joint index 0)
         self.T_base_object = np.asarray(T_base_object, dtype=np.float64)
+        jointed = {a.fixed for a in self.articulations} | {a.moving for a in self.articulations}
         for o in self.objects:
-            self.bodies[o.name] = self._create(o)
+            if o.name not in jointed:
+                self.bodies[o.name] = self._create(o)
+                self.links[o.name] = -1
+        for a in self.articulations:
+            self._create_articulation(a)
         self.place_objects(self.T_base_object)
+
+    def _create_articulation(self, art: Any) -> None:
+        import tempfile
+
+        from rmpcli.sim.articulated import drawer_urdf
+
+        by_name = {o.name: o for o in self.objects}
+        text = drawer_urdf(art, by_name[art.fixed], by_name[art.moving], _COLORS)
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as fh:
+            fh.write(text)
+        try:
+            body = int(self.client.loadURDF(fh.name, useFixedBase=True, flags=self._pb.URDF_USE_INERTIA_FROM_FILE))
+        finally:
+            os.unlink(fh.name)
+        c = self.client
+        for j in range(-1, c.getNumJoints(body)):
+            c.changeDynamics(body, j, linearDamping=0.0, angularDamping=0.0)
+        # Coulomb friction at the joint: a velocity motor held at 0 that gives at most `friction` N
+        c.setJointMotorControl2(body, 0, self._pb.VELOCITY_CONTROL, targetVelocity=0.0, force=float(art.friction))
+        self.bodies[art.fixed] = self.bodies[art.moving] = body
+        self.links[art.fixed], self.links[art.moving] = -1, 0
+        self.joint_of[art.name] = (body, 0)
+
+    def joint_position(self, articulation: str) -> tuple[float, float]:
+        """(opening m, opening rate m/s) of an articulation's joint."""
+        body, j = self.joint_of[articulation]
+        pos, vel = self.client.getJointState(body, j)[:2]
+        return float(pos), float(vel)
+
+    def set_joint_position(self, articulation: str, opening: float) -> None:
+        body, j = self.joint_of[articulation]
+        self.client.resetJointState(body, j, float(opening), 0.0)
+
+    def apply_joint_damping(self) -> None:
+        """The articulations' viscous damping for the next step: -damping · rate at each joint."""
+        for a in self.articulations:
+            body, j = self.joint_of[a.name]
+            rate = self.client.getJointState(body, j)[1]
+            self.client.setJointMotorControl2(body, j, self._pb.TORQUE_CONTROL, force=-float(a.damping) * rate)
 
     def _create(self, o: SceneObject) -> int:
         pb, c = self._pb, self.client
@@ -256,12 +328,18 @@ class Scene:
         """Move every ``frame: object`` body with the object frame ``T_base_object`` (4, 4)."""
         self.T_base_object = np.asarray(T_base_object, dtype=np.float64)
         for o in self.objects:
+            if self.links.get(o.name, -1) != -1:  # a jointed link moves with its base
+                continue
             T = self.T_base_object @ o.T_local if o.frame == "object" else o.T_local
             self.client.resetBasePositionAndOrientation(self.bodies[o.name], T[:3, 3].tolist(), _quat_xyzw(T[:3, :3]))
 
     def pose(self, name: str) -> np.ndarray:
         """(4, 4) world pose of object ``name`` (base frame, m)."""
-        pos, quat = self.client.getBasePositionAndOrientation(self.bodies[name])
+        link = self.links.get(name, -1)
+        if link == -1:
+            pos, quat = self.client.getBasePositionAndOrientation(self.bodies[name])
+        else:
+            pos, quat = self.client.getLinkState(self.bodies[name], link)[4:6]
         T = np.eye(4)
         T[:3, :3] = np.asarray(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
         T[:3, 3] = pos
@@ -280,8 +358,22 @@ class Scene:
     def distance(self, name: str, max_distance: float) -> float:
         """Smallest distance (m) between the robot and object ``name`` (negative: penetration),
         or ``max_distance`` when nothing is closer."""
-        pts = self.client.getClosestPoints(self.robot, self.bodies[name], float(max_distance))
+        link = self.links.get(name, -1)
+        if self.bodies[name] in self.joint_of_bodies():  # one link of a jointed body
+            pts = self.client.getClosestPoints(self.robot, self.bodies[name], float(max_distance), linkIndexB=link)
+        else:
+            pts = self.client.getClosestPoints(self.robot, self.bodies[name], float(max_distance))
         return min((p[8] for p in pts), default=float(max_distance))
+
+    def joint_of_bodies(self) -> set[int]:
+        return {b for b, _ in self.joint_of.values()}
+
+    def body_name(self, body: int, link: int) -> str | None:
+        """The scene name of (multibody id, link index), None for the robot or an unknown body."""
+        for name, b in self.bodies.items():
+            if b == body and (b not in self.joint_of_bodies() or self.links[name] == link):
+                return name
+        return None
 
     def close(self) -> None:
         try:

@@ -128,8 +128,11 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
         names = [b.decode() if isinstance(b, bytes) else str(b) for b in bodies]
         times = np.asarray(contacts.get("time", np.zeros(0)))[mine] if c_roll.size else np.zeros(0)
         on_target = {float(tk) for tk, b in zip(times, names, strict=True) if roles.get(b) == "target"}
+        dyn_row = _dynamics_row(ro, r)
+        closed = all(dyn_row.get(f"{a}_closed", True) for a in (ro.data.get("objects") or {}))
         per_rollout.append({
-            "rollout": r, "demo": int(di), "success": bool(within and why in ("converged", "timeout") and margin >= 0),
+            "rollout": r, "demo": int(di),
+            "success": bool(within and why in ("converged", "timeout") and margin >= 0 and closed),
             "stop_reason": why, "stop_time": float(ro.data["stop_time"][r]), "time_to_converge": t_conv,
             "max_final_distance": float(max(np.linalg.norm(v) for v in finals.values())),
             "min_clearance": clear, "min_joint_margin": margin,
@@ -138,8 +141,34 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
             # s: how long the hand touched a target (the drawer front: intended), from the contact checks
             "target_contact_s": len(on_target) / check_hz,
             "contact_bodies": sorted(set(names)),
+            **dyn_row,
         })
     return rows, per_rollout
+
+
+def _dynamics_row(ro: Any, r: int) -> dict:
+    """Per-rollout outcomes of a dynamics run (empty for a kinematic one): each articulation's
+    ``<name>_opening_start`` / ``_final`` (m) and ``<name>_closed`` (final opening ≤ its
+    ``closed_tolerance``), ``tracking_p50`` / ``tracking_p99`` (rad, max over joints of
+    |q − q_desired|, over every control tick), ``clipped_fraction`` (of the control ticks with a
+    clipped torque), ``peak_force_<body>`` (N)."""
+    if ro.attrs.get("mode") != "dynamics":
+        return {}
+    dyn = ro.data["dynamics"]
+    row: dict[str, Any] = {}
+    for name, obj in (ro.data.get("objects") or {}).items():
+        tol = float(ro.attrs["articulated"][name]["closed_tolerance"])
+        final = float(np.asarray(obj["q_final"])[r])
+        row[f"{name}_opening_start"] = float(np.asarray(obj["q_start"])[r])
+        row[f"{name}_opening_final"] = final
+        row[f"{name}_closed"] = bool(final <= tol)
+    ticks = int(np.asarray(dyn["n_ticks"])[r])
+    row["tracking_p50"] = float(np.asarray(dyn["tracking_p50"])[r])
+    row["tracking_p99"] = float(np.asarray(dyn["tracking_p99"])[r])
+    row["clipped_fraction"] = float(np.asarray(dyn["n_clipped"])[r]) / max(ticks, 1)
+    for body, f in (dyn.get("peak_force") or {}).items():
+        row[f"peak_force_{body}"] = float(np.asarray(f)[r])
+    return row
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -182,6 +211,15 @@ def run(cfg: Any, force: bool = False) -> Path:
             if pr["time_to_converge"].notna().any() else None,
             "stop_reasons": {str(k): int(v) for k, v in pr["stop_reason"].value_counts().items()},
         })
+        if ro.attrs.get("mode") == "dynamics":
+            for name in ro.data.get("objects") or {}:
+                agg[f"n_{name}_closed"] = int(pr[f"{name}_closed"].sum())
+                agg[f"max_{name}_opening_final"] = float(pr[f"{name}_opening_final"].max())
+            agg["tracking_p50"] = float(pr["tracking_p50"].median())
+            agg["max_tracking_p99"] = float(pr["tracking_p99"].max())
+            agg["max_clipped_fraction"] = float(pr["clipped_fraction"].max())
+            for col in [c for c in pr.columns if c.startswith("peak_force_")]:
+                agg[f"max_{col}"] = float(pr[col].max())
     per_sub = {
         s: {"n": int(len(g)), "n_converged": int(g["converged"].sum()), "dtw": float(g["dtw"].mean()),
             "dtw_per_point": float(g["dtw_per_point"].mean()), "frechet": float(g["frechet"].mean()),

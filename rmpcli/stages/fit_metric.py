@@ -104,7 +104,8 @@ def run(cfg: Any, force: bool = False) -> Path:
                    "weight_decay": mc.weight_decay, "loss": mc.loss, "max_angle_deg": float(mc.max_angle_deg),
                    "n_left_out": int((~keep).sum())}
         data["subtasks"][s] = {**arrays, "loss_history": fit.loss_history}
-        log.info("fit-metric[%s]: loss (metric.loss=%s, dimensionless) %.4f -> %.4f in %.2f s", s, mc.loss, fits[s]["initial_loss"] or 0, fit.final_loss,
+        log.info("fit-metric[%s]: loss (metric.loss=%s, dimensionless) %.4f -> %.4f in %.2f s", s,
+                 mc.loss, fits[s]["initial_loss"] or 0, fit.final_loss,
                  fit.train_time_s)
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "architecture": arch, "fit": fits,
              "certificate": certs}

@@ -99,8 +99,21 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
         f"| fingertip-axis (wrist) error at the stop, mean / max | "
         f"{opt(agg.get('mean_orientation_error_deg'), '.2f')} / "
         f"{opt(agg.get('max_orientation_error_deg'), '.2f')} deg |",
-        "",
     ]
+    if "tracking_p50" in agg:  # a dynamics run
+        lines[0] = ("PyBullet physics: the torque-controlled Panda (computed torque + joint PD at the integration "
+                    "rate, torques clipped to the datasheet limits) tracking the compiled RMPflow policy.")
+        for key in [k for k in agg if k.startswith("n_") and k.endswith("_closed")]:
+            name = key[2:-7]
+            lines.append(f"| {name} closed at the end (opening ≤ tolerance), worst final opening | {agg[key]}/"
+                         f"{agg['n_rollouts']}, {max(agg[f'max_{name}_opening_final'], 0.0) * mm:.1f} mm |")
+        lines.append(f"| joint tracking error max_j abs(q − q_desired): median p50 / worst p99 | "
+                     f"{agg['tracking_p50']:.2e} / {agg['max_tracking_p99']:.2e} rad |")
+        lines.append(f"| control ticks with a clipped torque (worst rollout) | "
+                     f"{agg['max_clipped_fraction'] * 100:.2f} % |")
+        for key in [k for k in agg if k.startswith("max_peak_force_")]:
+            lines.append(f"| peak contact force on {key[len('max_peak_force_'):]} | {agg[key]:.1f} N |")
+    lines.append("")
     return lines
 
 

@@ -169,6 +169,7 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     attrs ``goal_shift`` {subtask: (3,) m}, ``learned`` (subtasks with a learned leaf), rates.
     """
     from rmpcli.policy import load_policy
+    from rmpcli.robots.panda_dynamics import TORQUE_LIMIT
     from rmpcli.sim.robot import rollout_robot
     from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects, scene_urdf
 
@@ -193,18 +194,51 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     cps = [s for s in subtasks(demos) if s in model.point_names[: model.n_control_points]]
     learned = [m["subtask"] for m in pol_art.attrs["learned"].values()]
     goal_shift = {s: np.asarray(demos.data["subtasks"][s]["shift"]).mean(axis=0) for s in cps}
+    dynamics = sc.mode == "dynamics"
+    arts, openings, dyn = [], {}, None
+    if dynamics:
+        from rmpcli.sim.articulated import demonstrated_push, parse_articulated
+
+        arts = parse_articulated(cfg.task.articulated, [o.name for o in task_objects])
+        fp = demos.data["subtasks"][cfg.task.frame_point]
+        for a in arts:
+            if a.opening == "auto":
+                push, per_demo = demonstrated_push(split(fp["x"], fp["offsets"]), -a.axis)
+                openings[a.name] = float(min(max(push, 0.0), a.max_opening))
+                log.info("simulate[dynamics]: %s starts open %.1f mm (the demonstrated final push: median of %s mm)",
+                         a.name, openings[a.name] * 1e3, ", ".join(f"{v * 1e3:.0f}" for v in per_demo))
+            else:
+                openings[a.name] = float(a.opening)
     scenes = [Scene(objects, poses[r], urdf=scene_urdf(cfg.robot), finger_opening=model.finger_opening,
-                    gui=bool(sc.gui) and r == 0) for r in range(len(q0))] if sc.pybullet else None
+                    gui=bool(sc.gui) and r == 0, dynamics=dynamics, dt=sc.dt, articulations=arts)
+              for r in range(len(q0))] if sc.pybullet else None
     n_steps = int(np.ceil(horizon.max() / sc.dt))
     try:
-        with progress_bar("simulate [panda]", n_steps) as advance:
-            ro = rollout_robot(policy, q0, poses, horizon, dt=sc.dt, learned_every=learned_every,
-                               hand_every=hand_every, check_every=check_every, record_every=sc.record_every,
-                               scenes=scenes, obstacle_names=list(obstacles), events=events,
-                               point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift,
-                               stop_points=learned or None, stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed,
-                               contact_distance=sc.contact_distance, max_clearance=sc.max_clearance,
-                               progress=advance)
+        if dynamics:
+            from rmpcli.sim.dynamics import parse_pushes, push_schedule, rollout_dynamics
+
+            demo_dur = np.where(idx >= 0, durations[np.maximum(idx, 0)], durations.mean())
+            sched = push_schedule(parse_pushes(sc.pushes), demo_dur, int(cfg.seed))
+            total = int((np.ceil(horizon / sc.dt) + round(sc.settle_time / sc.dt) + 1).sum())
+            with progress_bar("simulate [panda, dynamics]", total) as advance:
+                ro, dyn = rollout_dynamics(
+                    policy, q0, poses, horizon, scenes or [], dt=sc.dt, learned_every=learned_every,
+                    hand_every=hand_every, check_every=check_every, record_every=sc.record_every, kp=sc.kp,
+                    kd=sc.kd, delay_ticks=int(sc.delay_ticks), encoder_noise=float(sc.encoder_noise),
+                    pushes=sched, openings=openings, obstacle_names=list(obstacles), events=events,
+                    point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift,
+                    stop_points=learned or None, stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed,
+                    contact_distance=sc.contact_distance, max_clearance=sc.max_clearance, seed=int(cfg.seed),
+                    settle_time=float(sc.settle_time), reference=str(sc.reference), progress=advance)
+        else:
+            with progress_bar("simulate [panda]", n_steps) as advance:
+                ro = rollout_robot(
+                    policy, q0, poses, horizon, dt=sc.dt, learned_every=learned_every, hand_every=hand_every,
+                    check_every=check_every, record_every=sc.record_every, scenes=scenes,
+                    obstacle_names=list(obstacles), events=events,
+                    point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift,
+                    stop_points=learned or None, stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed,
+                    contact_distance=sc.contact_distance, max_clearance=sc.max_clearance, progress=advance)
     finally:
         for s_ in scenes or []:
             s_.close()
@@ -220,12 +254,36 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
                         "time": np.asarray([c[1] for c in cont], dtype=np.float64),
                         "body": np.asarray([c[2] for c in cont], dtype=str) if cont else np.zeros(0, dtype="S1"),
                         "distance": np.asarray([c[3] for c in cont], dtype=np.float64)}
+    if dyn is not None:
+        data["dynamics"] = {"q_des": dyn.q_des, "tau_cmd": dyn.tau_cmd, "tau_applied": dyn.tau_applied,
+                            "tracking_error": dyn.tracking_error, "tracking_p50": dyn.tracking_p50,
+                            "tracking_p99": dyn.tracking_p99, "n_clipped": dyn.n_clipped, "n_ticks": dyn.n_ticks,
+                            "peak_force": dict(dyn.peak_force)}
+        data["objects"] = {a: {"q": dyn.objects_q[a], "q_final": dyn.objects_q_final[a],
+                               "q_start": np.full(len(q0), openings[a])} for a in dyn.objects_q}
+        pushes = dyn.pushes
+        data["pushes"] = {"rollout": np.asarray([p[0] for p in pushes], dtype=np.int64),
+                          "start": np.asarray([p[1] for p in pushes], dtype=np.float64),
+                          "duration": np.asarray([p[2] for p in pushes], dtype=np.float64),
+                          "force": np.asarray([p[3] for p in pushes], dtype=np.float64).reshape(-1, 3)}
     attrs = {"task": demos.attrs["task"], "subtasks": cps, "learned": learned, "robot": "panda", "space": "joint",
              "dt": sc.dt, "units": demos.attrs["units"], "goal_shift": {s: v.tolist() for s, v in goal_shift.items()},
              "obstacles": list(obstacles), "objects": {o.name: o.role for o in objects}, "starts": sc.starts,
              "rates_hz": {"integration": 1.0 / sc.dt, "learned": sc.learned_rate, "hand_designed": sc.hand_rate,
                           "scene_checks": sc.check_rate},
-             "integration": "kinematic: semi-implicit Euler of the policy's q̈ (rmpcli.engine), joints set in PyBullet",
+             "mode": str(sc.mode),
+             "integration": ("dynamics: PyBullet physics at 1/dt, computed torque + joint PD tracking the integrated "
+                             "policy (rmpcli.sim.dynamics, docs/control.md)") if dynamics else
+             "kinematic: semi-implicit Euler of the policy's q̈ (rmpcli.engine), joints set in PyBullet",
+             **({"controller": {"kp": float(sc.kp), "kd": float(sc.kd), "delay_ticks": int(sc.delay_ticks),
+                                "reference": str(sc.reference), "settle_time": float(sc.settle_time),
+                                "encoder_noise": float(sc.encoder_noise),
+                                "torque_limit": [float(v) for v in TORQUE_LIMIT]},
+                 "articulated": {a.name: {"fixed": a.fixed, "moving": a.moving, "axis": a.axis.tolist(),
+                                          "mass": a.mass, "friction": a.friction, "damping": a.damping,
+                                          "opening": openings[a.name], "max_opening": a.max_opening,
+                                          "closed_tolerance": a.closed_tolerance} for a in arts}}
+                if dynamics else {}),
              "pybullet": bool(sc.pybullet), "evaluator": "rmpcli.engine"}
     write_artifact(out, new_artifact("rollouts", cfg, [src, tsrc], attrs, data), force=force)
     counts = ", ".join(f"{r} {ro.stop_reason.count(r)}" for r in sorted(set(ro.stop_reason)))

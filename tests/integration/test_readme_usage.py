@@ -88,9 +88,12 @@ def test_readme_main_job_and_usage_block_in_order(tmp_path: Path):
     assert (out / "drawer_closing/report/index.html").is_file()
     for variant in ("drawer_closing/tree-drawer_gripper", "drawer_closing/scenario-drawer_obstacle",
                     "drawer_closing/scenario-perturbed", "drawer_closing/explicit_start",
-                    "door_reaching/scenario-door_moved"):
+                    "door_reaching/scenario-door_moved", "drawer_closing/scenario-dynamics",
+                    "drawer_closing/scenario-push"):
         assert (out / variant / "07_evaluate/metrics.json").is_file(), variant
     assert "variant tree-drawer_gripper" in (out / "drawer_closing/tree-drawer_gripper/report/report.md").read_text()
+    dyn = (out / "drawer_closing/scenario-dynamics/07_evaluate/summary.md").read_text()
+    assert "drawer closed at the end" in dyn and "torque-controlled" in dyn
     assert not (out / "drawer_closing/watch").exists()  # the refused GUI run left nothing behind
 
 
