@@ -254,12 +254,12 @@ def _dynamics_figure(figs: _Figures, ro: Any) -> None:
         axes[k].set_title("gripper: distance to its goal", fontsize=9)
         axes[k].set_ylabel("distance (mm)")
     dyn = ro.data["dynamics"]
-    for r, e in enumerate(np.asarray(dyn["tracking_error"])):
+    for e in np.asarray(dyn["tracking_error"]):
         axes[k + 1].semilogy(t, np.maximum(e, 1e-9), lw=1)
     axes[k + 1].set_title("tracking error max_j |q − q_desired|", fontsize=9)
     axes[k + 1].set_ylabel("rad")
     limit = np.asarray(ro.attrs["controller"]["torque_limit"])
-    for r, tau in enumerate(np.asarray(dyn["tau_applied"])):
+    for tau in np.asarray(dyn["tau_applied"]):
         axes[k + 2].plot(t, np.abs(tau / limit).max(axis=-1), lw=1)
     axes[k + 2].set_title("applied torque / limit, most loaded joint", fontsize=9)
     axes[k + 2].set_ylim(0, 1.05)
