@@ -29,6 +29,8 @@ RUN_DIR = typer.Option(None, "--run-dir", metavar="DIR",
                        help="run folder (default: outputs/<task name>, or outputs/<task name>/<variant>)")
 VERBOSE = typer.Option(False, "-v", "--verbose", metavar="", help="debug logging")
 QUIET = typer.Option(False, "-q", "--quiet", metavar="", help="warnings and errors only")
+CONFIG_DIR = typer.Option(None, "--config-dir", metavar="DIR", help="a folder of your own configs (e.g. DIR/task/"
+                          "NAME.yaml from rmp new-task), searched before the project's conf/")
 CFG = typer.Option(None, "--cfg", metavar="job", help="print the composed config (as Hydra's --cfg job) and exit "
                    "without doing any work")
 
@@ -65,13 +67,24 @@ def _setup_logging(verbose: bool, quiet: bool) -> None:
     logging.getLogger("rmpcli").setLevel(level)
 
 
-def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None = None):
+def _searchpath(config_dir: Path | None) -> list[str]:
+    """``--config-dir DIR`` as Hydra's search-path override (DIR's groups are found before conf/'s)."""
+    if config_dir is None:
+        return []
+    d = Path(config_dir).expanduser().resolve()
+    if not d.is_dir():
+        raise RmpError(f"--config-dir {config_dir}: not a folder (give the folder that holds task/NAME.yaml)")
+    return [f"hydra.searchpath=[file://{d}]"]
+
+
+def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None = None,
+            config_dir: Path | None = None):
     """Compose the config; with ``--cfg job`` print it and exit (no work, nothing written)."""
     from rmpcli.config.compose import compose, to_yaml
 
     if cfg_ is not None and cfg_ != "job":
         raise RmpError(f"--cfg {cfg_} is not supported; use --cfg job (the composed config of this command)")
-    ov = list(overrides or [])
+    ov = [*_searchpath(config_dir), *(overrides or [])]
     if run_dir is not None:
         ov.append(f"run_dir={run_dir}")
     cfg = compose(ov)
@@ -81,11 +94,12 @@ def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None 
     return cfg
 
 
-def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool, cfg_: str | None) -> None:
+def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool, cfg_: str | None,
+           config_dir: Path | None = None) -> None:
     import importlib
 
     _setup_logging(verbose, quiet)
-    cfg = _config(overrides, run_dir, cfg_)
+    cfg = _config(overrides, run_dir, cfg_, config_dir)
     out = importlib.import_module(f"rmpcli.stages.{name}").run(cfg, force=force)
     typer.echo(str(out))
 
@@ -94,8 +108,9 @@ def _stage_command(name: str, doc: str) -> None:
     """Register ``rmp <name>`` (hyphens) running stage ``name``."""
 
     def command(overrides: list[str] | None = OVERRIDES, force: bool = FORCE, run_dir: Path | None = RUN_DIR,
-                verbose: bool = VERBOSE, quiet: bool = QUIET, cfg_: str | None = CFG) -> None:
-        _stage(name, overrides, force, run_dir, verbose, quiet, cfg_)
+                verbose: bool = VERBOSE, quiet: bool = QUIET, cfg_: str | None = CFG,
+                config_dir: Path | None = CONFIG_DIR) -> None:
+        _stage(name, overrides, force, run_dir, verbose, quiet, cfg_, config_dir)
 
     command.__doc__ = doc
     app.command(name.replace("_", "-"), cls=StageCommand)(command)
@@ -113,10 +128,10 @@ def build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                allow_uncertified: bool = typer.Option(False, "--allow-uncertified", metavar="",
                                                       help="accept learned leaves whose stability certificate "
                                                       "failed (= build_tree.allow_uncertified=true)"),
-               cfg_: str | None = CFG) -> None:
+               cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR) -> None:
     """Compile the tree YAML and the learned leaves into one self-contained policy.h5."""
     extra = ["build_tree.allow_uncertified=true"] if allow_uncertified else []
-    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_)
+    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_, config_dir)
 
 
 _stage_command("simulate", "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene "
@@ -134,7 +149,7 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                                               "(default multirun/<date>/<time>)"),
         report: bool = typer.Option(True, "--report/--no-report", help="build RUN_DIR/report/index.html at the end "
                                     "(rmp report)"),
-        cfg_: str | None = CFG) -> None:
+        cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR) -> None:
     """Run every stage in order into one run folder and print a summary (or sweep with -m)."""
     from rmpcli.stages.pipeline import run_all
 
@@ -145,9 +160,9 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
         from rmpcli.multirun import multirun as launch
 
         level = "DEBUG" if verbose else "WARNING" if quiet else "INFO"
-        typer.echo(str(launch(list(overrides or []), sweep_dir, console_level=level)))
+        typer.echo(str(launch([*_searchpath(config_dir), *(overrides or [])], sweep_dir, console_level=level)))
         return
-    cfg = _config(overrides, run_dir, cfg_)
+    cfg = _config(overrides, run_dir, cfg_, config_dir)
     run_all(cfg, force=force, quiet=quiet)
     if report:
         from rmpcli.report import build_report
@@ -177,6 +192,21 @@ def report(run_dir: Path = typer.Argument(..., help="a run folder (every stage d
     from rmpcli.report import build_report
 
     typer.echo(str(build_report(run_dir, out, snapshots=snapshots)))
+
+
+@app.command("new-task")
+def new_task(name: str = typer.Argument(..., help="the task's name (task=NAME)"),
+             demos: Path = typer.Option(..., "--demos", metavar="FOLDER", help="a folder of demonstration CSVs "
+                                        "(joint recordings t,q1..q7 or point paths t,x,y[,z]; data/README.md)"),
+             config_dir: Path = typer.Option(Path("rmp_conf"), "--config-dir", metavar="DIR",
+                                             help="your config folder: the task goes to DIR/task/NAME.yaml"),
+             units: str = typer.Option("m", "--units", help="point paths: their length unit, m or mm"),
+             force: bool = FORCE) -> None:
+    """Write a task config for your own demonstrations and print how to run it."""
+    from rmpcli.config.new_task import write_task
+
+    out = write_task(name, demos, config_dir, units=units, force=force)
+    typer.echo(f"wrote {out}\nrun it:  rmp run --config-dir {config_dir} task={name}")
 
 
 @app.command()

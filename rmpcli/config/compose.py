@@ -59,8 +59,8 @@ def compose(overrides: list[str] | None = None) -> Any:
 
     overrides = list(overrides or [])
     for ov in overrides:
-        if "=" not in ov:
-            raise ConfigError(f"override {ov!r} is not key=value (e.g. task.shape=Angle)")
+        if "=" not in ov and not ov.startswith("~"):
+            raise ConfigError(f"override {ov!r} is not key=value (e.g. task.shape=Angle) or ~key (delete a key)")
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
             raw = hydra_compose(config_name="config", overrides=overrides, return_hydra_config=True)

@@ -18,13 +18,19 @@ class TaskCfg:
     name: str = "lasa_Sshape"  # names the run folder outputs/<name>
     source: str = "lasa"  # lasa | point | franka
     shape: str | None = None  # task=lasa: the LASA shape (rmp shapes lists them)
-    demos: str | None = None  # folder of demonstration CSVs
+    demos: str | None = None  # demonstrations: a CSV folder, a ROS 2 bag (folder), robomimic .hdf5, LeRobot folder
+    format: str = "auto"  # franka: auto | csv | rosbag | robomimic | lerobot (rmpcli/demos/formats.py)
+    topic: str = "/joint_states"  # rosbag: the sensor_msgs/JointState topic
+    split_gap: float = 1.0  # s, rosbag: one bag is cut into demonstrations at stamp gaps longer than this
+    rate_hz: float | None = None  # Hz, robomimic: the sampling rate when the file does not say
+    state_joints: list[int] | None = None  # lerobot: the 7 entries of observation.state that are the joints
     units: str = "m"  # length unit of the demonstrations: m or mm
     object_frame: str = "none"  # robot tasks: virtual | measured
     frame_point: str = "gripper"  # control point whose mean end point places a virtual frame
     control_points: list[str] | None = None  # subtasks of a robot task (null = all of the robot's)
-    scene: dict[str, Any] = field(default_factory=dict)  # PyBullet scene objects (rmpcli/sim/scene.py)
-    articulated: dict[str, Any] = field(default_factory=dict)  # jointed bodies, dynamics mode (sim/articulated.py)
+    # PyBullet scene objects (rmpcli/sim/scene.py); task.scene=null (or ~task.scene) clears a task's scene
+    scene: dict[str, Any] | None = field(default_factory=dict)  # name -> object
+    articulated: dict[str, Any] | None = field(default_factory=dict)  # jointed bodies, dynamics (sim/articulated.py)
 
 
 @dataclass
@@ -184,6 +190,13 @@ def validate(cfg: Any) -> None:
     """Value and range checks on a schema-typed config (raises ConfigError, one line)."""
     t = cfg.task
     _need(t.source in ("lasa", "point", "franka"), "task.source", t.source, "use lasa, point or franka")
+    from rmpcli.demos.formats import FORMATS
+
+    _need(t.format in FORMATS, "task.format", t.format, f"use {', '.join(FORMATS)}")
+    _need(t.format in ("auto", "csv") or t.source == "franka", "task.format", t.format,
+          "bags, robomimic and LeRobot files hold joint recordings: they need task.source=franka")
+    _need(t.split_gap > 0, "task.split_gap", t.split_gap, "must be > 0 (s)")
+    _need(t.rate_hz is None or t.rate_hz > 0, "task.rate_hz", t.rate_hz, "null or > 0 (Hz)")
     p = cfg.preprocess
     _need(p.smooth_window >= 1, "preprocess.smooth_window", p.smooth_window, "must be >= 1")
     _need(p.smooth_window == 1 or p.smooth_window % 2 == 1, "preprocess.smooth_window", p.smooth_window,
@@ -265,7 +278,7 @@ def validate(cfg: Any) -> None:
 
         parse_pushes(s.pushes)  # ConfigError naming the push and field
         _need(bool(s.pybullet), "simulate.pybullet", s.pybullet, "dynamics runs in PyBullet: leave it true")
-    if t.articulated:
+    if t.articulated and s.mode == "dynamics":
         from rmpcli.sim.articulated import parse_articulated
 
         parse_articulated(t.articulated, list(t.scene or {}))

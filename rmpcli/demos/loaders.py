@@ -115,6 +115,16 @@ class RawDemo:
 FRANKA_JOINTS: tuple[str, ...] = tuple(f"q{i}" for i in range(1, 8))
 #: header of a Franka demo CSV (data/franka/README.md)
 FRANKA_COLUMNS: tuple[str, ...] = ("t", *FRANKA_JOINTS, "finger1", "finger2", "record_on")
+#: header names a Franka joint CSV may use for each canonical column (any order; the columns
+#: ``finger1``, ``finger2`` and ``record_on`` are optional: absent = not recorded / always on)
+FRANKA_ALIASES: dict[str, tuple[str, ...]] = {
+    "t": ("t", "time", "timestamp"),
+    **{f"q{i}": (f"q{i}", f"panda_joint{i}", f"joint{i}") for i in range(1, 8)},
+    "finger1": ("finger1", "panda_finger_joint1"),
+    "finger2": ("finger2", "panda_finger_joint2"),
+    "record_on": ("record_on",),
+}
+FRANKA_REQUIRED: tuple[str, ...] = ("t", *FRANKA_JOINTS)
 #: accepted headers of a user point-demo CSV (2-D or 3-D)
 POINT_COLUMNS: tuple[tuple[str, ...], ...] = (("t", "x", "y"), ("t", "x", "y", "z"))
 
@@ -299,10 +309,38 @@ def _check_time(source: Path | str, t: np.ndarray, rows: np.ndarray | None) -> n
 # --------------------------------------------------------------------------------------
 # public loaders
 # --------------------------------------------------------------------------------------
+def _franka_header(path: Path) -> tuple[tuple[str, ...], list[str]]:
+    """The file's header as written, and each column's canonical name (:data:`FRANKA_ALIASES`).
+    DemoError naming the file when a column is unknown, given twice, or a required one is missing."""
+    text = _read_text(path)
+    lines = text.split("\n")
+    header_idx = next(i for i, line in enumerate(lines) if line.strip())
+    got = tuple(_clean_cell(c) for c in lines[header_idx].rstrip("\r").split(","))
+    lookup = {alias.lower(): canon for canon, names in FRANKA_ALIASES.items() for alias in names}
+    canon = []
+    for c in got:
+        name = lookup.get(c.lower())
+        if name is None:
+            valid = "; ".join(f"{k}: {'/'.join(v)}" for k, v in FRANKA_ALIASES.items() if k not in FRANKA_JOINTS[1:])
+            raise DemoError(f"{path}: row {header_idx + 1}: unknown column {_show(c)}; valid columns are {valid} "
+                            f"(q1..q7 likewise)")
+        if name in canon:
+            raise DemoError(f"{path}: row {header_idx + 1}: column {name!r} is given twice (as {_show(c)})")
+        canon.append(name)
+    missing = [c for c in FRANKA_REQUIRED if c not in canon]
+    if missing:
+        raise DemoError(f"{path}: row {header_idx + 1}: missing column(s) {', '.join(missing)}; a joint demo needs "
+                        f"t and q1..q7 (or time, panda_joint1..7); finger1, finger2, record_on are optional")
+    return got, canon
+
+
 def load_franka_csv(path: Path, *, min_samples: int = 2) -> RawDemo:
     """Load one Franka joint-space demo (format: data/franka/README.md).
 
-    Header ``t,q1,q2,q3,q4,q5,q6,q7,finger1,finger2,record_on``. Returns ``x`` = q1..q7
+    Columns in any order, named as :data:`FRANKA_ALIASES` allows: ``t`` and ``q1..q7`` required
+    (``time``, ``panda_joint1..7`` also accepted), ``finger1``, ``finger2`` and ``record_on``
+    optional (absent: fingers not recorded — NaN, ``extra["fingers_recorded"]`` False — and the
+    recorder always on). The shipped files have ``t,q1..q7,finger1,finger2,record_on``. Returns ``x`` = q1..q7
     ``(T, 7)`` rad, ``extra["fingers"]`` ``(T, 2)`` m, ``extra["record_on"]`` ``(T,)`` bool,
     ``extra["t_file"]`` ``(T,)`` s and ``extra["row"]`` ``(T,)`` int64.
 
@@ -317,8 +355,14 @@ def load_franka_csv(path: Path, *, min_samples: int = 2) -> RawDemo:
     if min_samples < 1:
         raise ValueError(f"min_samples must be >= 1, got {min_samples}")
     path = Path(path)
-    table = _read_table(path, [FRANKA_COLUMNS])
-    data, rows = table.data, table.rows
+    got, canon = _franka_header(path)
+    table = _read_table(path, [got])
+    cols = {name: table.data[:, i] for i, name in enumerate(canon)}
+    rows = table.rows
+    n = table.data.shape[0]
+    has_fingers = "finger1" in cols and "finger2" in cols
+    data = np.column_stack([cols[c] if c in cols else (np.ones(n) if c == "record_on" else np.full(n, np.nan))
+                            for c in FRANKA_COLUMNS]) if n else np.zeros((0, len(FRANKA_COLUMNS)))
     _require_samples(path, data.shape[0], min_samples)
     _check_time(path, data[:, 0], rows)
 
@@ -348,6 +392,7 @@ def load_franka_csv(path: Path, *, min_samples: int = 2) -> RawDemo:
         extra={
             "fingers": kept[:, 8:10].copy(),
             "record_on": on[first:].copy(),
+            "fingers_recorded": np.asarray(has_fingers),  # 0-d bool
             "t_file": t_file,
             "row": rows[first:].copy(),
         },

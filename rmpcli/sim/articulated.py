@@ -71,8 +71,9 @@ def parse_articulated(spec: Mapping | None, scene_names: Sequence[str]) -> list[
             raise ConfigError(f"{where}.type = {a.get('type')!r}; only prismatic joints are supported")
         for key in ("fixed", "moving"):
             if a.get(key) not in scene_names:
+                hint = "; a cleared scene needs ~task.articulated too" if not scene_names else ""
                 raise ConfigError(f"{where}.{key} = {a.get(key)!r} is not a body of task.scene "
-                                  f"({', '.join(scene_names) or 'none'})")
+                                  f"({', '.join(scene_names) or 'none'}{hint})")
         if a["fixed"] == a["moving"]:
             raise ConfigError(f"{where}: fixed and moving must be two different bodies")
         try:

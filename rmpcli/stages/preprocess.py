@@ -58,12 +58,18 @@ def load_raw(cfg: Any) -> tuple[list[RawDemo], list[Path]]:
     min_samples = max(int(cfg.preprocess.smooth_window), 2)
     if task.demos:
         folder = resolve_data_path(task.demos)
-        fmt = "franka" if task.source == "franka" else "point"
         if not Path(folder).exists():
             raise DemoError(f"task.demos={task.demos}: demo folder not found ({folder}); give a folder of "
-                            "demonstration CSV files (format: data/README.md)")
-        demos = load_demo_folder(folder, fmt, min_samples=min_samples)
-        return demos, [Path(d.source) for d in demos]
+                            "demonstration CSV files, a ROS 2 bag, a robomimic file or a LeRobot dataset "
+                            "(formats: data/README.md)")
+        if task.source == "franka":
+            from rmpcli.demos.formats import load_joint_demos
+
+            demos = load_joint_demos(Path(folder), task.format, topic=task.topic, split_gap=float(task.split_gap),
+                                     rate_hz=task.rate_hz, state_joints=task.state_joints, min_samples=min_samples)
+        else:
+            demos = load_demo_folder(folder, "point", min_samples=min_samples)
+        return demos, sorted({Path(d.source) for d in demos})  # files or bag folders (hashed as trees)
     if task.source == "lasa":
         if not task.shape:
             raise ConfigError("task.shape is not set; e.g. task.shape=Sshape (rmp shapes lists them)")

@@ -199,7 +199,7 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     if dynamics:
         from rmpcli.sim.articulated import demonstrated_push, parse_articulated
 
-        arts = parse_articulated(cfg.task.articulated, [o.name for o in task_objects])
+        arts = parse_articulated(cfg.task.articulated or {}, [o.name for o in task_objects])
         fp = demos.data["subtasks"][cfg.task.frame_point]
         for a in arts:
             if a.opening == "auto":

@@ -55,7 +55,7 @@ def _argv(line: str, tmp: Path, smoke: bool = True) -> list[str]:
         return [sys.executable, *words[1:]]
     assert words[0] == "rmp", line
     cmd, rest = words[1], words[2:]
-    extra = _smoke_overrides() if smoke and cmd not in ("report", "shapes", "bench") else []
+    extra = _smoke_overrides() if smoke and cmd not in ("report", "shapes", "bench", "new-task") else []
     return [*RMP, cmd, *extra, *rest]
 
 
@@ -89,7 +89,7 @@ def test_readme_main_job_and_usage_block_in_order(tmp_path: Path):
     for variant in ("drawer_closing/tree-drawer_gripper", "drawer_closing/scenario-drawer_obstacle",
                     "drawer_closing/scenario-perturbed", "drawer_closing/explicit_start",
                     "door_reaching/scenario-door_moved", "drawer_closing/scenario-dynamics",
-                    "drawer_closing/scenario-push"):
+                    "drawer_closing/scenario-push", "franka_reach", "my_task"):
         assert (out / variant / "07_evaluate/metrics.json").is_file(), variant
     assert "variant tree-drawer_gripper" in (out / "drawer_closing/tree-drawer_gripper/report/report.md").read_text()
     dyn = (out / "drawer_closing/scenario-dynamics/07_evaluate/summary.md").read_text()

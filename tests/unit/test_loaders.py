@@ -132,20 +132,32 @@ def test_binary_file(tmp_path, loader, header, row):
     raises(loader, p, contains=("bin.csv", "UTF-8"))
 
 
-def test_franka_header_wrong_count(tmp_path):
-    p = write(tmp_path, "h.csv", ["t,q1,q2,q3,q4,q5,q6,q7", "0," + Q])
-    raises(load_franka_csv, p, contains=("h.csv", "row 1", "8 columns", FRANKA_HEADER, "11 columns",
-                                         "missing finger1, finger2, record_on"))
+def test_franka_fingers_and_record_on_are_optional(tmp_path):
+    p = write(tmp_path, "h.csv", ["t,q1,q2,q3,q4,q5,q6,q7", "0," + Q, "0.1," + Q])
+    d = load_franka_csv(p)
+    assert d.x.shape == (2, 7) and np.allclose(d.x[0], [float(v) for v in Q.split(",")])
+    assert d.extra["record_on"].all() and np.isnan(d.extra["fingers"]).all() and not d.extra["fingers_recorded"]
 
 
-def test_franka_header_wrong_names(tmp_path):
-    p = write(tmp_path, "h.csv", [FRANKA_HEADER.replace("q3", "joint3"), franka_row(0.0)])
-    raises(load_franka_csv, p, contains=("h.csv", "missing q3", "unexpected 'joint3'", FRANKA_HEADER))
+def test_franka_header_aliases_and_any_order_give_the_same_demo(tmp_path):
+    rows = [franka_row(0.0), franka_row(0.1, q="0.2,0.1,0.3,-1.0,0.5,1.5,0.7")]
+    canonical = load_franka_csv(write(tmp_path, "a.csv", [FRANKA_HEADER, *rows]))
+    names = ["time", *(f"panda_joint{i}" for i in range(1, 8)), "panda_finger_joint1", "panda_finger_joint2",
+             "record_on"]
+    order = [2, 1, 0, 3, 4, 5, 6, 7, 8, 9, 10]  # q2, q1, time, ...: columns in another order
+    lines = [",".join(names[i] for i in order)] + [",".join(r.split(",")[i] for i in order) for r in rows]
+    other = load_franka_csv(write(tmp_path, "b.csv", lines))
+    assert np.array_equal(canonical.x, other.x) and np.array_equal(canonical.t, other.t)
+    assert np.array_equal(canonical.extra["fingers"], other.extra["fingers"]) and other.extra["fingers_recorded"]
 
 
-def test_franka_header_wrong_order(tmp_path):
-    p = write(tmp_path, "h.csv", [FRANKA_HEADER.replace("q1,q2", "q2,q1"), franka_row(0.0)])
-    raises(load_franka_csv, p, contains=("h.csv", "wrong order", FRANKA_HEADER))
+def test_franka_header_unknown_missing_and_duplicate_columns(tmp_path):
+    p = write(tmp_path, "h.csv", [FRANKA_HEADER.replace("q3", "qq3"), franka_row(0.0)])
+    raises(load_franka_csv, p, contains=("h.csv", "row 1", "unknown column 'qq3'", "panda_joint1"))
+    p = write(tmp_path, "m.csv", ["t,q1,q2,q3,q4,q6,q7", "0,1,2,3,4,5,6"])
+    raises(load_franka_csv, p, contains=("m.csv", "missing column(s) q5", "optional"))
+    p = write(tmp_path, "d.csv", ["t,q1,q2,q3,q4,q5,q6,q7,panda_joint1", "0," + Q + ",0.1"])
+    raises(load_franka_csv, p, contains=("d.csv", "'q1' is given twice", "panda_joint1"))
 
 
 def test_point_header_wrong(tmp_path):

@@ -1,0 +1,32 @@
+# @package _global_
+# A Franka task of your own: your joint recordings (task.demos: a CSV folder, a ROS 2 bag or a
+# folder of bags, a robomimic .hdf5, a LeRobot dataset; task.format=auto picks by layout), the
+# three learned hand leaves + joint limits + damping, no scene (add yours under task.scene), the
+# object frame virtual (identity rotation at the mean demonstrated end point of the gripper).
+# The settings are the drawer task's (tuned to 0.6-0.75 m motions recorded at ~30 Hz): not yet
+# derived from your demonstrations — check the summary and adjust (docs/own-demos.md).
+defaults:
+  - override /robot: panda
+  - override /tree: drawer
+task:
+  name: franka_reach
+  source: franka
+  demos: null          # required: task.demos=PATH
+  units: m
+  object_frame: virtual
+  frame_point: gripper
+  control_points: null
+  scene: {}
+  articulated: {}
+potential:
+  sigma: 0.01          # m
+  eta: 100.0           # 1/m
+preprocess:
+  static_threshold: 0.001   # rad, joint space
+  endpoint_tolerance: 0.05  # m, in the object frame
+evaluate:
+  success_tolerance: 0.01   # m
+simulate:
+  dt: 0.001
+  record_every: 20
+  horizon_factor: 3.0

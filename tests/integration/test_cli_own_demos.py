@@ -1,0 +1,77 @@
+"""Your own Franka demonstrations through the real ``rmp`` command: another CSV dialect (no
+record_on, no fingers, panda_joint names) with a task written by ``rmp new-task`` and found with
+``--config-dir``; and a folder of ROS 2 bags on the generic ``task=franka_reach`` (smoke-sized)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_cli_lasa import rmp
+
+from rmpcli.demos.loaders import load_demo_folder
+
+ROOT = Path(__file__).resolve().parents[2]
+SMOKE = ["profile=smoke", "simulate.max_starts=2"]
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return load_demo_folder(ROOT / "data/franka/drawer_closing", "franka")
+
+
+def test_new_task_with_another_csv_dialect_runs_through_config_dir(tmp_path: Path, shipped):
+    demos = tmp_path / "recordings"
+    demos.mkdir()
+    for d in shipped:
+        np.savetxt(demos / f"{d.name}.csv", np.column_stack([d.t, d.x]), delimiter=",", fmt="%.9f",
+                   header="time," + ",".join(f"panda_joint{i}" for i in range(1, 8)), comments="")
+    res = rmp("new-task", "my_push", "--demos", str(demos), "--config-dir", str(tmp_path / "conf"), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert f"rmp run --config-dir {tmp_path / 'conf'} task=my_push" in res.stdout
+    text = (tmp_path / "conf/task/my_push.yaml").read_text()
+    assert "source: franka" in text and "scene: {}" in text
+    res = rmp("run", "--config-dir", str(tmp_path / "conf"), "task=my_push", *SMOKE, "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    m = json.loads((tmp_path / "outputs/my_push/profile-smoke/07_evaluate/metrics.json").read_text())
+    assert m["aggregate"]["n_success"] == m["aggregate"]["n_rollouts"] == 2
+    # the same name again is refused, and a missing config folder is named
+    again = rmp("new-task", "my_push", "--demos", str(demos), "--config-dir", str(tmp_path / "conf"), cwd=tmp_path)
+    assert again.returncode == 2 and "already exists" in again.stderr
+    bad = rmp("run", "--config-dir", str(tmp_path / "nope"), "task=my_push", cwd=tmp_path)
+    assert bad.returncode == 2 and "--config-dir" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_folder_of_ros2_bags_runs_as_franka_reach(tmp_path: Path, shipped):
+    pytest.importorskip("rosbags")
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    JS, H, T = (ts.types[k] for k in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header",
+                                      "builtin_interfaces/msg/Time"))
+    names = [f"panda_joint{i}" for i in range(1, 8)]
+    for d in shipped:
+        with Writer(tmp_path / "bags" / d.name, version=8) as w:
+            conn = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+            for k in range(d.n_samples):
+                t = 50.0 + d.t[k]
+                sec = int(t)
+                msg = JS(header=H(stamp=T(sec=sec, nanosec=int(round((t - sec) * 1e9))), frame_id=""), name=names,
+                         position=d.x[k].copy(), velocity=np.zeros(0), effort=np.zeros(0))
+                w.write(conn, int(t * 1e9), ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+    # a wrong topic: one line naming the bag and the topics it has, exit 2, nothing written
+    bad = tmp_path / "bad_run"
+    res = rmp("preprocess", "task=franka_reach", f"task.demos={tmp_path / 'bags'}", "task.topic=/arm/joints",
+              "--run-dir", str(bad))
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2 and len(lines) == 1
+    assert "no topic '/arm/joints'" in lines[0] and "/joint_states" in lines[0]
+    assert not (bad / "01_preprocess/demos.h5").exists()
+    run = tmp_path / "run"
+    res = rmp("run", "task=franka_reach", f"task.demos={tmp_path / 'bags'}", *SMOKE, "--run-dir", str(run), "-q")
+    assert res.returncode == 0, res.stderr[-2000:]
+    m = json.loads((run / "07_evaluate/metrics.json").read_text())
+    assert m["aggregate"]["n_success"] == m["aggregate"]["n_rollouts"] == 2
