@@ -12,6 +12,7 @@ defaults:
   - build_tree
   - simulate
   - evaluate
+  - task_base
   - task: lasa
   - scenario: nominal
   - profile: full

@@ -88,3 +88,20 @@ def test_a_run_refused_before_its_first_stage_leaves_nothing_behind(tmp_path: Pa
     res = runner.invoke(app, ["run", "task=drawer_closing", f"task.demos={tmp_path / 'missing'}", "--run-dir",
                               str(tmp_path / "kept")])
     assert isinstance(res.exception, RmpError) and list((tmp_path / "kept").iterdir()) == []
+
+
+@pytest.mark.parametrize("task", sorted(p.stem for p in (Path(__file__).resolve().parents[2] / "conf/task").glob(
+    "*.yaml")))
+def test_every_schema_key_of_every_task_can_be_overridden(task):
+    """Hydra refuses an override of a key its YAML lacks: every TaskCfg field must exist in each task's
+    composed YAML (conf/task_base.yaml gives the defaults), or `task.topic=...` would be 'unknown'."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    from rmpcli.config.compose import config_dir
+    from rmpcli.config.schema import TaskCfg
+
+    with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
+        raw = hydra_compose(config_name="config", overrides=[f"task={task}"])
+    missing = [f.name for f in dataclasses.fields(TaskCfg) if f.name not in raw.task]
+    assert not missing, f"conf/task/{task}.yaml composes without task.{missing}"
