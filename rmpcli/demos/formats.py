@@ -4,7 +4,7 @@ LeRobot datasets — beside the CSV folders of :mod:`rmpcli.demos.loaders`.
 Every loader returns :class:`~rmpcli.demos.loaders.RawDemo` s as the CSV loader does: ``x`` (T, 7)
 rad, the Panda's joints 1-7 in order; ``t`` (T,) s from the first sample (strictly increasing:
 irregular sampling is fine, preprocessing resamples); ``extra["fingers"]`` (T, 2) m (NaN when not
-recorded, ``extra["fingers_recorded"]``); ``extra["record_on"]`` all True. Bad input raises
+recorded); ``extra["record_on"]`` all True. Bad input raises
 :class:`~rmpcli.errors.DemoError`, one line naming the file and the topic / episode / message.
 
 - **ROS 2 bags** (``task.format=rosbag``; rosbag2, sqlite3 or MCAP storage, read by ``rosbags``):
@@ -72,7 +72,7 @@ def _demo(name: str, source: str, t: np.ndarray, q: np.ndarray, fingers: np.ndar
     tz = _check_time(where, np.asarray(t, dtype=np.float64), None)
     f = np.full((len(t), 2), np.nan) if fingers is None else np.asarray(fingers, dtype=np.float64)
     return RawDemo(name=name, t=tz, x=np.asarray(q, dtype=np.float64), columns=[f"q{i}" for i in range(1, 8)],
-                   source=source, extra={"fingers": f, "fingers_recorded": np.asarray(fingers is not None),
+                   source=source, extra={"fingers": f,
                                          "record_on": np.ones(len(t), dtype=bool), "t_file": np.asarray(t, float)})
 
 

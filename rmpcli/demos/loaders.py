@@ -339,7 +339,7 @@ def load_franka_csv(path: Path, *, min_samples: int = 2) -> RawDemo:
 
     Columns in any order, named as :data:`FRANKA_ALIASES` allows: ``t`` and ``q1..q7`` required
     (``time``, ``panda_joint1..7`` also accepted), ``finger1``, ``finger2`` and ``record_on``
-    optional (absent: fingers not recorded — NaN, ``extra["fingers_recorded"]`` False — and the
+    optional (absent: fingers not recorded — ``extra["fingers"]`` NaN — and the
     recorder always on). The shipped files have ``t,q1..q7,finger1,finger2,record_on``. Returns ``x`` = q1..q7
     ``(T, 7)`` rad, ``extra["fingers"]`` ``(T, 2)`` m, ``extra["record_on"]`` ``(T,)`` bool,
     ``extra["t_file"]`` ``(T,)`` s and ``extra["row"]`` ``(T,)`` int64.
@@ -360,7 +360,6 @@ def load_franka_csv(path: Path, *, min_samples: int = 2) -> RawDemo:
     cols = {name: table.data[:, i] for i, name in enumerate(canon)}
     rows = table.rows
     n = table.data.shape[0]
-    has_fingers = "finger1" in cols and "finger2" in cols
     data = np.column_stack([cols[c] if c in cols else (np.ones(n) if c == "record_on" else np.full(n, np.nan))
                             for c in FRANKA_COLUMNS]) if n else np.zeros((0, len(FRANKA_COLUMNS)))
     _require_samples(path, data.shape[0], min_samples)
@@ -392,7 +391,6 @@ def load_franka_csv(path: Path, *, min_samples: int = 2) -> RawDemo:
         extra={
             "fingers": kept[:, 8:10].copy(),
             "record_on": on[first:].copy(),
-            "fingers_recorded": np.asarray(has_fingers),  # 0-d bool
             "t_file": t_file,
             "row": rows[first:].copy(),
         },

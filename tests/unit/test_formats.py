@@ -125,7 +125,8 @@ def test_every_format_loads_the_same_demonstrations(tmp_path: Path, demos):
         got = load_joint_demos(path)
         _same(ref, got)
     assert [d.name for d in load_joint_demos(one)] == [f"one_bag_{k:02d}" for k in range(len(demos))]
-    assert load_joint_demos(h5)[0].extra["fingers_recorded"] and not load_joint_demos(lr)[0].extra["fingers_recorded"]
+    assert np.isfinite(load_joint_demos(h5)[0].extra["fingers"]).all()  # robomimic: the gripper recorded
+    assert np.isnan(load_joint_demos(lr)[0].extra["fingers"]).all()  # LeRobot state: joints only, as picked
 
 
 def test_bad_files_are_refused_in_one_line(tmp_path: Path, demos):

@@ -136,7 +136,7 @@ def test_franka_fingers_and_record_on_are_optional(tmp_path):
     p = write(tmp_path, "h.csv", ["t,q1,q2,q3,q4,q5,q6,q7", "0," + Q, "0.1," + Q])
     d = load_franka_csv(p)
     assert d.x.shape == (2, 7) and np.allclose(d.x[0], [float(v) for v in Q.split(",")])
-    assert d.extra["record_on"].all() and np.isnan(d.extra["fingers"]).all() and not d.extra["fingers_recorded"]
+    assert d.extra["record_on"].all() and np.isnan(d.extra["fingers"]).all()
 
 
 def test_franka_header_aliases_and_any_order_give_the_same_demo(tmp_path):
@@ -148,7 +148,8 @@ def test_franka_header_aliases_and_any_order_give_the_same_demo(tmp_path):
     lines = [",".join(names[i] for i in order)] + [",".join(r.split(",")[i] for i in order) for r in rows]
     other = load_franka_csv(write(tmp_path, "b.csv", lines))
     assert np.array_equal(canonical.x, other.x) and np.array_equal(canonical.t, other.t)
-    assert np.array_equal(canonical.extra["fingers"], other.extra["fingers"]) and other.extra["fingers_recorded"]
+    assert np.array_equal(canonical.extra["fingers"], other.extra["fingers"])
+    assert np.isfinite(other.extra["fingers"]).all()
 
 
 def test_franka_header_unknown_missing_and_duplicate_columns(tmp_path):
