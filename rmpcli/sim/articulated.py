@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.config.checks import mapping_with, number
 from rmpcli.errors import ConfigError
 
 FIELDS = ("fixed", "moving", "type", "axis", "mass", "friction", "damping", "opening", "max_opening",
@@ -47,26 +48,12 @@ class Articulation:
     closed_tolerance: float  # m
 
 
-def _number(spec: Mapping, key: str, where: str, unit: str, minimum: float = 0.0, strict: bool = False) -> float:
-    try:
-        v = float(spec[key])
-    except (KeyError, TypeError, ValueError):
-        raise ConfigError(f"{where}.{key} = {spec.get(key)!r} must be a number ({unit})") from None
-    if not np.isfinite(v) or v < minimum or (strict and v <= minimum):
-        raise ConfigError(f"{where}.{key} = {v!r} must be {'>' if strict else '>='} {minimum:g} ({unit})")
-    return v
-
-
 def parse_articulated(spec: Mapping | None, scene_names: Sequence[str]) -> list[Articulation]:
     """Validate ``task.articulated``; ConfigError (one line) naming the field otherwise."""
     out = []
     for name, a in (spec or {}).items():
         where = f"task.articulated.{name}"
-        if not isinstance(a, Mapping):
-            raise ConfigError(f"{where} = {a!r} must be a mapping with fields {', '.join(FIELDS)}")
-        unknown = sorted(set(a) - set(FIELDS))
-        if unknown:
-            raise ConfigError(f"{where}: unknown field {unknown[0]!r}; valid: {', '.join(FIELDS)}")
+        a = mapping_with(a, where, FIELDS)
         if a.get("type", "prismatic") != "prismatic":
             raise ConfigError(f"{where}.type = {a.get('type')!r}; only prismatic joints are supported")
         for key in ("fixed", "moving"):
@@ -85,14 +72,14 @@ def parse_articulated(spec: Mapping | None, scene_names: Sequence[str]) -> list[
                               "in the object frame)")
         opening = a.get("opening", "auto")
         if opening != "auto":
-            opening = _number(a, "opening", where, "m")
-        max_opening = _number(a, "max_opening", where, "m", strict=True)
+            opening = number(a, "opening", where, "m")
+        max_opening = number(a, "max_opening", where, "m", strict=True)
         if opening != "auto" and float(opening) > max_opening:
             raise ConfigError(f"{where}.opening = {opening} m exceeds max_opening = {max_opening} m")
         out.append(Articulation(str(name), str(a["fixed"]), str(a["moving"]), axis / np.linalg.norm(axis),
-                                _number(a, "mass", where, "kg", strict=True), _number(a, "friction", where, "N"),
-                                _number(a, "damping", where, "N·s/m"), opening, max_opening,
-                                _number(a, "closed_tolerance", where, "m", strict=True)))
+                                number(a, "mass", where, "kg", strict=True), number(a, "friction", where, "N"),
+                                number(a, "damping", where, "N·s/m"), opening, max_opening,
+                                number(a, "closed_tolerance", where, "m", strict=True)))
     return out
 
 

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.config.checks import mapping_with, number
 from rmpcli.errors import ConfigError
 from rmpcli.robots.panda_dynamics import TORQUE_LIMIT
 from rmpcli.sim.robot import Event, RobotRollout, _event_step
@@ -68,21 +69,10 @@ def parse_pushes(spec: Sequence | None) -> list[Push]:
     out = []
     for i, p in enumerate(spec or []):
         key = f"simulate.pushes[{i}]"
-        if not isinstance(p, Mapping):
-            raise ConfigError(f"{key} = {p!r} must be a mapping with fields {', '.join(PUSH_FIELDS)}")
-        unknown = sorted(set(p) - set(PUSH_FIELDS))
-        if unknown:
-            raise ConfigError(f"{key}: unknown field {unknown[0]!r}; valid: {', '.join(PUSH_FIELDS)}")
+        p = mapping_with(p, key, PUSH_FIELDS)
         if (p.get("at") is None) == (p.get("at_fraction") is None):
             raise ConfigError(f"{key}: give exactly one of at (s) or at_fraction (of the demo's duration, or random)")
-        vals = {}
-        for k, unit in (("force", "N"), ("duration", "s")):
-            try:
-                vals[k] = float(p.get(k))  # type: ignore[arg-type]
-            except (TypeError, ValueError):
-                raise ConfigError(f"{key}.{k} = {p.get(k)!r} must be a number ({unit})") from None
-            if not (np.isfinite(vals[k]) and vals[k] > 0):
-                raise ConfigError(f"{key}.{k} = {vals[k]!r} must be > 0 ({unit})")
+        vals = {k: number(p, k, key, unit, strict=True) for k, unit in (("force", "N"), ("duration", "s"))}
         frac = p.get("at_fraction")
         if frac is not None and frac != "random":
             try:
@@ -295,9 +285,10 @@ def rollout_dynamics(
                     active.add(str(ev.obstacle))
                     en_h = hand_mask(active)
                     sc.place_objects(pose)  # puts the obstacle back where it belongs
-            states = c.getJointStates(robot, arm)
-            q = np.array([s_[0] for s_ in states])
-            qd = np.array([s_[1] for s_ in states])
+            states = c.getJointStates(robot, movable)  # arm and fingers: inverse dynamics needs them all
+            full_q, full_qd = [s_[0] for s_ in states], [s_[1] for s_ in states]
+            q = np.array([full_q[j] for j in arm_pos])
+            qd = np.array([full_qd[j] for j in arm_pos])
             # -- guards --------------------------------------------------------------------
             margin = float(np.minimum(q - lower, upper - q).min())
             min_margin[r] = min(min_margin[r], margin)
@@ -365,8 +356,6 @@ def rollout_dynamics(
             a_cmd = qdd + kp * (ref_q - qm) + kd * (ref_qd - qd)
             errs.append(float(np.abs(q - ref_q).max()))
             ref_q, ref_qd = q_des, qd_des
-            full_q = [s_[0] for s_ in c.getJointStates(robot, movable)]
-            full_qd = [s_[1] for s_ in c.getJointStates(robot, movable)]
             full_a = [0.0] * len(movable)
             for m, j in enumerate(arm_pos):
                 full_a[j] = float(a_cmd[m])

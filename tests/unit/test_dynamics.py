@@ -97,18 +97,23 @@ def _drawer_scene(opening: float, mass: float = 2.0, friction: float = 2.0, damp
     return sc, arts[0]
 
 
+def _push_drawer(sc: Scene, art, force: float, steps: int) -> None:
+    """``force`` N on the drawer front along the closing direction for ``steps`` ticks of 1 ms."""
+    body, link = sc.joint_of["drawer"]
+    closing = -(sc.T_base_object[:3, :3] @ art.axis)  # world frame
+    for _ in range(steps):
+        com = sc.client.getLinkState(body, link)[0]
+        sc.client.applyExternalForce(body, link, (force * closing).tolist(), com, sc._pb.WORLD_FRAME)
+        sc.apply_joint_damping()
+        sc.client.stepSimulation()
+
+
 @pytest.mark.parametrize("force", [6.0, 12.0])
 def test_a_known_push_moves_the_drawer_as_its_mass_friction_and_damping_predict(force: float):
     m, fc, b, T = 2.0, 2.0, 5.0, 0.3
     sc, art = _drawer_scene(0.3, m, fc, b)
     with sc:
-        body, link = sc.joint_of["drawer"]
-        closing = -(sc.T_base_object[:3, :3] @ art.axis)  # world frame
-        for _ in range(int(round(T / 1e-3))):
-            com = sc.client.getLinkState(body, link)[0]
-            sc.client.applyExternalForce(body, link, (force * closing).tolist(), com, sc._pb.WORLD_FRAME)
-            sc.apply_joint_damping()
-            sc.client.stepSimulation()
+        _push_drawer(sc, art, force, int(round(T / 1e-3)))
         moved = 0.3 - sc.joint_position("drawer")[0]
     # m v' = F - fc - b v from rest: v = v_inf (1 - exp(-t/tau)), x = v_inf (t - tau (1 - exp(-t/tau)))
     v_inf, tau = (force - fc) / b, m / b
@@ -119,26 +124,14 @@ def test_a_known_push_moves_the_drawer_as_its_mass_friction_and_damping_predict(
 def test_a_push_below_the_friction_does_not_move_the_drawer():
     sc, art = _drawer_scene(0.1)
     with sc:
-        body, link = sc.joint_of["drawer"]
-        closing = -(sc.T_base_object[:3, :3] @ art.axis)
-        for _ in range(300):
-            com = sc.client.getLinkState(body, link)[0]
-            sc.client.applyExternalForce(body, link, (1.5 * closing).tolist(), com, sc._pb.WORLD_FRAME)
-            sc.apply_joint_damping()
-            sc.client.stepSimulation()
+        _push_drawer(sc, art, 1.5, 300)
         assert abs(sc.joint_position("drawer")[0] - 0.1) < 1e-4
 
 
 def test_the_drawer_stops_at_closed():
     sc, art = _drawer_scene(0.02)
     with sc:
-        body, link = sc.joint_of["drawer"]
-        closing = -(sc.T_base_object[:3, :3] @ art.axis)
-        for _ in range(1000):
-            com = sc.client.getLinkState(body, link)[0]
-            sc.client.applyExternalForce(body, link, (30.0 * closing).tolist(), com, sc._pb.WORLD_FRAME)
-            sc.apply_joint_damping()
-            sc.client.stepSimulation()
+        _push_drawer(sc, art, 30.0, 1000)
         assert abs(sc.joint_position("drawer")[0]) < 1e-3
 
 
