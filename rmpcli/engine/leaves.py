@@ -164,6 +164,18 @@ def learned_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, mshift,
                 f, M) -> None:
     """Learned leaf (natural form): f = −(k∇Φ + ξ_M) − γ M ẏ, M = L Lᵀ (M = I without a metric)."""
     m = y.shape[0]
+    L = np.empty((m, m))
+    xi = np.empty(m)
+    if has_metric:
+        metric_row(y, yd, w, layers, mshift, scale, clamp, eps, True, L, xi)
+    learned_rmp(y, yd, C, bias, tilt, sigma, eta, has_metric, L, xi, gain, damp, f, M)
+
+
+@njit
+def learned_rmp(y, yd, C, bias, tilt, sigma, eta, has_metric, L, xi, gain, damp, f, M) -> None:
+    """:func:`learned_row` given the metric's L (m, m) and ξ_M (m,) at (y, ẏ) (ignored without a
+    metric): RMPflow evaluates the networks of a block of states at once (:mod:`~rmpcli.engine.tree`)."""
+    m = y.shape[0]
     grad = np.empty(m)
     value_grad_row(y, C, bias, tilt, sigma, eta, grad)
     if not has_metric:
@@ -172,9 +184,6 @@ def learned_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, mshift,
             for j in range(m):
                 M[i, j] = 1.0 if i == j else 0.0
         return
-    L = np.empty((m, m))
-    xi = np.empty(m)
-    metric_row(y, yd, w, layers, mshift, scale, clamp, eps, True, L, xi)
     for i in range(m):
         for j in range(m):
             s = 0.0
@@ -202,6 +211,17 @@ def learned_energy_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, 
                        gain) -> float:
     """½ ẏᵀMẏ + kΦ(y)."""
     m = y.shape[0]
+    L = np.empty((m, m))
+    xi = np.empty(m)
+    if has_metric:
+        metric_row(y, yd, w, layers, mshift, scale, clamp, eps, False, L, xi)
+    return learned_energy(y, yd, C, bias, tilt, sigma, eta, has_metric, L, gain)
+
+
+@njit
+def learned_energy(y, yd, C, bias, tilt, sigma, eta, has_metric, L, gain) -> float:
+    """:func:`learned_energy_row` given the metric's L (m, m) at y (ignored without a metric)."""
+    m = y.shape[0]
     grad = np.empty(m)
     pot = value_grad_row(y, C, bias, tilt, sigma, eta, grad)
     ke = 0.0
@@ -209,9 +229,6 @@ def learned_energy_row(y, yd, C, bias, tilt, sigma, eta, has_metric, w, layers, 
         for i in range(m):
             ke += yd[i] * yd[i]
         return 0.5 * ke + gain * pot
-    L = np.empty((m, m))
-    xi = np.empty(m)
-    metric_row(y, yd, w, layers, mshift, scale, clamp, eps, False, L, xi)
     for j in range(m):
         u = 0.0
         for i in range(m):

@@ -91,13 +91,12 @@ class MetricPack:
 
 
 @fastjit
-def _layer(w, wto, bo, n_in, n_out, h, t, hn, tn) -> None:
-    """hn = Wh + b, tn = Wt, one row of Wᵀ (at ``wto``) per input that is not zero in both. The 2-D
+def _layer(w, wto, n_in, n_out, h, t, hn, tn) -> None:
+    """hn = Wh, tn = Wt, one row of Wᵀ (at ``wto``) per input that is not zero in both. The 2-D
     view lets LLVM prove the indices non-negative and vectorise the row updates."""
     WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
-    b = w[bo:bo + n_out]
     for i in range(n_out):
-        hn[i] = b[i]
+        hn[i] = 0.0
         tn[i] = 0.0
     for j in range(n_in):
         hj = h[j]
@@ -123,78 +122,144 @@ def _back(w, wto, n_in, n_out, g, gin, live) -> None:
         gin[j] = s * live[j]
 
 
+# Rows per BLAS product: OpenBLAS runs a dgemm of M·N·K ≤ 65536 · GEMM_MULTITHREAD_THRESHOLD (4 in
+# every release build, scipy's included) on the calling thread, so blocks are cut to stay at or below
+# it: a call never wakes a BLAS worker thread (tested by CPU time per thread).
+_GEMM_ONE_THREAD = 262144
+# Below this many rows the per-row loops (which skip the ReLU units that are off) beat a BLAS call.
+_MIN_GEMM_ROWS = 4
+
+
 @njit
-def metric_row(y, yd, w, layers, shift, scale, clamp, eps, want_xi, L, xi) -> None:
-    """L (m, m) and, if ``want_xi``, ξ_M (m,) at (y, ẏ) (see the module doc)."""
-    m = y.shape[0]
+def _block_rows(layers, nb) -> int:
+    """Rows of one BLAS product: the forward pass multiplies 2·rows (values and rates) at once."""
+    big = 1
+    for li in range(layers.shape[0]):
+        big = max(big, layers[li, 0] * layers[li, 1])
+    return max(1, min(nb, _GEMM_ONE_THREAD // (2 * big)))
+
+
+@njit
+def metric_block(Y, YD, w, layers, shift, scale, clamp, eps, want_xi, L, XI) -> None:
+    """L (B, m, m) and, if ``want_xi``, ξ_M (B, m) at the rows of Y, YD (B, m) (see the module doc).
+
+    Each layer is one matrix product over the rows: through BLAS (numba's ``np.dot``) in blocks of
+    :func:`_block_rows` rows, or, for fewer than ``_MIN_GEMM_ROWS`` rows, row by row with the off
+    units skipped (the same product, summed in another order)."""
+    b, m = Y.shape
+    step = _block_rows(layers, b)
+    for r0 in range(0, b, step):
+        r1 = min(b, r0 + step)
+        _metric_rows(Y[r0:r1], YD[r0:r1], w, layers, shift, scale, clamp, eps, want_xi, L[r0:r1], XI[r0:r1])
+
+
+@njit
+def _metric_rows(Y, YD, w, layers, shift, scale, clamp, eps, want_xi, L, XI) -> None:
+    nb, m = Y.shape
     nl = layers.shape[0]
     hmax = m
     for li in range(nl):
         hmax = max(hmax, layers[li, 1])
-    buf = np.zeros((6, hmax))  # h, t, hn, tn, g, gin
-    h, t, hn, tn = buf[0], buf[1], buf[2], buf[3]
-    masks = np.empty((nl, hmax))
-    inm = np.empty(m)
-    for i in range(m):
-        z = (y[i] - shift[i]) / scale
-        inm[i] = 1.0 if abs(z) < clamp else 0.0
-        h[i] = min(max(z, -clamp), clamp)
-        t[i] = inm[i] * yd[i] / scale
+    gemm = nb >= _MIN_GEMM_ROWS
+    # H: rows [0, nb) the layer's values h, rows [nb, 2nb) their rates t along ẏ
+    H = np.empty((2 * nb, m))
+    live = np.empty((nl, nb, hmax))  # live[0]: the input clamp's derivative; live[li]: layer li−1's ReLU
+    for r in range(nb):
+        for i in range(m):
+            z = (Y[r, i] - shift[i]) / scale
+            live[0, r, i] = 1.0 if abs(z) < clamp else 0.0
+            H[r, i] = min(max(z, -clamp), clamp)
+            H[nb + r, i] = live[0, r, i] * YD[r, i] / scale
     for li in range(nl):
         n_in, n_out, wto, bo = layers[li, 0], layers[li, 1], layers[li, 2], layers[li, 3]
-        _layer(w, wto, bo, n_in, n_out, h, t, hn, tn)
-        if li < nl - 1:
+        WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
+        if gemm:
+            Hn = np.dot(H, WT)
+        else:
+            Hn = np.empty((2 * nb, n_out))
+            for r in range(nb):
+                _layer(w, wto, n_in, n_out, H[r], H[nb + r], Hn[r], Hn[nb + r])
+        for r in range(nb):
             for i in range(n_out):
-                if hn[i] > 0.0:
-                    masks[li, i] = 1.0
-                else:
-                    masks[li, i] = 0.0
-                    hn[i] = 0.0
-                    tn[i] = 0.0
-        h, hn = hn, h
-        t, tn = tn, t
+                Hn[r, i] += w[bo + i]
+        if li < nl - 1:
+            for r in range(nb):
+                for i in range(n_out):
+                    if Hn[r, i] > 0.0:
+                        live[li + 1, r, i] = 1.0
+                    else:
+                        live[li + 1, r, i] = 0.0
+                        Hn[r, i] = 0.0
+                        Hn[nb + r, i] = 0.0
+        H = Hn
     n_o = layers[nl - 1, 1]
-    sgn = np.ones(n_o)
-    L[:, :] = 0.0
-    Ld = np.zeros((m, m))
-    for i in range(m):
-        o = h[i]
-        sgn[i] = 1.0 if o > 0.0 else (-1.0 if o < 0.0 else 0.0)
-        L[i, i] = abs(o) + eps
-        Ld[i, i] = sgn[i] * t[i]
-    k = m
-    for r in range(1, m):
-        for c in range(r):
-            L[r, c] = h[k]
-            Ld[r, c] = t[k]
-            k += 1
+    G = np.empty((nb, n_o))  # the reverse pass's seed: ½∂|Lᵀẏ|²/∂o per output o
+    Ld = np.empty((m, m))
+    u = np.empty(m)  # Lᵀẏ
+    u2 = np.empty(m)  # L̇ᵀẏ
+    for r in range(nb):
+        Lr = L[r]
+        Lr[:, :] = 0.0
+        Ld[:, :] = 0.0
+        for i in range(m):
+            o = H[r, i]
+            sg = 1.0 if o > 0.0 else (-1.0 if o < 0.0 else 0.0)
+            Lr[i, i] = abs(o) + eps
+            Ld[i, i] = sg * H[nb + r, i]
+            G[r, i] = sg
+        k = m
+        for i in range(1, m):
+            for c in range(i):
+                Lr[i, c] = H[r, k]
+                Ld[i, c] = H[nb + r, k]
+                k += 1
+        if not want_xi:
+            continue
+        yd = YD[r]
+        for j in range(m):
+            u[j] = 0.0
+            u2[j] = 0.0
+            for i in range(m):
+                u[j] += Lr[i, j] * yd[i]
+                u2[j] += Ld[i, j] * yd[i]
+        for i in range(m):
+            s = 0.0
+            for j in range(m):
+                s += Ld[i, j] * u[j] + Lr[i, j] * u2[j]
+            XI[r, i] = s
+        for i in range(m):
+            G[r, i] *= yd[i] * u[i]
+        k = m
+        for i in range(1, m):
+            for c in range(i):
+                G[r, k] = yd[i] * u[c]
+                k += 1
     if not want_xi:
         return
-    u = np.zeros(m)  # Lᵀẏ
-    u2 = np.zeros(m)  # L̇ᵀẏ
-    for j in range(m):
-        for i in range(m):
-            u[j] += L[i, j] * yd[i]
-            u2[j] += Ld[i, j] * yd[i]
-    for i in range(m):
-        s = 0.0
-        for j in range(m):
-            s += Ld[i, j] * u[j] + L[i, j] * u2[j]
-        xi[i] = s
-    g, gin = buf[4], buf[5]
-    for i in range(m):
-        g[i] = sgn[i] * yd[i] * u[i]
-    k = m
-    for r in range(1, m):
-        for c in range(r):
-            g[k] = yd[r] * u[c]
-            k += 1
     for li in range(nl - 1, -1, -1):
         n_in, n_out, wto = layers[li, 0], layers[li, 1], layers[li, 2]
-        _back(w, wto, n_in, n_out, g, gin, masks[li - 1] if li > 0 else inm)
-        g, gin = gin, g
-    for i in range(m):
-        xi[i] -= g[i] / scale  # g already carries the clamp's derivative (inm)
+        WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
+        if gemm:
+            Gin = np.dot(G, WT.T)
+            for r in range(nb):
+                for j in range(n_in):
+                    Gin[r, j] *= live[li, r, j]
+        else:
+            Gin = np.empty((nb, n_in))
+            for r in range(nb):
+                _back(w, wto, n_in, n_out, G[r], Gin[r], live[li, r])
+        G = Gin
+    for r in range(nb):
+        for i in range(m):
+            XI[r, i] -= G[r, i] / scale  # G already carries the clamp's derivative (live[0])
+
+
+@njit
+def metric_row(y, yd, w, layers, shift, scale, clamp, eps, want_xi, L, xi) -> None:
+    """:func:`metric_block` at one state: L (m, m), ξ_M (m,)."""
+    m = y.shape[0]
+    _metric_rows(y.reshape((1, m)), yd.reshape((1, m)), w, layers, shift, scale, clamp, eps, want_xi,
+                 L.reshape((1, m, m)), xi.reshape((1, m)))
 
 
 @njit
@@ -202,6 +267,5 @@ def metric_batch(Y, YD, w, layers, shift, scale, clamp, eps, want_xi):
     b, m = Y.shape
     L = np.zeros((b, m, m))
     XI = np.zeros((b, m))
-    for r in range(b):
-        metric_row(Y[r], YD[r], w, layers, shift, scale, clamp, eps, want_xi, L[r], XI[r])
+    metric_block(Y, YD, w, layers, shift, scale, clamp, eps, want_xi, L, XI)
     return L, XI

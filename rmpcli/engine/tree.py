@@ -30,12 +30,13 @@ from rmpcli.engine.leaves import (
     damping_row,
     goal_row,
     joint_limit_row,
-    learned_energy_row,
-    learned_row,
+    learned_energy,
+    learned_rmp,
     obstacle_distance,
     velocity_cap_row,
 )
 from rmpcli.engine.linalg import resolve_row
+from rmpcli.engine.metric import metric_block
 
 KIND_ORDER = ("learned", "goal_attractor", "joint_limit", "damping", "velocity_cap", "collision")
 
@@ -237,13 +238,55 @@ def _pullback(J, hh, fl, Ml, f, M) -> None:
 
 
 @njit
+def _learned_metrics(R, t, one, r0, en, A, X, XD, J, JD, want_xi, LL, XIL) -> None:
+    """L and ξ_M of every enabled learned leaf with a metric, for the block of rows r0..r0+nb of a
+    batch whose forward kinematics are in X (nb, P, 3), XD, J (nb, P, 3, n), JD: into LL (nb, G,
+    3, 3), XIL (nb, G, 3), G = the number of learned leaves. One :func:`metric_block` call per leaf
+    evaluates its network at every row of the block (matrix products instead of vector products)."""
+    lrn_i, lrn_f, lrn_ms, lrn_w, lrn_layers = A[3], A[4], A[5], A[9], A[10]
+    nb = X.shape[0]
+    n = J.shape[3]
+    Y = np.empty((nb, 3))
+    YD = np.empty((nb, 3))
+    Lb = np.empty((nb, 3, 3))
+    XIb = np.empty((nb, 3))
+    Jl = np.empty((3, n))
+    hh = np.empty(3)
+    for g in range(lrn_i.shape[0]):
+        if not en[g] or lrn_i[g, 5] == 0:
+            continue
+        p, l0, nl = lrn_i[g, 0], lrn_i[g, 3], lrn_i[g, 4]
+        for k in range(nb):
+            i = 0 if one else r0 + k
+            _to_leaf(R[i], t[i], True, X[k, p], XD[k, p], J[k, p], JD[k, p], lrn_f[g, 7:10], Y[k], YD[k], Jl, hh)
+        metric_block(Y, YD, lrn_w, lrn_layers[l0:l0 + nl], lrn_ms[g], lrn_f[g, 4], lrn_f[g, 5], lrn_f[g, 6], want_xi,
+                     Lb, XIb)
+        for k in range(nb):
+            LL[k, g] = Lb[k]
+            XIL[k, g] = XIb[k]
+
+
+@njit
 def root_row(q, qd, R, t, en, A, f, M, X, XD, J, JD, want_energy) -> float:
     """Root natural RMP (f (n,), M (n, n)) of the enabled leaves at (q, q̇); returns the summed
     leaf energy when ``want_energy`` (else 0). X, XD (P, 3), J (P, 3, n), JD (P, 3) scratch."""
+    P, n = X.shape[0], q.shape[0]
+    fk_row(q, qd, A[0], A[1], A[2], X, XD, J, JD)
+    G = A[3].shape[0]
+    LL = np.empty((1, G, 3, 3))
+    XIL = np.empty((1, G, 3))
+    _learned_metrics(R.reshape((1, 3, 3)), t.reshape((1, 3)), True, 0, en, A, X.reshape((1, P, 3)),
+                     XD.reshape((1, P, 3)), J.reshape((1, P, 3, n)), JD.reshape((1, P, 3)), True, LL, XIL)
+    return _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL[0], XIL[0], want_energy)
+
+
+@njit
+def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, want_energy) -> float:
+    """:func:`root_row` given the forward kinematics (X, XD (P, 3), J (P, 3, n), JD (P, 3)) and the
+    learned leaves' metrics (LL (G, 3, 3), XIL (G, 3))."""
     (S, ptf, ptl, lrn_i, lrn_f, lrn_ms, lrn_tilt, lrn_C, lrn_b, lrn_w, lrn_layers, goal_i, goal_f, goal_off,
      jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, col_i, col_prm, col_bar, sph_pt, sph_rad) = A
     n = q.shape[0]
-    fk_row(q, qd, S, ptf, ptl, X, XD, J, JD)
     f[:] = 0.0
     M[:, :] = 0.0
     energy = 0.0
@@ -256,17 +299,16 @@ def root_row(q, qd, R, t, en, A, f, M, X, XD, J, JD, want_energy) -> float:
     k = 0
     for g in range(lrn_i.shape[0]):
         if en[k]:
-            p, c0, nc, l0, nl, hm = lrn_i[g, 0], lrn_i[g, 1], lrn_i[g, 2], lrn_i[g, 3], lrn_i[g, 4], lrn_i[g, 5]
+            p, c0, nc, hm = lrn_i[g, 0], lrn_i[g, 1], lrn_i[g, 2], lrn_i[g, 5]
             _to_leaf(R, t, True, X[p], XD[p], J[p], JD[p], lrn_f[g, 7:10], y, yd, Jl, hh)
             C = lrn_C[c0:c0 + nc]
             b = lrn_b[c0:c0 + nc]
-            lays = lrn_layers[l0:l0 + nl]
-            learned_row(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, lrn_w, lays, lrn_ms[g],
-                        lrn_f[g, 4], lrn_f[g, 5], lrn_f[g, 6], lrn_f[g, 0], lrn_f[g, 1], fl, Ml)
+            learned_rmp(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g], XIL[g], lrn_f[g, 0],
+                        lrn_f[g, 1], fl, Ml)
             _pullback(Jl, hh, fl, Ml, f, M)
             if want_energy:
-                energy += learned_energy_row(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, lrn_w,
-                                             lays, lrn_ms[g], lrn_f[g, 4], lrn_f[g, 5], lrn_f[g, 6], lrn_f[g, 0])
+                energy += learned_energy(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g],
+                                         lrn_f[g, 0])
         k += 1
     for g in range(goal_i.shape[0]):
         if en[k]:
@@ -314,47 +356,61 @@ def root_row(q, qd, R, t, en, A, f, M, X, XD, J, JD, want_energy) -> float:
     return energy if want_energy else 0.0
 
 
+BLOCK = 16  # rows whose learned metrics are evaluated together (matrix products; see metric_block)
+
+
+@njit
+def _block(Q, QD, R, t, one, en, A, r0, r1, want_energy, X, XD, J, JD, LL, XIL, F, Ms, E) -> None:
+    """Rows r0..r1 of a batch: forward kinematics of each row, the learned metrics of the block,
+    then each row's pullbacks into F (B, n), Ms (B, n, n) and, with ``want_energy``, E (B,)."""
+    nb = r1 - r0
+    for k in range(nb):
+        fk_row(Q[r0 + k], QD[r0 + k], A[0], A[1], A[2], X[k], XD[k], J[k], JD[k])
+    _learned_metrics(R, t, one, r0, en, A, X[:nb], XD[:nb], J[:nb], JD[:nb], True, LL, XIL)
+    for k in range(nb):
+        r = r0 + k
+        i = 0 if one else r
+        e = _assemble(Q[r], QD[r], R[i], t[i], en, A, F[r], Ms[r], X[k], XD[k], J[k], JD[k], LL[k], XIL[k],
+                      want_energy)
+        if want_energy:
+            E[r] = e
+
+
+@njit
+def _batch(Q, QD, R, t, en, A, want_energy):
+    b, n = Q.shape
+    P = A[1].shape[0]
+    G = A[3].shape[0]
+    nb = min(BLOCK, max(b, 1))
+    X, XD, J, JD = np.empty((nb, P, 3)), np.empty((nb, P, 3)), np.empty((nb, P, 3, n)), np.empty((nb, P, 3))
+    LL = np.empty((nb, G, 3, 3))
+    XIL = np.empty((nb, G, 3))
+    F = np.empty((b, n))
+    Ms = np.empty((b, n, n))
+    E = np.empty(b)
+    one = R.shape[0] == 1
+    for r0 in range(0, b, nb):
+        r1 = min(b, r0 + nb)
+        _block(Q, QD, R, t, one, en, A, r0, r1, want_energy, X, XD, J, JD, LL, XIL, F, Ms, E)
+    return F, Ms, E
+
+
 @njit
 def root_batch(Q, QD, R, t, en, A):
     """Root f (B, n), M (B, n, n) of the enabled leaves."""
-    b, n = Q.shape
-    P = A[1].shape[0]
-    X, XD, J, JD = np.empty((P, 3)), np.empty((P, 3)), np.empty((P, 3, n)), np.empty((P, 3))
-    F = np.empty((b, n))
-    Ms = np.empty((b, n, n))
-    one = R.shape[0] == 1
-    for r in range(b):
-        i = 0 if one else r
-        root_row(Q[r], QD[r], R[i], t[i], en, A, F[r], Ms[r], X, XD, J, JD, False)
+    F, Ms, _ = _batch(Q, QD, R, t, en, A, False)
     return F, Ms
 
 
 @njit
 def qdd_batch(Q, QD, R, t, en, A, rcond, out) -> None:
     """q̈ (B, n) into ``out``: the enabled leaves' root RMP resolved per row."""
-    b, n = Q.shape
-    P = A[1].shape[0]
-    X, XD, J, JD = np.empty((P, 3)), np.empty((P, 3)), np.empty((P, 3, n)), np.empty((P, 3))
-    f = np.empty(n)
-    M = np.empty((n, n))
-    one = R.shape[0] == 1
-    for r in range(b):
-        i = 0 if one else r
-        root_row(Q[r], QD[r], R[i], t[i], en, A, f, M, X, XD, J, JD, False)
-        resolve_row(f, M, rcond, out[r])
+    F, Ms, _ = _batch(Q, QD, R, t, en, A, False)
+    for r in range(Q.shape[0]):
+        resolve_row(F[r], Ms[r], rcond, out[r])
 
 
 @njit
 def energy_batch(Q, QD, R, t, en, A):
     """Σ_leaves (½ ẏᵀGẏ + Φ(y)) (B,): the tree's Lyapunov function."""
-    b, n = Q.shape
-    P = A[1].shape[0]
-    X, XD, J, JD = np.empty((P, 3)), np.empty((P, 3)), np.empty((P, 3, n)), np.empty((P, 3))
-    f = np.empty(n)
-    M = np.empty((n, n))
-    E = np.empty(b)
-    one = R.shape[0] == 1
-    for r in range(b):
-        i = 0 if one else r
-        E[r] = root_row(Q[r], QD[r], R[i], t[i], en, A, f, M, X, XD, J, JD, True)
-    return E
+    return _batch(Q, QD, R, t, en, A, True)[2]

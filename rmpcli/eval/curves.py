@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rmpcli.engine._jit import njit as _njit
 from rmpcli.errors import RmpError
 
 __all__ = [
@@ -156,7 +157,9 @@ def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
 
         c[i, j] = max(|a_i - b_j|, min(c[i-1, j], c[i, j-1], c[i-1, j-1])),   result c[N-1, M-1]
 
-    Computed by a numpy sweep over anti-diagonals ``i + j = k`` (about 10 ms for 250 x 250).
+    Computed row by row in a compiled loop (numba, :func:`_frechet_table`): about 0.3 ms for
+    250 x 250 (the numpy sweep over anti-diagonals it replaced took about 9 ms; ``rmp evaluate``
+    computes 216 of them for the drawer task).
 
     Args:
         a: (N, d) points; b: (M, d) points; same d in {2, 3} and length unit.
@@ -170,18 +173,35 @@ def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
     a = _as_path(a, "a")
     b = _as_path(b, "b")
     _same_dim(a, b)
+    return float(_frechet_table(a, b))
+
+
+@_njit
+def _frechet_table(a, b) -> float:
+    """c[N-1, M-1] of :func:`frechet_distance`'s recursion, one row of c kept at a time."""
     n, m = a.shape[0], b.shape[0]
-    dist = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)  # (N, M)
-    # P[i+1, j+1] holds c[i, j]; the padding row/column are +inf except P[0, 0] = -inf,
-    # so that c[0, 0] = dist[0, 0] and the borders reduce to running maxima.
-    P = np.full((n + 1, m + 1), np.inf)
-    P[0, 0] = -np.inf
-    for k in range(n + m - 1):
-        i = np.arange(max(0, k - m + 1), min(k, n - 1) + 1)
-        j = k - i
-        best = np.minimum(np.minimum(P[i, j + 1], P[i + 1, j]), P[i, j])
-        P[i + 1, j + 1] = np.maximum(dist[i, j], best)
-    return float(P[n, m])
+    d = a.shape[1]
+    row = np.empty(m)
+    for i in range(n):
+        diag = np.inf  # c[i-1, j-1]
+        for j in range(m):
+            s = 0.0
+            for k in range(d):
+                e = a[i, k] - b[j, k]
+                s += e * e
+            dij = np.sqrt(s)
+            if i == 0 and j == 0:
+                best = -np.inf
+            elif i == 0:
+                best = row[j - 1]
+            elif j == 0:
+                best = row[0]
+            else:
+                best = min(row[j], row[j - 1], diag)
+            up = row[j]  # c[i-1, j], the next cell's diagonal
+            row[j] = max(dij, best)
+            diag = up
+    return row[m - 1]
 
 
 def swept_area(a: np.ndarray, b: np.ndarray) -> float:

@@ -179,7 +179,7 @@ def _train(x: np.ndarray, u: np.ndarray, grad_phi: np.ndarray, hidden: tuple[int
     xt = torch.as_tensor(x, dtype=torch.float32)
     ut = torch.as_tensor(u, dtype=torch.float32)
     gt = torch.as_tensor(grad_phi, dtype=torch.float32)
-    opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=weight_decay)
+    opt = Adam(list(model.parameters()), lr=lr, weight_decay=weight_decay)
     if loss == "l2":
         def crit(p: torch.Tensor) -> torch.Tensor:
             return ((p - ut) ** 2).sum(-1).mean()
@@ -191,7 +191,7 @@ def _train(x: np.ndarray, u: np.ndarray, grad_phi: np.ndarray, hidden: tuple[int
     hist = np.empty(n_updates)
     t0 = time.perf_counter()
     for step in range(n_updates):
-        opt.zero_grad(set_to_none=True)
+        opt.zero_grad()
         pred = -model.solve_raw(model.raw_outputs(xt), gt)
         val = crit(pred)
         val.backward()
@@ -201,6 +201,48 @@ def _train(x: np.ndarray, u: np.ndarray, grad_phi: np.ndarray, hidden: tuple[int
             progress(step, hist[step])
     dt = time.perf_counter() - t0
     return MetricFit(model.eval(), hist, dt, float(hist[-1]) if n_updates else float("nan"), len(x))
+
+
+class Adam:
+    """Adam (Kingma & Ba 2015) with L2 weight decay, computed with the operations, in the order,
+    of ``torch.optim.Adam`` on CPU tensors (its single-tensor path), so the updates are the same
+    floats (``tests/unit/test_metric.py`` compares 50 updates bit for bit).
+
+    Written here because constructing ``torch.optim.Adam`` imports ``torch._dynamo`` (1.1-1.6 s,
+    measured: 5-8 % of ``rmp run task=drawer_closing``) and its step wrapper costs ~0.5 ms per
+    update, a quarter of each full-batch update of the metric fit.
+    """
+
+    def __init__(self, params: list[torch.Tensor], lr: float, weight_decay: float = 0.0,
+                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
+        self.params = params
+        self.lr, self.weight_decay, self.eps = float(lr), float(weight_decay), float(eps)
+        self.beta1, self.beta2 = float(betas[0]), float(betas[1])
+        self.exp_avg = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in params]
+        self.exp_avg_sq = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in params]
+        self.steps = 0
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self) -> None:
+        self.steps += 1
+        step = float(self.steps)  # torch keeps the count in a float32 tensor and reads it as a float
+        bias_correction1 = 1 - self.beta1**step
+        bias_correction2_sqrt = (1 - self.beta2**step) ** 0.5
+        step_size = self.lr / bias_correction1
+        for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq, strict=True):
+            if p.grad is None:
+                continue
+            grad = p.grad
+            if self.weight_decay != 0:
+                grad = grad.add(p, alpha=self.weight_decay)
+            m.lerp_(grad, 1 - self.beta1)
+            v.mul_(self.beta2).addcmul_(grad, grad, value=1 - self.beta2)
+            denom = (v.sqrt() / bias_correction2_sqrt).add_(self.eps)
+            p.addcdiv_(m, denom, value=-step_size)
 
 
 def metric_to_arrays(model: CholeskyMetric) -> dict:

@@ -161,6 +161,30 @@ def test_the_object_pose_moves_the_learned_goals(policy):
     policy.set_object_pose(base)
 
 
+def test_a_batch_gives_what_each_row_gives_alone(policy):
+    """A batch is evaluated in blocks of rows (the learned metrics as matrix products): across
+    block boundaries, with one pose for all rows and one pose per row, every row's q̈, root RMP
+    and energy equal those of the row evaluated alone."""
+    rng = np.random.default_rng(7)
+    q, qd = _states(rng, n=37)
+    base = policy.object_pose[0]
+    poses = np.repeat(base[None], len(q), 0)
+    poses[:, :3, 3] += rng.normal(0, 0.02, (len(q), 3))
+    for pose in (base, poses):
+        batch = policy(q, qd, object_pose=pose)
+        f, M = policy.root_rmp(q, qd)
+        E = policy.energy(q, qd)
+        for r in range(len(q)):
+            policy.set_object_pose(pose if pose.ndim == 2 else pose[r])
+            np.testing.assert_allclose(batch[r], policy(q[r], qd[r]), rtol=1e-9, atol=1e-9)
+            fr, Mr = policy.root_rmp(q[r], qd[r])
+            np.testing.assert_allclose(f[r], fr[0], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(M[r], Mr[0], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(E[r], policy.energy(q[r], qd[r])[0], rtol=1e-12)
+            policy.set_object_pose(pose)
+    policy.set_object_pose(base)
+
+
 def test_energy_never_increases_along_rk4_rollouts_of_every_leaf_type(policy):
     rng = np.random.default_rng(2)
     q, qd = _states(rng, 6)

@@ -129,3 +129,40 @@ def test_no_positive_definite_metric_turns_the_gradient_by_90_degrees_or_more():
         x = rng.normal(size=(400, 3)) * 1.5
         a = leaf.accel(x, np.zeros_like(x))
         assert ((a * -pot.grad(x)).sum(1) > 0).all()
+
+
+@pytest.mark.parametrize("hidden", [(128, 64), (256, 256), (7,)])
+def test_a_block_of_rows_gives_what_each_row_gives_alone(hidden):
+    """Blocks of rows go through BLAS products, a row alone through the per-row loops that skip
+    the off units: the same maths summed in another order, for batches across block boundaries."""
+    pack = metric_pack(random_metric(3, seed=4, hidden=hidden))
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(37, 3)) * 2.5
+    xd = rng.normal(size=(37, 3))
+    L, xi = pack.L_xi(x, xd)
+    for b in (1, 3, 4, 17):  # below, at and above the rows that switch to matrix products
+        Lb, xib = pack.L_xi(x[:b], xd[:b])
+        np.testing.assert_allclose(Lb, L[:b], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(xib, xi[:b], rtol=1e-12, atol=1e-12)
+    one = [pack.L_xi(x[i:i + 1], xd[i:i + 1]) for i in range(len(x))]
+    np.testing.assert_allclose(np.concatenate([o[0] for o in one]), L, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.concatenate([o[1] for o in one]), xi, rtol=1e-12, atol=1e-12)
+
+
+def test_the_metric_fit_adam_gives_torch_adams_floats():
+    """rmpcli's Adam (written to avoid torch.optim's import cost) against torch.optim.Adam: 50
+    updates of the same network on the same loss, weight decay on, bit for bit."""
+    from rmpcli.learn.metric import Adam
+
+    nets = [random_metric(3, seed=8).float().requires_grad_(True) for _ in range(2)]
+    opts = [Adam(list(nets[0].parameters()), lr=5e-3, weight_decay=1e-4),
+            torch.optim.Adam(nets[1].parameters(), lr=5e-3, weight_decay=1e-4)]
+    x = torch.as_tensor(np.random.default_rng(3).normal(size=(64, 3)), dtype=torch.float32)
+    for _ in range(50):
+        for net, opt in zip(nets, opts, strict=True):
+            opt.zero_grad()
+            (net(x) ** 2).sum().backward()
+            opt.step()
+    for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert not torch.equal(nets[0].layers[0].weight, random_metric(3, seed=8).float().layers[0].weight)
