@@ -28,3 +28,6 @@ seed: 0
 # Threads of torch and BLAS/OpenMP for every stage (rmpcli/threads.py). The problems are small:
 # one thread is fastest, and more spin against each other on a shared machine.
 threads: 1
+# Use inputs made from files that changed since (a stale policy.h5 after rmp fit-metric --force):
+# refused unless true (--allow-stale on any command).
+allow_stale: false

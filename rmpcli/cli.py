@@ -31,6 +31,8 @@ VERBOSE = typer.Option(False, "-v", "--verbose", metavar="", help="debug logging
 QUIET = typer.Option(False, "-q", "--quiet", metavar="", help="warnings and errors only")
 CONFIG_DIR = typer.Option(None, "--config-dir", metavar="DIR", help="a folder of your own configs (e.g. DIR/task/"
                           "NAME.yaml from rmp new-task), searched before the project's conf/")
+ALLOW_STALE = typer.Option(False, "--allow-stale", metavar="", help="use inputs made from files that changed since "
+                           "they were written (= allow_stale=true); refused otherwise")
 CFG = typer.Option(None, "--cfg", metavar="job", help="print the composed config (as Hydra's --cfg job) and exit "
                    "without doing any work")
 
@@ -95,11 +97,11 @@ def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None 
 
 
 def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool, cfg_: str | None,
-           config_dir: Path | None = None) -> None:
+           config_dir: Path | None = None, allow_stale: bool = False) -> None:
     import importlib
 
     _setup_logging(verbose, quiet)
-    cfg = _config(overrides, run_dir, cfg_, config_dir)
+    cfg = _config([*(overrides or []), *(["allow_stale=true"] if allow_stale else [])], run_dir, cfg_, config_dir)
     out = importlib.import_module(f"rmpcli.stages.{name}").run(cfg, force=force)
     typer.echo(str(out))
 
@@ -109,8 +111,8 @@ def _stage_command(name: str, doc: str) -> None:
 
     def command(overrides: list[str] | None = OVERRIDES, force: bool = FORCE, run_dir: Path | None = RUN_DIR,
                 verbose: bool = VERBOSE, quiet: bool = QUIET, cfg_: str | None = CFG,
-                config_dir: Path | None = CONFIG_DIR) -> None:
-        _stage(name, overrides, force, run_dir, verbose, quiet, cfg_, config_dir)
+                config_dir: Path | None = CONFIG_DIR, allow_stale: bool = ALLOW_STALE) -> None:
+        _stage(name, overrides, force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale)
 
     command.__doc__ = doc
     app.command(name.replace("_", "-"), cls=StageCommand)(command)
@@ -128,10 +130,11 @@ def build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                allow_uncertified: bool = typer.Option(False, "--allow-uncertified", metavar="",
                                                       help="accept learned leaves whose stability certificate "
                                                       "failed (= build_tree.allow_uncertified=true)"),
-               cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR) -> None:
+               cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR,
+               allow_stale: bool = ALLOW_STALE) -> None:
     """Compile the tree YAML and the learned leaves into one self-contained policy.h5."""
     extra = ["build_tree.allow_uncertified=true"] if allow_uncertified else []
-    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_, config_dir)
+    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale)
 
 
 _stage_command("simulate", "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene "
@@ -149,8 +152,10 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                                               "(default multirun/<date>/<time>)"),
         report: bool = typer.Option(True, "--report/--no-report", help="build RUN_DIR/report/index.html at the end "
                                     "(rmp report)"),
-        cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR) -> None:
-    """Run every stage in order into one run folder and print a summary (or sweep with -m)."""
+        cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR, allow_stale: bool = ALLOW_STALE) -> None:
+    """Run every stage in order into one run folder and print a summary (or sweep with -m). In a
+    folder that already holds a run, only the stages whose output is missing, stale or made with
+    other settings run again (--force: all)."""
     from rmpcli.stages.pipeline import run_all
 
     _setup_logging(verbose, quiet)
@@ -162,7 +167,7 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
         level = "DEBUG" if verbose else "WARNING" if quiet else "INFO"
         typer.echo(str(launch([*_searchpath(config_dir), *(overrides or [])], sweep_dir, console_level=level)))
         return
-    cfg = _config(overrides, run_dir, cfg_, config_dir)
+    cfg = _config([*(overrides or []), *(["allow_stale=true"] if allow_stale else [])], run_dir, cfg_, config_dir)
     run_all(cfg, force=force, quiet=quiet)
     if report:
         from rmpcli.report import build_report

@@ -329,6 +329,7 @@ def load_policy(path: str | Path) -> Policy:
                 centers=arr["centers"], biases=arr["biases"], tilt=arr["tilt"], sigma=meta["sigma"], eta=meta["eta"],
                 metric_arch=meta["metric_arch"], metric_arrays=arr.get("metric"), gain=meta["gain"],
                 damping=meta["damping"], goal_shift=arr["goal_shift"])
-        return build_policy(art.attrs["spec"], model, learned, art.data["default_object_pose"])
-    except KeyError as exc:
+        spec, pose = art.attrs["spec"], art.data["default_object_pose"]
+    except KeyError as exc:  # only the reading of the stored fields: a KeyError in the build is a bug, not bad input
         raise ArtifactError(f"{path}: policy artifact is missing {exc}; rebuild it with rmp build-tree") from None
+    return build_policy(spec, model, learned, pose)

@@ -162,6 +162,7 @@ class RootCfg:
     run_dir: str = "outputs/run"  # this run's folder (default outputs/<task>[/<variant>])
     seed: int = 0  # seeds every random draw (torch, numpy)
     threads: int = 1  # torch and BLAS/OpenMP pools (rmpcli.threads); small problems: 1
+    allow_stale: bool = False  # use inputs made from files that changed since (--allow-stale)
     profile_name: str = "full"  # set by profile=...: full | smoke
     scenario_name: str = "nominal"  # set by scenario=...
     # name of this run's variant of its task (set by compose from the groups chosen on the command

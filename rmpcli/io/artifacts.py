@@ -673,3 +673,23 @@ def array_digest(art: Artifact) -> str:
             b = a.tobytes()
             h.update(f"A\0{p}\0{a.dtype.str}\0{a.shape}\0{len(b)}\0".encode() + b)
     return h.hexdigest()
+
+
+def read_provenance(path: Path) -> dict[str, Any]:
+    """The provenance record of an artifact alone (no data read): the ``/provenance`` group of an
+    HDF5 artifact, or the ``provenance`` key of a JSON output (``metrics.json``); ``{}`` if it
+    has none. Raises :class:`ArtifactError` (one line) if the file cannot be read."""
+    path = Path(path)
+    if path.suffix == ".json":
+        try:
+            obj = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ArtifactError(f"cannot read {path}: {exc}") from None
+        prov = obj.get("provenance") if isinstance(obj, dict) else None
+        return prov if isinstance(prov, dict) else {}
+    try:
+        fh = _open_h5(path, "r")
+    except OSError as exc:
+        raise ArtifactError(f"cannot read {path}: {exc}") from None
+    with fh as f:
+        return _read_provenance(f["provenance"]) if "provenance" in f else {}

@@ -370,6 +370,27 @@ def _md_table(rows: list[dict], cols: list[str] | None = None, limit: int = 30) 
     return out
 
 
+def _stale_lines(run: Path) -> list[str]:
+    """One line per output of the run folder made from a file that changed since (e.g. metrics.json
+    after `rmp simulate --force`): the report would otherwise mix old and new results silently."""
+    from rmpcli.stages.staleness import changed_inputs
+
+    out: list[str] = []
+    memo: dict[Path, str] = {}
+    for stage, parts in STAGE_FILES.items():
+        path = run.joinpath(*parts)
+        if not path.is_file():
+            continue
+        try:
+            changed = changed_inputs(path, memo)
+        except ArtifactError:
+            continue
+        if changed:
+            out.append(f"{'/'.join(parts)} was made from {changed[0][0]}, which changed since; `rmp run` with this "
+                       f"run's settings remakes what is stale (or `rmp {stage.replace('_', '-')} --force`)")
+    return out
+
+
 def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True) -> Path:
     """Write ``<run>/report/index.html`` and ``report.md``; returns the HTML path.
 
@@ -439,13 +460,16 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
            "padding:2px 6px;text-align:left}img{max-width:100%;border:1px solid #eee}"
            "pre{background:#f6f6f6;padding:0.5em;font-size:11px;overflow:auto;max-height:300px}")
     name = str(metrics["task"]) + (f" — variant {metrics['variant']}" if metrics.get("variant") else "")
+    stale = _stale_lines(run)
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rmp report: {html.escape(name)}"
              f"</title><style>{css}</style></head><body>",
              f"<h1>rmp report: {html.escape(name)}</h1>",
              f"<p>Run folder: <code>{html.escape(str(run))}</code>. Units: {html.escape(unit)}.</p>",
+             *[f"<p style='color:#a00'><b>Stale:</b> {html.escape(t)}</p>" for t in stale],
              "<h2>Metrics</h2>", _table(agg), "<h3>Per control point</h3>", _table(per_sub),
              "<h3>Per rollout</h3>", _table(per_roll), "<h2>Figures</h2>"]
-    md = [f"# rmp report: {name}", "", f"Run folder: `{run}`.", "", "## Metrics", "", *_md_table(agg), "",
+    md = [f"# rmp report: {name}", "", f"Run folder: `{run}`.", "", *[f"**Stale:** {t}\n" for t in stale],
+          "## Metrics", "", *_md_table(agg), "",
           "### Per control point", "", *_md_table(per_sub), "", "## Figures", ""]
     for title, png, name in figs.items:
         uri = "data:image/png;base64," + base64.b64encode(png).decode()

@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.config.compose import to_yaml
 from rmpcli.eval.curves import compare_paths
-from rmpcli.io import ensure_outputs_free, write_json_atomic, write_text_atomic
+from rmpcli.io import ensure_outputs_free, make_provenance, write_json_atomic, write_text_atomic
 from rmpcli.stages.common import log, read_input, split, stage_path, subtasks
 
 
@@ -232,7 +233,10 @@ def run(cfg: Any, force: bool = False) -> Path:
               "units": ro.attrs.get("units"), "aggregate": agg,
               "rollouts": rows, "per_rollout": per_rollout,
               "converge_tolerance": float(cfg.evaluate.success_tolerance if robot else cfg.evaluate.converge_tolerance),
-              "n_resample": int(cfg.evaluate.n_resample)}
+              "n_resample": int(cfg.evaluate.n_resample),
+              # what this file was made from (rmpcli.stages.staleness: rmp run reruns a stale evaluate)
+              "provenance": make_provenance(to_yaml(cfg), [stage_path(cfg, "preprocess"), stage_path(cfg, "simulate")],
+                                            int(cfg.seed))}
     if robot:  # one CSV row per rollout × control point, with that rollout's outcome
         extra = pd.DataFrame(per_rollout).drop(columns=["demo", "stop_reason", "contact_bodies"])
         df = df.merge(extra, on="rollout", how="left")

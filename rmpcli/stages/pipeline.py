@@ -1,5 +1,10 @@
 """``rmp run``: every stage in order into one run folder, then a summary; the run's log
-(every message at DEBUG level, timestamped) goes to ``<run_dir>/rmp.log``."""
+(every message at DEBUG level, timestamped) goes to ``<run_dir>/rmp.log``.
+
+In a folder that already holds a run of the same task, a stage runs again only when its output
+is missing, stale (made from files that changed since) or made with other settings of its own
+config sections (:func:`rmpcli.stages.staleness.rerun_reason`); the others are kept and logged
+as up to date. ``force`` reruns every stage."""
 
 from __future__ import annotations
 
@@ -10,8 +15,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rmpcli.errors import OutputExistsError
 from rmpcli.io import ensure_outputs_free
 from rmpcli.stages.common import STAGE_FILES, log, stage_path
+from rmpcli.stages.staleness import recorded_task, rerun_reason
 
 ORDER = ("preprocess", "select_nominal", "fit_potential", "fit_metric", "build_tree", "simulate", "evaluate")
 
@@ -20,13 +27,19 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     order = ORDER if cfg.robot.name == "panda" else tuple(s for s in ORDER if s != "build_tree")
     outs = [stage_path(cfg, s) for s in order]
     outs.append(stage_path(cfg, "evaluate").with_name("metrics.csv"))
-    ensure_outputs_free(outs, force)  # refuse before any work
+    ensure_outputs_free(outs, True)  # refuse before any work: an output path that is a folder
+    other = recorded_task(stage_path(cfg, "preprocess"))
+    if other is not None and other != cfg.task.name and not force:
+        raise OutputExistsError(f"{cfg.run_dir} holds a run of task {other!r}, not {cfg.task.name!r}; use "
+                                "--run-dir for another folder, or --force to overwrite it")
     times: dict[str, float] = {}
+    kept: list[str] = []
     run_dir = Path(cfg.run_dir)
     new_dirs = [p for p in (run_dir, *run_dir.parents) if not p.exists()]
     run_dir.mkdir(parents=True, exist_ok=True)
     log_path = run_dir / "rmp.log"
-    handler = logging.FileHandler(log_path, mode="w", encoding="utf-8")
+    had_log = log_path.exists()
+    handler = logging.FileHandler(log_path, mode="a" if had_log and not force else "w", encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     handler.setLevel(logging.DEBUG)
     level = log.level
@@ -35,12 +48,21 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     try:
         log.info("rmp run %s -> %s", cfg.task.name, cfg.run_dir)
         for stage in order:
+            name = stage.replace("_", "-")
+            if not force:
+                why = rerun_reason(cfg, stage)
+                if why is None:
+                    kept.append(stage)
+                    log.info("%s: up to date (kept %s)", name, "/".join(STAGE_FILES[stage]))
+                    continue
+                if why != "no output yet":
+                    log.info("%s: runs again: %s", name, why)
             t0 = time.perf_counter()
-            importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=force)
+            importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=True)
             times[stage] = time.perf_counter() - t0
-            log.info("%s: %.2f s", stage.replace("_", "-"), times[stage])
+            log.info("%s: %.2f s", name, times[stage])
     except BaseException:
-        if not times:  # refused before any stage wrote: leave nothing behind, not even the log
+        if not times and not had_log:  # refused before any stage wrote: leave nothing behind, not even the log
             _close(handler, level)
             log_path.unlink(missing_ok=True)
             for d in new_dirs:  # innermost first; only folders this run created and left empty
@@ -50,7 +72,7 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     finally:
         _close(handler, level)
     metrics = json.loads(stage_path(cfg, "evaluate").read_text())
-    summary = _summary(cfg, metrics, times)
+    summary = _summary(cfg, metrics, times, kept)
     (stage_path(cfg, "evaluate").parent / "summary.md").write_text(summary)
     if not quiet:
         from rich.console import Console
@@ -123,7 +145,7 @@ def _small(v: float, tol: float, unit: str) -> str:
     return f"< {floor:g} {unit}" if v < floor else f"{v:.3g} {unit}"
 
 
-def _summary(cfg: Any, metrics: dict, times: dict) -> str:
+def _summary(cfg: Any, metrics: dict, times: dict, kept: list[str] | None = None) -> str:
     agg = metrics["aggregate"]
     u = metrics.get("units") or ""
     variant = f" — variant {cfg.variant}" if cfg.variant else ""
@@ -150,5 +172,7 @@ def _summary(cfg: Any, metrics: dict, times: dict) -> str:
             "",
         ]
     lines += ["| stage | output | time (s) |", "|---|---|---|"]
-    lines += [f"| {s.replace('_', '-')} | `{'/'.join(STAGE_FILES[s])}` | {times[s]:.2f} |" for s in ORDER if s in times]
+    kept = kept or []
+    lines += [f"| {s.replace('_', '-')} | `{'/'.join(STAGE_FILES[s])}` | "
+              f"{'up to date (kept)' if s in kept else f'{times[s]:.2f}'} |" for s in ORDER if s in times or s in kept]
     return "\n".join(lines) + "\n"

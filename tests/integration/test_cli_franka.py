@@ -22,6 +22,26 @@ def door_moved(tmp_path_factory) -> Path:
     return run
 
 
+def _pybullet_gripper(q: np.ndarray) -> np.ndarray:
+    """The gripper control point (m, base frame) at joint angles q (7,), by pybullet's kinematics."""
+    import pybullet as p
+
+    from rmpcli.robots.panda import DEFAULT_CONTROL_POINTS, panda_urdf_path
+
+    cid = p.connect(p.DIRECT)
+    try:
+        body = p.loadURDF(str(panda_urdf_path()), useFixedBase=True, physicsClientId=cid)
+        links = {p.getJointInfo(body, i, physicsClientId=cid)[12].decode(): i
+                 for i in range(p.getNumJoints(body, physicsClientId=cid))}
+        for i, v in enumerate(q):
+            p.resetJointState(body, i, float(v), physicsClientId=cid)
+        link, offset = DEFAULT_CONTROL_POINTS["gripper"]
+        st = p.getLinkState(body, links[link], computeForwardKinematics=True, physicsClientId=cid)
+        return np.array(st[4]) + np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3) @ np.array(offset)
+    finally:
+        p.disconnect(cid)
+
+
 def test_door_smoke_reaches_the_moved_handle(door_moved: Path):
     ro = read_artifact(door_moved / "06_simulate/rollouts.h5", "rollouts")
     assert ro.attrs["robot"] == "panda" and ro.attrs["objects"] == {"handle": "target"}
@@ -31,12 +51,21 @@ def test_door_smoke_reaches_the_moved_handle(door_moved: Path):
     cos = (np.trace(start[:3, :3].T @ end[:3, :3]) - 1) / 2
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))) == pytest.approx(10.0, abs=1e-6)
     assert ro.data["q"].shape[0] == 1 and ro.data["q"].shape[2] == 7
+    # independent of evaluate: the final joint angles through pybullet's kinematics, the gripper
+    # mapped into the *moved* handle frame, against the learned goal there (goal shift + the
+    # potential's last centre, both in that frame)
+    q = ro.data["q"][0]
+    q_final = q[np.isfinite(q).all(1)][-1]
+    x = _pybullet_gripper(q_final)
+    y = end[:3, :3].T @ (x - end[:3, 3])
+    pol = read_artifact(door_moved / "05_build_tree/policy.h5", "policy").data["learned"]["gripper"]
+    goal = pol["goal_shift"] + pol["centers"][-1]
+    assert float(np.linalg.norm(y - goal)) < 0.01  # within 1 cm of the moved goal
+    # and far from where the goal was before the move: it did follow the handle
+    x_old_goal = start[:3, :3] @ goal + start[:3, 3]
+    assert float(np.linalg.norm(x - x_old_goal)) > 0.03
     metrics = json.loads((door_moved / "07_evaluate/metrics.json").read_text())
-    row = metrics["per_rollout"][0]
-    # x is stored in the frame current at each sample: after the move, distances are to the moved goal
-    assert row["stop_reason"] in ("converged", "timeout")
-    assert row["success"] == (row["max_final_distance"] < 0.01 and row["min_joint_margin"] >= 0)
-    assert metrics["aggregate"]["n_limit_violations"] == 0
+    assert metrics["per_rollout"][0]["success"] and metrics["aggregate"]["n_limit_violations"] == 0
     summary = (door_moved / "07_evaluate/summary.md").read_text()
     assert "success" in summary and "why each rollout stopped" in summary
 
@@ -99,6 +128,46 @@ def test_bad_simulate_settings_are_refused_without_writing(drawer_base: Path, ov
                           "--force", cwd=src))
     assert needle in msg, msg
     assert (run / "06_simulate/rollouts.h5").read_bytes() == before  # nothing overwritten
+
+
+def test_a_stale_input_is_refused_and_rmp_run_reruns_only_what_is_stale(drawer_base: Path, tmp_path: Path):
+    run = tmp_path / "run"
+    shutil.copytree(drawer_base, run)
+    args = ("task=drawer_closing", "profile=smoke", "simulate.max_starts=1", "--run-dir", str(run))
+    files = {s: run / f for s, f in (
+        ("preprocess", "01_preprocess/demos.h5"), ("fit_metric", "04_fit_metric/metric.h5"),
+        ("build_tree", "05_build_tree/policy.h5"), ("simulate", "06_simulate/rollouts.h5"),
+        ("evaluate", "07_evaluate/metrics.json"))}
+    assert rmp("fit-metric", *args, "--force", "-q").returncode == 0
+    before = {s: p.read_bytes() for s, p in files.items()}
+    msg = _user_error(rmp("simulate", *args, "--force"))  # policy.h5 was made from the old metric.h5
+    assert "policy.h5 is stale" in msg and "metric.h5" in msg and "rmp build-tree --force" in msg
+    assert files["simulate"].read_bytes() == before["simulate"]  # refused: nothing written
+    res = rmp("run", *args, "--no-report")
+    assert res.returncode == 0, res.stderr
+    ran = [ln.split(":")[0] for ln in res.stderr.splitlines() if ln.endswith(" s") and ": runs again" not in ln
+           and ln.split(":")[0] in ("preprocess", "select-nominal", "fit-potential", "fit-metric", "build-tree",
+                                    "simulate", "evaluate")]
+    assert ran == ["build-tree", "simulate", "evaluate"], res.stderr
+    for s in ("preprocess", "fit_metric"):
+        assert files[s].read_bytes() == before[s]  # kept
+    for s in ("build_tree", "simulate", "evaluate"):
+        assert files[s].read_bytes() != before[s]  # made again
+    meta = json.loads(files["evaluate"].read_text())["provenance"]["inputs"]
+    assert any(k.endswith("06_simulate/rollouts.h5") for k in meta)
+    again = rmp("run", *args, "--no-report")  # now everything is up to date
+    assert again.returncode == 0 and again.stderr.count("up to date (kept") == 7, again.stderr
+    # a changed setting of one stage reruns that stage and what follows
+    res = rmp("run", *args, "simulate.stop_speed=0.02", "--no-report")
+    assert "simulate: runs again: config changed: simulate.stop_speed 0.01 -> 0.02" in res.stderr, res.stderr
+    assert res.stderr.count("up to date (kept") == 5
+    # --allow-stale uses a stale input anyway
+    assert rmp("fit-metric", *args, "--force", "-q").returncode == 0
+    assert rmp("simulate", *args, "--force", "--allow-stale", "-q").returncode == 0
+    # ... and the report says which outputs are stale instead of mixing old and new silently
+    assert rmp("report", str(run), "--out", str(tmp_path / "rep")).returncode == 0
+    md = (tmp_path / "rep/report.md").read_text()
+    assert "**Stale:** 05_build_tree/policy.h5 was made from" in md and "07_evaluate/metrics.json was made" in md
 
 
 def test_report_of_a_drawer_run_is_self_contained(drawer_base: Path):

@@ -75,12 +75,18 @@ def test_report_of_a_lasa_run_has_the_field_and_metric_figures(smoke_run: Path, 
     assert "metrics.json" in msg and "rmp run" in msg
 
 
-def test_existing_outputs_are_refused_without_force_and_left_intact(smoke_run: Path):
+def test_an_up_to_date_run_is_kept_and_a_single_stage_refuses_to_overwrite(smoke_run: Path):
     before = {f: _digest(smoke_run / f) for f in STAGE_FILES}
-    msg = _user_error(rmp("run", "profile=smoke", "--run-dir", str(smoke_run)))
-    assert "--force" in msg and "exist" in msg
+    res = rmp("run", "profile=smoke", "--run-dir", str(smoke_run), "--no-report")
+    assert res.returncode == 0, res.stderr
+    kept = [ln for ln in res.stderr.splitlines() if "up to date (kept" in ln]
+    assert len(kept) == 6, res.stderr  # LASA: every stage but build-tree
     msg = _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(smoke_run)))
-    assert "metric.h5" in msg
+    assert "metric.h5" in msg and "--force" in msg
+    assert before == {f: _digest(smoke_run / f) for f in STAGE_FILES}
+    # another task's run in the folder is not overwritten without --force
+    msg = _user_error(rmp("run", "task=drawer_closing", "profile=smoke", "--run-dir", str(smoke_run)))
+    assert "holds a run of task 'lasa_Sshape'" in msg and "--force" in msg
     assert before == {f: _digest(smoke_run / f) for f in STAGE_FILES}
 
 

@@ -1,0 +1,141 @@
+"""Stale inputs: an artifact made from files that have changed since.
+
+Every artifact's provenance records the SHA-256 of each file it was made from
+(:func:`rmpcli.io.make_provenance`). An artifact is *stale* when one of those files, still on
+disk, now has another hash — e.g. ``policy.h5`` after ``rmp fit-metric --force`` rewrote
+``metric.h5``. A recorded input that lives in a run folder (``NN_stage/file``) is looked up in the
+artifact's own run folder, so a run folder can be moved or copied; an input that no longer exists
+cannot be checked and is skipped (a ``policy.h5`` copied alone still loads and simulates).
+
+:func:`check_fresh` refuses a stale input with a one-line :class:`StaleInputError` naming the
+stage to rerun; :func:`rerun_reason` tells ``rmp run`` whether a stage's output must be made again
+(missing, stale, or made with other settings of the stage's own config sections).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from rmpcli.errors import ArtifactError, RmpError
+from rmpcli.stages.common import STAGE_FILES, stage_path
+
+#: the config sections each stage's output depends on directly (upstream sections reach it
+#: through its inputs' hashes: a stage rerun upstream rewrites the files it reads)
+OWN_SECTIONS: dict[str, tuple[str, ...]] = {
+    "preprocess": ("task", "robot", "preprocess", "seed"),
+    "select_nominal": ("select_nominal",),
+    "fit_potential": ("potential", "fit_potential"),
+    "fit_metric": ("metric", "fit_metric"),
+    "build_tree": ("build_tree", "tree"),
+    "simulate": ("simulate",),
+    "evaluate": ("evaluate",),
+}
+
+_BY_FILE = {f"{sub}/{name}": stage for stage, (sub, name) in STAGE_FILES.items()}
+
+
+class StaleInputError(RmpError):
+    """An input artifact was made from files that changed after it was written."""
+
+
+def _resolve(recorded: str, artifact: Path) -> tuple[Path, str | None]:
+    """Where a recorded input is now, and the stage that produces it (None: not a run artifact)."""
+    p = Path(recorded)
+    key = "/".join(p.parts[-2:])
+    stage = _BY_FILE.get(key)
+    if stage is not None:
+        return artifact.parent.parent / key, stage
+    return p, None
+
+
+def changed_inputs(artifact: Path, memo: dict[Path, str] | None = None) -> list[tuple[Path, str | None]]:
+    """The recorded inputs of ``artifact`` whose file on disk has another hash now:
+    ``[(path, producing stage or None)]``."""
+    from rmpcli.io import read_provenance, sha256_file, sha256_tree
+
+    memo = {} if memo is None else memo
+    out = []
+    for recorded, digest in (read_provenance(artifact).get("inputs") or {}).items():
+        path, stage = _resolve(recorded, artifact)
+        if not path.exists():
+            continue
+        key = path.resolve()
+        if key not in memo:
+            try:
+                memo[key] = sha256_tree(path) if path.is_dir() else sha256_file(path)
+            except ArtifactError:
+                continue
+        if memo[key] != digest:
+            out.append((path, stage))
+    return out
+
+
+def check_fresh(cfg: Any, stage: str, memo: dict[Path, str] | None = None) -> None:
+    """Refuse the artifact of ``stage`` in this run folder, as an input, if it is stale
+    (unless ``allow_stale``)."""
+    if bool(getattr(cfg, "allow_stale", False)):
+        return
+    path = stage_path(cfg, stage)
+    changed = changed_inputs(path, memo)
+    if changed:
+        src, _ = changed[0]
+        cmd = stage.replace("_", "-")
+        raise StaleInputError(f"{path} is stale: {src} changed after it was made; rerun `rmp {cmd} --force` "
+                              "(or `rmp run`, which reruns what is stale), or pass --allow-stale to use it anyway")
+
+
+def _sections(yaml_text: str, names: tuple[str, ...]) -> dict:
+    from omegaconf import OmegaConf
+
+    recorded = OmegaConf.to_container(OmegaConf.create(yaml_text), resolve=True)
+    return {n: recorded.get(n) for n in names} if isinstance(recorded, dict) else {}
+
+
+def _diff(a: Any, b: Any, prefix: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in list(a) + [k for k in b if k not in a]:
+            out += _diff(a.get(k), b.get(k), f"{prefix}.{k}" if prefix else str(k))
+        return out
+    return [] if a == b else [f"{prefix} {a!r} -> {b!r}"]
+
+
+def rerun_reason(cfg: Any, stage: str, memo: dict[Path, str] | None = None) -> str | None:
+    """Why ``rmp run`` must make this stage's output again, or None when it is up to date: its
+    output exists, none of its inputs changed since, and its own config sections equal this run's."""
+    from rmpcli.config.compose import to_yaml
+    from rmpcli.io import read_provenance
+
+    path = stage_path(cfg, stage)
+    if not path.exists():
+        return "no output yet"
+    try:
+        prov = read_provenance(path)
+    except ArtifactError as exc:
+        return f"unreadable output ({exc})"
+    if "config_yaml" not in prov:
+        return "its output records no provenance"
+    changed = changed_inputs(path, memo)
+    if changed:
+        return f"{changed[0][0]} changed since"
+    names = OWN_SECTIONS[stage]
+    diffs = _diff(_sections(prov["config_yaml"], names), _sections(to_yaml(cfg), names))
+    if diffs:
+        more = f" (+{len(diffs) - 1} more)" if len(diffs) > 1 else ""
+        return f"config changed: {diffs[0]}{more}"
+    return None
+
+
+def recorded_task(path: Path) -> str | None:
+    """The task name an existing artifact was made for (None: no such file or no record)."""
+    from rmpcli.io import read_provenance
+
+    if not Path(path).is_file():
+        return None
+    try:
+        text = read_provenance(path).get("config_yaml")
+    except ArtifactError:
+        return None
+    task = _sections(text, ("task",)).get("task") if isinstance(text, str) else None
+    return task.get("name") if isinstance(task, dict) else None
