@@ -14,6 +14,7 @@ import typer
 from typer.core import TyperCommand
 
 from rmpcli.errors import RmpError
+from rmpcli.stages.table import STAGES
 
 app = typer.Typer(
     add_completion=False,
@@ -98,11 +99,11 @@ def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None 
 
 def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool, cfg_: str | None,
            config_dir: Path | None = None, allow_stale: bool = False) -> None:
-    import importlib
+    from rmpcli.stages.table import run_stage
 
     _setup_logging(verbose, quiet)
     cfg = _config([*(overrides or []), *(["allow_stale=true"] if allow_stale else [])], run_dir, cfg_, config_dir)
-    out = importlib.import_module(f"rmpcli.stages.{name}").run(cfg, force=force)
+    out = run_stage(name, cfg, force=force)
     typer.echo(str(out))
 
 
@@ -118,28 +119,23 @@ def _stage_command(name: str, doc: str) -> None:
     app.command(name.replace("_", "-"), cls=StageCommand)(command)
 
 
-_stage_command("preprocess", "Load demonstrations; remove static segments; smooth; resample; shift to the origin.")
-_stage_command("select_nominal", "Pairwise DTW between demonstrations; the nominal has the least mean DTW.")
-_stage_command("fit_potential", "Fit the potential's biases on the nominal (QP, eq. 7).")
-_stage_command("fit_metric", "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations.")
-
-
-@app.command("build-tree", cls=StageCommand)
-def build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+def _build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET,
                allow_uncertified: bool = typer.Option(False, "--allow-uncertified", metavar="",
                                                       help="accept learned leaves whose stability certificate "
                                                       "failed (= build_tree.allow_uncertified=true)"),
                cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR,
                allow_stale: bool = ALLOW_STALE) -> None:
-    """Compile the tree YAML and the learned leaves into one self-contained policy.h5."""
     extra = ["build_tree.allow_uncertified=true"] if allow_uncertified else []
     _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale)
 
 
-_stage_command("simulate", "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene "
-               "(robot=panda).")
-_stage_command("evaluate", "Compare reproductions with demonstrations: DTW, Fréchet, swept area, convergence.")
+for _s in STAGES:  # one command per stage of the stage table, in its order; build-tree has one more option
+    if _s.name == "build_tree":
+        _build_tree.__doc__ = _s.doc
+        app.command(_s.command, cls=StageCommand)(_build_tree)
+    else:
+        _stage_command(_s.name, _s.doc)
 
 
 @app.command(cls=StageCommand)
@@ -153,9 +149,7 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
         report: bool = typer.Option(True, "--report/--no-report", help="build RUN_DIR/report/index.html at the end "
                                     "(rmp report)"),
         cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR, allow_stale: bool = ALLOW_STALE) -> None:
-    """Run every stage in order into one run folder and print a summary (or sweep with -m). In a
-    folder that already holds a run, only the stages whose output is missing, stale or made with
-    other settings run again (--force: all)."""
+    """Run every stage into one run folder (where a run exists: only what is stale); print a summary; -m sweeps."""
     from rmpcli.stages.pipeline import run_all
 
     _setup_logging(verbose, quiet)

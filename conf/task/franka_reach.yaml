@@ -3,8 +3,8 @@
 # folder of bags, a robomimic .hdf5, a LeRobot dataset; task.format=auto picks by layout), the
 # three learned hand leaves + joint limits + damping, no scene (add yours under task.scene), the
 # object frame virtual (identity rotation at the mean demonstrated end point of the gripper).
-# The settings are the drawer task's (tuned to 0.6-0.75 m motions recorded at ~30 Hz): not yet
-# derived from your demonstrations — check the summary and adjust (docs/own-demos.md).
+# The static threshold is derived from each demonstration (auto); the other settings are the drawer
+# task's (tuned to 0.6-0.75 m motions recorded at ~30 Hz) — check the summary (docs/own-demos.md).
 defaults:
   - override /robot: panda
   - override /tree: drawer
@@ -22,7 +22,7 @@ potential:
   sigma: 0.01          # m
   eta: 100.0           # 1/m
 preprocess:
-  static_threshold: 0.001   # rad, joint space
+  static_threshold: auto    # rad, joint space: per demo, from its excursion (rmpcli/demos/preprocess.py)
   endpoint_tolerance: 0.05  # m, in the object frame
 evaluate:
   success_tolerance: 0.01   # m

@@ -23,7 +23,6 @@ are copied from it rather than recomputed: they are deterministic for the same c
 
 from __future__ import annotations
 
-import importlib
 import json
 import platform
 import shutil
@@ -33,7 +32,8 @@ from pathlib import Path
 from rmpcli.bench.markdown import write_keeping_notes
 from rmpcli.config.compose import compose
 from rmpcli.stages.common import STAGE_FILES
-from rmpcli.stages.pipeline import ORDER, run_all
+from rmpcli.stages.pipeline import run_all
+from rmpcli.stages.table import ORDER, run_stage
 
 #: variant -> (overrides, first stage to recompute); the stages before it are copied from nominal
 VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
@@ -88,7 +88,7 @@ def _run_variant(task: str, variant: str, root: Path, overrides: list[str]) -> t
             shutil.copy2(base / sub / name, run_dir / sub / name)
         for stage in ORDER[ORDER.index(first):]:
             t_stage = time.perf_counter()
-            importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=True)
+            run_stage(stage, cfg, force=True)
             if stage == "simulate":
                 metrics_sim_s = time.perf_counter() - t_stage
         sub, name = STAGE_FILES["evaluate"]

@@ -246,18 +246,17 @@ def pipeline_timings(run_dir: Path, n_batch: int = 1000, n_steps: int = 2000) ->
     from rmpcli.io import read_artifact
     from rmpcli.policy import load_policy
     from rmpcli.sim.robot import rollout_robot
+    from rmpcli.sim.starts import robot_starts
     from rmpcli.stages.common import stage_path
-    from rmpcli.stages.pipeline import ORDER
-    from rmpcli.stages.simulate import robot_starts
+    from rmpcli.stages.table import ORDER, run_stage
 
     cfg = compose(["task=drawer_closing", f"run_dir={run_dir}"])
     times = {}
-    import importlib
 
     t_all = time.perf_counter()
     for stage in ORDER:
         t0 = time.perf_counter()
-        importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=True)
+        run_stage(stage, cfg, force=True)
         times[stage] = time.perf_counter() - t0
     total = time.perf_counter() - t_all
     pot = read_artifact(stage_path(cfg, "fit_potential"), "potential").attrs["fit"]

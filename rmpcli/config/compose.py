@@ -146,3 +146,9 @@ def to_yaml(cfg: Any) -> str:
     from omegaconf import OmegaConf
 
     return OmegaConf.to_yaml(cfg, resolve=True)
+
+
+def resolve_data_path(path: str) -> Path:
+    """A path as given, else relative to the project checkout (``data/...`` works anywhere)."""
+    p = Path(path)
+    return p if p.exists() or p.is_absolute() else (REPO_ROOT / p if (REPO_ROOT / p).exists() else p)

@@ -13,17 +13,10 @@ import inspect
 import re
 from typing import Any
 
+from rmpcli.stages.table import STAGES
+
 #: the config sections each command reads (``run`` reads every section)
-STAGE_SECTIONS = {
-    "preprocess": ("task", "preprocess"),
-    "select_nominal": ("select_nominal",),
-    "fit_potential": ("potential", "fit_potential"),
-    "fit_metric": ("metric", "fit_metric"),
-    "build_tree": ("build_tree",),
-    "simulate": ("simulate",),
-    "evaluate": ("evaluate",),
-    "run": ("",),
-}
+STAGE_SECTIONS = {**{s.name: s.sections for s in STAGES}, "run": ("",)}  # from the stage table
 
 _COMMENT = re.compile(r"^\s+(\w+)\s*:[^#]*?#\s*(.+?)\s*$")
 

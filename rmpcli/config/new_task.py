@@ -44,7 +44,7 @@ def write_task(name: str, demos: Path, config_dir: Path, units: str = "m", force
         raise ConfigError(f"task name {name!r} is not valid; use letters, digits and _ (starting with a letter)")
     if units not in ("m", "mm"):
         raise ConfigError(f"--units {units!r} is not valid; use m or mm")
-    from rmpcli.stages.preprocess import resolve_data_path
+    from rmpcli.config.compose import resolve_data_path
 
     folder = resolve_data_path(str(Path(demos).expanduser())).resolve()
     if not folder.exists():
@@ -71,7 +71,8 @@ def write_task(name: str, demos: Path, config_dir: Path, units: str = "m", force
                 "  frame_point: gripper", "  control_points: null", "  scene: {}          # no scene objects: add "
                 "yours (rmpcli/sim/scene.py)", "  articulated: {}",
                 "potential:", "  sigma: 0.01       # m", "  eta: 100.0        # 1/m",
-                "preprocess:", "  static_threshold: 0.001   # rad, joint space", "  endpoint_tolerance: 0.05  # m",
+                "preprocess:", "  static_threshold: auto   # rad, joint space: per demo, from its excursion",
+                "  endpoint_tolerance: 0.05  # m",
                 "evaluate:", "  success_tolerance: 0.01   # m", "simulate:", "  dt: 0.001", "  record_every: 20",
                 "  horizon_factor: 3.0"]
     else:

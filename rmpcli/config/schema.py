@@ -69,7 +69,7 @@ class RobotCfg:
 
 @dataclass
 class PreprocessCfg:
-    static_threshold: float = 1e-3  # task units (rad for robots): samples moving less are static
+    static_threshold: Any = 1e-3  # task units (rad for robots): moving less is static; auto: from each demo
     smooth_window: int = 15  # samples, Savitzky-Golay window
     smooth_order: int = 3  # Savitzky-Golay polynomial order
     n_points: int = 200  # samples per demo after resampling
@@ -205,7 +205,9 @@ def validate(cfg: Any) -> None:
     _need(p.smooth_window == 1 or 0 <= p.smooth_order < p.smooth_window, "preprocess.smooth_order",
           p.smooth_order, f"must be >= 0 and < smooth_window={p.smooth_window}")
     _need(p.n_points >= 3, "preprocess.n_points", p.n_points, "must be >= 3")
-    _need(p.static_threshold >= 0, "preprocess.static_threshold", p.static_threshold, "must be >= 0")
+    st = p.static_threshold
+    _need(st == "auto" or (isinstance(st, (int, float)) and not isinstance(st, bool) and st >= 0),
+          "preprocess.static_threshold", st, "give a number >= 0 (task units) or auto")
     _need(p.goal_shift in ("per_demo", "mean"), "preprocess.goal_shift", p.goal_shift, "use per_demo or mean")
     _need(p.min_demos >= 1, "preprocess.min_demos", p.min_demos, "must be >= 1")
     nom = cfg.select_nominal.nominal

@@ -41,17 +41,38 @@ class Processed:
     duration: float
 
 
-def static_mask_bounds(x: np.ndarray, threshold: float) -> tuple[int, int]:
+#: ``static_threshold=auto``: per demonstration, these fractions of its excursion (the largest distance
+#: of a sample from its first / last sample) are the start / end thresholds. Chosen on the two real
+#: Franka tasks (docs/own-demos.md): the door's slow creeping starts (~0.01 rad over ~1 s) must go,
+#: or the nominal's many slow samples there leave a spurious minimum beside its start; a tenth of
+#: that at the end keeps the final approach, which sets the goal.
+AUTO_START, AUTO_END = 4e-3, 4e-4
+
+
+def static_thresholds(x: np.ndarray, threshold: float | str) -> tuple[float, float]:
+    """(start, end) thresholds of :func:`static_mask_bounds` for one demo ``x`` (n, d): the
+    number given for both, or ``"auto"`` (see :data:`AUTO_START`)."""
+    if isinstance(threshold, str):
+        if threshold != "auto":
+            raise DemoError(f"preprocess.static_threshold={threshold!r}; give a number >= 0 or auto")
+        return (AUTO_START * float(np.linalg.norm(x - x[0], axis=1).max()),
+                AUTO_END * float(np.linalg.norm(x - x[-1], axis=1).max()))
+    return float(threshold), float(threshold)
+
+
+def static_mask_bounds(x: np.ndarray, threshold: float, end_threshold: float | None = None) -> tuple[int, int]:
     """Indices ``(i0, i1)`` of the moving part: ``x[i0:i1]``.
 
     A leading sample is static while it lies within ``threshold`` (same unit as ``x``) of the
-    first sample; a trailing one while within ``threshold`` of the last sample. The last
-    static sample on each side is kept, so the moving part starts where motion starts.
+    first sample; a trailing one while within ``end_threshold`` (default ``threshold``) of the
+    last sample. The last static sample on each side is kept, so the moving part starts where
+    motion starts.
     """
+    end_threshold = threshold if end_threshold is None else end_threshold
     d0 = np.linalg.norm(x - x[0], axis=1)
     d1 = np.linalg.norm(x - x[-1], axis=1)
     moving0 = np.flatnonzero(d0 > threshold)
-    moving1 = np.flatnonzero(d1 > threshold)
+    moving1 = np.flatnonzero(d1 > end_threshold)
     if moving0.size == 0 or moving1.size == 0:
         return 0, 0
     i0 = max(int(moving0[0]) - 1, 0)
@@ -59,15 +80,17 @@ def static_mask_bounds(x: np.ndarray, threshold: float) -> tuple[int, int]:
     return i0, i1
 
 
-def remove_static(t: np.ndarray, x: np.ndarray, threshold: float, name: str = "demo") -> tuple[
+def remove_static(t: np.ndarray, x: np.ndarray, threshold: float | str, name: str = "demo") -> tuple[
     np.ndarray, np.ndarray, int, int
 ]:
-    """Cut the static segments at the start and end; returns ``t`` re-zeroed, ``x``, counts."""
-    i0, i1 = static_mask_bounds(x, threshold)
+    """Cut the static segments at the start and end; returns ``t`` re-zeroed, ``x``, counts.
+    ``threshold``: a number (both ends) or ``"auto"`` (:func:`static_thresholds`)."""
+    th0, th1 = static_thresholds(x, threshold)
+    i0, i1 = static_mask_bounds(x, th0, th1)
     if i1 - i0 < 2:
         raise DemoError(
             f"{name}: the demonstration never moves more than preprocess.static_threshold="
-            f"{threshold:g} from its first/last sample; lower the threshold or check the file"
+            f"{threshold} from its first/last sample; lower the threshold or check the file"
         )
     return t[i0:i1] - t[i0], x[i0:i1], i0, len(x) - i1
 
@@ -117,7 +140,7 @@ def preprocess_one(
     t: np.ndarray,
     x: np.ndarray,
     *,
-    static_threshold: float,
+    static_threshold: float | str,
     smooth_window: int,
     smooth_order: int,
     n_points: int,

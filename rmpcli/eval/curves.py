@@ -272,3 +272,14 @@ def compare_paths(repro: np.ndarray, demo: np.ndarray, n: int = 250) -> dict[str
         "frechet": frechet_distance(r, d),
         "swept_area": swept_area(r, d),
     }
+
+
+def dtw_stats(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairwise DTW (K, K) (accumulated cost, path unit), each demo's mean DTW to the others (K,),
+    and the outlier mask (K,): mean DTW above median + 3·1.4826·MAD (3 robust standard deviations)."""
+    k = len(paths)
+    dmat = dtw_matrix(paths)
+    mean = dmat.sum(1) / max(k - 1, 1)
+    med = float(np.median(mean))
+    mad = float(np.median(np.abs(mean - med))) or 1e-12
+    return dmat, mean, mean > med + 3 * 1.4826 * mad

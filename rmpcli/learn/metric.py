@@ -258,3 +258,29 @@ def min_eigenvalue(metric, points: np.ndarray) -> float:
     """Smallest eigenvalue of M over ``points`` (P, m); ``metric`` a
     :class:`~rmpcli.engine.metric.MetricPack` (the stored weights, evaluated in float64)."""
     return float(np.linalg.eigvalsh(metric.M(np.asarray(points, dtype=np.float64))).min())
+
+
+def alignment_mask(grad: np.ndarray, u: np.ndarray, max_angle_deg: float) -> np.ndarray:
+    """Training points to keep, (N,) bool: the angle between -∇Φ (``grad`` (N, m)) and the unit
+    direction ``u`` (N, m) is below ``max_angle_deg`` (180: every point, as in the paper).
+
+    −M⁻¹∇Φ is within 90° of −∇Φ for every positive-definite M, so a point whose direction is
+    90° or more away cannot be fitted: its loss is least when −M⁻¹∇Φ shrinks toward zero, and
+    training pushes M toward singular there, which can stall a rollout (LASA WShape).
+    """
+    if max_angle_deg >= 180.0:
+        return np.ones(len(u), dtype=bool)
+    norm = np.linalg.norm(grad, axis=1)
+    cos = -(grad * u).sum(axis=1) / np.where(norm > 0, norm, 1.0)
+    return (norm > 0) & (cos > np.cos(np.radians(max_angle_deg)))
+
+
+def certification_points(x: np.ndarray, seed: int, n: int = 4000) -> np.ndarray:
+    """Dense samples of the demos' bounding box grown by 50 %, and of a box 10x larger that
+    contains the metric's input-clamp box (outside it M is constant), (2n, m)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = x.min(0), x.max(0)
+    mid, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-9)
+    near = mid + rng.uniform(-1.5, 1.5, (n, x.shape[1])) * half
+    far = mid + rng.uniform(-10, 10, (n, x.shape[1])) * half
+    return np.concatenate([near, far])

@@ -119,8 +119,7 @@ def _paths_figure(figs: _Figures, s: str, demos: list[np.ndarray], repro: list[n
 
 
 def _field_figure(figs: _Figures, s: str, pot_art: Any, met_art: Any, demos: list[np.ndarray], unit: str) -> None:
-    from rmpcli.stages.fit_metric import load_metric
-    from rmpcli.stages.fit_potential import load_potential
+    from rmpcli.learn.stored import load_metric, load_potential
 
     plt = _plt()
     pot = load_potential(pot_art, s)

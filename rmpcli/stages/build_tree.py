@@ -18,7 +18,7 @@ import numpy as np
 from rmpcli.errors import ConfigError, FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
-from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
+from rmpcli.stages.common import demo_facts, log, new_artifact, read_input, split, stage_path, subtasks
 
 
 def _plain(x: Any) -> Any:
@@ -89,6 +89,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     if demos is not None and "T_base_object" in demos.data:
         poses = np.asarray(demos.data["T_base_object"])
         q0 = np.stack([q[0] for q in split(demos.data["joints"]["q"], demos.data["joints"]["offsets"])])
+        data["demos"] = demo_facts(demos, str(cfg.task.frame_point))
     else:
         poses, q0 = np.eye(4)[None], np.zeros((0, model.n_joints))
     data.update({"default_object_pose": poses[0], "object_poses": poses, "start_q": q0})

@@ -10,29 +10,14 @@ import numpy as np
 
 from rmpcli.config.compose import to_yaml
 from rmpcli.io import SCHEMA_VERSION, Artifact, make_provenance
+from rmpcli.stages.table import STAGE_FILES, STAGE_KIND  # noqa: F401  (views of the stage table)
 
 log = logging.getLogger("rmpcli")
-
-#: deterministic layout of a run folder: stage -> (subfolder, file)
-STAGE_FILES = {
-    "preprocess": ("01_preprocess", "demos.h5"),
-    "select_nominal": ("02_select_nominal", "nominal.h5"),
-    "fit_potential": ("03_fit_potential", "potential.h5"),
-    "fit_metric": ("04_fit_metric", "metric.h5"),
-    "build_tree": ("05_build_tree", "policy.h5"),
-    "simulate": ("06_simulate", "rollouts.h5"),
-    "evaluate": ("07_evaluate", "metrics.json"),
-}
 
 
 def stage_path(cfg: Any, stage: str) -> Path:
     sub, name = STAGE_FILES[stage]
     return Path(cfg.run_dir) / sub / name
-
-
-#: artifact kind written by each stage
-STAGE_KIND = {"preprocess": "demos", "select_nominal": "nominal", "fit_potential": "potential",
-              "fit_metric": "metric", "build_tree": "policy", "simulate": "rollouts"}
 
 
 def read_input(cfg: Any, stage: str) -> Artifact:
@@ -78,3 +63,18 @@ def concat(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 def subtasks(art: Artifact) -> list[str]:
     return list(art.attrs["subtasks"])
+
+
+def demo_facts(demos: Any, frame_point: str) -> dict:
+    """What ``rmp simulate`` needs of the demonstrations, so that policy.h5 is self-contained:
+    ``duration`` (K,) s; ``goal_shift/<subtask>`` (3,) m, the mean demonstrated end point of each
+    control point with demonstrations (object frame); ``frame_point/{x (N, 3) m, offsets (K+1,)}``
+    the frame point's demonstrated paths (object frame, shifted to end at the origin: the
+    dynamics mode's demonstrated push)."""
+    out: dict = {"duration": np.asarray(demos.data["duration"], dtype=np.float64),
+                 "goal_shift": {s: np.asarray(demos.data["subtasks"][s]["shift"]).mean(axis=0)
+                                for s in subtasks(demos)}}
+    if frame_point in demos.data["subtasks"]:
+        fp = demos.data["subtasks"][frame_point]
+        out["frame_point"] = {"x": np.asarray(fp["x"]), "offsets": np.asarray(fp["offsets"])}
+    return out

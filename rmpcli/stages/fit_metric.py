@@ -20,36 +20,10 @@ import torch
 from rmpcli.engine.metric import MetricPack
 from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
-from rmpcli.learn.metric import fit_metric, metric_to_arrays, min_eigenvalue
+from rmpcli.learn.metric import alignment_mask, certification_points, fit_metric, metric_to_arrays, min_eigenvalue
+from rmpcli.learn.stored import load_potential
 from rmpcli.progress import progress_bar
 from rmpcli.stages.common import log, new_artifact, read_input, stage_path, subtasks
-from rmpcli.stages.fit_potential import load_potential
-
-
-def alignment_mask(grad: np.ndarray, u: np.ndarray, max_angle_deg: float) -> np.ndarray:
-    """Training points to keep, (N,) bool: the angle between -∇Φ (``grad`` (N, m)) and the unit
-    direction ``u`` (N, m) is below ``max_angle_deg`` (180: every point, as in the paper).
-
-    −M⁻¹∇Φ is within 90° of −∇Φ for every positive-definite M, so a point whose direction is
-    90° or more away cannot be fitted: its loss is least when −M⁻¹∇Φ shrinks toward zero, and
-    training pushes M toward singular there, which can stall a rollout (LASA WShape).
-    """
-    if max_angle_deg >= 180.0:
-        return np.ones(len(u), dtype=bool)
-    norm = np.linalg.norm(grad, axis=1)
-    cos = -(grad * u).sum(axis=1) / np.where(norm > 0, norm, 1.0)
-    return (norm > 0) & (cos > np.cos(np.radians(max_angle_deg)))
-
-
-def certification_points(x: np.ndarray, seed: int, n: int = 4000) -> np.ndarray:
-    """Dense samples of the demos' bounding box grown by 50 %, and of a box 10x larger that
-    contains the metric's input-clamp box (outside it M is constant), (2n, m)."""
-    rng = np.random.default_rng(seed)
-    lo, hi = x.min(0), x.max(0)
-    mid, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-9)
-    near = mid + rng.uniform(-1.5, 1.5, (n, x.shape[1])) * half
-    far = mid + rng.uniform(-10, 10, (n, x.shape[1])) * half
-    return np.concatenate([near, far])
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -128,11 +102,3 @@ def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: n
     leaf = LearnedLeaf(pot, model, gain=damping * speed, damping=damping)
     starts = certification_points(x, int(cfg.seed) + 1, n=int(fm.cert_starts))[: int(fm.cert_starts)]
     return energy_rate_check(leaf, starts, dt=float(fm.cert_dt), n_steps=int(fm.cert_steps))
-
-
-def load_metric(art: Any, s: str) -> MetricPack | None:
-    """The metric of subtask ``s`` as the engine evaluates it (``None`` for the identity metric)."""
-    arch = art.attrs["architecture"][s]
-    if arch["type"] == "identity":
-        return None
-    return MetricPack.from_arrays(arch, art.data["subtasks"][s])

@@ -95,10 +95,3 @@ def run(cfg: Any, force: bool = False) -> Path:
              "fit": fits, "certificate": certs}
     write_artifact(out, new_artifact("potential", cfg, [src, nsrc], attrs, data), force=force)
     return out
-
-
-def load_potential(art: Any, s: str):
-    """The :class:`~rmpcli.learn.potential.Potential` of subtask ``s`` of a potential artifact."""
-    sub = art.data["subtasks"][s]
-    fit = art.attrs["fit"][s]
-    return Potential(sub["centers"], sub["biases"], float(fit["sigma"]), float(fit["eta"]), sub["tilt"])

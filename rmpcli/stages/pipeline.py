@@ -8,7 +8,6 @@ as up to date. ``force`` reruns every stage."""
 
 from __future__ import annotations
 
-import importlib
 import json
 import logging
 import time
@@ -19,12 +18,11 @@ from rmpcli.errors import OutputExistsError
 from rmpcli.io import ensure_outputs_free
 from rmpcli.stages.common import STAGE_FILES, log, stage_path
 from rmpcli.stages.staleness import recorded_task, rerun_reason
-
-ORDER = ("preprocess", "select_nominal", "fit_potential", "fit_metric", "build_tree", "simulate", "evaluate")
+from rmpcli.stages.table import ORDER, run_stage, stages_for
 
 
 def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
-    order = ORDER if cfg.robot.name == "panda" else tuple(s for s in ORDER if s != "build_tree")
+    order = tuple(s.name for s in stages_for(str(cfg.robot.name)))
     outs = [stage_path(cfg, s) for s in order]
     outs.append(stage_path(cfg, "evaluate").with_name("metrics.csv"))
     ensure_outputs_free(outs, True)  # refuse before any work: an output path that is a folder
@@ -58,7 +56,7 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
                 if why != "no output yet":
                     log.info("%s: runs again: %s", name, why)
             t0 = time.perf_counter()
-            importlib.import_module(f"rmpcli.stages.{stage}").run(cfg, force=True)
+            run_stage(stage, cfg, force=True)
             times[stage] = time.perf_counter() - t0
             log.info("%s: %.2f s", name, times[stage])
     except BaseException:

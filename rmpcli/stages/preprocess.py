@@ -28,12 +28,15 @@ from rmpcli.demos.loaders import (
     load_lasa,
 )
 from rmpcli.demos.preprocess import (
+    AUTO_END,
+    AUTO_START,
     Processed,
     preprocess_one,
     remove_static,
     resample,
     shift_to_origin,
     smooth,
+    static_thresholds,
     unit_directions,
     velocities,
 )
@@ -44,19 +47,13 @@ from rmpcli.stages.common import concat, log, new_artifact, stage_path
 SUBTASK = "x"  # the single subtask of a point task: the demonstration space itself
 
 
-def resolve_data_path(path: str) -> Path:
-    """A path as given, else relative to the project checkout (``data/...`` works anywhere)."""
-    from rmpcli.config.compose import REPO_ROOT
-
-    p = Path(path)
-    return p if p.exists() or p.is_absolute() else (REPO_ROOT / p if (REPO_ROOT / p).exists() else p)
-
-
 def load_raw(cfg: Any) -> tuple[list[RawDemo], list[Path]]:
     """The task's demonstrations and the files they came from (for provenance)."""
     task = cfg.task
     min_samples = max(int(cfg.preprocess.smooth_window), 2)
     if task.demos:
+        from rmpcli.config.compose import resolve_data_path
+
         folder = resolve_data_path(task.demos)
         if not Path(folder).exists():
             raise DemoError(f"task.demos={task.demos}: demo folder not found ({folder}); give a folder of "
@@ -120,7 +117,7 @@ def quality_report(data: dict, subs: list[str], units: str) -> Any:
     (outside 0.5–2 × the median)."""
     import pandas as pd
 
-    from rmpcli.stages.select_nominal import dtw_stats
+    from rmpcli.eval.curves import dtw_stats
 
     names = [str(n) for n in data["demo_names"]]
     dur = np.asarray(data["duration"], dtype=float)
@@ -176,6 +173,14 @@ def _subtask_arrays(procs: list[Processed], raw_x: list[np.ndarray], raw: list[R
     }
 
 
+def _log_derived(setting: Any, ths: list[tuple[float, float]], names: list[str], unit: str) -> None:
+    if setting == "auto":
+        log.info("preprocess: static_threshold=auto (per demo, %.1f %% / %.2f %% of its excursion from its first / "
+                 "last sample): start %s, end %s %s", AUTO_START * 100, AUTO_END * 100,
+                 ", ".join(f"{n} {a:.3g}" for n, (a, _) in zip(names, ths, strict=True)),
+                 ", ".join(f"{b:.3g}" for _, b in ths), unit)
+
+
 def _point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
     """Demonstrations recorded in the subtask space itself (LASA, user point CSVs)."""
     p = cfg.preprocess
@@ -184,6 +189,8 @@ def _point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
                        smooth_order=p.smooth_order, n_points=p.n_points)
         for d in raw
     ]
+    ths = [static_thresholds(d.x, p.static_threshold) for d in raw]
+    _log_derived(p.static_threshold, ths, [d.name for d in raw], str(cfg.task.units))
     shifts = shift_to_origin(procs, p.goal_shift)
     sub = _subtask_arrays(procs, [d.x for d in raw], raw, shifts)
     length = sub["path_length"]
@@ -196,6 +203,7 @@ def _point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
         "path_length": length,
         "n_static_start": np.array([q.n_static_start for q in procs]),
         "n_static_end": np.array([q.n_static_end for q in procs]),
+        "static_threshold": np.array(ths),  # (K, 2) start/end thresholds used, task units
     }
     attrs = {"task": cfg.task.name, "units": cfg.task.units, "subtasks": [SUBTASK], "dim": int(sub["x"].shape[1]),
              "robot": cfg.robot.name, "sources": [d.source for d in raw]}
@@ -224,8 +232,9 @@ def _robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, 
     if unknown:
         raise ConfigError(f"task.control_points: {unknown} not in robot.control_points "
                           f"(valid: {', '.join(cfg.robot.control_points)})")
-    q_proc, q_raw, t_proc, n0s, n1s, durations = [], [], [], [], [], []
+    q_proc, q_raw, t_proc, n0s, n1s, durations, ths = [], [], [], [], [], [], []
     for d in raw:
+        ths.append(static_thresholds(d.x, p.static_threshold))
         check_within_limits(d, lower, upper, " rad (the robot's joint limits, robot.lower / robot.upper)")
         t1, q1, n0, n1 = remove_static(d.t, d.x, p.static_threshold, d.source)
         qs = smooth(q1, p.smooth_window, p.smooth_order, d.source)
@@ -291,9 +300,11 @@ def _robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, 
         "path_length": lengths,
         "n_static_start": np.array(n0s),
         "n_static_end": np.array(n1s),
+        "static_threshold": np.array(ths),  # (K, 2) start/end thresholds used, rad
         "joints": {"q": qc, "offsets": qoff, "raw_q": rq, "raw_offsets": rqoff},
         "T_base_object": frames,
     }
+    _log_derived(p.static_threshold, ths, [d.name for d in raw], "rad")
     attrs = {"task": task.name, "units": task.units, "subtasks": names, "dim": 3, "robot": cfg.robot.name,
              "sources": [d.source for d in raw], "object_frame": task.object_frame,
              "end_spread_m": spread}

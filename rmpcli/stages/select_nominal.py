@@ -13,20 +13,9 @@ from typing import Any
 import numpy as np
 
 from rmpcli.errors import ConfigError
-from rmpcli.eval.curves import dtw_matrix
+from rmpcli.eval.curves import dtw_stats
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
-
-
-def dtw_stats(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pairwise DTW (K, K) (accumulated cost, path unit), each demo's mean DTW to the others (K,),
-    and the outlier mask (K,): mean DTW above median + 3·1.4826·MAD (3 robust standard deviations)."""
-    k = len(paths)
-    dmat = dtw_matrix(paths)
-    mean = dmat.sum(1) / max(k - 1, 1)
-    med = float(np.median(mean))
-    mad = float(np.median(np.abs(mean - med))) or 1e-12
-    return dmat, mean, mean > med + 3 * 1.4826 * mad
 
 
 def run(cfg: Any, force: bool = False) -> Path:

@@ -19,10 +19,10 @@ import numpy as np
 from rmpcli.engine.point import LearnedLeaf
 from rmpcli.errors import ConfigError
 from rmpcli.io import ensure_outputs_free, write_artifact
+from rmpcli.learn.stored import load_metric, load_potential
 from rmpcli.progress import progress_bar
-from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
-from rmpcli.stages.fit_metric import load_metric
-from rmpcli.stages.fit_potential import load_potential
+from rmpcli.sim.starts import robot_starts
+from rmpcli.stages.common import demo_facts, log, new_artifact, read_input, split, stage_path, subtasks
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -88,38 +88,6 @@ def _every(rate_hz: float, dt: float, key: str) -> int:
     return int(round(n))
 
 
-def robot_starts(sc: Any, q_demo: np.ndarray, durations: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                 seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Start set of ``simulate.starts``: (q0 (R, 7) rad, demo_index (R,) (-1: none), horizon (R,) s).
-
-    ``demos``: each demonstration's start. ``perturbed``: ``n_perturbed`` starts, demo
-    ``i mod K``'s start plus a seeded uniform perturbation of ±``perturbation`` rad per joint,
-    clipped 0.01 rad inside the limits. ``explicit``: the rows of ``start_q``.
-    """
-    k = len(q_demo)
-    if sc.starts == "demos":
-        q0, di = q_demo, np.arange(k)
-    elif sc.starts == "perturbed":
-        rng = np.random.default_rng(seed)
-        di = np.arange(int(sc.n_perturbed)) % k
-        q0 = q_demo[di] + rng.uniform(-sc.perturbation, sc.perturbation, size=(len(di), q_demo.shape[1]))
-        q0 = np.clip(q0, lower + 0.01, upper - 0.01)
-    else:
-        q0 = np.asarray(sc.start_q, dtype=np.float64)
-        if q0.ndim != 2 or q0.shape[1] != q_demo.shape[1] or not np.isfinite(q0).all():
-            raise ConfigError(f"simulate.start_q must be a list of rows of {q_demo.shape[1]} finite joint angles "
-                              f"(rad); got shape {q0.shape}")
-        out = np.flatnonzero(((q0 < lower) | (q0 > upper)).any(1))
-        if out.size:
-            raise ConfigError(f"simulate.start_q[{out[0]}] = {q0[out[0]].round(4).tolist()} is outside the joint "
-                              f"limits [{lower.round(4).tolist()}, {upper.round(4).tolist()}] rad")
-        di = np.full(len(q0), -1)
-    if sc.max_starts is not None:
-        q0, di = q0[: int(sc.max_starts)], di[: int(sc.max_starts)]
-    dur = np.where(di >= 0, durations[np.maximum(di, 0)], durations.mean())
-    return q0, di, sc.horizon_factor * dur
-
-
 def _events(sc: Any, poses: np.ndarray, durations: np.ndarray, obstacles: dict) -> list:
     """``simulate.events`` -> sim.robot.Event list (times per rollout, s)."""
     from rmpcli.sim.robot import Event
@@ -153,6 +121,16 @@ def _events(sc: Any, poses: np.ndarray, durations: np.ndarray, obstacles: dict) 
     return out
 
 
+def _demo_facts(cfg: Any, pol_art: Any) -> dict:
+    """Durations, goal shifts and frame-point paths of the demonstrations
+    (:func:`~rmpcli.stages.common.demo_facts`): stored in policy.h5 when it has learned leaves; a hand-designed policy
+    takes them from this run's demos.h5. ``inputs``: the extra files read."""
+    if "demos" in pol_art.data:
+        return {**pol_art.data["demos"], "inputs": []}
+    return {**demo_facts(read_input(cfg, "preprocess"), str(cfg.task.frame_point)),
+            "inputs": [stage_path(cfg, "preprocess")]}
+
+
 def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     """Whole-robot rollouts of the compiled policy in PyBullet scenes (rmpcli.sim.robot).
 
@@ -173,36 +151,40 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     from rmpcli.sim.robot import rollout_robot
     from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects, scene_urdf
 
-    src, tsrc = stage_path(cfg, "preprocess"), stage_path(cfg, "build_tree")
+    tsrc = stage_path(cfg, "build_tree")
     sc = cfg.simulate
     learned_every = _every(sc.learned_rate, sc.dt, "simulate.learned_rate")
     hand_every = _every(sc.hand_rate, sc.dt, "simulate.hand_rate")
     check_every = _every(sc.check_rate, sc.dt, "simulate.check_rate")
     task_objects = parse_task_objects(cfg.task.scene)
-    demos = read_input(cfg, "preprocess")
     pol_art = read_input(cfg, "build_tree")
+    facts = _demo_facts(cfg, pol_art)  # from policy.h5 (self-contained) or, for a hand-designed tree, demos.h5
     policy = load_policy(tsrc)
     model = policy.model
     lower, upper = model.lower, model.upper
-    durations = np.asarray(demos.data["duration"])
+    durations = np.asarray(facts["duration"])
     q0, idx, horizon = robot_starts(sc, np.asarray(pol_art.data["start_q"]), durations, lower, upper, int(cfg.seed))
     all_poses = np.asarray(pol_art.data["object_poses"])
     poses = np.stack([all_poses[i] if i >= 0 else pol_art.data["default_object_pose"] for i in idx])
     obstacles = policy.spec.get("obstacles", {})
     events = _events(sc, poses, np.where(idx >= 0, durations[np.maximum(idx, 0)], durations.mean()), obstacles)
     objects = task_objects + obstacle_objects(obstacles)
-    cps = [s for s in subtasks(demos) if s in model.point_names[: model.n_control_points]]
+    cps = [s for s in facts["goal_shift"] if s in model.point_names[: model.n_control_points]]
     learned = [m["subtask"] for m in pol_art.attrs["learned"].values()]
-    goal_shift = {s: np.asarray(demos.data["subtasks"][s]["shift"]).mean(axis=0) for s in cps}
+    goal_shift = {s: np.asarray(facts["goal_shift"][s]) for s in cps}
     dynamics = sc.mode == "dynamics"
     arts, openings, dyn = [], {}, None
     if dynamics:
         from rmpcli.sim.articulated import demonstrated_push, parse_articulated
 
         arts = parse_articulated(cfg.task.articulated or {}, [o.name for o in task_objects])
-        fp = demos.data["subtasks"][cfg.task.frame_point]
+        fp = facts.get("frame_point")
         for a in arts:
             if a.opening == "auto":
+                if fp is None:
+                    raise ConfigError(f"task.articulated.{a.name}.opening=auto needs the demonstrated paths of "
+                                      f"task.frame_point={cfg.task.frame_point!r}, which {tsrc} does not hold; give "
+                                      "an opening in m")
                 push, per_demo = demonstrated_push(split(fp["x"], fp["offsets"]), -a.axis)
                 openings[a.name] = float(min(max(push, 0.0), a.max_opening))
                 log.info("simulate[dynamics]: %s starts open %.1f mm (the demonstrated final push: median of %s mm)",
@@ -266,8 +248,8 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
                           "start": np.asarray([p[1] for p in pushes], dtype=np.float64),
                           "duration": np.asarray([p[2] for p in pushes], dtype=np.float64),
                           "force": np.asarray([p[3] for p in pushes], dtype=np.float64).reshape(-1, 3)}
-    attrs = {"task": demos.attrs["task"], "subtasks": cps, "learned": learned, "robot": "panda", "space": "joint",
-             "dt": sc.dt, "units": demos.attrs["units"], "goal_shift": {s: v.tolist() for s, v in goal_shift.items()},
+    attrs = {"task": pol_art.attrs["task"], "subtasks": cps, "learned": learned, "robot": "panda", "space": "joint",
+             "dt": sc.dt, "units": "m", "goal_shift": {s: v.tolist() for s, v in goal_shift.items()},
              "obstacles": list(obstacles), "objects": {o.name: o.role for o in objects}, "starts": sc.starts,
              "rates_hz": {"integration": 1.0 / sc.dt, "learned": sc.learned_rate, "hand_designed": sc.hand_rate,
                           "scene_checks": sc.check_rate},
@@ -285,7 +267,7 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
                                           "closed_tolerance": a.closed_tolerance} for a in arts}}
                 if dynamics else {}),
              "pybullet": bool(sc.pybullet), "evaluator": "rmpcli.engine"}
-    write_artifact(out, new_artifact("rollouts", cfg, [src, tsrc], attrs, data), force=force)
+    write_artifact(out, new_artifact("rollouts", cfg, facts["inputs"] + [tsrc], attrs, data), force=force)
     counts = ", ".join(f"{r} {ro.stop_reason.count(r)}" for r in sorted(set(ro.stop_reason)))
     roles = {o.name: o.role for o in objects}
     n_target = sum(1 for c in cont if roles.get(c[2]) == "target")

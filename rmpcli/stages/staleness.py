@@ -18,19 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from rmpcli.errors import ArtifactError, RmpError
-from rmpcli.stages.common import STAGE_FILES, stage_path
-
-#: the config sections each stage's output depends on directly (upstream sections reach it
-#: through its inputs' hashes: a stage rerun upstream rewrites the files it reads)
-OWN_SECTIONS: dict[str, tuple[str, ...]] = {
-    "preprocess": ("task", "robot", "preprocess", "seed"),
-    "select_nominal": ("select_nominal",),
-    "fit_potential": ("potential", "fit_potential"),
-    "fit_metric": ("metric", "fit_metric"),
-    "build_tree": ("build_tree", "tree"),
-    "simulate": ("simulate",),
-    "evaluate": ("evaluate",),
-}
+from rmpcli.stages.common import stage_path
+from rmpcli.stages.table import BY_NAME, STAGE_FILES
 
 _BY_FILE = {f"{sub}/{name}": stage for stage, (sub, name) in STAGE_FILES.items()}
 
@@ -119,7 +108,7 @@ def rerun_reason(cfg: Any, stage: str, memo: dict[Path, str] | None = None) -> s
     changed = changed_inputs(path, memo)
     if changed:
         return f"{changed[0][0]} changed since"
-    names = OWN_SECTIONS[stage]
+    names = BY_NAME[stage].depends
     diffs = _diff(_sections(prov["config_yaml"], names), _sections(to_yaml(cfg), names))
     if diffs:
         more = f" (+{len(diffs) - 1} more)" if len(diffs) > 1 else ""

@@ -170,6 +170,25 @@ def test_a_stale_input_is_refused_and_rmp_run_reruns_only_what_is_stale(drawer_b
     assert "**Stale:** 05_build_tree/policy.h5 was made from" in md and "07_evaluate/metrics.json was made" in md
 
 
+def test_a_policy_copied_alone_loads_and_simulates(drawer_base: Path, tmp_path: Path):
+    import rmpcli
+
+    alone = tmp_path / "alone"
+    (alone / "05_build_tree").mkdir(parents=True)
+    shutil.copy(drawer_base / "05_build_tree/policy.h5", alone / "05_build_tree/policy.h5")
+    policy = rmpcli.load_policy(alone / "05_build_tree/policy.h5")
+    start = read_artifact(alone / "05_build_tree/policy.h5", "policy").data["start_q"][0]
+    assert np.isfinite(policy(start, np.zeros(7))).all()
+    res = rmp("simulate", "task=drawer_closing", "profile=smoke", "simulate.max_starts=1", "--run-dir", str(alone),
+              "-q")
+    assert res.returncode == 0, res.stderr
+    ro = read_artifact(alone / "06_simulate/rollouts.h5", "rollouts")
+    assert [Path(k).name for k in ro.provenance["inputs"]] == ["policy.h5"]  # nothing but the policy was read
+    ref = read_artifact(drawer_base / "06_simulate/rollouts.h5", "rollouts")
+    np.testing.assert_array_equal(ro.data["q"], ref.data["q"])  # the same rollout as in the full run folder
+    assert ro.attrs["goal_shift"] == ref.attrs["goal_shift"]
+
+
 def test_report_of_a_drawer_run_is_self_contained(drawer_base: Path):
     from helpers_report import check_report
 

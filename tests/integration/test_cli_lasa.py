@@ -213,7 +213,7 @@ def test_build_tree_refuses_a_point_task_and_a_missing_artifact(tmp_path: Path):
 
 
 def test_fit_metric_leaves_out_points_too_far_from_the_gradient(smoke_run: Path, tmp_path: Path):
-    from rmpcli.stages.fit_potential import load_potential
+    from rmpcli.learn.stored import load_potential
 
     run = tmp_path / "run"
     shutil.copytree(smoke_run, run)

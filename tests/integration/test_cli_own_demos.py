@@ -75,3 +75,22 @@ def test_a_folder_of_ros2_bags_runs_as_franka_reach(tmp_path: Path, shipped):
     assert res.returncode == 0, res.stderr[-2000:]
     m = json.loads((run / "07_evaluate/metrics.json").read_text())
     assert m["aggregate"]["n_success"] == m["aggregate"]["n_rollouts"] == 2
+
+
+def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_path: Path):
+    """The door recordings creep for ~1 s before moving: with a fixed 1 mrad static threshold the
+    potential fitted on them has spurious minima and build-tree refuses it; the derived threshold
+    (auto, franka_reach's default) cuts the creep, and the leaves pass their certificate."""
+    args = ["run", "task=franka_reach", "task.demos=data/franka/chewie_door_reaching", *SMOKE, "--no-report", "-q"]
+    fixed = rmp(*args, "preprocess.static_threshold=0.001", "--run-dir", str(tmp_path / "fixed"), cwd=ROOT)
+    assert fixed.returncode == 2 and "failed its stability certificate (spurious_minima=" in fixed.stderr
+    auto = rmp(*args, "--run-dir", str(tmp_path / "auto"), cwd=ROOT)
+    assert auto.returncode == 0, auto.stderr
+    pol = json.loads((tmp_path / "auto/07_evaluate/metrics.json").read_text())
+    assert pol["aggregate"]["n_rollouts"] == 2
+    log = (tmp_path / "auto/rmp.log").read_text()
+    assert "static_threshold=auto" in log
+    from rmpcli.io import read_artifact
+
+    th = read_artifact(tmp_path / "auto/01_preprocess/demos.h5", "demos").data["static_threshold"]
+    assert th.shape == (6, 2) and (th[:, 0] > 0.008).all() and np.allclose(th[:, 1], th[:, 0] / 10, rtol=0.01)

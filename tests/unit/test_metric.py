@@ -109,7 +109,7 @@ def test_training_flushes_denormals_only_while_it_runs():
 
 
 def test_alignment_mask_keeps_what_a_positive_definite_metric_can_fit():
-    from rmpcli.stages.fit_metric import alignment_mask
+    from rmpcli.learn.metric import alignment_mask
 
     grad = np.array([[-1.0, 0.0]] * 5 + [[0.0, 0.0]])  # -∇Φ = +x; the last point is the goal (∇Φ = 0)
     deg = np.radians([0.0, 60.0, 89.0, 91.0, 180.0, 0.0])

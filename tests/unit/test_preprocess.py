@@ -4,11 +4,14 @@ import numpy as np
 import pytest
 
 from rmpcli.demos.preprocess import (
+    AUTO_END,
+    AUTO_START,
     preprocess_one,
     remove_static,
     resample,
     shift_to_origin,
     smooth,
+    static_thresholds,
     unit_directions,
 )
 from rmpcli.errors import DemoError
@@ -28,6 +31,26 @@ def test_static_segments_are_removed_at_both_ends():
     assert (n0, n1) == (20, 30)
     assert t1[0] == 0.0 and len(x1) == len(x) - 50
     assert np.allclose(x1[0], 0) and np.allclose(x1[-1], [10, -5])
+
+
+def test_auto_thresholds_follow_each_demo_s_excursion_and_cut_a_creeping_start():
+    # 1 s creeping 0.006 rad at 30 Hz, then 2 rad in 3 s, then a 1 s final approach of 0.003 rad
+    t = np.arange(0, 5, 1 / 30)
+    s = np.interp(t, [0, 1, 4, 5], [0, 0.006, 2.0, 2.003])
+    x = np.stack([s, np.zeros_like(s)], 1)
+    th0, th1 = static_thresholds(x, "auto")
+    ex0, ex1 = np.abs(s - s[0]).max(), np.abs(s - s[-1]).max()  # the excursions, by hand
+    assert ex0 > 1.99 and th0 == pytest.approx(AUTO_START * ex0) and th1 == pytest.approx(AUTO_END * ex1)
+    assert static_thresholds(x, 0.002) == (0.002, 0.002)
+    _, _, n0, n1 = remove_static(t, x, "auto")
+    assert n0 >= 29  # the creep (0.006 < 0.4 % of 2 rad) is cut: motion starts after t = 1 s
+    assert n1 <= 9  # of the final approach only its last 0.8 mrad (0.04 % of 2 rad) is cut: ~0.27 s
+    _, _, n0_fixed, _ = remove_static(t, x, 1e-3)
+    assert n0_fixed < 10  # a fixed 1 mrad keeps most of the creep
+    _, _, _, n1_fixed = remove_static(t, x, 1e-2)
+    assert n1_fixed >= 29  # a fixed 1 cm-scale 0.01 rad cuts the whole final approach
+    with pytest.raises(DemoError, match="static_threshold='fast'"):
+        remove_static(t, x, "fast")
 
 
 def test_a_demo_that_never_moves_is_refused():

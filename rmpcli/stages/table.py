@@ -1,0 +1,80 @@
+"""The stage table: every stage of the pipeline declared once.
+
+Each :class:`Stage` names its module (``rmpcli.stages.<name>``, whose ``run(cfg, force)`` is the
+stage), the file it writes in a run folder, the artifact kind of that file, the stages whose
+outputs it reads, and its config sections. The CLI's stage commands, ``rmp run``, multiruns,
+the benchmarks, the report, ``--help``'s key tables and the staleness checks are all generated
+from this table; no stage module imports another.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str  # module name, e.g. fit_metric (the command is fit-metric)
+    folder: str  # its subfolder of a run folder, e.g. 04_fit_metric
+    file: str  # the file it writes there
+    kind: str | None  # artifact kind of that file (None: evaluate's metrics.json)
+    reads: tuple[str, ...]  # stages whose outputs it reads
+    sections: tuple[str, ...]  # its own config sections (rmp <stage> --help lists their keys)
+    also: tuple[str, ...]  # further config keys its output depends on (staleness)
+    doc: str  # one line: what it does (the command's help)
+    robot_only: bool = False  # runs only for robot=panda
+
+    @property
+    def command(self) -> str:
+        return self.name.replace("_", "-")
+
+    @property
+    def depends(self) -> tuple[str, ...]:
+        """The config sections and keys whose values its output depends on directly (upstream ones
+        reach it through its inputs' hashes)."""
+        return self.sections + self.also
+
+    def path(self, cfg: Any) -> Path:
+        return Path(cfg.run_dir) / self.folder / self.file
+
+    def run(self, cfg: Any, force: bool = False) -> Path:
+        return importlib.import_module(f"rmpcli.stages.{self.name}").run(cfg, force=force)
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("preprocess", "01_preprocess", "demos.h5", "demos", (), ("task", "preprocess"), ("robot", "seed"),
+          "Load demonstrations; remove static segments; smooth; resample; shift to the origin."),
+    Stage("select_nominal", "02_select_nominal", "nominal.h5", "nominal", ("preprocess",), ("select_nominal",), (),
+          "Pairwise DTW between demonstrations; the nominal has the least mean DTW."),
+    Stage("fit_potential", "03_fit_potential", "potential.h5", "potential", ("preprocess", "select_nominal"),
+          ("potential", "fit_potential"), (), "Fit the potential's biases on the nominal (QP, eq. 7)."),
+    Stage("fit_metric", "04_fit_metric", "metric.h5", "metric", ("preprocess", "fit_potential"),
+          ("metric", "fit_metric"), (), "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations."),
+    Stage("build_tree", "05_build_tree", "policy.h5", "policy", ("preprocess", "fit_potential", "fit_metric"),
+          ("build_tree",), ("tree",), "Compile the tree YAML and the learned leaves into one self-contained "
+          "policy.h5.", robot_only=True),
+    Stage("simulate", "06_simulate", "rollouts.h5", "rollouts", ("build_tree",), ("simulate",), (),
+          "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene (robot=panda)."),
+    Stage("evaluate", "07_evaluate", "metrics.json", None, ("preprocess", "simulate"), ("evaluate",), (),
+          "Compare reproductions with demonstrations: DTW, Fréchet, swept area, convergence."),
+)
+
+BY_NAME: dict[str, Stage] = {s.name: s for s in STAGES}
+ORDER: tuple[str, ...] = tuple(s.name for s in STAGES)
+#: stage -> (subfolder, file) of a run folder
+STAGE_FILES: dict[str, tuple[str, str]] = {s.name: (s.folder, s.file) for s in STAGES}
+#: stage -> artifact kind written
+STAGE_KIND: dict[str, str] = {s.name: s.kind for s in STAGES if s.kind is not None}
+
+
+def stages_for(robot: str) -> tuple[Stage, ...]:
+    """The stages ``rmp run`` runs for a robot (build-tree only for robot=panda)."""
+    return tuple(s for s in STAGES if robot == "panda" or not s.robot_only)
+
+
+def run_stage(name: str, cfg: Any, force: bool = False) -> Path:
+    """Run one stage by name (its module's ``run``)."""
+    return BY_NAME[name].run(cfg, force=force)
