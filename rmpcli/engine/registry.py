@@ -4,8 +4,8 @@ A tree spec (``conf/tree/*.yaml``) names a leaf by ``type`` (a key of :data:`LEA
 sets any of its ``params`` (numbers, with the unit given) and ``extras`` (how the builder
 attaches it: a control point, a frame, an obstacle). ``builder`` lists what the robot supplies
 (joint limits, velocity limits). Adding a leaf type = one kernel in :mod:`rmpcli.engine.leaves`,
-one packing branch in :mod:`rmpcli.engine.tree` and one entry here; the agreement tests iterate
-over this registry (every type, every parameter).
+one packing branch in :mod:`rmpcli.engine.program`, one loop in :mod:`rmpcli.engine.tree` and one
+entry here; the agreement tests iterate over this registry (every type, every parameter).
 """
 
 from __future__ import annotations

@@ -1,10 +1,7 @@
 """RMPflow over a robot: the leaves' natural RMPs pulled back to joint space and resolved.
 
-A :class:`Program` is the packed form of a compiled tree (everything :func:`root_row` needs, in
-float64 arrays): the arm's :class:`~rmpcli.engine.kinematics.Chain` with its P points (control
-points first, then collision-sphere centres), and the leaves grouped by type. Leaves have one
-global index each, in the order learned, goal attractors, joint limits, dampings, velocity caps,
-collisions (``Program.names``); a boolean ``enable`` (n_leaves,) selects which are summed.
+The kernels take a compiled tree packed as a :class:`~rmpcli.engine.program.Program` (its
+``arrays``; leaves grouped by type, a boolean ``enable`` (n_leaves,) selecting which are summed).
 
 Pullback of a leaf on task map y = ψ(q) with J = ∂ψ/∂q and J̇q̇: f_root += Jᵀ(f − M J̇q̇),
 M_root += Jᵀ M J (METHOD.md §2). Task maps: learned leaves and object-frame goal attractors see
@@ -19,12 +16,10 @@ Shapes: ``Q``, ``QD`` (B, n) rad, rad/s -> q̈ (B, n) rad/s², root f (B, n), M 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from rmpcli.engine._jit import njit
-from rmpcli.engine.kinematics import Chain, fk_row
+from rmpcli.engine.kinematics import fk_row
 from rmpcli.engine.leaves import (
     barrier_1d,
     damping_row,
@@ -37,150 +32,7 @@ from rmpcli.engine.leaves import (
 )
 from rmpcli.engine.linalg import resolve_row
 from rmpcli.engine.metric import metric_block
-
-KIND_ORDER = ("learned", "goal_attractor", "joint_limit", "damping", "velocity_cap", "collision")
-
-
-@dataclass
-class Program:
-    """Packed tree (see the module doc). Built with :class:`ProgramBuilder`."""
-
-    chain: Chain
-    names: list[str]
-    kinds: list[str]
-    arrays: tuple  # the tuple the kernels take (order: see ``_ARRAYS``)
-    rcond: float = 1e-10
-    leaf_index: dict[str, int] = field(default_factory=dict)
-
-    def mask(self, leaves=None) -> np.ndarray:
-        """``enable`` (n_leaves,) bool for the named leaves (None = all)."""
-        if leaves is None:
-            return np.ones(len(self.names), dtype=np.bool_)
-        out = np.zeros(len(self.names), dtype=np.bool_)
-        for n in leaves:
-            if n not in self.leaf_index:
-                raise KeyError(f"unknown leaf {n!r}; the tree's leaves are {self.names}")
-            out[self.leaf_index[n]] = True
-        return out
-
-
-_ARRAYS = ("S", "pt_frame", "pt_local", "lrn_i", "lrn_f", "lrn_ms", "lrn_tilt", "lrn_C", "lrn_b", "lrn_w",
-           "lrn_layers", "goal_i", "goal_f", "goal_off", "jl_lo", "jl_hi", "jl_p", "dm_p", "vc_lim", "vc_p",
-           "col_i", "col_prm", "col_bar", "sph_pt", "sph_rad")
-
-# lrn_i columns: point, centre offset, n centres, first layer row, n layers, has metric
-# lrn_f columns: gain (m/s²), damping (1/s), sigma (m), eta (1/m), metric scale (m), clamp, eps, goal shift (3, m)
-
-
-class ProgramBuilder:
-    """Collects leaves (``add_*``) and packs them into a :class:`Program` (:meth:`build`)."""
-
-    def __init__(self, chain: Chain, rcond: float = 1e-10) -> None:
-        self.chain = chain
-        self.rcond = float(rcond)
-        self._by_kind: dict[str, list] = {k: [] for k in KIND_ORDER}
-
-    def add_learned(self, name: str, point: int, centers, biases, tilt, sigma: float, eta: float, metric,
-                    gain: float, damping: float, goal_shift) -> None:
-        """``metric``: a :class:`~rmpcli.engine.metric.MetricPack` or None (identity metric)."""
-        self._by_kind["learned"].append((name, int(point), np.asarray(centers, np.float64).reshape(-1, 3),
-                                         np.asarray(biases, np.float64).reshape(-1),
-                                         np.asarray(tilt, np.float64).reshape(3), float(sigma), float(eta), metric,
-                                         float(gain), float(damping), np.asarray(goal_shift, np.float64).reshape(3)))
-
-    def add_goal(self, name: str, point: int, params: dict, goal, object_frame: bool) -> None:
-        """``goal`` (3,) m in the object frame (``object_frame``) or the base frame."""
-        off = np.asarray(goal, np.float64).reshape(3)
-        row = [params[k] for k in ("gain", "alpha", "damping", "metric_scalar", "metric_length", "min_metric")]
-        self._by_kind["goal_attractor"].append((name, int(point), bool(object_frame), row, off))
-
-    def add_joint_limit(self, name: str, lower, upper, params: dict) -> None:
-        self._by_kind["joint_limit"].append((name, np.asarray(lower, np.float64), np.asarray(upper, np.float64),
-                                             _barrier_row(params)))
-
-    def add_damping(self, name: str, params: dict) -> None:
-        self._by_kind["damping"].append((name, [params["gain"], params["weight"]]))
-
-    def add_velocity_cap(self, name: str, limit, params: dict) -> None:
-        self._by_kind["velocity_cap"].append((name, np.asarray(limit, np.float64),
-                                              [params["gain"], params["weight"], params["max_ratio"]]))
-
-    def add_collision(self, name: str, shape: int, obstacle_params: np.ndarray, points, radii, params: dict) -> None:
-        prm = np.zeros(16)
-        prm[: len(obstacle_params)] = obstacle_params
-        self._by_kind["collision"].append((name, int(shape), prm, [int(p) for p in points],
-                                           [float(r) for r in radii], _barrier_row(params)))
-
-    def build(self) -> Program:
-        n = self.chain.n_joints
-        names: list[str] = []
-        kinds: list[str] = []
-        for k in KIND_ORDER:
-            for item in self._by_kind[k]:
-                names.append(item[0])
-                kinds.append(k)
-        if len(set(names)) != len(names):
-            raise ValueError(f"duplicate leaf names in {names}")
-        lr = self._by_kind["learned"]
-        lrn_i, lrn_f, ms, tilts, Cs, bs, ws, lays = [], [], [], [], [], [], [], []
-        c_off = l_off = w_off = 0
-        for (_, pt, C, b, tilt, sigma, eta, met, gain, damp, shift) in lr:
-            nl = 0 if met is None else met.layers.shape[0]
-            lrn_i.append([pt, c_off, C.shape[0], l_off, nl, 0 if met is None else 1])
-            lrn_f.append([gain, damp, sigma, eta, 1.0 if met is None else met.scale,
-                          1.0 if met is None else met.clamp, 0.0 if met is None else met.eps, *shift])
-            ms.append(np.zeros(3) if met is None else met.shift)
-            tilts.append(tilt)
-            Cs.append(C)
-            bs.append(b)
-            if met is not None:
-                lay = met.layers.copy()
-                lay[:, 2:] += w_off
-                lays.append(lay)
-                ws.append(met.w)
-                w_off += met.w.shape[0]
-            c_off += C.shape[0]
-            l_off += nl
-        gl = self._by_kind["goal_attractor"]
-        jl = self._by_kind["joint_limit"]
-        dm = self._by_kind["damping"]
-        vc = self._by_kind["velocity_cap"]
-        co = self._by_kind["collision"]
-        sph_pt: list[int] = []
-        sph_rad: list[float] = []
-        col_i = []
-        for (_, shape, _, pts, radii, _) in co:
-            col_i.append([shape, len(sph_pt), len(pts)])
-            sph_pt += pts
-            sph_rad += radii
-
-        def arr(rows, width, dtype=np.float64):
-            return np.ascontiguousarray(np.asarray(rows, dtype=dtype).reshape(-1, width))
-
-        a = {
-            "S": self.chain.S, "pt_frame": self.chain.point_frame, "pt_local": self.chain.point_local,
-            "lrn_i": arr(lrn_i, 6, np.int64), "lrn_f": arr(lrn_f, 10), "lrn_ms": arr(ms, 3),
-            "lrn_tilt": arr(tilts, 3), "lrn_C": arr(np.concatenate(Cs) if Cs else [], 3),
-            "lrn_b": np.ascontiguousarray(np.concatenate(bs) if bs else np.zeros(0)),
-            "lrn_w": np.ascontiguousarray(np.concatenate(ws) if ws else np.zeros(0)),
-            "lrn_layers": arr(np.concatenate(lays) if lays else [], 4, np.int64),
-            "goal_i": arr([[g[1], int(g[2])] for g in gl], 2, np.int64), "goal_f": arr([g[3] for g in gl], 6),
-            "goal_off": arr([g[4] for g in gl], 3),
-            "jl_lo": arr([j[1] for j in jl], n), "jl_hi": arr([j[2] for j in jl], n),
-            "jl_p": arr([j[3] for j in jl], 7), "dm_p": arr([d[1] for d in dm], 2),
-            "vc_lim": arr([v[1] for v in vc], n), "vc_p": arr([v[2] for v in vc], 3),
-            "col_i": arr(col_i, 3, np.int64), "col_prm": arr([c[2] for c in co], 16),
-            "col_bar": arr([c[5] for c in co], 7),
-            "sph_pt": np.asarray(sph_pt, dtype=np.int64), "sph_rad": np.asarray(sph_rad, dtype=np.float64),
-        }
-        arrays = tuple(a[k] for k in _ARRAYS)
-        return Program(self.chain, names, kinds, arrays, self.rcond, {nm: i for i, nm in enumerate(names)})
-
-
-def _barrier_row(p: dict) -> list[float]:
-    return [p[k] for k in ("active_distance", "min_distance", "weight", "gain", "damping", "epsilon",
-                           "switch_velocity")]
-
+from rmpcli.engine.program import _ARRAYS, KIND_ORDER, Program, ProgramBuilder  # noqa: F401  (re-exported)
 
 # ---------------------------------------------------------------------------------------------
 # kernels
