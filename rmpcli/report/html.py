@@ -1,16 +1,9 @@
 """Build the report of one run folder: ``<run>/report/index.html`` (every image embedded as a
 PNG data URI, no network) and ``<run>/report/report.md`` (the same figures as PNG files beside it).
 
-Figures (matplotlib, Agg backend):
-
-- demonstrations vs reproductions per control point in the object frame (goal at the origin;
-  3-D view and the three planar projections for 3-D points, the plane for 2-D ones); robot runs
-  add the hand drawn as the triangle through its three points at a few moments;
-- 2-D leaves (LASA, user 2-D demos): the learned vector field (the acceleration direction at
-  rest, -M⁻¹∇Φ) with the demonstrations, and the metric M drawn as ellipses;
-- the Lyapunov energy over time; robot runs add joint-limit margin and obstacle clearance over time;
-- robot runs: PyBullet snapshots (TinyRenderer, offscreen) of the first rollout at 4 moments;
-- tables: aggregate metrics, per control point, per rollout; provenance of every artifact.
+Figures: :mod:`rmpcli.report.figures` (paths, 2-D fields, energy and margins over time, PyBullet
+snapshots, dynamics). Tables: aggregate metrics, per control point, per rollout; provenance of every
+artifact; a line for each output made from a file that changed since (stale).
 """
 
 from __future__ import annotations
