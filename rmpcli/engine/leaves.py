@@ -38,8 +38,9 @@ GOAL_GAIN, GOAL_ALPHA, GOAL_DAMP, GOAL_C, GOAL_ELL, GOAL_EPS = range(6)
 # barrier parameter row: active_distance, min_distance, weight, gain, damping, epsilon, switch_velocity
 BAR_DA, BAR_DMIN, BAR_W, BAR_GAIN, BAR_DAMP, BAR_EPS, BAR_V0 = range(7)
 # obstacle shape codes; parameters (16,): sphere c(3) r; capsule p0(3) p1(3) r; cylinder c(3) unit
-# axis(3) r half_length; box c(3) half_extents(3) R(9, row-major, columns = box axes in the base frame)
-SPHERE, CAPSULE, CYLINDER, BOX = range(4)
+# axis(3) r half_length; box c(3) half_extents(3) R(9, row-major, columns = box axes in the base frame);
+# plane p(3) unit normal(3) (the free side is where the normal points)
+SPHERE, CAPSULE, CYLINDER, BOX, PLANE = range(5)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -278,6 +279,9 @@ def obstacle_distance(shape, p, x, xd, grad):
             xe -= _dot3(xd, eh) * eh
         ud = _dot3(grad, xd)
         return r - p[6], (_dot3(xe, xe) - ud * ud) / r
+    if shape == PLANE:  # d = n·(x − p): ∇d = n, ∇²d = 0 (negative on the far side)
+        grad[:] = p[3:6]
+        return _dot3(p[3:6], x - p[0:3]), 0.0
     if shape == CYLINDER:
         ax = p[3:6]
         v = x - p[0:3]

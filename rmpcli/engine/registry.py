@@ -113,6 +113,18 @@ OBSTACLE_SHAPES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "capsule": (("p0", "p1", "radius"), ()),
     "cylinder": (("center", "axis", "radius", "half_length"), ()),
     "box": (("center", "half_extents"), ("R",)),
+    "plane": (("point", "normal"), ()),  # a half-space, e.g. a table top: point on it, normal toward the robot
+}
+
+#: one valid obstacle of each shape (the registry-driven tests check every shape's distance, gradient
+#: and curvature by finite differences at points around it)
+OBSTACLE_EXAMPLES: dict[str, dict[str, Any]] = {
+    "sphere": {"shape": "sphere", "center": [0.4, 0.1, 0.3], "radius": 0.05},
+    "capsule": {"shape": "capsule", "p0": [0.3, -0.1, 0.3], "p1": [0.5, 0.1, 0.35], "radius": 0.03},
+    "cylinder": {"shape": "cylinder", "center": [0.4, 0.0, 0.3], "axis": [0.2, 0.3, 1.0], "radius": 0.04,
+                 "half_length": 0.1},
+    "box": {"shape": "box", "center": [0.4, 0.0, 0.3], "half_extents": [0.05, 0.08, 0.03]},
+    "plane": {"shape": "plane", "point": [0.4, 0.0, 0.1], "normal": [0.1, -0.2, 1.0]},
 }
 
 
@@ -173,4 +185,10 @@ def pack_obstacle(o: dict) -> tuple[int, list[float]]:
         if min(he) <= 0:
             raise ValueError(f"half_extents={he} must be > 0 (m)")
         return 3, vec("center") + he + R.reshape(-1).tolist()
+    if shape == "plane":
+        n = np.asarray(vec("normal"))
+        nrm = float(np.linalg.norm(n))
+        if nrm == 0:
+            raise ValueError("normal must not be zero")
+        return 4, vec("point") + (n / nrm).tolist()
     raise ValueError(f"shape={shape!r}; valid: {', '.join(OBSTACLE_SHAPES)}")

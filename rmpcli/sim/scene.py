@@ -42,6 +42,7 @@ import numpy as np
 from rmpcli.errors import ConfigError
 
 SHAPES = ("box", "sphere", "cylinder", "capsule")
+PLANE_SLAB = 0.01  # m: half the thickness of the slab that stands for a plane obstacle in PyBullet
 ROLES = ("target", "fixture", "obstacle")
 FRAMES = ("object", "base")
 _COLORS = {"target": (0.85, 0.55, 0.2, 1.0), "fixture": (0.6, 0.6, 0.65, 1.0), "obstacle": (0.8, 0.15, 0.15, 1.0)}
@@ -155,6 +156,14 @@ def obstacle_objects(obstacles: Mapping | None) -> list[SceneObject]:
             T[:3, 3] = c
             T[:3, :3] = _rotation_z_to(axis)
             dims = {"radius": float(o["radius"]), "length": length}
+        elif shape == "plane":  # drawn and checked as a 4 m x 4 m slab, 2 cm thick, its top face on the plane
+            n = np.asarray(o["normal"], float)
+            n = n / np.linalg.norm(n)
+            T[:3, :3] = _rotation_z_to(n)
+            T[:3, 3] = np.asarray(o["point"], float) - PLANE_SLAB * n
+            out.append(SceneObject(str(name), "box", "obstacle", "base", T,
+                                   {"half_extents": np.array([2.0, 2.0, PLANE_SLAB])}))
+            continue
         else:
             raise ConfigError(f"tree.obstacles.{name}.shape = {shape!r}; use {', '.join(SHAPES)}")
         out.append(SceneObject(str(name), shape, "obstacle", "base", T, dims))

@@ -158,3 +158,30 @@ def test_capsule_distance(region):
 def test_bad_obstacles_name_the_field(spec, needle):
     with pytest.raises(ValueError, match=needle):
         pack_obstacle(spec)
+
+
+def test_plane_distance_is_the_signed_height_above_it():
+    spec = {"shape": "plane", "point": [0.1, 0.2, 0.05], "normal": [0.0, 0.0, 2.0]}  # normalised by the packer
+    rng = np.random.default_rng(3)
+    x, xd = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    d, g, c = _eval(spec, x, xd)
+    np.testing.assert_allclose(d, x[:, 2] - 0.05, atol=1e-15)
+    np.testing.assert_allclose(g, np.tile([0.0, 0.0, 1.0], (50, 1)))
+    assert (c == 0).all()
+    with pytest.raises(ValueError, match="normal must not be zero"):
+        pack_obstacle({"shape": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]})
+
+
+def test_every_registered_shape_has_gradient_and_curvature_of_its_distance():
+    """Derived from the registry: each shape's example obstacle, its distance's gradient and
+    ẋᵀ∇²dẋ against finite differences at points around it (a new shape is covered by adding it)."""
+    from rmpcli.engine.registry import OBSTACLE_EXAMPLES, OBSTACLE_SHAPES
+
+    assert set(OBSTACLE_EXAMPLES) == set(OBSTACLE_SHAPES)
+    rng = np.random.default_rng(11)
+    for shape, spec in OBSTACLE_EXAMPLES.items():
+        centre = np.asarray(spec.get("center", spec.get("point", spec.get("p0"))), float)
+        x = centre + rng.normal(0, 0.15, (40, 3))
+        xd = rng.normal(0, 0.5, (40, 3))
+        d = fd_check(spec, x, xd)
+        assert np.isfinite(d).all() and (d > 0).any(), shape

@@ -287,3 +287,32 @@ def test_collision_avoidance_keeps_every_sphere_out_of_an_obstacle_on_the_way_to
     ok = rollout_robot(pol, q0, np.eye(4)[None], np.array([4.0]), **kw)
     assert min_clearance(hit) < 0  # without the leaf the arm goes through the ball
     assert min_clearance(ok) > 0
+
+
+def test_a_plane_obstacle_keeps_the_hand_above_a_table_it_is_pulled_through():
+    """A goal 10 cm below a table top (a plane obstacle 5 cm below the hand): without the collision
+    leaf the hand goes through the table; with it every collision sphere of the hand stays above."""
+    from rmpcli.sim.robot import rollout_robot
+
+    model = PandaModel.from_config({})
+    x0 = model.forward(np.asarray([READY_Q]))[0][0, 0]
+    table = {"shape": "plane", "point": (x0 - [0.0, 0.0, 0.05]).tolist(), "normal": [0.0, 0.0, 1.0]}
+    leaves = {"reach": {"type": "goal_attractor", "point": "gripper", "goal": (x0 - [0.0, 0.0, 0.15]).tolist(),
+                        "frame": "base"},
+              "avoid": {"type": "collision", "obstacle": "table"}, "limits": {"type": "joint_limit"},
+              "damping": {"type": "damping"}}
+    free = _hand_policy(model, {k: v for k, v in leaves.items() if k != "avoid"})
+    pol = _hand_policy(model, leaves, {"table": table})
+    q0 = np.asarray(READY_Q)[None]
+    hand = [i for i, link in enumerate(model.point_links[model.n_control_points:])
+            if link in ("panda_hand", "panda_leftfinger", "panda_rightfinger")]
+    assert hand
+
+    def min_height(ro):  # the hand spheres' lowest point above the table (m), by forward kinematics
+        q = ro.q[0][np.isfinite(ro.q[0]).all(1)]
+        x = model.forward(q)[0][:, model.n_control_points:][:, hand]
+        return float((x[..., 2] - table["point"][2] - model.sphere_radii[hand]).min())
+
+    kw = {"record_every": 5}
+    assert min_height(rollout_robot(free, q0, np.eye(4)[None], np.array([4.0]), **kw)) < -0.03
+    assert min_height(rollout_robot(pol, q0, np.eye(4)[None], np.array([4.0]), **kw)) > 0
