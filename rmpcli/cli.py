@@ -94,6 +94,9 @@ def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None 
     if cfg_ is not None:
         typer.echo(to_yaml(cfg), nl=False)
         raise typer.Exit(0)
+    from rmpcli.stages.preflight import preflight
+
+    preflight(cfg)  # the rules across sections, before any stage runs
     return cfg
 
 

@@ -15,16 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.config.compose import plain
 from rmpcli.errors import ConfigError, FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
 from rmpcli.stages.common import demo_facts, log, new_artifact, read_input, split, stage_path, subtasks
-
-
-def _plain(x: Any) -> Any:
-    from omegaconf import DictConfig, ListConfig, OmegaConf
-
-    return OmegaConf.to_container(x, resolve=True) if isinstance(x, (DictConfig, ListConfig)) else x
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -35,7 +30,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     if cfg.robot.name != "panda":
         raise ConfigError(f"rmp build-tree compiles a robot policy: robot={cfg.robot.name} has none (use robot=panda)")
     model = PandaModel.from_config(cfg.robot)
-    spec_in = _plain(cfg.tree)
+    spec_in = plain(cfg.tree)
     cps = model.point_names[: model.n_control_points]
     validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=None)  # before any I/O
     learned_kinds = [n for n, lf in (spec_in.get("leaves") or {}).items() if lf.get("type") == "learned"]
@@ -98,7 +93,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         qdd = policy(q0[:1], np.zeros((1, model.n_joints)))
         if not bool(np.isfinite(qdd).all()):
             raise FitError("build-tree: the compiled policy gives a non-finite acceleration at the first demo start")
-    robot = _plain(cfg.robot)
+    robot = plain(cfg.robot)
     attrs = {"task": cfg.task.name, "spec": spec, "robot": robot, "learned": meta, "certificates": certs,
              "leaves": policy.leaf_names}
     write_artifact(out, new_artifact("policy", cfg, inputs, attrs, data), force=force)

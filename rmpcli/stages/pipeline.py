@@ -17,6 +17,7 @@ from typing import Any
 from rmpcli.errors import OutputExistsError
 from rmpcli.io import ensure_outputs_free
 from rmpcli.stages.common import STAGE_FILES, log, stage_path
+from rmpcli.stages.preflight import preflight
 from rmpcli.stages.staleness import recorded_task, rerun_reason
 from rmpcli.stages.table import ORDER, run_stage, stages_for
 
@@ -26,6 +27,7 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     outs = [stage_path(cfg, s) for s in order]
     outs.append(stage_path(cfg, "evaluate").with_name("metrics.csv"))
     ensure_outputs_free(outs, True)  # refuse before any work: an output path that is a folder
+    preflight(cfg)  # and every config rule across sections (multirun jobs and API callers too)
     other = recorded_task(stage_path(cfg, "preprocess"))
     if other is not None and other != cfg.task.name and not force:
         raise OutputExistsError(f"{cfg.run_dir} holds a run of task {other!r}, not {cfg.task.name!r}; use "

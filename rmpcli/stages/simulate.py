@@ -21,6 +21,7 @@ from rmpcli.errors import ConfigError
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.stored import load_metric, load_potential
 from rmpcli.progress import progress_bar
+from rmpcli.sim.settings import parse_events, steps_per
 from rmpcli.sim.starts import robot_starts
 from rmpcli.stages.common import demo_facts, log, new_artifact, read_input, split, stage_path, subtasks
 
@@ -77,50 +78,6 @@ def run(cfg: Any, force: bool = False) -> Path:
     return out
 
 
-def _every(rate_hz: float, dt: float, key: str) -> int:
-    """Steps of ``dt`` between evaluations at ``rate_hz``; a whole number or a ConfigError."""
-    if rate_hz <= 0:
-        raise ConfigError(f"{key}={rate_hz!r} must be > 0 (Hz)")
-    n = 1.0 / (rate_hz * dt)
-    if n < 1 - 1e-9 or abs(n - round(n)) > 1e-6:
-        raise ConfigError(f"{key}={rate_hz:g} Hz is not 1/(k·simulate.dt) for a whole k >= 1 (simulate.dt={dt:g} s, "
-                          f"i.e. at most {1 / dt:g} Hz); e.g. {1 / dt:g}, {1 / (2 * dt):g}, {1 / (20 * dt):g}")
-    return int(round(n))
-
-
-def _events(sc: Any, poses: np.ndarray, durations: np.ndarray, obstacles: dict) -> list:
-    """``simulate.events`` -> sim.robot.Event list (times per rollout, s)."""
-    from rmpcli.sim.robot import Event
-    from rmpcli.sim.scene import rpy_matrix
-
-    out = []
-    for i, ev in enumerate(sc.events or []):
-        key = f"simulate.events[{i}]"
-        kind = ev.get("type")
-        if kind not in ("move_object", "add_obstacle"):
-            raise ConfigError(f"{key}.type={kind!r}; use move_object or add_obstacle")
-        if (ev.get("at") is None) == (ev.get("at_fraction") is None):
-            raise ConfigError(f"{key}: give exactly one of at (s) or at_fraction (of the rollout's demo duration)")
-        at = (np.full(len(poses), float(ev["at"])) if ev.get("at") is not None
-              else float(ev["at_fraction"]) * durations)
-        if kind == "move_object":
-            shift = np.asarray(ev.get("translate", [0, 0, 0]), dtype=np.float64)
-            rot = rpy_matrix(np.radians([0.0, 0.0, float(ev.get("rotate_deg", 0.0))]))
-            T = np.repeat(np.eye(4)[None], len(poses), axis=0)
-            for r, P in enumerate(poses):  # rotate about the vertical through the object's origin, then translate
-                o = P[:3, 3]
-                T[r, :3, :3] = rot
-                T[r, :3, 3] = o - rot @ o + shift
-            out.append(Event("move_object", at, T=T))
-        else:
-            name = ev.get("obstacle")
-            if name not in obstacles:
-                raise ConfigError(f"{key}.obstacle={name!r} is not declared under tree.obstacles "
-                                  f"({', '.join(obstacles) or 'none declared'})")
-            out.append(Event("add_obstacle", at, obstacle=str(name)))
-    return out
-
-
 def _demo_facts(cfg: Any, pol_art: Any) -> dict:
     """Durations, goal shifts and frame-point paths of the demonstrations
     (:func:`~rmpcli.stages.common.demo_facts`): stored in policy.h5 when it has learned leaves; a hand-designed policy
@@ -153,9 +110,9 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
 
     tsrc = stage_path(cfg, "build_tree")
     sc = cfg.simulate
-    learned_every = _every(sc.learned_rate, sc.dt, "simulate.learned_rate")
-    hand_every = _every(sc.hand_rate, sc.dt, "simulate.hand_rate")
-    check_every = _every(sc.check_rate, sc.dt, "simulate.check_rate")
+    learned_every = steps_per(sc.learned_rate, sc.dt, "simulate.learned_rate")
+    hand_every = steps_per(sc.hand_rate, sc.dt, "simulate.hand_rate")
+    check_every = steps_per(sc.check_rate, sc.dt, "simulate.check_rate")
     task_objects = parse_task_objects(cfg.task.scene)
     pol_art = read_input(cfg, "build_tree")
     facts = _demo_facts(cfg, pol_art)  # from policy.h5 (self-contained) or, for a hand-designed tree, demos.h5
@@ -167,7 +124,7 @@ def _run_robot(cfg: Any, out: Path, force: bool) -> Path:
     all_poses = np.asarray(pol_art.data["object_poses"])
     poses = np.stack([all_poses[i] if i >= 0 else pol_art.data["default_object_pose"] for i in idx])
     obstacles = policy.spec.get("obstacles", {})
-    events = _events(sc, poses, np.where(idx >= 0, durations[np.maximum(idx, 0)], durations.mean()), obstacles)
+    events = parse_events(sc, poses, np.where(idx >= 0, durations[np.maximum(idx, 0)], durations.mean()), obstacles)
     objects = task_objects + obstacle_objects(obstacles)
     cps = [s for s in facts["goal_shift"] if s in model.point_names[: model.n_control_points]]
     learned = [m["subtask"] for m in pol_art.attrs["learned"].values()]

@@ -217,6 +217,24 @@ def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.parametrize("overrides,needle", [
+    (["simulate.hand_rate=1000", "simulate.dt=0.005"], "simulate.hand_rate=1000 Hz is not 1/(k·simulate.dt)"),
+    (["simulate.learned_rate=30"], "simulate.learned_rate=30 Hz"),
+    (["tree.leaves.gripper.type=lerned"], "did you mean 'learned'"),
+    (["+tree.leaves.avoid={type:collision,obstacle:wall}"], "tree.leaves.avoid.obstacle='wall' is not declared"),
+    (["simulate.events=[{type:explode,at:1.0}]"], "simulate.events[0].type='explode'"),
+    (["task.scene.drawer_front.shape=cone"], "task.scene.drawer_front.shape = 'cone'"),
+    (["simulate.starts=explicit"], "simulate.start_q"),
+    (["scenario=dynamics", "simulate.pushes=[{force:20}]"], "simulate.pushes[0]"),
+])
+def test_rules_across_sections_fail_before_any_stage(overrides: list[str], needle: str, tmp_path: Path, capsys,
+                                                     monkeypatch):
+    """These used to fail only in build-tree or simulate, after a minute of fitting (rmpcli/stages/preflight.py)."""
+    msg = run_cli(["run", "task=drawer_closing", *overrides, "--run-dir", str(tmp_path / "r")], capsys, monkeypatch)
+    assert needle in msg, msg
+    assert not (tmp_path / "r").exists()  # nothing ran, nothing was written
+
+
 def test_a_gui_without_a_display_is_refused_at_once(tmp_path: Path, capsys, monkeypatch):
     """simulate.gui=true with no X server used to hang for ever in PyBullet's connect."""
     monkeypatch.delenv("DISPLAY", raising=False)

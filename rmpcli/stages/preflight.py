@@ -1,0 +1,46 @@
+"""Every config rule that needs no artifact, checked before any stage runs (``rmp run`` and each
+stage command): a bad rate, tree spec, scene object, event, articulation, push or explicit start
+is refused in one line before any fitting, not after it.
+
+The per-field rules live in :func:`rmpcli.config.schema.validate` (run when the config is
+composed); these are the rules across sections and against the robot: the simulate rates against
+``simulate.dt``, the tree's leaves and obstacles against the robot's points and the registry, the
+scene objects, events against the tree's obstacles, the dynamics mode's articulations and pushes,
+and ``simulate.start_q`` against the joint limits.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def preflight(cfg: Any) -> None:
+    """Raise ConfigError (one line) on the first rule broken; robot tasks only (point tasks have no
+    tree, scene or robot rates)."""
+    if cfg.robot.name != "panda":
+        return
+    from rmpcli.config.compose import plain
+    from rmpcli.policy import validate_tree_spec
+    from rmpcli.robots.panda import PandaModel
+    from rmpcli.sim.scene import parse_task_objects
+    from rmpcli.sim.settings import parse_events, steps_per
+    from rmpcli.sim.starts import robot_starts
+
+    sc = cfg.simulate
+    for key in ("learned_rate", "hand_rate", "check_rate"):
+        steps_per(getattr(sc, key), sc.dt, f"simulate.{key}")
+    objects = parse_task_objects(cfg.task.scene)
+    model = PandaModel.from_config(cfg.robot)
+    spec = validate_tree_spec(plain(cfg.tree), control_points=model.point_names[: model.n_control_points],
+                              n_spheres=model.n_spheres, subtasks=None)
+    parse_events(sc, np.eye(4)[None], np.ones(1), spec.get("obstacles") or {})
+    if sc.starts == "explicit":
+        robot_starts(sc, np.zeros((1, model.n_joints)), np.ones(1), model.lower, model.upper, int(cfg.seed))
+    if sc.mode == "dynamics":
+        from rmpcli.sim.articulated import parse_articulated
+        from rmpcli.sim.dynamics import parse_pushes
+
+        parse_articulated(cfg.task.articulated or {}, [o.name for o in objects])
+        parse_pushes(sc.pushes)
