@@ -23,6 +23,7 @@ from hypothesis.extra import numpy as hnp
 
 import rmpcli
 import rmpcli.io.artifacts as artifacts_mod
+import rmpcli.io.atomic as atomic_mod
 import rmpcli.io.provenance as provenance_mod
 from rmpcli.errors import ArtifactError, OutputExistsError, RmpError
 from rmpcli.io import (
@@ -349,7 +350,7 @@ def test_failure_at_rename_leaves_old_file(tmp_path: Path, monkeypatch: pytest.M
     def no_replace(src, dst):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(artifacts_mod.os, "replace", no_replace)
+    monkeypatch.setattr(atomic_mod.os, "replace", no_replace)  # the module that renames into place
     with pytest.raises(ArtifactError, match="No space left"):
         write_artifact(p, _artifact(data={"v": np.ones(3)}), force=True)
     assert p.read_bytes() == before
