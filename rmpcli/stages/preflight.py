@@ -17,9 +17,10 @@ import numpy as np
 
 
 def preflight(cfg: Any) -> None:
-    """Raise ConfigError (one line) on the first rule broken; robot tasks only (point tasks have no
-    tree, scene or robot rates)."""
-    if cfg.robot.name != "panda":
+    """Raise ConfigError (one line) on the first rule broken; robot runs of joint-space tasks only
+    (point tasks have no tree, scene or robot rates; point demonstrations with robot=panda are
+    refused by the stages themselves, naming the mismatch)."""
+    if cfg.robot.name != "panda" or cfg.task.source != "franka":
         return
     from rmpcli.config.compose import plain
     from rmpcli.policy import validate_tree_spec
