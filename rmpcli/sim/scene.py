@@ -157,13 +157,9 @@ def obstacle_objects(obstacles: Mapping | None) -> list[SceneObject]:
             T[:3, :3] = _rotation_z_to(axis)
             dims = {"radius": float(o["radius"]), "length": length}
         elif shape == "plane":  # drawn and checked as a 4 m x 4 m slab, 2 cm thick, its top face on the plane
-            n = np.asarray(o["normal"], float)
-            n = n / np.linalg.norm(n)
-            T[:3, :3] = _rotation_z_to(n)
-            T[:3, 3] = np.asarray(o["point"], float) - PLANE_SLAB * n
-            out.append(SceneObject(str(name), "box", "obstacle", "base", T,
-                                   {"half_extents": np.array([2.0, 2.0, PLANE_SLAB])}))
-            continue
+            n = np.asarray(o["normal"], float) / np.linalg.norm(o["normal"])
+            T[:3, :3], T[:3, 3] = _rotation_z_to(n), np.asarray(o["point"], float) - PLANE_SLAB * n
+            shape, dims = "box", {"half_extents": np.array([2.0, 2.0, PLANE_SLAB])}
         else:
             raise ConfigError(f"tree.obstacles.{name}.shape = {shape!r}; use {', '.join(SHAPES)}")
         out.append(SceneObject(str(name), shape, "obstacle", "base", T, dims))

@@ -10,6 +10,7 @@ import numpy as np
 
 from rmpcli.config.compose import to_yaml
 from rmpcli.io import SCHEMA_VERSION, Artifact, make_provenance
+from rmpcli.io.ragged import concat, split  # noqa: F401  (the stages' ragged arrays)
 from rmpcli.stages.table import STAGE_FILES, STAGE_KIND  # noqa: F401  (views of the stage table)
 
 log = logging.getLogger("rmpcli")
@@ -49,16 +50,6 @@ def new_artifact(kind: str, cfg: Any, inputs: list[Path], attrs: dict, data: dic
         data=data,
         provenance=make_provenance(to_yaml(cfg), inputs, int(cfg.seed)),
     )
-
-
-def split(concat: np.ndarray, offsets: np.ndarray) -> list[np.ndarray]:
-    """Ragged rows from one concatenated array + offsets (K+1,)."""
-    return [concat[offsets[i] : offsets[i + 1]] for i in range(len(offsets) - 1)]
-
-
-def concat(parts: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    offsets = np.cumsum([0] + [len(p) for p in parts]).astype(np.int64)
-    return np.concatenate(parts, axis=0), offsets
 
 
 def subtasks(art: Artifact) -> list[str]:

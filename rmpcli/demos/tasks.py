@@ -1,0 +1,274 @@
+"""A task's demonstrations, loaded and cleaned into the ``demos`` artifact's arrays (the layout is
+``rmp preprocess``'s, :mod:`rmpcli.stages.preprocess`): point tasks (LASA, point CSVs) in their
+own space, robot tasks through forward kinematics into each control point's object frame; and the
+per-demo quality report."""
+
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rmpcli.demos.loaders import (
+    RawDemo,
+    check_within_limits,
+    load_demo_folder,
+    load_door_poses,
+    load_lasa,
+)
+from rmpcli.demos.preprocess import (
+    AUTO_END,
+    AUTO_START,
+    Processed,
+    preprocess_one,
+    remove_static,
+    resample,
+    shift_to_origin,
+    smooth,
+    static_thresholds,
+    unit_directions,
+    velocities,
+)
+from rmpcli.errors import ConfigError, DemoError
+from rmpcli.io.ragged import concat
+
+log = logging.getLogger("rmpcli")
+
+SUBTASK = "x"  # the single subtask of a point task: the demonstration space itself
+
+
+def load_raw(cfg: Any) -> tuple[list[RawDemo], list[Path]]:
+    """The task's demonstrations and the files they came from (for provenance)."""
+    task = cfg.task
+    min_samples = max(int(cfg.preprocess.smooth_window), 2)
+    if task.demos:
+        from rmpcli.config.compose import resolve_data_path
+
+        folder = resolve_data_path(task.demos)
+        if not Path(folder).exists():
+            raise DemoError(f"task.demos={task.demos}: demo folder not found ({folder}); give a folder of "
+                            "demonstration CSV files, a ROS 2 bag, a robomimic file or a LeRobot dataset "
+                            "(formats: data/README.md)")
+        if task.source == "franka":
+            from rmpcli.demos.formats import load_joint_demos
+
+            demos = load_joint_demos(Path(folder), task.format, topic=task.topic, split_gap=float(task.split_gap),
+                                     rate_hz=task.rate_hz, state_joints=task.state_joints, min_samples=min_samples)
+        else:
+            demos = load_demo_folder(folder, "point", min_samples=min_samples)
+        return demos, sorted({Path(d.source) for d in demos})  # files or bag folders (hashed as trees)
+    if task.source == "lasa":
+        if not task.shape:
+            raise ConfigError("task.shape is not set; e.g. task.shape=Sshape (rmp shapes lists them)")
+        demos = load_lasa(task.shape)
+        for d in demos:
+            if d.n_samples < min_samples:
+                raise DemoError(f"{d.source}: {d.n_samples} samples, fewer than preprocess.smooth_window")
+        return demos, []
+    raise ConfigError(f"task.source={task.source!r} needs task.demos=FOLDER of demonstration CSVs")
+
+
+def quality_report(data: dict, subs: list[str], units: str) -> Any:
+    """Per demo: samples recorded, duration (s) after static-segment removal, path length (task
+    unit), static samples removed at start/end, mean DTW per point to the nominal (the demo with
+    the least mean DTW) per subtask, and flags: ``dtw_outlier:<subtask>`` (mean DTW to the others
+    above median + 3 robust standard deviations, the select-nominal rule) and ``duration``
+    (outside 0.5–2 × the median)."""
+    import pandas as pd
+
+    from rmpcli.eval.curves import dtw_stats
+
+    names = [str(n) for n in data["demo_names"]]
+    dur = np.asarray(data["duration"], dtype=float)
+    rows: dict[str, list] = {"demo": names, "samples": [], "duration_s": dur.round(4).tolist(),
+                             f"path_length_{units}": np.asarray(data["path_length"]).round(6).tolist(),
+                             "static_removed_start": np.asarray(data["n_static_start"]).tolist(),
+                             "static_removed_end": np.asarray(data["n_static_end"]).tolist()}
+    flags: list[list[str]] = [[] for _ in names]
+    for s in subs:
+        sub = data["subtasks"][s]
+        paths = [sub["x"][a:b] for a, b in zip(sub["offsets"][:-1], sub["offsets"][1:], strict=True)]
+        if not rows["samples"]:
+            rows["samples"] = np.diff(sub["raw_offsets"]).tolist()
+        dmat, mean, outlier = dtw_stats(paths)
+        nom = int(np.argmin(mean))
+        rows[f"dtw_to_nominal_per_point_{s}"] = (dmat[nom] / np.array([len(p) for p in paths])).round(6).tolist()
+        for k in np.flatnonzero(outlier):
+            flags[int(k)].append(f"dtw_outlier:{s}")
+    med = float(np.median(dur))
+    for j, d in enumerate(dur):
+        if not 0.5 * med <= d <= 2.0 * med:
+            flags[j].append("duration")
+    rows["flags"] = [",".join(f) for f in flags]
+    return pd.DataFrame(rows)
+
+
+def quality_markdown(df: Any, units: str) -> str:
+    head = "| " + " | ".join(df.columns) + " |"
+    lines = ["# Demonstration quality", "",
+             f"Lengths in {units or 'the task unit'}; DTW per point = accumulated DTW to the nominal / samples "
+             "(the nominal has the least mean DTW to the others); flags: `dtw_outlier` (mean DTW to the others above "
+             "median + 3·1.4826·MAD), `duration` (outside 0.5–2 × the median).", "", head,
+             "|" + "---|" * len(df.columns)]
+    lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def _subtask_arrays(procs: list[Processed], raw_x: list[np.ndarray], raw: list[RawDemo], shifts: np.ndarray) -> dict:
+    """One subtask's arrays (layout in the module docstring); ``raw_x`` unshifted, (T_k, m) each."""
+    x, offsets = concat([q.x for q in procs])
+    rx, roff = concat([r - sh for r, sh in zip(raw_x, shifts, strict=True)])
+    return {
+        "x": x,
+        "v": np.concatenate([q.v for q in procs]),
+        "u": np.concatenate([q.u for q in procs]),
+        "t": np.concatenate([q.t for q in procs]),
+        "offsets": offsets,
+        "shift": shifts,
+        "raw_x": rx,
+        "raw_t": np.concatenate([d.t for d in raw]),
+        "raw_offsets": roff,
+        "path_length": np.array([np.linalg.norm(np.diff(q.x, axis=0), axis=1).sum() for q in procs]),
+    }
+
+
+def _log_derived(setting: Any, ths: list[tuple[float, float]], names: list[str], unit: str) -> None:
+    if setting == "auto":
+        log.info("preprocess: static_threshold=auto (per demo, %.1f %% / %.2f %% of its excursion from its first / "
+                 "last sample): start %s, end %s %s", AUTO_START * 100, AUTO_END * 100,
+                 ", ".join(f"{n} {a:.3g}" for n, (a, _) in zip(names, ths, strict=True)),
+                 ", ".join(f"{b:.3g}" for _, b in ths), unit)
+
+
+def point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
+    """Demonstrations recorded in the subtask space itself (LASA, user point CSVs)."""
+    p = cfg.preprocess
+    procs = [
+        preprocess_one(d.name, d.t, d.x, static_threshold=p.static_threshold, smooth_window=p.smooth_window,
+                       smooth_order=p.smooth_order, n_points=p.n_points)
+        for d in raw
+    ]
+    ths = [static_thresholds(d.x, p.static_threshold) for d in raw]
+    _log_derived(p.static_threshold, ths, [d.name for d in raw], str(cfg.task.units))
+    shifts = shift_to_origin(procs, p.goal_shift)
+    sub = _subtask_arrays(procs, [d.x for d in raw], raw, shifts)
+    length = sub["path_length"]
+    duration = np.array([q.duration for q in procs])
+    data = {
+        "subtasks": {SUBTASK: sub},
+        "demo_names": np.array([d.name for d in raw]),
+        "duration": duration,
+        "speed": length / duration,
+        "path_length": length,
+        "n_static_start": np.array([q.n_static_start for q in procs]),
+        "n_static_end": np.array([q.n_static_end for q in procs]),
+        "static_threshold": np.array(ths),  # (K, 2) start/end thresholds used, task units
+    }
+    attrs = {"task": cfg.task.name, "units": cfg.task.units, "subtasks": [SUBTASK], "dim": int(sub["x"].shape[1]),
+             "robot": cfg.robot.name, "sources": [d.source for d in raw]}
+    return data, attrs
+
+
+def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, dict, list[Path]]:
+    """Joint-space robot demonstrations -> each control point's subtask space, object frame.
+
+    Static removal, smoothing and resampling happen in joint space (one time base for every
+    subtask and the start configurations for simulation); forward kinematics maps the
+    resampled joints to each control point (base frame, m), the object frame's inverse maps
+    them into the object's frame, and each demo is shifted to end at the origin.
+    """
+
+    from rmpcli.demos.frames import measured_frame, to_object_frame, virtual_frame
+    from rmpcli.robots.panda import PandaModel
+
+    p, task = cfg.preprocess, cfg.task
+    if cfg.robot.name != "panda":
+        raise ConfigError(f"task {task.name} has joint-space demos: it needs robot=panda (got robot={cfg.robot.name})")
+    model = PandaModel.from_config(cfg.robot)
+    lower, upper = np.asarray(cfg.robot.lower), np.asarray(cfg.robot.upper)
+    names = list(task.control_points) if task.control_points else list(cfg.robot.control_points)
+    unknown = [n for n in names if n not in cfg.robot.control_points]
+    if unknown:
+        raise ConfigError(f"task.control_points: {unknown} not in robot.control_points "
+                          f"(valid: {', '.join(cfg.robot.control_points)})")
+    q_proc, q_raw, t_proc, n0s, n1s, durations, ths = [], [], [], [], [], [], []
+    for d in raw:
+        ths.append(static_thresholds(d.x, p.static_threshold))
+        check_within_limits(d, lower, upper, " rad (the robot's joint limits, robot.lower / robot.upper)")
+        t1, q1, n0, n1 = remove_static(d.t, d.x, p.static_threshold, d.source)
+        qs = smooth(q1, p.smooth_window, p.smooth_order, d.source)
+        tr, qr = resample(t1, qs, p.n_points)
+        q_proc.append(qr)
+        q_raw.append(d.x)
+        t_proc.append(tr)
+        n0s.append(n0)
+        n1s.append(n1)
+        durations.append(float(t1[-1]))
+    idx = [model.point_names.index(n) for n in names]
+
+    def fk(q: np.ndarray) -> np.ndarray:  # (T, 7) -> (T, C, 3) base frame, m
+        x, _, _ = model.forward(q)
+        return x[:, idx]
+
+    x_proc = [fk(q) for q in q_proc]
+    x_raw = [fk(q) for q in q_raw]
+    if task.object_frame == "virtual":
+        ends = np.stack([x[-1, names.index(task.frame_point)] for x in x_proc])
+        frames = np.repeat(virtual_frame(ends)[None], len(raw), axis=0)
+    elif task.object_frame == "measured":
+        measured = []
+        for d in raw:
+            f = Path(d.source)
+            pose_file = f.with_name(f.stem + "_poses_world.csv")
+            if not pose_file.is_file():
+                raise DemoError(f"{f}: task.object_frame=measured needs {pose_file.name} beside it")
+            poses = load_door_poses(pose_file)
+            measured.append(measured_frame(poses["T_world_base"][0], poses["T_world_handle"][0]))
+        frames = np.stack(measured)
+    else:
+        raise ConfigError(f"task.object_frame={task.object_frame!r}; use virtual or measured")
+    subs: dict = {}
+    spread: dict = {}
+    for c, name in enumerate(names):
+        procs = []
+        raws = []
+        for k, d in enumerate(raw):
+            y = to_object_frame(x_proc[k][:, c], frames[k])
+            v = velocities(t_proc[k], y)
+            procs.append(Processed(d.name, t_proc[k], y, v, unit_directions(v), n0s[k], n1s[k], durations[k]))
+            raws.append(to_object_frame(x_raw[k][:, c], frames[k]))
+        ends = np.stack([q.x[-1] for q in procs])
+        dist = np.linalg.norm(ends - ends.mean(0), axis=1)
+        spread[name] = float(dist.max())
+        if p.endpoint_tolerance is not None and spread[name] > p.endpoint_tolerance:
+            raise DemoError(
+                f"{name}: demonstrated end points in the object frame spread {spread[name]:.4g} m from their mean "
+                f"(per demo: {', '.join(f'{v:.3g}' for v in dist)}), more than preprocess.endpoint_tolerance="
+                f"{p.endpoint_tolerance:g}"
+            )
+        shifts = shift_to_origin(procs, p.goal_shift)
+        subs[name] = _subtask_arrays(procs, raws, raw, shifts)
+    lengths = subs[names[0]]["path_length"]  # the first control point's (the gripper by default)
+    qc, qoff = concat(q_proc)
+    rq, rqoff = concat(q_raw)
+    data = {
+        "subtasks": subs,
+        "demo_names": np.array([d.name for d in raw]),
+        "duration": np.array(durations),
+        "speed": lengths / np.array(durations),
+        "path_length": lengths,
+        "n_static_start": np.array(n0s),
+        "n_static_end": np.array(n1s),
+        "static_threshold": np.array(ths),  # (K, 2) start/end thresholds used, rad
+        "joints": {"q": qc, "offsets": qoff, "raw_q": rq, "raw_offsets": rqoff},
+        "T_base_object": frames,
+    }
+    _log_derived(p.static_threshold, ths, [d.name for d in raw], "rad")
+    attrs = {"task": task.name, "units": task.units, "subtasks": names, "dim": 3, "robot": cfg.robot.name,
+             "sources": [d.source for d in raw], "object_frame": task.object_frame,
+             "end_spread_m": spread}
+    return data, attrs, files + sorted(Path(d.source).with_name(Path(d.source).stem + "_poses_world.csv")
+                                      for d in raw if task.object_frame == "measured")
