@@ -94,9 +94,6 @@ def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None 
     if cfg_ is not None:
         typer.echo(to_yaml(cfg), nl=False)
         raise typer.Exit(0)
-    from rmpcli.stages.preflight import preflight
-
-    preflight(cfg)  # the rules across sections, before any stage runs
     return cfg
 
 
@@ -106,6 +103,9 @@ def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: boo
 
     _setup_logging(verbose, quiet)
     cfg = _config([*(overrides or []), *(["allow_stale=true"] if allow_stale else [])], run_dir, cfg_, config_dir)
+    from rmpcli.stages.preflight import preflight
+
+    preflight(cfg)  # the rules across sections, before the stage runs (rmp run: run_all checks them)
     out = run_stage(name, cfg, force=force)
     typer.echo(str(out))
 

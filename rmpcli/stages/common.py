@@ -31,7 +31,7 @@ def read_input(cfg: Any, stage: str) -> Artifact:
 
     path = stage_path(cfg, stage)
     art = read_artifact(path, STAGE_KIND[stage])
-    check_fresh(cfg, stage)
+    check_fresh(cfg, stage, art.provenance)
     task = art.attrs.get("task")
     if task is not None and task != cfg.task.name:
         raise ArtifactError(f"{path} was made for task {task!r}, but this run is task={cfg.task.name}; use a "

@@ -38,14 +38,16 @@ def _resolve(recorded: str, artifact: Path) -> tuple[Path, str | None]:
     return p, None
 
 
-def changed_inputs(artifact: Path, memo: dict[Path, str] | None = None) -> list[tuple[Path, str | None]]:
+def changed_inputs(artifact: Path, memo: dict[Path, str] | None = None,
+                   provenance: dict | None = None) -> list[tuple[Path, str | None]]:
     """The recorded inputs of ``artifact`` whose file on disk has another hash now:
-    ``[(path, producing stage or None)]``."""
+    ``[(path, producing stage or None)]``. ``provenance``: its record, if already read."""
     from rmpcli.io import read_provenance, sha256_file, sha256_tree
 
     memo = {} if memo is None else memo
     out = []
-    for recorded, digest in (read_provenance(artifact).get("inputs") or {}).items():
+    prov = read_provenance(artifact) if provenance is None else provenance
+    for recorded, digest in (prov.get("inputs") or {}).items():
         path, stage = _resolve(recorded, artifact)
         if not path.exists():
             continue
@@ -60,13 +62,13 @@ def changed_inputs(artifact: Path, memo: dict[Path, str] | None = None) -> list[
     return out
 
 
-def check_fresh(cfg: Any, stage: str, memo: dict[Path, str] | None = None) -> None:
+def check_fresh(cfg: Any, stage: str, provenance: dict | None = None) -> None:
     """Refuse the artifact of ``stage`` in this run folder, as an input, if it is stale
-    (unless ``allow_stale``)."""
+    (unless ``allow_stale``); ``provenance``: its record, if already read."""
     if bool(getattr(cfg, "allow_stale", False)):
         return
     path = stage_path(cfg, stage)
-    changed = changed_inputs(path, memo)
+    changed = changed_inputs(path, provenance=provenance)
     if changed:
         src, _ = changed[0]
         cmd = stage.replace("_", "-")
@@ -105,7 +107,7 @@ def rerun_reason(cfg: Any, stage: str, memo: dict[Path, str] | None = None) -> s
         return f"unreadable output ({exc})"
     if "config_yaml" not in prov:
         return "its output records no provenance"
-    changed = changed_inputs(path, memo)
+    changed = changed_inputs(path, memo, prov)
     if changed:
         return f"{changed[0][0]} changed since"
     names = BY_NAME[stage].depends
