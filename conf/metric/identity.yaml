@@ -5,4 +5,5 @@ eps: 0.001
 lr: 0.005
 weight_decay: 3.0e-5
 n_updates: 0
-loss: l2
+loss: direction
+criterion: l2

@@ -9,6 +9,7 @@ For each task (drawer_closing, door_reaching) and each variant, a run folder und
 - ``moved`` (door): the handle turns 10° and moves 5 cm at 30 % of the run, ``scenario=door_moved``;
 - ``gripper_only`` (ablation): one learned leaf on the gripper centre, ``tree=<task>_gripper``;
 - ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``;
+- ``path_loss``: the metric fine-tuned through rollouts (rmpcli/learn/path.py), ``metric.loss=path``;
 - ``seed_<k>`` (run-to-run variation): ``nominal`` refitted with ``seed=<k>`` (the potential's
   certificate search and the metric's initialisation and training follow the seed);
 - ``dynamics`` (``scenario=dynamics``), ``dynamics_perturbed`` (drawer, 20 perturbed starts),
@@ -43,6 +44,7 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
         "obstacle": (["scenario=drawer_obstacle"], "build_tree"),
         "gripper_only": (["tree=drawer_gripper"], "build_tree"),
         "identity_metric": (["metric=identity"], "fit_metric"),
+        "path_loss": (["metric.loss=path"], "fit_metric"),
         "dynamics": (["scenario=dynamics"], "simulate"),
         "dynamics_perturbed": (["scenario=dynamics", "simulate.starts=perturbed"], "simulate"),
         "dynamics_push": (["scenario=push"], "simulate"),
@@ -53,6 +55,7 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
         "moved": (["scenario=door_moved"], "simulate"),
         "gripper_only": (["tree=door_gripper"], "build_tree"),
         "identity_metric": (["metric=identity"], "fit_metric"),
+        "path_loss": (["metric.loss=path"], "fit_metric"),
         "dynamics": (["scenario=dynamics"], "simulate"),
         "dynamics_moved": (["scenario=[door_moved,dynamics]"], "simulate"),
     },

@@ -74,7 +74,8 @@ def _rmp_row(shape: str, run_dir: str, overrides: list[str]) -> tuple[dict, Any]
         "n_converged": agg["n_converged"], "n_rollouts": agg["n_rollouts"],
         "max_final": agg["max_final_distance"], "wall_s": wall,
         "fit_potential_s": pot["fit"]["x"]["solve_time_s"],
-        "fit_metric_s": met["fit"]["x"]["train_time_s"],
+        # the direction fit, plus the path fine-tune with metric.loss=path
+        "fit_metric_s": met["fit"]["x"]["train_time_s"] + met["fit"]["x"].get("path", {}).get("train_time_s", 0.0),
     }, cfg
 
 

@@ -43,6 +43,16 @@ class PotentialCfg:
 
 
 @dataclass
+class MetricPathCfg:
+    updates: int = 100  # Adam updates of the fine-tune
+    lr: float = 1e-3  # its learning rate
+    window: float = 0.25  # arc length of each window / the mean demo length
+    step: float = 0.015  # Euler step of the windows' rollouts / the mean demo length
+    starts_per_demo: int = 12  # windows per demonstration, evenly spaced along it
+    direction_weight: float = 0.01  # weight of the direction loss against the path error / the mean demo length
+
+
+@dataclass
 class MetricCfg:
     type: str = "cholesky_mlp"  # cholesky_mlp | identity
     hidden: list[int] = field(default_factory=lambda: [128, 64])  # hidden layer widths of the MLP
@@ -50,7 +60,9 @@ class MetricCfg:
     lr: float = 5e-3  # Adam learning rate
     weight_decay: float = 3e-5  # Adam weight decay
     n_updates: int = 1000  # optimizer steps
-    loss: str = "l2"  # l2 | smooth_l1: penalty on the direction error of eq. 8
+    loss: str = "direction"  # direction (eq. 8) | path (direction fit, then the path fine-tune: rmpcli/learn/path.py)
+    criterion: str = "l2"  # l2 | smooth_l1: penalty on the direction error of eq. 8
+    path: MetricPathCfg = field(default_factory=lambda: MetricPathCfg())  # the path fine-tune (metric.loss=path)
     max_angle_deg: float = 180.0  # deg: demo directions further than this from -grad Phi are dropped
 
 
@@ -236,7 +248,18 @@ def validate(cfg: Any) -> None:
     _need(m.lr > 0, "metric.lr", m.lr, "must be > 0")
     _need(m.weight_decay >= 0, "metric.weight_decay", m.weight_decay, "must be >= 0")
     _need(m.n_updates >= 0, "metric.n_updates", m.n_updates, "must be >= 0")
-    _need(m.loss in ("l2", "smooth_l1"), "metric.loss", m.loss, "use l2 or smooth_l1")
+    _need(m.loss in ("direction", "path"), "metric.loss", m.loss,
+          "use direction or path" + (f" (the direction penalty is now metric.criterion={m.loss})"
+                                     if m.loss in ("l2", "smooth_l1") else ""))
+    _need(m.criterion in ("l2", "smooth_l1"), "metric.criterion", m.criterion, "use l2 or smooth_l1")
+    mp = m.path
+    _need(mp.updates >= 0, "metric.path.updates", mp.updates, "must be >= 0")
+    _need(mp.lr > 0, "metric.path.lr", mp.lr, "must be > 0")
+    _need(0 < mp.step <= mp.window, "metric.path.step", mp.step,
+          f"must be > 0 and at most metric.path.window={mp.window:g} (fractions of the demo length)")
+    _need(mp.window <= 2, "metric.path.window", mp.window, "must be in (0, 2] (a fraction of the demo length)")
+    _need(mp.starts_per_demo >= 1, "metric.path.starts_per_demo", mp.starts_per_demo, "must be >= 1")
+    _need(mp.direction_weight >= 0, "metric.path.direction_weight", mp.direction_weight, "must be >= 0")
     _need(0 < m.max_angle_deg <= 180, "metric.max_angle_deg", m.max_angle_deg, "must be in (0, 180] degrees")
     _need(cfg.fit_metric.threads >= 1, "fit_metric.threads", cfg.fit_metric.threads, "must be >= 1")
     _need(cfg.threads >= 1, "threads", cfg.threads, "must be >= 1 (threads of torch and BLAS)")

@@ -22,6 +22,8 @@ module's torch forward pass and its ξ_M against finite differences.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,60 +149,71 @@ def fit_metric(
     lr: float = 5e-3,
     weight_decay: float = 3e-5,
     n_updates: int = 1000,
-    loss: str = "l2",
+    criterion: str = "l2",
     seed: int = 0,
     progress=None,
 ) -> MetricFit:
     """Fit M so that -M(x)⁻¹ ∇Φ(x) matches the unit directions u (eq. 8), full batch Adam.
 
     ``x`` (N, m) all demonstrations' points, ``u`` (N, m) unit directions, ``grad_phi`` (N, m)
-    the fitted potential's gradient there (precomputed: Φ is fixed during this fit).
+    the fitted potential's gradient there (precomputed: Φ is fixed during this fit);
+    ``criterion`` the penalty on the direction error (``l2`` or ``smooth_l1``).
     ``progress``: optional callable(step, loss) for a progress bar.
+    """
+    with flushed_denormals():
+        torch.manual_seed(seed)
+        shift = x.mean(axis=0)
+        scale = float(np.abs(x - shift).max()) or 1.0
+        model = CholeskyMetric(x.shape[1], hidden, eps, shift, scale)
+        objective = direction_objective(model, x, u, grad_phi, criterion)
+        opt = Adam(list(model.parameters()), lr=lr, weight_decay=weight_decay)
+        hist = np.empty(n_updates)
+        t0 = time.perf_counter()
+        for step in range(n_updates):
+            opt.zero_grad()
+            val = objective()
+            val.backward()
+            opt.step()
+            hist[step] = float(val.detach())
+            if progress is not None:
+                progress(step, hist[step])
+        dt = time.perf_counter() - t0
+    return MetricFit(model.eval(), hist, dt, float(hist[-1]) if n_updates else float("nan"), len(x))
 
-    Denormal floats are flushed to zero while training: weight decay drives the weights of dead
+
+@contextmanager
+def flushed_denormals() -> Iterator[None]:
+    """Denormal floats flushed to zero while training: weight decay drives the weights of dead
     ReLU units towards zero, and once they are subnormal each update ran 6-8x slower on x86
     (measured: 1.5 s -> 11 s per 500 updates after ~2000 updates). torch's default (keep
-    denormals) is set again afterwards.
-    """
+    denormals) is set again afterwards."""
     flushed = torch.set_flush_denormal(True)
     try:
-        return _train(x, u, grad_phi, hidden, eps, lr, weight_decay, n_updates, loss, seed, progress)
+        yield
     finally:
         if flushed:
             torch.set_flush_denormal(False)
 
 
-def _train(x: np.ndarray, u: np.ndarray, grad_phi: np.ndarray, hidden: tuple[int, ...], eps: float, lr: float,
-           weight_decay: float, n_updates: int, loss: str, seed: int, progress) -> MetricFit:
-    torch.manual_seed(seed)
-    shift = x.mean(axis=0)
-    scale = float(np.abs(x - shift).max()) or 1.0
-    model = CholeskyMetric(x.shape[1], hidden, eps, shift, scale)
+def direction_objective(model: CholeskyMetric, x: np.ndarray, u: np.ndarray, grad_phi: np.ndarray,
+                        criterion: str) -> Callable[[], torch.Tensor]:
+    """The direction loss of eq. (8) of ``model`` on the points ``x`` (N, m) with directions ``u``
+    and potential gradients ``grad_phi`` (N, m): a callable giving the scalar loss (dimensionless)."""
     xt = torch.as_tensor(x, dtype=torch.float32)
     ut = torch.as_tensor(u, dtype=torch.float32)
     gt = torch.as_tensor(grad_phi, dtype=torch.float32)
-    opt = Adam(list(model.parameters()), lr=lr, weight_decay=weight_decay)
-    if loss == "l2":
+    if criterion == "l2":
         def crit(p: torch.Tensor) -> torch.Tensor:
             return ((p - ut) ** 2).sum(-1).mean()
-    elif loss == "smooth_l1":
+    elif criterion == "smooth_l1":
         def crit(p: torch.Tensor) -> torch.Tensor:
             return nn.functional.smooth_l1_loss(p, ut, reduction="none", beta=0.1).sum(-1).mean()
     else:  # validated by the config layer; kept as a guard for API users
-        raise ValueError(f"unknown loss {loss!r}")
-    hist = np.empty(n_updates)
-    t0 = time.perf_counter()
-    for step in range(n_updates):
-        opt.zero_grad()
-        pred = -model.solve_raw(model.raw_outputs(xt), gt)
-        val = crit(pred)
-        val.backward()
-        opt.step()
-        hist[step] = float(val.detach())
-        if progress is not None:
-            progress(step, hist[step])
-    dt = time.perf_counter() - t0
-    return MetricFit(model.eval(), hist, dt, float(hist[-1]) if n_updates else float("nan"), len(x))
+        raise ValueError(f"unknown criterion {criterion!r}")
+
+    def objective() -> torch.Tensor:
+        return crit(-model.solve_raw(model.raw_outputs(xt), gt))
+    return objective
 
 
 class Adam:

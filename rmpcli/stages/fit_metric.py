@@ -2,8 +2,11 @@
 
 Layout (kind ``metric``): ``subtasks/s/layers/NN/{weight, bias}`` float32 (Linear layers in
 order), ``subtasks/s/shift`` (m,) and ``scale`` () input normalisation (subtask unit),
-``subtasks/s/loss_history`` (n_updates,). attrs ``architecture`` {s: {...}} (``type`` is
-``cholesky_mlp`` or ``identity``), ``fit`` {s: {train_time_s, final_loss, ...}},
+``subtasks/s/loss_history`` (n_updates,) the direction loss; with ``metric.loss=path`` also
+``subtasks/s/path_loss_history`` and ``path_error_history`` (metric.path.updates,), the latter the
+windows' mean distance to their demo (subtask unit; rmpcli/learn/path.py). attrs
+``architecture`` {s: {...}} (``type`` is ``cholesky_mlp`` or ``identity``), ``fit`` {s: {train_time_s,
+final_loss, ...}} (rmpcli/learn/training.py),
 ``certificate`` {s: {check: {value, limit, passed}}}: ``min_eigenvalue`` of M over a dense sample
 of the demos' box and a 10x larger one; ``energy_rate``: the largest dE/dt of system (1) along
 rollouts from sampled starts, relative to the dissipation (rmpcli/learn/certificate.py).
@@ -20,10 +23,10 @@ import torch
 from rmpcli.engine.metric import MetricPack
 from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
-from rmpcli.learn.metric import alignment_mask, certification_points, fit_metric, metric_to_arrays, min_eigenvalue
+from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
 from rmpcli.learn.stored import load_potential
-from rmpcli.progress import progress_bar
-from rmpcli.stages.common import log, new_artifact, read_input, stage_path, subtasks
+from rmpcli.learn.training import train_subtask
+from rmpcli.stages.common import new_artifact, read_input, stage_path, subtasks
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -49,20 +52,10 @@ def run(cfg: Any, force: bool = False) -> Path:
             data["subtasks"][s] = {"loss_history": np.zeros(0)}
             continue
         pot = load_potential(pot_art, s)
-        grad = pot.grad(x)
-        keep = alignment_mask(grad, np.asarray(u), float(mc.max_angle_deg))
-        if not keep.any():
-            raise FitError(f"fit-metric[{s}]: metric.max_angle_deg={mc.max_angle_deg:g} leaves none of the "
-                           f"{len(keep)} training points; use a larger angle (90 drops only the unfittable ones)")
-        if not keep.all():
-            log.info("fit-metric[%s]: %d of %d points are %g° or more from -∇Φ; left out of the loss",
-                     s, int((~keep).sum()), len(keep), mc.max_angle_deg)
-        with progress_bar(f"fit-metric [{s}]", mc.n_updates) as advance:
-            fit = fit_metric(x[keep], u[keep], grad[keep], hidden=tuple(mc.hidden), eps=mc.eps, lr=mc.lr,
-                             weight_decay=mc.weight_decay, n_updates=mc.n_updates, loss=mc.loss,
-                             seed=int(cfg.seed), progress=lambda i, _loss: advance(i + 1))
-        arrays = metric_to_arrays(fit.model)
-        arch[s] = fit.model.architecture()
+        model_t, fits[s], histories = train_subtask(s, x, u, np.asarray(sub["offsets"]), pot, mc, int(cfg.seed),
+                                                    str(demos.attrs["units"]))
+        arrays = metric_to_arrays(model_t)
+        arch[s] = model_t.architecture()
         # certificate on the model as stored (float32 weights evaluated in float64)
         model = MetricPack.from_arrays(arch[s], arrays)
         lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
@@ -70,17 +63,7 @@ def run(cfg: Any, force: bool = False) -> Path:
                     "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x)}
         if not lam > 0:
             raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
-        if not np.isfinite(fit.final_loss):
-            raise FitError(f"fit-metric[{s}]: training diverged (loss {fit.final_loss}); lower metric.lr")
-        fits[s] = {"train_time_s": fit.train_time_s, "final_loss": fit.final_loss,
-                   "initial_loss": float(fit.loss_history[0]) if len(fit.loss_history) else None,
-                   "n_points": fit.n_points, "n_updates": mc.n_updates, "lr": mc.lr,
-                   "weight_decay": mc.weight_decay, "loss": mc.loss, "max_angle_deg": float(mc.max_angle_deg),
-                   "n_left_out": int((~keep).sum())}
-        data["subtasks"][s] = {**arrays, "loss_history": fit.loss_history}
-        log.info("fit-metric[%s]: loss (metric.loss=%s, dimensionless) %.4f -> %.4f in %.2f s", s,
-                 mc.loss, fits[s]["initial_loss"] or 0, fit.final_loss,
-                 fit.train_time_s)
+        data["subtasks"][s] = {**arrays, **histories}
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "architecture": arch, "fit": fits,
              "certificate": certs}
     write_artifact(out, new_artifact("metric", cfg, [src, psrc], attrs, data), force=force)

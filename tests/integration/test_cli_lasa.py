@@ -234,3 +234,24 @@ def test_fit_metric_leaves_out_points_too_far_from_the_gradient(smoke_run: Path,
     last = [ln for ln in res.stderr.splitlines() if ln.strip()][-1]
     assert res.returncode != 0 and "metric.max_angle_deg=1e-09 leaves none" in last and "Traceback" not in res.stderr
     assert (run / STAGE_FILES[3]).read_bytes() == before  # the earlier artifact is untouched
+
+
+def test_fit_metric_with_the_path_loss_records_the_fine_tune(smoke_run: Path, tmp_path: Path):
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    res = rmp("fit-metric", "profile=smoke", "metric.loss=path", "metric.path.updates=8", "--run-dir", str(run),
+              "--force")
+    assert res.returncode == 0, res.stderr
+    art = read_artifact(run / STAGE_FILES[3], "metric")
+    fit, sub = art.attrs["fit"]["x"], art.data["subtasks"]["x"]
+    assert fit["loss"] == "path" and fit["path"]["updates"] == 8
+    assert sub["path_error_history"].shape == (8,) and np.isfinite(sub["path_loss_history"]).all()
+    assert fit["path"]["final_path_error"] == pytest.approx(float(sub["path_error_history"][-1]))
+    assert art.attrs["certificate"]["x"]["min_eigenvalue"]["passed"]
+    # the direction fit before it is the default run's, bit for bit (same seed, same updates)
+    ref = read_artifact(smoke_run / STAGE_FILES[3], "metric").data["subtasks"]["x"]
+    np.testing.assert_array_equal(sub["loss_history"], ref["loss_history"])
+    assert not np.array_equal(sub["layers"]["00"]["weight"], ref["layers"]["00"]["weight"])  # then fine-tuned
+    # the old spelling of the direction penalty is refused with the new key named
+    msg = _user_error(rmp("fit-metric", "profile=smoke", "metric.loss=l2", "--run-dir", str(run), "--force"))
+    assert "metric.loss" in msg and "metric.criterion=l2" in msg
