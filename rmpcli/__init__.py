@@ -5,7 +5,9 @@ from Human Demonstrations* (CoRL 2019). Heavy modules (torch, numba, cvxpy, pybu
 imported lazily so that ``rmp --help`` stays fast.
 """
 
-__version__ = "0.1.0"
+from rmpcli._version import __version__
+
+__all__ = ["__version__", "load_policy"]
 
 
 def load_policy(path):

@@ -40,7 +40,7 @@ CFG = typer.Option(None, "--cfg", metavar="job", help="print the composed config
 
 class StageCommand(TyperCommand):
     """A command whose ``--help`` ends with the config keys it reads: their defaults (the default
-    task's) and units, generated from the schema (:mod:`rmpcli.config.keys`)."""
+    task's) and units, generated from the schema (:mod:`rmpcli.stages.keys`)."""
 
     def format_help(self, ctx, formatter):
         for p in self.get_params(ctx):  # flags take no value: show no type
@@ -50,7 +50,7 @@ class StageCommand(TyperCommand):
         from rich.console import Console
         from rich.table import Table
 
-        from rmpcli.config.keys import stage_keys
+        from rmpcli.stages.keys import stage_keys
 
         stage = (self.name or "").replace("-", "_")
         table = Table(title=f"config keys of rmp {self.name} (defaults of the default task; a task's own: "

@@ -80,7 +80,7 @@ def run_loop_bench(policy_path=None, *, duration_s: float = 60.0, rate_hz: float
     from its first demonstration start (or the Panda's ready pose)."""
     import platform
 
-    from rmpcli.bench.perf import cpu_model
+    from rmpcli.bench.markdown import cpu_model
     from rmpcli.bench.synthetic import READY_Q, synthetic_policy
 
     if policy_path is not None:

@@ -1,4 +1,5 @@
-"""Benchmark reports on disk: generated Markdown with a hand-written tail that survives reruns."""
+"""Benchmark reports on disk: generated Markdown with a hand-written tail that survives reruns, and the
+machine facts the reports print."""
 
 from __future__ import annotations
 
@@ -12,3 +13,14 @@ def write_keeping_notes(out_md: Path, generated: str) -> None:
     old = out_md.read_text() if out_md.is_file() else ""
     tail = old[old.index(NOTES_MARKER):] if NOTES_MARKER in old else ""
     out_md.write_text(generated.rstrip("\n") + "\n\n" + tail if tail else generated)
+
+
+def cpu_model() -> str | None:
+    """The CPU's model name from /proc/cpuinfo (Linux), else None."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None

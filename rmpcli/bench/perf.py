@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rmpcli.bench.markdown import cpu_model
+
 
 def _states(model, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = model.lower, model.upper
@@ -196,17 +198,6 @@ def _version(mod: str) -> str | None:
         return __import__(mod).__version__
     except ImportError:
         return None
-
-
-def cpu_model() -> str | None:
-    """The CPU's model name from /proc/cpuinfo (Linux), else None."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return None
 
 
 def markdown(result: dict) -> str:

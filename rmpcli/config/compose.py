@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from rmpcli.errors import ConfigError
+from rmpcli.inputs import plain, resolve_data_path  # noqa: F401  (re-exported: the config API)
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -148,14 +149,3 @@ def to_yaml(cfg: Any) -> str:
     return OmegaConf.to_yaml(cfg, resolve=True)
 
 
-def resolve_data_path(path: str) -> Path:
-    """A path as given, else relative to the project checkout (``data/...`` works anywhere)."""
-    p = Path(path)
-    return p if p.exists() or p.is_absolute() else (REPO_ROOT / p if (REPO_ROOT / p).exists() else p)
-
-
-def plain(x: Any) -> Any:
-    """An OmegaConf node as plain Python dicts and lists (resolved); anything else as it is."""
-    from omegaconf import DictConfig, ListConfig, OmegaConf
-
-    return OmegaConf.to_container(x, resolve=True) if isinstance(x, (DictConfig, ListConfig)) else x

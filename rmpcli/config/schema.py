@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rmpcli.errors import ConfigError
+from rmpcli.inputs import has_display
 
 
 @dataclass
@@ -184,14 +185,6 @@ class RootCfg:
 
 
 SOLVERS = ("CLARABEL", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP")
-
-
-def has_display() -> bool:
-    """Whether a GUI window can open: an X11 or Wayland display is set (PyBullet's GUI waits forever
-    for an X server otherwise)."""
-    import os
-
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def _need(cond: bool, key: str, value: Any, valid: str) -> None:

@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from rmpcli.demos.loaders import RawDemo, _check_time, _require_samples
+from rmpcli.demos.csvtable import check_time, require_samples
+from rmpcli.demos.raw import RawDemo
 from rmpcli.errors import DemoError
 
 FORMATS = ("auto", "csv", "rosbag", "robomimic", "lerobot")
@@ -65,11 +66,11 @@ def detect_format(path: Path) -> str:
 
 def _demo(name: str, source: str, t: np.ndarray, q: np.ndarray, fingers: np.ndarray | None,
           min_samples: int, where: str) -> RawDemo:
-    _require_samples(where, len(t), min_samples)
+    require_samples(where, len(t), min_samples)
     if not (np.isfinite(q).all()):
         i = int(np.flatnonzero(~np.isfinite(q).all(1))[0])
         raise DemoError(f"{where}: sample {i} has a NaN or infinite joint angle")
-    tz = _check_time(where, np.asarray(t, dtype=np.float64), None)
+    tz = check_time(where, np.asarray(t, dtype=np.float64), None)
     f = np.full((len(t), 2), np.nan) if fingers is None else np.asarray(fingers, dtype=np.float64)
     return RawDemo(name=name, t=tz, x=np.asarray(q, dtype=np.float64), columns=[f"q{i}" for i in range(1, 8)],
                    source=source, extra={"fingers": f,

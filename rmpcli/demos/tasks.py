@@ -45,7 +45,7 @@ def load_raw(cfg: Any) -> tuple[list[RawDemo], list[Path]]:
     task = cfg.task
     min_samples = max(int(cfg.preprocess.smooth_window), 2)
     if task.demos:
-        from rmpcli.config.compose import resolve_data_path
+        from rmpcli.inputs import resolve_data_path
 
         folder = resolve_data_path(task.demos)
         if not Path(folder).exists():

@@ -1,7 +1,7 @@
 """Artifact I/O: HDF5 stage outputs, provenance records and atomic text/JSON writes.
 
-Only :mod:`rmpcli.io.artifacts` touches h5py (imported on first read/write). The file
-layout is documented in ``docs/artifacts.md``.
+Only :mod:`rmpcli.io.artifacts` (reading) and :mod:`rmpcli.io.h5write` (writing) touch h5py
+(imported on first read/write). The file layout is documented in ``docs/artifacts.md``.
 """
 
 from rmpcli.io.artifacts import (
@@ -13,10 +13,10 @@ from rmpcli.io.artifacts import (
     ensure_outputs_free,
     read_artifact,
     read_provenance,
-    write_artifact,
     write_json_atomic,
     write_text_atomic,
 )
+from rmpcli.io.h5write import write_artifact
 from rmpcli.io.provenance import git_commit, make_provenance, sha256_file, sha256_tree
 
 __all__ = [

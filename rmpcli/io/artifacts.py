@@ -1,6 +1,7 @@
-"""Reading and writing pipeline artifacts (one HDF5 file per stage output).
+"""Pipeline artifacts (one HDF5 file per stage output): the :class:`Artifact` type, the schema
+versions, and reading (writing: :mod:`rmpcli.io.h5write`).
 
-This is the only module of rmpcli that touches h5py (imported lazily, so that importing
+These two are the only modules of rmpcli that touch h5py (imported lazily, so that importing
 ``rmpcli.io`` stays cheap). The on-disk layout is documented in ``docs/artifacts.md``:
 
 * root attributes ``kind`` (str), ``schema_version`` (int64), ``rmpcli_version`` (str) and
@@ -29,12 +30,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rmpcli import __version__
 from rmpcli.errors import ArtifactError, RmpError
 from rmpcli.io.atomic import (  # noqa: F401  (re-exported: rmpcli.io's API)
-    atomic_write,
     ensure_outputs_free,
-    refuse_existing,
     write_json_atomic,
     write_text_atomic,
 )
@@ -50,7 +48,6 @@ __all__ = [
     "array_digest",
     "ensure_outputs_free",
     "read_artifact",
-    "write_artifact",
     "write_json_atomic",
     "write_text_atomic",
 ]
@@ -133,165 +130,6 @@ def _open_h5(path: Path, mode: str) -> h5py.File:
         return h5py.File(path, mode, locking=False, track_order=True if mode == "w" else None)
     except TypeError:  # pragma: no cover - h5py/HDF5 without the locking option
         return h5py.File(path, mode, track_order=True if mode == "w" else None)
-
-
-# ------------------------------------------------------------------- validation helpers
-
-
-def _check_key(key: object, where: str) -> str:
-    if not isinstance(key, str):
-        raise ArtifactError(f"{where}: keys must be str, got {type(key).__name__} {key!r}")
-    if not key or "/" in key or key in (".", "..") or "\0" in key:
-        raise ArtifactError(f"{where}: invalid key {key!r} (non-empty, no '/', not '.' or '..')")
-    return key
-
-
-def _check_str(value: str, where: str) -> str:
-    if "\0" in value:
-        raise ArtifactError(f"{where}: strings cannot contain NUL characters (HDF5 limitation)")
-    try:
-        value.encode("utf-8")
-    except UnicodeEncodeError as exc:
-        raise ArtifactError(f"{where}: string is not encodable as UTF-8 ({exc.reason})") from None
-    return value
-
-
-def _normalize_data(value: Any, where: str) -> Any:
-    """Validate a data tree and return it with scalars turned into 0-d arrays.
-
-    Runs before any file is touched, so an unsupported value never leaves debris behind."""
-    if isinstance(value, Mapping):
-        out: dict[str, Any] = {}
-        for k, v in value.items():
-            key = _check_key(k, where)
-            out[key] = _normalize_data(v, f"{where}/{key}")
-        return out
-    if isinstance(value, str):
-        return _check_str(str(value), where)
-    if isinstance(value, (bool, int, float, complex, np.generic)):
-        value = np.asarray(value)
-    if not isinstance(value, np.ndarray):
-        raise ArtifactError(
-            f"{where}: unsupported value of type {type(value).__name__} "
-            "(expected numpy array, str, bool/int/float scalar or dict; convert lists with np.asarray)"
-        )
-    if isinstance(value, np.ma.MaskedArray):
-        raise ArtifactError(f"{where}: masked arrays cannot be stored; store data and mask as two arrays")
-    if type(value) is not np.ndarray:  # np.matrix, np.memmap, ...: plain array of the same values
-        value = np.asarray(value)
-    if value.dtype.kind == "O":
-        raise ArtifactError(
-            f"{where}: object arrays (dtype=object) cannot be stored; use a numeric or str array"
-        )
-    if value.dtype.kind not in _STORABLE_KINDS or value.dtype.fields is not None:
-        raise ArtifactError(f"{where}: arrays of dtype {value.dtype} cannot be stored")
-    if value.dtype.kind == "U":
-        for s in value.ravel().tolist():
-            _check_str(s, where)
-    return value
-
-
-def _jsonable(obj: Any) -> Any:
-    """``json.dumps`` default hook: numpy scalars/arrays and paths -> Python values."""
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"object of type {type(obj).__name__} is not JSON serialisable")
-
-
-def _dumps(obj: Any, where: str) -> str:
-    try:
-        return json.dumps(obj, default=_jsonable, ensure_ascii=False)
-    except (TypeError, ValueError) as exc:
-        raise ArtifactError(f"{where} is not JSON-serialisable: {exc}") from None
-
-
-def _encode_provenance(prov: Mapping[str, Any]) -> list[tuple[str, str, str]]:
-    """``[(key, text, encoding)]`` for the ``/provenance`` group."""
-    if not isinstance(prov, Mapping):
-        raise ArtifactError(f"provenance must be a dict, got {type(prov).__name__}")
-    out = []
-    for k, v in prov.items():
-        key = _check_key(k, "provenance")
-        if key in _TEXT_PROVENANCE_KEYS:
-            if not isinstance(v, str):
-                raise ArtifactError(f"provenance/{key} must be a str, got {type(v).__name__}")
-            out.append((key, _check_str(v, f"provenance/{key}"), "text"))
-        else:
-            out.append((key, _check_str(_dumps(v, f"provenance/{key}"), f"provenance/{key}"), "json"))
-    return out
-
-
-# ------------------------------------------------------------------------------ writing
-
-
-def _write_dataset(group: h5py.Group, name: str, value: np.ndarray | str) -> None:
-    """Create one dataset (contiguous, uncompressed, no timestamps)."""
-    h5py = _h5py()
-    if isinstance(value, str):
-        group.create_dataset(name, data=value, dtype=h5py.string_dtype("utf-8"), track_times=False)
-    elif value.dtype.kind == "U":
-        ds = group.create_dataset(
-            name, data=value.astype(object), dtype=h5py.string_dtype("utf-8"), track_times=False
-        )
-        ds.attrs[_U_DTYPE_ATTR] = value.dtype.str
-    else:
-        group.create_dataset(name, data=value, track_times=False)
-
-
-def _write_tree(group: h5py.Group, tree: Mapping[str, Any], where: str) -> None:
-    for key, value in tree.items():
-        if isinstance(value, Mapping):
-            _write_tree(group.create_group(key, track_order=True), value, f"{where}/{key}")
-        else:
-            try:
-                _write_dataset(group, key, value)
-            except (TypeError, ValueError) as exc:  # h5py refuses the dtype / value
-                raise ArtifactError(f"{where}/{key}: cannot be stored in HDF5 ({exc})") from None
-
-
-def write_artifact(path: Path, art: Artifact, *, force: bool = False) -> Path:
-    """Write ``art`` to ``path`` (one HDF5 file) atomically and return ``path``.
-
-    Raises :class:`OutputExistsError` if ``path`` exists and ``force`` is false, and
-    :class:`ArtifactError` for unsupported values (object arrays, lists, datetimes, NUL in
-    strings, ...) before anything is written. Any failure leaves an existing ``path``
-    byte-identical and removes the temp file. After a successful write, temp files left by
-    dead writers of the same path are removed. Files are byte-identical for identical
-    ``Artifact`` contents (no HDF5 timestamps).
-    """
-    path = Path(path)
-    if art.kind not in SCHEMA_VERSION:
-        raise ValueError(f"unknown artifact kind {art.kind!r}; known: {', '.join(SCHEMA_VERSION)}")
-    if isinstance(art.schema_version, bool) or not isinstance(art.schema_version, (int, np.integer)):
-        raise ValueError(f"schema_version must be an int, got {art.schema_version!r}")
-    if int(art.schema_version) < 1:
-        raise ValueError(f"schema_version must be >= 1, got {art.schema_version}")
-    refuse_existing(path, force)  # cheap check before validating big trees
-    attrs_json = _dumps(dict(art.attrs), "attrs")
-    prov = _encode_provenance(art.provenance)
-    if not isinstance(art.data, Mapping):
-        raise ArtifactError(f"data must be a dict, got {type(art.data).__name__}")
-    data = _normalize_data(art.data, "data")
-
-    def write(tmp: Path) -> None:
-        h5py = _h5py()
-        with _open_h5(tmp, "w") as f:
-            f.attrs["kind"] = art.kind
-            f.attrs["schema_version"] = np.int64(art.schema_version)
-            f.attrs["rmpcli_version"] = __version__
-            f.attrs["attrs_json"] = attrs_json
-            pg = f.create_group("provenance", track_order=True)
-            for key, text, encoding in prov:
-                ds = pg.create_dataset(key, data=text, dtype=h5py.string_dtype("utf-8"), track_times=False)
-                ds.attrs["encoding"] = encoding
-            _write_tree(f.create_group("data", track_order=True), data, "data")
-            f.flush()
-
-    return atomic_write(path, force, write)
 
 
 # ------------------------------------------------------------------------------ reading

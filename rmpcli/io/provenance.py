@@ -19,7 +19,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from rmpcli import __version__
+from rmpcli._version import __version__
 from rmpcli.errors import ArtifactError
 
 __all__ = ["git_commit", "make_provenance", "sha256_file", "sha256_tree"]
@@ -99,9 +99,7 @@ def git_commit() -> str:
     that lives inside some unrelated repository), or ``HEAD`` has no commit yet. Never raises.
     """
     try:
-        import rmpcli
-
-        pkg_dir = Path(rmpcli.__file__).resolve().parent
+        pkg_dir = Path(__file__).resolve().parents[1]  # the rmpcli package folder
         head = _run_git(["rev-parse", "--verify", "--quiet", "HEAD"], pkg_dir, timeout=5)
         if head is None or head.returncode != 0:
             return "unknown"

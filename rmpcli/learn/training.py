@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from rmpcli.config.compose import plain
 from rmpcli.errors import FitError
+from rmpcli.inputs import plain
 from rmpcli.learn.metric import CholeskyMetric, alignment_mask, direction_objective, fit_metric
 from rmpcli.learn.path import PathSettings, fine_tune
 from rmpcli.progress import progress_bar

@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from rmpcli.config.checks import mapping_with, number
 from rmpcli.errors import ConfigError
+from rmpcli.inputs import mapping_with, number
 
 FIELDS = ("fixed", "moving", "type", "axis", "mass", "friction", "damping", "opening", "max_opening",
           "closed_tolerance")

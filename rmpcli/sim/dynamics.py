@@ -43,8 +43,8 @@ from typing import Any
 
 import numpy as np
 
-from rmpcli.config.checks import mapping_with, number
 from rmpcli.errors import ConfigError
+from rmpcli.inputs import mapping_with, number
 from rmpcli.robots.panda_dynamics import TORQUE_LIMIT
 from rmpcli.sim.robot import Event, RobotRollout, _event_step
 

@@ -220,8 +220,8 @@ class Scene:
 
         self._pb = pb
         if gui:
-            from rmpcli.config.schema import has_display
             from rmpcli.errors import ConfigError
+            from rmpcli.inputs import has_display
 
             if not has_display():
                 raise ConfigError("simulate.gui=true: a PyBullet window needs a display and DISPLAY is not set "

@@ -11,14 +11,9 @@ import numpy as np
 from rmpcli.config.compose import to_yaml
 from rmpcli.io import SCHEMA_VERSION, Artifact, make_provenance
 from rmpcli.io.ragged import concat, split  # noqa: F401  (the stages' ragged arrays)
-from rmpcli.stages.table import STAGE_FILES, STAGE_KIND  # noqa: F401  (views of the stage table)
+from rmpcli.stages.table import STAGE_FILES, STAGE_KIND, stage_path  # noqa: F401  (views of the stage table)
 
 log = logging.getLogger("rmpcli")
-
-
-def stage_path(cfg: Any, stage: str) -> Path:
-    sub, name = STAGE_FILES[stage]
-    return Path(cfg.run_dir) / sub / name
 
 
 def read_input(cfg: Any, stage: str) -> Artifact:

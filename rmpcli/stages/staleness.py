@@ -18,8 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from rmpcli.errors import ArtifactError, RmpError
-from rmpcli.stages.common import stage_path
-from rmpcli.stages.table import BY_NAME, STAGE_FILES
+from rmpcli.stages.table import BY_NAME, STAGE_FILES, stage_path
 
 _BY_FILE = {f"{sub}/{name}": stage for stage, (sub, name) in STAGE_FILES.items()}
 

@@ -70,6 +70,12 @@ STAGE_FILES: dict[str, tuple[str, str]] = {s.name: (s.folder, s.file) for s in S
 STAGE_KIND: dict[str, str] = {s.name: s.kind for s in STAGES if s.kind is not None}
 
 
+def stage_path(cfg: Any, stage: str) -> Path:
+    """The file ``stage`` writes in ``cfg.run_dir``."""
+    sub, name = STAGE_FILES[stage]
+    return Path(cfg.run_dir) / sub / name
+
+
 def stages_for(robot: str) -> tuple[Stage, ...]:
     """The stages ``rmp run`` runs for a robot (build-tree only for robot=panda)."""
     return tuple(s for s in STAGES if robot == "panda" or not s.robot_only)

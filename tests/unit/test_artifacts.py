@@ -24,6 +24,7 @@ from hypothesis.extra import numpy as hnp
 import rmpcli
 import rmpcli.io.artifacts as artifacts_mod
 import rmpcli.io.atomic as atomic_mod
+import rmpcli.io.h5write as h5write_mod
 import rmpcli.io.provenance as provenance_mod
 from rmpcli.errors import ArtifactError, OutputExistsError, RmpError
 from rmpcli.io import (
@@ -250,14 +251,14 @@ def test_non_force_never_clobbers_a_file_created_meanwhile(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     p = tmp_path / "a.h5"
-    real = artifacts_mod._write_tree
+    real = h5write_mod._write_tree
 
     def racing(group, tree, where):
         real(group, tree, where)
         if where == "data":
             p.write_bytes(b"someone else")
 
-    monkeypatch.setattr(artifacts_mod, "_write_tree", racing)
+    monkeypatch.setattr(h5write_mod, "_write_tree", racing)
     with pytest.raises(OutputExistsError):
         write_artifact(p, _artifact())
     assert p.read_bytes() == b"someone else"
@@ -325,7 +326,7 @@ def test_failure_mid_write_leaves_old_file(tmp_path: Path, monkeypatch: pytest.M
     p = tmp_path / "a.h5"
     write_artifact(p, _artifact())
     before = p.read_bytes()
-    real = artifacts_mod._write_dataset
+    real = h5write_mod._write_dataset
     calls = {"n": 0}
 
     def flaky(group, name, value):
@@ -334,7 +335,7 @@ def test_failure_mid_write_leaves_old_file(tmp_path: Path, monkeypatch: pytest.M
             raise RuntimeError("disk on fire")
         real(group, name, value)
 
-    monkeypatch.setattr(artifacts_mod, "_write_dataset", flaky)
+    monkeypatch.setattr(h5write_mod, "_write_dataset", flaky)
     with pytest.raises(RuntimeError, match="disk on fire"):
         write_artifact(p, _artifact(data={f"d{i}": np.full(10, i) for i in range(10)}), force=True)
     assert calls["n"] == 5

@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 from rmpcli.cli import app
 from rmpcli.config.compose import compose
-from rmpcli.config.keys import STAGE_SECTIONS, field_docs, stage_keys
 from rmpcli.config.schema import RootCfg
+from rmpcli.stages.keys import STAGE_SECTIONS, field_docs, stage_keys
 
 runner = CliRunner()
 

@@ -9,8 +9,8 @@ from pathlib import Path
 from typer.main import get_command
 
 from rmpcli.cli import app
-from rmpcli.config.keys import STAGE_SECTIONS
 from rmpcli.io import KIND_PRODUCER, SCHEMA_VERSION
+from rmpcli.stages.keys import STAGE_SECTIONS
 from rmpcli.stages.table import STAGES
 
 STAGE_DIR = Path(__file__).resolve().parents[2] / "rmpcli" / "stages"
