@@ -124,9 +124,7 @@ def gmr_rollouts(
     if int(n_components) < 1:
         raise RmpError(f"n_components = {n_components!r} is not valid; expected an integer >= 1")
 
-    X = np.concatenate([np.hstack([p, np.gradient(p, t, axis=0)]) for p, t in zip(pos, ts, strict=True)])
-    gmm = gmr.GMM(n_components=int(n_components), random_state=seed).from_samples(X)
-    policy = _conditional_mean(gmm.priors, gmm.means, gmm.covariances)
+    policy = _fit_gmr(gmr, pos, ts, n_components, seed)
 
     dt = np.array([(t[-1] - t[0]) / (t.shape[0] - 1) for t in ts])[:, None]  # (K, 1) s
     steps = [_n_steps(t, horizon_factor) for t in ts]
@@ -141,6 +139,28 @@ def gmr_rollouts(
         x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         traj[s] = x
     return [traj[: steps[k] + 1, k].copy() for k in range(len(pos))]
+
+
+def _fit_gmr(gmr: ModuleType, pos: list[np.ndarray], ts: list[np.ndarray], n_components: int, seed: int):
+    X = np.concatenate([np.hstack([p, np.gradient(p, t, axis=0)]) for p, t in zip(pos, ts, strict=True)])
+    gmm = gmr.GMM(n_components=int(n_components), random_state=seed).from_samples(X)
+    return _conditional_mean(gmm.priors, gmm.means, gmm.covariances)
+
+
+def gmr_policy(demos_pos: Sequence[np.ndarray], demos_t: Sequence[np.ndarray], n_components: int = 8,
+               seed: int = 0):
+    """The fitted GMR policy of :func:`gmr_rollouts` (same fit, same seed): a callable (B, d) mm ->
+    E[ẋ | x] (B, d) mm/s."""
+    pos, ts = _check_demos(demos_pos, demos_t)
+    return _fit_gmr(_require("gmr"), pos, ts, n_components, seed)
+
+
+def velocity_rmse(policy, demos_pos: Sequence[np.ndarray], demos_t: Sequence[np.ndarray]) -> float:
+    """The community's velocity error of a first-order policy: √(mean over every demo sample of
+    ‖policy(x) − ẋ‖²), ẋ by ``np.gradient`` over the demo's times (unit/s)."""
+    pos, ts = _check_demos(demos_pos, demos_t)
+    err = [policy(p) - np.gradient(p, t, axis=0) for p, t in zip(pos, ts, strict=True)]
+    return float(np.sqrt(np.mean(np.concatenate([(e * e).sum(1) for e in err]))))
 
 
 def _conditional_mean(priors: np.ndarray, means: np.ndarray, covs: np.ndarray):

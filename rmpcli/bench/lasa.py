@@ -32,7 +32,7 @@ from rmpcli.stages.pipeline import run_all
 def _baseline_rows(shape: str, tol: float, n: int) -> dict:
     from functools import partial
 
-    from rmpcli.bench.baselines import dmp_rollouts, gmr_rollouts
+    from rmpcli.bench.baselines import dmp_rollouts, gmr_policy, gmr_rollouts, velocity_rmse
 
     # ridge on the DMP weight fit: the library default (0) gives |w| ~ 1e6 on LASA (mm) and the
     # rollout overshoots the goal by tens of mm after the execution time; 1e-4 was the best
@@ -48,9 +48,12 @@ def _baseline_rows(shape: str, tol: float, n: int) -> dict:
         paths = fn(pos, ts)
         dt = time.perf_counter() - t0
         cmps = [compare_paths(p, d, n=n) for p, d in zip(paths, pos, strict=True)]
+        # over the demo's duration T: the first fifth of each 5T rollout (S = round(5 × steps over T))
+        over_t = [compare_paths(p[: (len(p) - 1) // 5 + 1], d, n=n)["dtw"] for p, d in zip(paths, pos, strict=True)]
         finals = [float(np.linalg.norm(p[-1])) for p in paths]
         out[name] = {
             "dtw": float(np.mean([c["dtw"] for c in cmps])),
+            "dtw_T": float(np.mean(over_t)),
             "frechet": float(np.mean([c["frechet"] for c in cmps])),
             "swept_area": float(np.mean([c["swept_area"] for c in cmps])),
             "n_converged": int(sum(f < tol for f in finals)),
@@ -58,7 +61,41 @@ def _baseline_rows(shape: str, tol: float, n: int) -> dict:
             "max_final": float(max(finals)),
             "time_s": dt,
         }
+    # a velocity field exists for GMR only (the DMP is driven by time, not by the state)
+    out["gmr"]["vel_rmse"] = velocity_rmse(gmr_policy(pos, ts), pos, ts)
     return out
+
+
+def _rmp_extra(cfg: Any, n: int) -> dict:
+    """rmp's DTW over each demo's duration T (the rollout cut at T, against the demo) and its
+    velocity error on the demo states: the leaf's quasi-steady velocity (k/γ)(−M⁻¹∇Φ) — the
+    first-order motion of system (1) once the damping has settled, at the speed the rollouts use —
+    against the demo's ẋ (mm/s). Read from the run's artifacts."""
+    from rmpcli.bench.baselines import velocity_rmse
+    from rmpcli.engine.point import LearnedLeaf
+    from rmpcli.io import read_artifact
+    from rmpcli.io.ragged import split
+    from rmpcli.learn.stored import load_metric, load_potential
+    from rmpcli.stages.table import stage_path
+
+    demos = read_artifact(stage_path(cfg, "preprocess"), "demos")
+    ro = read_artifact(stage_path(cfg, "simulate"), "rollouts")
+    sub = demos.data["subtasks"]["x"]
+    raw = split(sub["raw_x"], sub["raw_offsets"])
+    raw_t = split(sub["raw_t"], sub["raw_offsets"])
+    t, x = np.asarray(ro.data["t"]), np.asarray(ro.data["subtasks"]["x"]["x"])
+    dur = np.asarray(demos.data["duration"])[np.asarray(ro.data["demo_index"])]
+    over_t = [compare_paths(x[r][(t <= dur[r]) & np.isfinite(x[r]).all(1)], raw[k], n=n)["dtw"]
+              for r, k in enumerate(np.asarray(ro.data["demo_index"]))]
+    leaf = LearnedLeaf(load_potential(read_artifact(stage_path(cfg, "fit_potential"), "potential"), "x"),
+                       load_metric(read_artifact(stage_path(cfg, "fit_metric"), "metric"), "x"),
+                       gain=float(ro.attrs["gain"]["x"]), damping=float(ro.attrs["damping"]))
+
+    def policy(p: np.ndarray) -> np.ndarray:
+        field = -np.linalg.solve(leaf.metric_matrix(p), leaf.potential.grad(p)[..., None])[..., 0]
+        return leaf.gain / leaf.damping * field
+
+    return {"dtw_T": float(np.mean(over_t)), "vel_rmse": velocity_rmse(policy, raw, raw_t)}
 
 
 def _rmp_row(shape: str, run_dir: str, overrides: list[str]) -> tuple[dict, Any]:
@@ -76,6 +113,7 @@ def _rmp_row(shape: str, run_dir: str, overrides: list[str]) -> tuple[dict, Any]
         "fit_potential_s": pot["fit"]["x"]["solve_time_s"],
         # the direction fit, plus the path fine-tune with metric.loss=path
         "fit_metric_s": met["fit"]["x"]["train_time_s"] + met["fit"]["x"].get("path", {}).get("train_time_s", 0.0),
+        **_rmp_extra(cfg, int(cfg.evaluate.n_resample)),
     }, cfg
 
 
@@ -133,7 +171,8 @@ def _attrs(cfg, stage: str) -> dict:
 
 def _markdown(res: dict, baselines: bool, meta: dict) -> str:
     cols = ["rmp"] + (["gmr", "dmp"] if baselines else [])
-    head = ["shape"] + [f"{c} DTW (mm)" for c in cols] + [f"{c} Fréchet (mm)" for c in cols]
+    head = ["shape"] + [f"{c} DTW (mm)" for c in cols] + (["gmr DTW over T (mm)"] if baselines else [])
+    head += [f"{c} Fréchet (mm)" for c in cols]
     head += [f"{c} conv." for c in cols] + ["rmp max final (mm)", "fit-potential (s)", "fit-metric (s)", "verdict"]
     lines = [
         "# LASA handwriting benchmark",
@@ -155,9 +194,11 @@ def _markdown(res: dict, baselines: bool, meta: dict) -> str:
         verdict = "ok"
         if r["rmp"]["n_converged"] < r["rmp"]["n_rollouts"]:
             verdict = "not all converged"
-        elif baselines and not all(r["rmp"]["dtw"] < r[c]["dtw"] for c in ("gmr", "dmp")):
+        elif baselines and not _meets(r["rmp"], r, baselines):
             verdict = "DTW above a baseline"
-        cells = [shape] + [f"{r[c]['dtw']:.0f}" for c in cols] + [f"{r[c]['frechet']:.2f}" for c in cols]
+        cells = [shape] + [f"{r[c]['dtw']:.0f}" for c in cols]
+        cells += [f"{_bar(r, 'gmr'):.0f}"] if baselines else []
+        cells += [f"{r[c]['frechet']:.2f}" for c in cols]
         cells += [f"{r[c]['n_converged']}/{r[c]['n_rollouts']}" for c in cols]
         cells += [f"{r['rmp']['max_final']:.2g}", f"{r['rmp']['fit_potential_s']:.3f}",
                   f"{r['rmp']['fit_metric_s']:.2f}", verdict]
@@ -167,15 +208,44 @@ def _markdown(res: dict, baselines: bool, meta: dict) -> str:
     lines += ["", "| method | mean DTW (mm) | mean Fréchet (mm) | shapes with every reproduction converged |",
               "|---|---|---|---|"]
     lines += [f"| {c} | {mean[c]['dtw']:.1f} | {mean[c]['frechet']:.2f} | {conv[c]}/{len(res)} |" for c in cols]
+    lines += _community_table(res, cols)
     ok = sum(_meets(r["rmp"], r, baselines) for r in res.values())
-    lines += ["", f"Shapes meeting the bar (all converge, DTW below both baselines): {ok}/{len(res)}."]
+    lines += ["", f"Shapes meeting the bar (all converge, DTW below GMR's over T and the DMP's): {ok}/{len(res)}."]
     lines += _seed_table(res, baselines)
     return "\n".join(lines) + "\n"
 
 
+def _community_table(res: dict, cols: list[str]) -> list[str]:
+    """The community's metrics, means over the shapes: DTW over 5T and over T, per point, the swept
+    error area and the velocity error on the demo states ('—' where a method has none)."""
+    def mean(c: str, k: str, scale: float = 1.0) -> str:
+        vals = [r[c][k] for r in res.values() if k in r[c]]
+        return f"{np.mean(vals) * scale:.4g}" if len(vals) == len(res) else "—"
+
+    lines = ["", "The community's metrics (means over the shapes). DTW over 5T is the table above; over T the "
+             "rollout is cut at its demo's duration, which compares the shape drawn in the demo's own time: "
+             "over 5T an unstable baseline's divergence after T dominates (GMR), over T it does not. Per point: "
+             "DTW / 250. Swept area: the area between the two resampled paths (mm²). Velocity RMSE: "
+             "√mean ‖v(x) − ẋ‖² over every demo sample, v the method's velocity field at the demo states (GMR: "
+             "E[ẋ|x]; rmp: the leaf's quasi-steady velocity (k/γ)(−M⁻¹∇Φ)); the DMP has no field over states.",
+             "",
+             "| method | DTW over 5T (mm) | DTW over T (mm) | per point over 5T / T (mm) | swept area (mm²) | "
+             "velocity RMSE on the demo states (mm/s) |", "|---|---|---|---|---|---|"]
+    for c in cols:
+        lines.append(f"| {c} | {mean(c, 'dtw')} | {mean(c, 'dtw_T')} | {mean(c, 'dtw', 1 / 250)} / "
+                     f"{mean(c, 'dtw_T', 1 / 250)} | {mean(c, 'swept_area')} | {mean(c, 'vel_rmse')} |")
+    return lines
+
+
+def _bar(r: dict, c: str) -> float:
+    """A baseline's DTW the bar compares with: GMR's over the demo's duration T (over 5T its divergence
+    after T would make the bar easy), the DMP's over 5T like rmp's."""
+    return r[c].get("dtw_T", r[c]["dtw"]) if c == "gmr" else r[c]["dtw"]
+
+
 def _meets(rmp: dict, r: dict, baselines: bool) -> bool:
     return rmp["n_converged"] == rmp["n_rollouts"] and (
-        not baselines or all(rmp["dtw"] < r[c]["dtw"] for c in ("gmr", "dmp")))
+        not baselines or all(rmp["dtw"] < _bar(r, c) for c in ("gmr", "dmp")))
 
 
 def _seed_table(res: dict, baselines: bool) -> list[str]:
