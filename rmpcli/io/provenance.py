@@ -9,6 +9,7 @@ This module never imports h5py, torch or any other heavy dependency.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import platform
@@ -117,6 +118,20 @@ def git_commit() -> str:
         return "unknown"
 
 
+@functools.cache
+def code_sha256() -> str:
+    """SHA-256 of the rmpcli code that runs: every ``.py`` file of the package, in sorted path order,
+    each as its relative path and its bytes (~90 files, a few ms; computed once per process). An
+    output made by other code has another digest, so ``rmp run`` remakes it even when its inputs and
+    settings are the same (:func:`rmpcli.stages.staleness.rerun_reason`)."""
+    pkg = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted(pkg.rglob("*.py")):
+        h.update(f.relative_to(pkg).as_posix().encode() + b"\0")
+        h.update(f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def _dist_version(name: str) -> str | None:
     """Installed version of distribution ``name`` (without importing it), or ``None``."""
     try:
@@ -134,7 +149,8 @@ def make_provenance(config_yaml: str, inputs: list[Path], seed: int | None) -> d
         seed: the random seed used, or ``None`` for a deterministic stage.
 
     Returns a dict with keys ``config_yaml`` (str), ``inputs`` (``{str(path): sha256 hex}``,
-    in the given order), ``seed``, ``package_version`` (``rmpcli.__version__``),
+    in the given order), ``seed``, ``package_version`` (``rmpcli.__version__``), ``code_sha256``
+    (:func:`code_sha256`),
     ``git_commit`` (see :func:`git_commit`), ``created_utc`` (ISO-8601, UTC, seconds, e.g.
     ``"2025-01-31T12:00:00+00:00"``), ``python``, ``platform``, and the installed versions
     of ``numpy``, ``h5py`` and ``torch`` (``None`` if not installed; nothing is imported).
@@ -152,6 +168,7 @@ def make_provenance(config_yaml: str, inputs: list[Path], seed: int | None) -> d
         "inputs": hashed,
         "seed": None if seed is None else int(seed),
         "package_version": __version__,
+        "code_sha256": code_sha256(),
         "git_commit": git_commit(),
         "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "python": platform.python_version(),

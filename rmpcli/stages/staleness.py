@@ -9,7 +9,9 @@ cannot be checked and is skipped (a ``policy.h5`` copied alone still loads and s
 
 :func:`check_fresh` refuses a stale input with a one-line :class:`StaleInputError` naming the
 stage to rerun; :func:`rerun_reason` tells ``rmp run`` whether a stage's output must be made again
-(missing, stale, or made with other settings of the stage's own config sections).
+(missing, stale, made by other rmpcli code, or made with other settings of the stage's own config
+sections). Only ``rmp run`` looks at the code: a single stage still accepts an input made by other
+code, since its inputs' files, not the code that wrote them, are what it reads.
 """
 
 from __future__ import annotations
@@ -96,6 +98,7 @@ def rerun_reason(cfg: Any, stage: str, memo: dict[Path, str] | None = None) -> s
     output exists, none of its inputs changed since, and its own config sections equal this run's."""
     from rmpcli.config.compose import to_yaml
     from rmpcli.io import read_provenance
+    from rmpcli.io.provenance import code_sha256
 
     path = stage_path(cfg, stage)
     if not path.exists():
@@ -109,6 +112,9 @@ def rerun_reason(cfg: Any, stage: str, memo: dict[Path, str] | None = None) -> s
     changed = changed_inputs(path, memo, prov)
     if changed:
         return f"{changed[0][0]} changed since"
+    if prov.get("code_sha256") != code_sha256():
+        return ("made by other rmpcli code" if prov.get("code_sha256") else
+                "made by an older rmpcli (no code digest recorded)")
     names = BY_NAME[stage].depends
     diffs = _diff(_sections(prov["config_yaml"], names), _sections(to_yaml(cfg), names))
     if diffs:

@@ -90,6 +90,23 @@ def test_an_up_to_date_run_is_kept_and_a_single_stage_refuses_to_overwrite(smoke
     assert before == {f: _digest(smoke_run / f) for f in STAGE_FILES}
 
 
+def test_run_remakes_an_output_made_by_other_rmpcli_code(smoke_run: Path, tmp_path: Path):
+    from rmpcli.io.provenance import code_sha256
+
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    mpath = run / "07_evaluate/metrics.json"
+    metrics = json.loads(mpath.read_text())
+    assert metrics["provenance"]["code_sha256"] == code_sha256()  # recorded by the code that made it
+    metrics["provenance"]["code_sha256"] = "0" * 64  # as if an earlier rmpcli had written it
+    mpath.write_text(json.dumps(metrics))
+    res = rmp("run", "profile=smoke", "--run-dir", str(run), "--no-report")
+    assert res.returncode == 0, res.stderr
+    assert "evaluate: runs again: made by other rmpcli code" in res.stderr, res.stderr
+    assert len([ln for ln in res.stderr.splitlines() if "up to date (kept" in ln]) == 5, res.stderr
+    assert json.loads(mpath.read_text())["provenance"]["code_sha256"] == code_sha256()
+
+
 def test_single_stages_rerun_with_force_reproduce_the_arrays(smoke_run: Path, tmp_path: Path):
     before = {k: array_digest(read_artifact(smoke_run / f, k)) for k, f in
               (("potential", STAGE_FILES[2]), ("metric", STAGE_FILES[3]), ("rollouts", STAGE_FILES[4]))}
