@@ -56,3 +56,18 @@ def has_display() -> bool:
     """Whether a GUI window can open: an X11 or Wayland display is set (PyBullet's GUI waits forever
     for an X server otherwise)."""
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def config_dir() -> Path:
+    """The project's config folder (``conf/``): ``$RMP_CONFIG_DIR``, else the checkout's, else the
+    working directory's; the first that holds ``config.yaml``."""
+    env = os.environ.get("RMP_CONFIG_DIR")
+    candidates = [Path(env)] if env else []
+    candidates += [REPO_ROOT / "conf", Path.cwd() / "conf"]
+    for c in candidates:
+        if (c / "config.yaml").is_file():
+            return c.resolve()
+    raise ConfigError(
+        "no config folder found (looked for config.yaml in: " + ", ".join(str(c) for c in candidates)
+        + "); set RMP_CONFIG_DIR to the project's conf/ folder"
+    )

@@ -1,4 +1,5 @@
-# Franka Emika Panda (pybullet_data's franka_panda/panda.urdf); read by rmpcli.robots.PandaModel.from_config.
+# Franka Emika Panda (pybullet_data's franka_panda/panda.urdf): the one place its constants are written; read by
+# rmpcli.robots.PandaModel.from_config (robot=panda) and by rmpcli/robots/panda.py for its defaults.
 # Frames: positions in the base frame panda_link0; offsets are in the URDF frame of their link. Units: m, rad, rad/s.
 name: panda
 urdf: null            # null = pybullet_data's franka_panda/panda.urdf

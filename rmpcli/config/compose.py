@@ -6,27 +6,10 @@ package (a source checkout / editable install); ``./conf``.
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 from typing import Any
 
 from rmpcli.errors import ConfigError
-from rmpcli.inputs import plain, resolve_data_path  # noqa: F401  (re-exported: the config API)
-
-REPO_ROOT = Path(__file__).resolve().parents[2]
-
-
-def config_dir() -> Path:
-    env = os.environ.get("RMP_CONFIG_DIR")
-    candidates = [Path(env)] if env else []
-    candidates += [REPO_ROOT / "conf", Path.cwd() / "conf"]
-    for c in candidates:
-        if (c / "config.yaml").is_file():
-            return c.resolve()
-    raise ConfigError(
-        "no config folder found (looked for config.yaml in: " + ", ".join(str(c) for c in candidates)
-        + "); set RMP_CONFIG_DIR to the project's conf/ folder"
-    )
+from rmpcli.inputs import REPO_ROOT, config_dir, plain, resolve_data_path  # noqa: F401  (re-exported: the config API)
 
 
 def _one_line(exc: Exception) -> str:

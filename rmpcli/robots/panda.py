@@ -33,43 +33,52 @@ from typing import Any
 import numpy as np
 
 from rmpcli.errors import ConfigError
+from rmpcli.inputs import config_dir
 
 N_JOINTS = 7
 
+def _panda_yaml() -> dict:
+    """``conf/robot/panda.yaml``, the one place the Panda's constants are written (the config's
+    ``robot=panda`` and the defaults below both come from it)."""
+    import yaml
+
+    path = config_dir() / "robot" / "panda.yaml"
+    try:
+        spec = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read the Panda's constants ({exc})") from None
+    if not isinstance(spec, dict) or not {"lower", "upper", "velocity_limit", "control_points",
+                                          "collision_spheres", "finger_opening"} <= set(spec):
+        raise ConfigError(f"{path}: needs lower, upper, velocity_limit, control_points, collision_spheres and "
+                          "finger_opening")
+    return spec
+
+
+_SPEC = _panda_yaml()
+
 #: Datasheet joint limits of the real arm (rad); the recorded demonstrations respect them.
 #: pybullet's URDF limits are 0.07 rad looser.
-DATASHEET_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
-DATASHEET_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
+DATASHEET_LOWER: tuple[float, ...] = tuple(float(v) for v in _SPEC["lower"])
+DATASHEET_UPPER: tuple[float, ...] = tuple(float(v) for v in _SPEC["upper"])
 #: Datasheet joint velocity limits (rad/s).
-DATASHEET_VELOCITY = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
+DATASHEET_VELOCITY: tuple[float, ...] = tuple(float(v) for v in _SPEC["velocity_limit"])
+#: Each finger's opening (m), fixed.
+DEFAULT_FINGER_OPENING: float = float(_SPEC["finger_opening"])
 
 #: The authors' control points: name -> (link, offset (3,) m in the link frame). Relative to
 #: ``panda_hand`` with the fingers at 0.03999 m (data/franka/README.md).
 DEFAULT_CONTROL_POINTS: dict[str, tuple[str, tuple[float, float, float]]] = {
-    "gripper": ("panda_hand", (0.0, 0.0, 0.100)),
-    "finger_left": ("panda_hand", (0.0, 0.03999, 0.1034)),
-    "finger_right": ("panda_hand", (0.0, -0.03999, 0.1034)),
+    str(name): (str(v["link"]), tuple(float(x) for x in v["offset"]))  # type: ignore[misc]
+    for name, v in _SPEC["control_points"].items()
 }
 
 #: Collision spheres covering the arm from link3 to the hand: (link, centre (3,) m in the link
 #: frame, radius m). Placed on the pybullet collision meshes: each link's union of spheres
 #: contains 85-100 % of the mesh surface and 95 % of it lies within 6 mm of a sphere.
 #: The fingers are not covered (they carry the control points that touch the task objects).
-#: Keep in sync with conf/robot/panda.yaml (a test checks it).
-DEFAULT_SPHERES: tuple[tuple[str, tuple[float, float, float], float], ...] = (
-    ("panda_link3", (0.0, 0.0, -0.09), 0.08),
-    ("panda_link3", (0.065, 0.04, 0.0), 0.08),
-    ("panda_link4", (0.0, 0.0, 0.05), 0.08),
-    ("panda_link4", (-0.07, 0.06, 0.0), 0.08),
-    ("panda_link5", (0.0, 0.0, -0.21), 0.075),
-    ("panda_link5", (0.0, 0.04, -0.11), 0.075),
-    ("panda_link5", (0.0, 0.07, 0.0), 0.075),
-    ("panda_link6", (0.0, 0.0, 0.01), 0.075),
-    ("panda_link6", (0.085, 0.0, 0.0), 0.075),
-    ("panda_link7", (0.02, 0.02, 0.08), 0.07),
-    ("panda_hand", (0.0, 0.0, 0.02), 0.06),
-    ("panda_hand", (0.0, -0.06, 0.03), 0.06),
-    ("panda_hand", (0.0, 0.06, 0.03), 0.06),
+DEFAULT_SPHERES: tuple[tuple[str, tuple[float, float, float], float], ...] = tuple(
+    (str(v["link"]), tuple(float(x) for x in v["offset"]), float(v["radius"]))  # type: ignore[misc]
+    for v in _SPEC["collision_spheres"]
 )
 
 _FINGER_SLACK = 1e-3  # m: the drawer demos record 0.0405 m, 0.5 mm above the URDF's 0.04 limit
@@ -149,7 +158,7 @@ class PandaModel:
         control_points: Mapping[str, tuple[str, Sequence[float]]],
         spheres: Sequence[tuple[str, Sequence[float], float]] = (),
         urdf: str | None = None,
-        finger_opening: float = 0.04,
+        finger_opening: float = DEFAULT_FINGER_OPENING,
         *,
         lower: Sequence[float] | None = None,
         upper: Sequence[float] | None = None,
