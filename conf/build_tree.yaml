@@ -1,3 +1,3 @@
-build_tree:
-  allow_uncertified: false   # refuse learned leaves whose certificate failed unless true
-  goal: mean_shift           # a learned leaf's goal: the mean of the demos' end points in the object frame
+# The build_tree section. Every key, its default and its unit are in rmpcli/config/schema.py (the one place;
+# `rmp build-tree --help` lists them): write a key here only to change it for every task.
+build_tree: {}

@@ -1,8 +1,5 @@
-fit_potential:
-  solver: CLARABEL          # cvxpy solver for the bias QP (CLARABEL is exact here; OSQP struggles)
-  goal_constraint: penalty  # penalty: goal_weight·|∇Φ(goal)|² + exact linear tilt; exact: the paper's literal equality
-  goal_weight: 1000.0
-  # stability certificate: gradient-flow search for stationary points of Φ other than the goal,
-  # from the demos' points; if one is found, refit with the next factor of potential.sigma
-  sigma_escalation: [1.0, 1.5, 2.0]
-  goal_tolerance_sigmas: 2.0   # an end within this many sigma of the goal counts as converged
+# The fit_potential section. Every key, its default and its unit are in rmpcli/config/schema.py (the one place;
+# `rmp fit-potential --help` lists them): write a key here only to change it for every task.
+# The stability certificate: a gradient-flow search for stationary points of Φ other than the goal, from
+# the demos' points; if one is found, the fit is redone with the next factor of potential.sigma_escalation.
+fit_potential: {}

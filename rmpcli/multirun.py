@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rmpcli.config.compose import config_dir
+from rmpcli.config.compose import config_dir, register_schema
 
 log = logging.getLogger("rmpcli")
 STATUS = "job_status.json"
@@ -70,6 +70,7 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
              "hydra.job_logging.handlers.console.formatter=job"]
     if logging.getLevelName(console_level) > logging.INFO:  # -q: Hydra's "Launching job #i" lines too
         args.append(f"hydra.hydra_logging.root.level={console_level}")
+    register_schema()
     main = hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")(_job)
     saved = sys.argv
     sys.argv = ["rmp", "--multirun", *args]

@@ -28,6 +28,20 @@ def _one_line(exc: Exception) -> str:
     return text[:400]
 
 
+SCHEMA_NAME = "rmp_schema"
+
+
+def register_schema() -> None:
+    """Register ``RootCfg`` with Hydra's ConfigStore as ``rmp_schema``, the first entry of
+    ``config.yaml``'s defaults: every key and its default come from the dataclasses (the one place),
+    so the YAML files hold only what differs, and ``key=value`` works for every key of the schema."""
+    from hydra.core.config_store import ConfigStore
+
+    from rmpcli.config.schema import RootCfg
+
+    ConfigStore.instance().store(name=SCHEMA_NAME, node=RootCfg)
+
+
 def compose(overrides: list[str] | None = None) -> Any:
     """Compose ``config.yaml`` with ``overrides`` (``key=value``), type-check and validate it.
 
@@ -41,10 +55,15 @@ def compose(overrides: list[str] | None = None) -> Any:
 
     from rmpcli.config.schema import RootCfg, validate
 
+    register_schema()
     overrides = list(overrides or [])
     for ov in overrides:
         if "=" not in ov and not ov.startswith("~"):
             raise ConfigError(f"override {ov!r} is not key=value (e.g. task.shape=Angle) or ~key (delete a key)")
+    # `~key` deletes a key: with the schema as the base, Hydra cannot delete a schema field, so the key
+    # is set back to its schema default after composing (what deleting it meant before the schema)
+    deleted = [ov[1:].strip() for ov in overrides if ov.startswith("~") and "=" not in ov]
+    overrides = [ov for ov in overrides if not (ov.startswith("~") and "=" not in ov)]
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
             raw = hydra_compose(config_name="config", overrides=overrides, return_hydra_config=True)
@@ -53,6 +72,11 @@ def compose(overrides: list[str] | None = None) -> Any:
         OmegaConf.set_struct(raw, False)
         del raw["hydra"]
         OmegaConf.set_struct(raw, True)
+        defaults = OmegaConf.structured(RootCfg)
+        for key in deleted:
+            if OmegaConf.select(defaults, key, default="<absent>") == "<absent>":
+                raise ConfigError(f"~{key}: no such key to delete (check its spelling)")
+            OmegaConf.update(raw, key, OmegaConf.select(defaults, key), merge=False)
         raw.variant = raw.get("variant") or variant  # variant=NAME on the command line wins
         if raw.variant and not any(_key(ov) == "run_dir" for ov in overrides):  # a chosen folder is kept
             raw.run_dir = f"{raw.run_dir}/{raw.variant}"

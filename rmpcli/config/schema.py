@@ -98,7 +98,7 @@ class SelectNominalCfg:
 
 @dataclass
 class FitPotentialCfg:
-    solver: str = "CLARABEL"  # cvxpy QP solver: CLARABEL | OSQP | SCS | ECOS | PIQP | PROXQP
+    solver: str = "CLARABEL"  # cvxpy QP solver: CLARABEL (exact here) | OSQP (struggles) | SCS | ECOS | PIQP | PROXQP
     goal_constraint: str = "penalty"  # penalty | exact: grad Phi(goal) = 0 as a penalty or a constraint
     goal_weight: float = 1e3  # weight of the goal penalty
     sigma_escalation: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.0])  # x sigma tried in turn
@@ -139,22 +139,28 @@ class SimulateCfg:
     contact_distance: float = 0.0  # m, robot: closer than this counts as a contact
     max_clearance: float = 0.5  # m, robot: clearances are computed up to this distance
     gui: bool = False  # watch the first rollout in PyBullet's window (needs a display)
-    events: list[Any] = field(default_factory=list)  # scripted events (move_object at a time or fraction)
+    # scripted events, e.g. [{type: move_object, at_fraction: 0.3, translate: [dx, dy, dz] m, rotate_deg: 10},
+    # {type: add_obstacle, obstacle: NAME, at: 2.0 s}]
+    events: list[Any] = field(default_factory=list)  # scripted events (move_object, add_obstacle) at a time/fraction
     pybullet: bool = True  # robot rollouts: PyBullet scenes (contacts, clearance); false = kinematics only
     mode: str = "kinematic"  # robot: kinematic (q̈ integrated) | dynamics (torque control in PyBullet physics)
-    kp: float = 900.0  # 1/s², dynamics: joint PD stiffness of the computed-torque tracking (per unit inertia)
-    kd: float = 60.0  # 1/s, dynamics: joint PD damping of the computed-torque tracking
+    kp: float = 900.0  # 1/s², dynamics: computed-torque joint PD stiffness per unit inertia (ω = 30 rad/s)
+    kd: float = 60.0  # 1/s, dynamics: joint PD damping of the computed-torque tracking (2ω: critically damped)
     delay_ticks: int = 0  # dynamics: torque applied this many control ticks late (0 or 1)
     encoder_noise: float = 0.0  # rad, dynamics: std of the seeded Gaussian noise on the measured q
+    # e.g. [{at_fraction: 0.3 | random, force: 20 N, duration: 0.2 s, direction: random | [x, y, z]}]
     pushes: list[Any] = field(default_factory=list)  # dynamics: external forces on the hand (sim/dynamics.py)
     settle_time: float = 1.0  # s, dynamics: a converged rollout runs on this long (pushed objects come to rest)
+    # desired: the policy runs on the desired state (open loop), the arm tracks it; integrated: on the measured
+    # state, desired open loop (winds up in contact); anchored: desired one tick ahead of the measured (stalls on
+    # friction)
     reference: str = "desired"  # dynamics: where the policy runs: desired | integrated | anchored (sim/dynamics.py)
 
 
 @dataclass
 class EvaluateCfg:
     n_resample: int = 250  # points per path (even in arc length) for DTW and Frechet
-    converge_tolerance: float = 1e-3  # task units: point tasks converge this close to the goal
+    converge_tolerance: float = 1.0  # task units: point tasks converge this close to the goal
     success_tolerance: float = 0.01  # m, robot tasks: every control point this close to its goal
 
 

@@ -93,15 +93,22 @@ def test_a_run_refused_before_its_first_stage_leaves_nothing_behind(tmp_path: Pa
 @pytest.mark.parametrize("task", sorted(p.stem for p in (Path(__file__).resolve().parents[2] / "conf/task").glob(
     "*.yaml")))
 def test_every_schema_key_of_every_task_can_be_overridden(task):
-    """Hydra refuses an override of a key its YAML lacks: every TaskCfg field must exist in each task's
-    composed YAML (conf/task_base.yaml gives the defaults), or `task.topic=...` would be 'unknown'."""
+    """Hydra refuses an override of a key its composed config lacks: with the schema (RootCfg, registered
+    as ``rmp_schema``) first in config.yaml's defaults, every field of every section is there for every
+    task, though the YAML files hold only what differs from the schema's defaults."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
-    from rmpcli.config.compose import config_dir
-    from rmpcli.config.schema import TaskCfg
+    from rmpcli.config.compose import compose, config_dir, register_schema
+    from rmpcli.config.schema import RootCfg
 
+    register_schema()
     with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
         raw = hydra_compose(config_name="config", overrides=[f"task={task}"])
-    missing = [f.name for f in dataclasses.fields(TaskCfg) if f.name not in raw.task]
-    assert not missing, f"conf/task/{task}.yaml composes without task.{missing}"
+    keys = [(sec.name, f.name) for sec in dataclasses.fields(RootCfg) if dataclasses.is_dataclass(sec.default_factory)
+            for f in dataclasses.fields(sec.default_factory)]
+    assert len(keys) > 80  # every section's fields (task, simulate, metric, ...)
+    missing = [f"{a}.{b}" for a, b in keys if b not in raw[a]]
+    assert not missing, f"task={task} composes without {missing}"
+    # and an override of a key no YAML file writes goes through
+    assert compose([f"task={task}", "simulate.kp=400", "fit_potential.goal_weight=10"]).simulate.kp == 400
