@@ -210,6 +210,8 @@ def test_learned_leaf_without_its_artifact(tmp_path: Path, capsys, monkeypatch):
     ("metric.lr=fast", ["metric.lr", "fast"]),
     ("simulate.dt=-1", ["simulate.dt"]),
     ("metric.path.step=0.5", ["metric.path.step", "metric.path.window=0.25"]),
+    ("metric.loss=l2", ["metric.loss='l2'", "metric.criterion=l2"]),
+    ("~task.sceen", ["~task.sceen: no such key"]),
 ])
 def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys, monkeypatch):
     msg = run_cli(["run", override, "--run-dir", str(tmp_path / "r")], capsys, monkeypatch)
