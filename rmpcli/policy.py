@@ -99,9 +99,10 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
             if full["point"] not in control_points:
                 raise ConfigError(f"{key}.point={full['point']!r} is not a control point; valid: "
                                   f"{', '.join(control_points)}")
-            if full["goal"] is None or len(full["goal"]) != 3:
-                raise ConfigError(f"{key}.goal={full['goal']!r} must be 3 numbers (m) to match the 3-D control "
-                                  "point")
+            goal = full["goal"]
+            if not (isinstance(goal, (list, tuple)) and len(goal) == 3 and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in goal)):
+                raise ConfigError(f"{key}.goal={goal!r} must be 3 finite numbers (m) to match the 3-D control point")
             if full["frame"] not in ("base", "object"):
                 raise ConfigError(f"{key}.frame={full['frame']!r}; use base or object")
         if kind == "collision":
@@ -317,9 +318,11 @@ def load_policy(path: str | Path) -> Policy:
 
     The returned :class:`Policy` is called as ``policy(q, qd, object_pose=None)`` (see its doc)."""
     from rmpcli.io import read_artifact
+    from rmpcli.io.layouts import check_layout
     from rmpcli.robots.panda import PandaModel
 
     art = read_artifact(Path(path), "policy")
+    check_layout(art)
     try:
         model = PandaModel.from_config(art.attrs["robot"], urdf_text=str(art.data["urdf"]))
         learned = {}

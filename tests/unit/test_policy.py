@@ -24,7 +24,7 @@ def _validate(leaves, obstacles=None, subtasks=CPS):
         ({"a": {"type": "damping", "gian": 1.0}}, "'gian'"),
         ({"a": {"type": "learned", "subtask": "wrist"}}, "wrist"),
         ({"a": {"type": "goal_attractor", "point": "elbow", "goal": [0, 0, 0]}}, "gripper"),
-        ({"a": {"type": "goal_attractor", "point": "gripper", "goal": [0, 0]}}, "3 numbers"),
+        ({"a": {"type": "goal_attractor", "point": "gripper", "goal": [0, 0]}}, "3 finite numbers"),
         ({"a": {"type": "collision", "obstacle": "ball"}}, "ball"),
     ],
 )
