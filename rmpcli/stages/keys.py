@@ -54,15 +54,20 @@ def stage_keys(stage: str, cfg: Any | None = None) -> list[tuple[str, str, str]]
 
         cfg = compose([])
     values: dict[str, Any] = OmegaConf.to_container(cfg, resolve=True)  # type: ignore[assignment]
-    rows = []
-    for section in STAGE_SECTIONS[stage]:
-        cls = _section_class(section)
+    rows: list[tuple[str, str, str]] = []
+
+    def add(prefix: str, cls: type, vals: dict) -> None:
         docs = field_docs(cls)
-        vals = values[section] if section else values
         for f in dataclasses.fields(cls):
             v = vals.get(f.name)
-            if isinstance(v, dict):  # a section or a nested mapping
+            key = f"{prefix}.{f.name}" if prefix else f.name
+            if isinstance(v, dict):  # a sub-section (metric.path) is listed key by key; other mappings are not
+                sub = f.default_factory() if f.default_factory is not dataclasses.MISSING else None
+                if prefix and dataclasses.is_dataclass(sub):
+                    add(key, type(sub), v)
                 continue
-            key = f"{section}.{f.name}" if section else f.name
             rows.append((key, _short(v), docs.get(f.name, "")))
+
+    for section in STAGE_SECTIONS[stage]:
+        add(section, _section_class(section), values[section] if section else values)
     return rows
