@@ -25,6 +25,7 @@ configuration (URDF, control points, collision spheres, limits) and holds it as 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -37,9 +38,23 @@ from rmpcli.inputs import config_dir
 
 N_JOINTS = 7
 
-def _panda_yaml() -> dict:
-    """``conf/robot/panda.yaml``, the one place the Panda's constants are written (the config's
-    ``robot=panda`` and the defaults below both come from it)."""
+@functools.cache
+def defaults() -> dict[str, Any]:
+    """The Panda's constants from ``conf/robot/panda.yaml``, the one place they are written (the
+    config's ``robot=panda`` reads the same file), read on first use: a ``policy.h5`` carries its
+    robot in full, so ``rmpcli.load_policy`` never needs the file. Keys:
+
+    - ``DATASHEET_LOWER``, ``DATASHEET_UPPER`` (7,) rad: datasheet joint limits of the real arm (the
+      recorded demonstrations respect them; pybullet's URDF limits are 0.07 rad looser);
+    - ``DATASHEET_VELOCITY`` (7,) rad/s: datasheet joint velocity limits;
+    - ``DEFAULT_FINGER_OPENING`` m: each finger's opening, fixed;
+    - ``DEFAULT_CONTROL_POINTS``: name -> (link, offset (3,) m in the link frame), the authors' points
+      relative to ``panda_hand`` with the fingers at 0.03999 m (data/franka/README.md);
+    - ``DEFAULT_SPHERES``: (link, centre (3,) m in the link frame, radius m) covering the arm from
+      link3 to the hand, placed on pybullet's collision meshes (each link's union of spheres contains
+      85-100 % of the mesh surface, 95 % of it within 6 mm of a sphere; the fingers, which carry the
+      control points that touch the task objects, are not covered).
+    """
     import yaml
 
     path = config_dir() / "robot" / "panda.yaml"
@@ -51,35 +66,24 @@ def _panda_yaml() -> dict:
                                           "collision_spheres", "finger_opening"} <= set(spec):
         raise ConfigError(f"{path}: needs lower, upper, velocity_limit, control_points, collision_spheres and "
                           "finger_opening")
-    return spec
+    return {
+        "DATASHEET_LOWER": tuple(float(v) for v in spec["lower"]),
+        "DATASHEET_UPPER": tuple(float(v) for v in spec["upper"]),
+        "DATASHEET_VELOCITY": tuple(float(v) for v in spec["velocity_limit"]),
+        "DEFAULT_FINGER_OPENING": float(spec["finger_opening"]),
+        "DEFAULT_CONTROL_POINTS": {str(name): (str(v["link"]), tuple(float(x) for x in v["offset"]))
+                                   for name, v in spec["control_points"].items()},
+        "DEFAULT_SPHERES": tuple((str(v["link"]), tuple(float(x) for x in v["offset"]), float(v["radius"]))
+                                 for v in spec["collision_spheres"]),
+    }
 
 
-_SPEC = _panda_yaml()
+def __getattr__(name: str) -> Any:
+    """``DATASHEET_*`` and ``DEFAULT_*`` as module attributes (read from the yaml on first use)."""
+    if name.startswith(("DATASHEET_", "DEFAULT_")) and name in defaults():
+        return defaults()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-#: Datasheet joint limits of the real arm (rad); the recorded demonstrations respect them.
-#: pybullet's URDF limits are 0.07 rad looser.
-DATASHEET_LOWER: tuple[float, ...] = tuple(float(v) for v in _SPEC["lower"])
-DATASHEET_UPPER: tuple[float, ...] = tuple(float(v) for v in _SPEC["upper"])
-#: Datasheet joint velocity limits (rad/s).
-DATASHEET_VELOCITY: tuple[float, ...] = tuple(float(v) for v in _SPEC["velocity_limit"])
-#: Each finger's opening (m), fixed.
-DEFAULT_FINGER_OPENING: float = float(_SPEC["finger_opening"])
-
-#: The authors' control points: name -> (link, offset (3,) m in the link frame). Relative to
-#: ``panda_hand`` with the fingers at 0.03999 m (data/franka/README.md).
-DEFAULT_CONTROL_POINTS: dict[str, tuple[str, tuple[float, float, float]]] = {
-    str(name): (str(v["link"]), tuple(float(x) for x in v["offset"]))  # type: ignore[misc]
-    for name, v in _SPEC["control_points"].items()
-}
-
-#: Collision spheres covering the arm from link3 to the hand: (link, centre (3,) m in the link
-#: frame, radius m). Placed on the pybullet collision meshes: each link's union of spheres
-#: contains 85-100 % of the mesh surface and 95 % of it lies within 6 mm of a sphere.
-#: The fingers are not covered (they carry the control points that touch the task objects).
-DEFAULT_SPHERES: tuple[tuple[str, tuple[float, float, float], float], ...] = tuple(
-    (str(v["link"]), tuple(float(x) for x in v["offset"]), float(v["radius"]))  # type: ignore[misc]
-    for v in _SPEC["collision_spheres"]
-)
 
 _FINGER_SLACK = 1e-3  # m: the drawer demos record 0.0405 m, 0.5 mm above the URDF's 0.04 limit
 
@@ -140,7 +144,7 @@ class PandaModel:
         control_points: name -> (link, offset (3,) m in the link frame).
         spheres: sequence of (link, centre offset (3,) m in the link frame, radius m > 0).
         urdf: URDF path; None = pybullet_data's ``franka_panda/panda.urdf``.
-        finger_opening: m per finger, the fixed position of every prismatic (finger) joint.
+        finger_opening: m per finger, the fixed position of every prismatic (finger) joint (None: the yaml's).
         lower, upper: (7,) joint limits, rad (default: datasheet). Stored, not enforced here.
         velocity_limit: (7,) rad/s (default: datasheet). Stored, not enforced here.
 
@@ -158,7 +162,7 @@ class PandaModel:
         control_points: Mapping[str, tuple[str, Sequence[float]]],
         spheres: Sequence[tuple[str, Sequence[float], float]] = (),
         urdf: str | None = None,
-        finger_opening: float = DEFAULT_FINGER_OPENING,
+        finger_opening: float | None = None,
         *,
         lower: Sequence[float] | None = None,
         upper: Sequence[float] | None = None,
@@ -207,7 +211,7 @@ class PandaModel:
                 )
 
         # finger opening within the URDF's prismatic limits (+1 mm for the recorded 0.0405 m)
-        finger_opening = float(finger_opening)
+        finger_opening = float(defaults()["DEFAULT_FINGER_OPENING"] if finger_opening is None else finger_opening)
         for n in fingers:
             lim = joints[n].limit
             lo, hi = (float(lim.lower), float(lim.upper)) if lim is not None else (-math.inf, math.inf)
@@ -277,13 +281,14 @@ class PandaModel:
         self.sphere_radii = np.asarray(radii, dtype=np.float64).reshape(-1)  # (S,) m
 
         # --- limits ---------------------------------------------------------------------------
-        lo_v = _vec7(DATASHEET_LOWER if lower is None else lower, "robot.lower", "rad")
-        hi_v = _vec7(DATASHEET_UPPER if upper is None else upper, "robot.upper", "rad")
+        lo_v = _vec7(defaults()["DATASHEET_LOWER"] if lower is None else lower, "robot.lower", "rad")
+        hi_v = _vec7(defaults()["DATASHEET_UPPER"] if upper is None else upper, "robot.upper", "rad")
         bad = [i for i in range(N_JOINTS) if not lo_v[i] < hi_v[i]]
         if bad:
             i = bad[0]
             raise ConfigError(f"robot.lower[{i}] = {lo_v[i]} must be < robot.upper[{i}] = {hi_v[i]} (rad, {arm[i]})")
-        vel = _vec7(DATASHEET_VELOCITY if velocity_limit is None else velocity_limit, "robot.velocity_limit", "rad/s")
+        vel = _vec7(defaults()["DATASHEET_VELOCITY"] if velocity_limit is None else velocity_limit,
+                    "robot.velocity_limit", "rad/s")
         if not all(v > 0 for v in vel):
             raise ConfigError(f"robot.velocity_limit = {vel} must be > 0 (rad/s) for every joint")
         self.lower = np.asarray(lo_v, dtype=np.float64)  # (7,) rad
@@ -298,15 +303,15 @@ class PandaModel:
     def from_config(cls, robot_cfg: Any, urdf_text: str | None = None) -> PandaModel:
         """Build from the ``robot`` config group (conf/robot/panda.yaml): a dict, an OmegaConf node or
         any attribute-style object with the yaml's fields. Missing fields take the defaults of this
-        module (which equal the yaml's). Raises ConfigError naming the bad value.
+        module, read from conf/robot/panda.yaml. Raises ConfigError naming the bad value.
         """
         name = _field(robot_cfg, "name", "panda")
         if name != "panda":
             raise ConfigError(f"robot.name = {name!r}: PandaModel only builds robot=panda")
         cps_cfg = _field(robot_cfg, "control_points", None)
-        control_points = dict(DEFAULT_CONTROL_POINTS) if cps_cfg is None else cps_cfg
+        control_points = dict(defaults()["DEFAULT_CONTROL_POINTS"]) if cps_cfg is None else cps_cfg
         sph_cfg = _field(robot_cfg, "collision_spheres", None)
-        spheres = list(DEFAULT_SPHERES) if sph_cfg is None else sph_cfg
+        spheres = list(defaults()["DEFAULT_SPHERES"]) if sph_cfg is None else sph_cfg
         if isinstance(spheres, (str, bytes, Mapping)) or not isinstance(spheres, Sequence):
             raise ConfigError(f"robot.collision_spheres = {spheres!r} must be a list of {{link, offset, radius}}")
 
@@ -314,7 +319,7 @@ class PandaModel:
             control_points,
             spheres,
             urdf=_field(robot_cfg, "urdf", None),
-            finger_opening=_field(robot_cfg, "finger_opening", 0.04),
+            finger_opening=_field(robot_cfg, "finger_opening", None),
             lower=_field(robot_cfg, "lower", None),
             upper=_field(robot_cfg, "upper", None),
             velocity_limit=_field(robot_cfg, "velocity_limit", None),

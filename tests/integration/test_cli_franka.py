@@ -189,6 +189,28 @@ def test_a_policy_copied_alone_loads_and_simulates(drawer_base: Path, tmp_path: 
     assert ro.attrs["goal_shift"] == ref.attrs["goal_shift"]
 
 
+def test_load_policy_needs_no_config_folder(drawer_base: Path, monkeypatch):
+    """policy.h5 carries its robot in full: the Panda's yaml defaults are read only when a field is
+    missing, so a robot computer without the project's conf/ can load a policy."""
+    import rmpcli
+    import rmpcli.robots.panda as panda
+    from rmpcli.errors import ConfigError
+
+    def no_conf():
+        raise ConfigError("no config folder found")
+
+    monkeypatch.setattr(panda, "config_dir", no_conf)
+    panda.defaults.cache_clear()
+    try:
+        policy = rmpcli.load_policy(drawer_base / "05_build_tree/policy.h5")
+        start = read_artifact(drawer_base / "05_build_tree/policy.h5", "policy").data["start_q"][0]
+        assert np.isfinite(policy(start, np.zeros(7))).all()
+        with pytest.raises(ConfigError, match="no config folder"):  # the defaults do need it
+            panda.PandaModel.from_config({"name": "panda"})
+    finally:
+        panda.defaults.cache_clear()
+
+
 def test_report_of_a_drawer_run_is_self_contained(drawer_base: Path):
     from helpers_report import check_report
 
