@@ -33,14 +33,16 @@ REQUIRED: dict[str, tuple[str, ...]] = {
     "rollouts": ("t", "demo_index", "horizon", "stop_reason", _SUB + "x", _SUB + "energy"),
 }
 
-#: (kind, root attribute, value) -> further paths such artifacts have
+#: (kind, attribute path, value) -> further paths such artifacts have. An attribute path with a
+#: ``<s>`` segment is read per key of that group (``architecture/<s>/type``: each subtask's
+#: architecture), and the paths are required for the keys whose value matches, ``<s>`` filled in.
 REQUIRED_IF: dict[tuple[str, str, str], tuple[str, ...]] = {
     ("demos", "robot", "panda"): ("joints/q", "joints/offsets", "joints/raw_q", "joints/raw_offsets", "T_base_object"),
     ("rollouts", "robot", "panda"): ("q", "qd", "clearance", "stop_time", "joint_margin", "max_speed_ratio", "start_q",
                                      "object_pose_start", "object_pose_end"),
     ("rollouts", "mode", "dynamics"): ("dynamics/q_des", "dynamics/tau_cmd", "dynamics/tau_applied",
                                        "dynamics/tracking_error", "dynamics/n_clipped", "dynamics/n_ticks"),
-    ("metric", "type", "cholesky_mlp"): (_SUB + "shift", _SUB + "scale"),
+    ("metric", "architecture/<s>/type", "cholesky_mlp"): (_SUB + "shift", _SUB + "scale"),
 }
 
 
@@ -64,22 +66,27 @@ def _missing(tree: Any, parts: list[str], done: str) -> str | None:
     return _missing(tree[head], rest, f"{done}{head}/")
 
 
+def _matches(attrs: Any, parts: list[str], value: str) -> list[str | None]:
+    """The keys of the ``<s>`` group for which the attribute path ``parts`` holds ``value`` ([None]:
+    a path without a placeholder that holds it; []: none)."""
+    head, rest = parts[0], parts[1:]
+    if not isinstance(attrs, Mapping):
+        return []
+    if head == "<s>":
+        return [k for k, sub in attrs.items() if _matches(sub, rest, value)]
+    if not rest:
+        return [None] if attrs.get(head) == value else []
+    return _matches(attrs.get(head), rest, value)
+
+
 def missing_path(kind: str, data: Mapping[str, Any], attrs: Mapping[str, Any]) -> str | None:
     """The first required path (``REQUIRED`` and the ``REQUIRED_IF`` rows that apply) that ``data``
     lacks, e.g. ``subtasks/gripper/x``; None when the layout is complete."""
     paths = list(REQUIRED.get(kind, ()))
     for (k, attr, value), more in REQUIRED_IF.items():
-        if k != kind:
-            continue
-        got = attrs.get(attr)
-        if kind == "metric" and attr == "type":  # per subtask: the architecture records each one's type
-            arch = attrs.get("architecture") or {}
-            if any(isinstance(a, Mapping) and a.get("type") == value for a in arch.values()):
-                paths += [p.replace("<s>", s) for s, a in arch.items()
-                          if isinstance(a, Mapping) and a.get("type") == value for p in more]
-            continue
-        if got == value:
-            paths += list(more)
+        if k == kind:
+            paths += [p if key is None else p.replace("<s>", key)
+                      for key in _matches(attrs, attr.split("/"), value) for p in more]
     for p in paths:
         found = _missing(data, p.split("/"), "")
         if found:
