@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from rmpcli.errors import ConfigError
-from rmpcli.inputs import REPO_ROOT, config_dir, plain, resolve_data_path  # noqa: F401  (re-exported: the config API)
+from rmpcli.inputs import config_dir
 
 
 def _one_line(exc: Exception) -> str:

@@ -44,7 +44,7 @@ def write_task(name: str, demos: Path, config_dir: Path, units: str = "m", force
         raise ConfigError(f"task name {name!r} is not valid; use letters, digits and _ (starting with a letter)")
     if units not in ("m", "mm"):
         raise ConfigError(f"--units {units!r} is not valid; use m or mm")
-    from rmpcli.config.compose import resolve_data_path
+    from rmpcli.inputs import resolve_data_path
 
     folder = resolve_data_path(str(Path(demos).expanduser())).resolve()
     if not folder.exists():

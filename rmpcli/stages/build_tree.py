@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from rmpcli.config.compose import plain
 from rmpcli.errors import ConfigError, FitError
+from rmpcli.inputs import plain
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
 from rmpcli.stages.common import demo_facts, log, new_artifact, read_input, split, stage_path, subtasks

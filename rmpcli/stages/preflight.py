@@ -22,7 +22,7 @@ def preflight(cfg: Any) -> None:
     refused by the stages themselves, naming the mismatch)."""
     if cfg.robot.name != "panda" or cfg.task.source != "franka":
         return
-    from rmpcli.config.compose import plain
+    from rmpcli.inputs import plain
     from rmpcli.policy import validate_tree_spec
     from rmpcli.robots.panda import PandaModel
     from rmpcli.sim.scene import parse_task_objects
