@@ -3,11 +3,13 @@
 # folder of bags, a robomimic .hdf5, a LeRobot dataset; task.format=auto picks by layout), the
 # three learned hand leaves + joint limits + damping, no scene (add yours under task.scene), the
 # object frame virtual (identity rotation at the mean demonstrated end point of the gripper).
-# The static threshold is derived from each demonstration (auto); the other settings are the drawer
-# task's (tuned to 0.6-0.75 m motions recorded at ~30 Hz) — check the summary (docs/own-demos.md).
+# The static threshold is derived from each demonstration (auto), one nominal demonstration serves every
+# leaf (select_nominal.nominal=auto), the tree caps the joint velocities (conf/tree/reach.yaml) and the
+# horizon is 5x the demo's duration; σ, η and the tolerances are the drawer task's (tuned to 0.6-0.75 m
+# motions recorded at ~30 Hz) — check the summary (docs/own-demos.md).
 defaults:
   - override /robot: panda
-  - override /tree: drawer
+  - override /tree: reach   # the drawer tree + a joint velocity cap (conf/tree/reach.yaml)
 task:
   name: franka_reach
   source: franka
@@ -29,4 +31,5 @@ evaluate:
 simulate:
   dt: 0.001
   record_every: 20
-  horizon_factor: 3.0
+  horizon_factor: 5.0 # timeout = 5 x the demo's duration: with the velocity cap, 1 m reaches demonstrated in
+                      # 2.5-4 s took up to 4x that to settle within 2 mm (3x timed 10/10 out, 1-3 cm short)

@@ -64,8 +64,8 @@ def write_task(name: str, demos: Path, config_dir: Path, units: str = "m", force
             "# The settings below are the shipped drawer task's (tuned to 0.6-0.75 m motions recorded at",
             "# ~30 Hz): a starting point. Run it with `rmp run --config-dir DIR task=NAME`."]
     if kind == "franka":
-        body = ["defaults:", "  - override /robot: panda", "  - override /tree: drawer  "
-                "# learned leaves on the gripper and both fingertips + joint limits + damping",
+        body = ["defaults:", "  - override /robot: panda", "  - override /tree: reach  "
+                "# learned leaves on the gripper and both fingertips + joint limits + damping + a joint velocity cap",
                 "task:", f"  name: {name}", "  source: franka", f"  demos: {folder}", "  units: m",
                 "  object_frame: virtual   # identity rotation at the mean demonstrated end point of the gripper",
                 "  frame_point: gripper", "  control_points: null", "  scene: {}          # no scene objects: add "
@@ -74,7 +74,7 @@ def write_task(name: str, demos: Path, config_dir: Path, units: str = "m", force
                 "preprocess:", "  static_threshold: auto   # rad, joint space: per demo, from its excursion",
                 "  endpoint_tolerance: 0.05  # m",
                 "evaluate:", "  success_tolerance: 0.01   # m", "simulate:", "  dt: 0.001", "  record_every: 20",
-                "  horizon_factor: 3.0"]
+                "  horizon_factor: 5.0"]
     else:
         scale = 1.0 if units == "m" else 1000.0
         body = ["task:", f"  name: {name}", "  source: point", f"  demos: {folder}", f"  units: {units}",

@@ -93,7 +93,7 @@ class PreprocessCfg:
 
 @dataclass
 class SelectNominalCfg:
-    nominal: Any = "auto"  # "auto" or an int
+    nominal: Any = "auto"  # auto (one demo shared by every subtask) | per_subtask | an int (that demo)
 
 
 @dataclass
@@ -222,8 +222,8 @@ def validate(cfg: Any) -> None:
     _need(p.goal_shift in ("per_demo", "mean"), "preprocess.goal_shift", p.goal_shift, "use per_demo or mean")
     _need(p.min_demos >= 1, "preprocess.min_demos", p.min_demos, "must be >= 1")
     nom = cfg.select_nominal.nominal
-    _need(nom == "auto" or (isinstance(nom, int) and nom >= 0), "select_nominal.nominal", nom,
-          "use auto or a demo index >= 0")
+    _need(nom in ("auto", "per_subtask") or (isinstance(nom, int) and not isinstance(nom, bool) and nom >= 0),
+          "select_nominal.nominal", nom, "use auto, per_subtask or a demo index >= 0")
     pot = cfg.potential
     _need(pot.sigma > 0, "potential.sigma", pot.sigma, "must be > 0 (task length unit)")
     _need(pot.eta > 0, "potential.eta", pot.eta, "must be > 0 (1/length unit)")
@@ -273,6 +273,9 @@ def validate(cfg: Any) -> None:
     _need(s.damping > 0, "simulate.damping", s.damping, "must be > 0 (1/s)")
     _need(s.speed == "auto" or (isinstance(s.speed, (int, float)) and s.speed > 0), "simulate.speed",
           s.speed, "use auto or a speed > 0 (task unit/s)")
+    _need(s.speed == "auto" or cfg.robot.name != "panda", "simulate.speed", s.speed,
+          "it sets the point tasks' leaf speed; on a robot task each learned leaf has its own: "
+          "+tree.leaves.<leaf>.speed=V (m/s) or auto")
     _need(s.starts in ("demos", "perturbed", "explicit"), "simulate.starts", s.starts,
           "use demos, perturbed or explicit")
     _need(s.starts == "demos" or cfg.robot.name == "panda", "simulate.starts", s.starts,

@@ -1,5 +1,12 @@
 """``rmp select-nominal``: pairwise DTW between demos; nominal = least mean DTW.
 
+``select_nominal.nominal``: ``auto`` (default) picks one demonstration for every subtask, the one
+whose mean DTW to the others, relative to that subtask's median, summed over the subtasks, is
+least (:func:`shared_nominal`): the subtasks of a robot are points on one rigid hand, and
+potentials fitted on different demonstrations disagree about the hand's orientation (on the
+synthetic 1 m reaches of ``benchmarks/reach_standin.py`` the hand rolled over 80° and stalled).
+``per_subtask`` picks each subtask's own least-mean-DTW demo; an int picks that demo everywhere.
+
 Layout (kind ``nominal``): ``subtasks/s/dtw`` (K, K) accumulated-cost DTW (subtask unit),
 ``subtasks/s/mean_dtw`` (K,) mean DTW to the other demos; attrs ``nominal`` {s: index},
 ``outliers`` {s: [indices]} (mean DTW above median + 3·1.4826·MAD, see :func:`dtw_stats`).
@@ -18,6 +25,14 @@ from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
 
 
+def shared_nominal(means: dict[str, np.ndarray]) -> int:
+    """The demo index minimising Σ_s mean_s / median(mean_s) over the subtasks (each ``mean_s`` (K,)
+    the mean DTW of each demo to the others in subtask s; dividing by the median makes every
+    subtask count alike whatever its path lengths). One subtask: its own least mean DTW."""
+    score = sum(np.asarray(m, dtype=np.float64) / max(float(np.median(m)), 1e-300) for m in means.values())
+    return int(np.argmin(score))
+
+
 def run(cfg: Any, force: bool = False) -> Path:
     src = stage_path(cfg, "preprocess")
     out = stage_path(cfg, "select_nominal")
@@ -26,25 +41,27 @@ def run(cfg: Any, force: bool = False) -> Path:
     data: dict = {"subtasks": {}}
     nominal: dict[str, int] = {}
     outliers: dict[str, list[int]] = {}
+    choice = cfg.select_nominal.nominal
+    stats = {}
     for s in subtasks(demos):
         sub = demos.data["subtasks"][s]
         paths = split(sub["x"], sub["offsets"])
-        k = len(paths)
-        dmat, mean, outlier = dtw_stats(paths)
-        choice = cfg.select_nominal.nominal
-        if choice == "auto":
-            idx = int(np.argmin(mean))
-        else:
-            if not 0 <= int(choice) < k:
-                raise ConfigError(f"select_nominal.nominal={choice} is out of range; the task has {k} demos (0..{k-1})")
-            idx = int(choice)
+        stats[s] = (paths, *dtw_stats(paths))
+    k = len(next(iter(stats.values()))[0])
+    if choice not in ("auto", "per_subtask") and not 0 <= int(choice) < k:
+        raise ConfigError(f"select_nominal.nominal={choice} is out of range; the task has {k} demos (0..{k-1})")
+    shared = shared_nominal({s: v[2] for s, v in stats.items()}) if choice == "auto" else None
+    for s, (paths, dmat, mean, outlier) in stats.items():
+        idx = int(np.argmin(mean)) if choice == "per_subtask" else shared if shared is not None else int(choice)
         nominal[s] = idx
         outliers[s] = [int(i) for i in np.flatnonzero(outlier)]
         data["subtasks"][s] = {"dtw": dmat, "mean_dtw": mean}
         n_pts = int(np.median([len(p) for p in paths]))
         unit = demos.attrs.get("units", "units")
+        own = int(np.argmin(mean))
         log.info("select-nominal[%s]: demo %d (mean DTW to the others %.3g %s, accumulated over ~%d points per "
-                 "path: %.3g %s per point)", s, idx, mean[idx], unit, n_pts, mean[idx] / max(n_pts, 1), unit)
+                 "path: %.3g %s per point)%s", s, idx, mean[idx], unit, n_pts, mean[idx] / max(n_pts, 1), unit,
+                 f"; shared by every subtask (this subtask's own least: demo {own})" if idx != own else "")
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "nominal": nominal, "outliers": outliers}
     write_artifact(out, new_artifact("nominal", cfg, [src], attrs, data), force=force)
     return out

@@ -75,6 +75,12 @@ def test_a_folder_of_ros2_bags_runs_as_franka_reach(tmp_path: Path, shipped):
     assert res.returncode == 0, res.stderr[-2000:]
     m = json.loads((run / "07_evaluate/metrics.json").read_text())
     assert m["aggregate"]["n_success"] == m["aggregate"]["n_rollouts"] == 2
+    from rmpcli.io import read_artifact
+
+    # franka_reach: one nominal demonstration for every hand leaf, and the joint velocity cap in the tree
+    nominal = read_artifact(run / "02_select_nominal/nominal.h5", "nominal").attrs["nominal"]
+    assert len(set(nominal.values())) == 1 and set(nominal) == {"gripper", "finger_left", "finger_right"}
+    assert "velocity_cap" in read_artifact(run / "05_build_tree/policy.h5", "policy").attrs["leaves"]
 
 
 def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_path: Path):
@@ -94,3 +100,27 @@ def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_
 
     th = read_artifact(tmp_path / "auto/01_preprocess/demos.h5", "demos").data["static_threshold"]
     assert th.shape == (6, 2) and (th[:, 0] > 0.008).all() and np.allclose(th[:, 1], th[:, 0] / 10, rtol=0.01)
+
+
+@pytest.mark.slow
+def test_franka_reach_on_fast_one_metre_reaches_needs_its_shared_nominal_and_velocity_cap(tmp_path: Path):
+    """10 synthetic 1 m reaches logged at ~250 Hz (benchmarks/reach_standin.py, seed 1; two groups, with
+    and without a via point over an obstacle). With the drawer's choices (a nominal per leaf, no
+    velocity cap, 3x horizon) no rollout succeeded: the hand rolled 80-85° and stalled 0.1-0.2 m
+    short. franka_reach's defaults: every rollout succeeds."""
+    import subprocess
+    import sys
+
+    demos = tmp_path / "demos"
+    subprocess.run([sys.executable, str(ROOT / "benchmarks/reach_standin.py"), str(demos), "--seed", "1"],
+                   check=True, capture_output=True)
+    old = rmp("run", "task=franka_reach", f"task.demos={demos}", "tree=drawer", "select_nominal.nominal=per_subtask",
+              "simulate.horizon_factor=3", "--no-report", "--run-dir", str(tmp_path / "old"), "-q")
+    assert old.returncode == 0, old.stderr[-2000:]
+    new = rmp("run", "task=franka_reach", f"task.demos={demos}", "--no-report", "--run-dir", str(tmp_path / "new"),
+              "-q")
+    assert new.returncode == 0, new.stderr[-2000:]
+    got = {k: json.loads((tmp_path / k / "07_evaluate/metrics.json").read_text())["aggregate"] for k in ("old", "new")}
+    assert got["old"]["n_rollouts"] == got["new"]["n_rollouts"] == 10
+    assert got["old"]["n_success"] <= 2
+    assert got["new"]["n_success"] >= 9

@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from rmpcli.cli import app
 from rmpcli.config.compose import compose
 from rmpcli.config.schema import RootCfg
+from rmpcli.errors import ConfigError
 from rmpcli.stages.keys import STAGE_SECTIONS, field_docs, stage_keys
 
 runner = CliRunner()
@@ -112,3 +113,11 @@ def test_every_schema_key_of_every_task_can_be_overridden(task):
     assert not missing, f"task={task} composes without {missing}"
     # and an override of a key no YAML file writes goes through
     assert compose([f"task={task}", "simulate.kp=400", "fit_potential.goal_weight=10"]).simulate.kp == 400
+
+
+def test_simulate_speed_on_a_robot_task_is_refused_naming_the_leaf_key():
+    """On a robot task the learned leaves' speed is set per leaf (tree.leaves.<leaf>.speed);
+    simulate.speed used to be ignored there without a word."""
+    with pytest.raises(ConfigError, match=r"simulate\.speed=0\.15.*tree\.leaves\.<leaf>\.speed"):
+        compose(["task=drawer_closing", "simulate.speed=0.15"])
+    assert compose(["task=lasa", "simulate.speed=0.15"]).simulate.speed == 0.15
