@@ -1,11 +1,14 @@
 """``task=franka_reach`` on demonstrations it was not tuned on: before / after its derived choices.
 
-    python benchmarks/own_task.py [--standin-seeds 0 1 2 3 4] [--real-seeds 0 1 2] [--out docs/benchmarks/own_task.md]
+    python benchmarks/own_task.py [--standin-seeds 0 1 2 3 4] [--noisy-seeds 0 1 2] [--real-seeds 0 1 2]
+                                  [--out docs/benchmarks/own_task.md]
 
 Rows:
 
 - **stand-in S**: 10 synthetic 1 m reaches logged at ~250 Hz (``benchmarks/reach_standin.py --seed S``;
   generated, not recorded: see that file), fitted with seed 0;
+- **noisy stand-in S**: the same with 0.5 mrad of white encoder noise and 1 mrad of tremor per joint
+  (``--noise 5e-4 --tremor 1e-3``);
 - **drawer / door, seed S**: the shipped real recordings (``data/franka/drawer_closing``,
   ``data/franka/chewie_door_reaching``) through ``task=franka_reach`` (virtual object frame, no scene),
   fitted with seed S.
@@ -60,6 +63,7 @@ def cell(r: dict) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--standin-seeds", type=int, nargs="*", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--noisy-seeds", type=int, nargs="*", default=[0, 1, 2])
     ap.add_argument("--real-seeds", type=int, nargs="*", default=[0, 1, 2])
     ap.add_argument("--out", type=Path, default=ROOT / "docs/benchmarks/own_task.md")
     a = ap.parse_args()
@@ -70,6 +74,11 @@ def main() -> None:
         subprocess.run([sys.executable, str(ROOT / "benchmarks/reach_standin.py"), str(demos), "--seed", str(s)],
                        check=True, capture_output=True)
         cases.append((f"stand-in {s} (synthetic, 10 demos)", demos, 0, f"standin_{s}"))
+    for s in a.noisy_seeds:
+        demos = base / f"noisy_{s}/demos"
+        subprocess.run([sys.executable, str(ROOT / "benchmarks/reach_standin.py"), str(demos), "--seed", str(s),
+                        "--noise", "5e-4", "--tremor", "1e-3"], check=True, capture_output=True)
+        cases.append((f"noisy stand-in {s} (synthetic, 10 demos)", demos, 0, f"noisy_{s}"))
     for name, folder in (("drawer", "drawer_closing"), ("door", "chewie_door_reaching")):
         for s in a.real_seeds:
             cases.append((f"{name} (real, 6 demos), seed {s}", ROOT / "data/franka" / folder, s, f"{name}_{s}"))

@@ -47,16 +47,34 @@ class Processed:
 #: or the nominal's many slow samples there leave a spurious minimum beside its start; a tenth of
 #: that at the end keeps the final approach, which sets the goal.
 AUTO_START, AUTO_END = 4e-3, 4e-4
+#: ... and never below this many times the distance two samples of a still arm lie apart by noise alone
+#: (√2 × :func:`noise_level`): with 0.5 mrad of encoder noise per joint, 0.04 % of a 2.5 rad excursion
+#: (1 mrad) found no static end at all, and the 1.5-4 s the arm rested at the goal were kept as motion.
+AUTO_NOISE = 3.0
+
+
+def noise_level(x: np.ndarray) -> float:
+    """Sample noise of one demo ``x`` (n, d), same unit: the norm over the d columns of each column's
+    white-noise std, estimated robustly from second differences (white noise of std s gives second
+    differences of std √6·s; the median absolute deviation ignores the samples where the motion
+    itself bends). 0 for fewer than 3 samples or noise-free data."""
+    if len(x) < 3:
+        return 0.0
+    d2 = x[2:] - 2.0 * x[1:-1] + x[:-2]
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    return float(np.linalg.norm(1.4826 * mad / np.sqrt(6.0)))
 
 
 def static_thresholds(x: np.ndarray, threshold: float | str) -> tuple[float, float]:
     """(start, end) thresholds of :func:`static_mask_bounds` for one demo ``x`` (n, d): the
-    number given for both, or ``"auto"`` (see :data:`AUTO_START`)."""
+    number given for both, or ``"auto"``: :data:`AUTO_START` / :data:`AUTO_END` of the excursion from
+    the first / last sample, at least :data:`AUTO_NOISE` × √2 × :func:`noise_level`."""
     if isinstance(threshold, str):
         if threshold != "auto":
             raise DemoError(f"preprocess.static_threshold={threshold!r}; give a number >= 0 or auto")
-        return (AUTO_START * float(np.linalg.norm(x - x[0], axis=1).max()),
-                AUTO_END * float(np.linalg.norm(x - x[-1], axis=1).max()))
+        floor = AUTO_NOISE * np.sqrt(2.0) * noise_level(x)
+        return (max(AUTO_START * float(np.linalg.norm(x - x[0], axis=1).max()), floor),
+                max(AUTO_END * float(np.linalg.norm(x - x[-1], axis=1).max()), floor))
     return float(threshold), float(threshold)
 
 

@@ -21,6 +21,7 @@ from rmpcli.demos.loaders import (
 )
 from rmpcli.demos.preprocess import (
     AUTO_END,
+    AUTO_NOISE,
     AUTO_START,
     Processed,
     preprocess_one,
@@ -138,7 +139,8 @@ def _subtask_arrays(procs: list[Processed], raw_x: list[np.ndarray], raw: list[R
 def _log_derived(setting: Any, ths: list[tuple[float, float]], names: list[str], unit: str) -> None:
     if setting == "auto":
         log.info("preprocess: static_threshold=auto (per demo, %.1f %% / %.2f %% of its excursion from its first / "
-                 "last sample): start %s, end %s %s", AUTO_START * 100, AUTO_END * 100,
+                 "last sample, at least %g x the noise between two still samples): start %s, end %s %s",
+                 AUTO_START * 100, AUTO_END * 100, AUTO_NOISE,
                  ", ".join(f"{n} {a:.3g}" for n, (a, _) in zip(names, ths, strict=True)),
                  ", ".join(f"{b:.3g}" for _, b in ths), unit)
 

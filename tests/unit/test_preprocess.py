@@ -5,7 +5,9 @@ import pytest
 
 from rmpcli.demos.preprocess import (
     AUTO_END,
+    AUTO_NOISE,
     AUTO_START,
+    noise_level,
     preprocess_one,
     remove_static,
     resample,
@@ -51,6 +53,39 @@ def test_auto_thresholds_follow_each_demo_s_excursion_and_cut_a_creeping_start()
     assert n1_fixed >= 29  # a fixed 1 cm-scale 0.01 rad cuts the whole final approach
     with pytest.raises(DemoError, match="static_threshold='fast'"):
         remove_static(t, x, "fast")
+
+
+def test_noise_level_recovers_the_std_of_white_noise_on_a_moving_signal():
+    """The estimate against the std the noise was drawn with (7 joints, each 0.5 mrad), on a smooth
+    2 rad motion sampled at 250 Hz; and 0 on noise-free piecewise-linear data."""
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 8.0, 1 / 250)
+    s = np.clip((t - 2.0) / 4.0, 0.0, 1.0)
+    clean = np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, np.linspace(0.5, 2.0, 7))
+    noisy = clean + rng.normal(0.0, 5e-4, clean.shape)
+    assert noise_level(noisy) == pytest.approx(5e-4 * np.sqrt(7), rel=0.05)
+    assert noise_level(np.stack([np.interp(t, [0, 4, 8], [0, 1, 1])] * 2, 1)) == 0.0
+
+
+def test_auto_thresholds_rise_above_the_noise_so_a_noisy_rest_at_the_goal_is_cut():
+    """A 2.5 rad reach with 2 s at rest before and after, 0.5 mrad encoder noise per joint: 0.04 % of the
+    excursion (1 mrad) lies below the noise between two still samples (~2 mrad), and without the noise
+    floor nothing at the end would count as static; with it the rest at the goal goes, the motion stays."""
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 7.0, 1 / 250)
+    s = np.clip((t - 2.0) / 3.0, 0.0, 1.0)
+    x = np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, np.full(7, 2.5 / np.sqrt(7))) + rng.normal(0.0, 5e-4, (t.size, 7))
+    th0, th1 = static_thresholds(x, "auto")
+    floor = AUTO_NOISE * np.sqrt(2) * noise_level(x)
+    assert AUTO_END * np.linalg.norm(x - x[-1], axis=1).max() < floor
+    assert th1 == pytest.approx(floor) and th0 == pytest.approx(AUTO_START * np.linalg.norm(x - x[0], axis=1).max())
+    t1, _, n0, n1 = remove_static(t, x, "auto")
+    at_rest_end = int((t > 5.0).sum())
+    assert n1 >= 0.9 * at_rest_end  # the 2 s at the goal are cut ...
+    # ... and the 3 s of motion are kept but for its slowest ends (the first 10 mrad take ~0.2 s)
+    assert 2.5 < t1[-1] <= 3.0
+    _, _, _, n1_plain = remove_static(t, x, float(AUTO_END * np.linalg.norm(x - x[-1], axis=1).max()))
+    assert n1_plain < 0.1 * at_rest_end  # the excursion rule alone keeps the noisy rest
 
 
 def test_a_demo_that_never_moves_is_refused():
