@@ -124,3 +124,57 @@ def test_franka_reach_on_fast_one_metre_reaches_needs_its_shared_nominal_and_vel
     assert got["old"]["n_rollouts"] == got["new"]["n_rollouts"] == 10
     assert got["old"]["n_success"] <= 2
     assert got["new"]["n_success"] >= 9
+
+
+@pytest.mark.slow
+def test_a_task_never_seen_gives_the_same_demos_in_every_format_and_succeeds(tmp_path: Path):
+    """The issue's bar on a stand-in for a task the project has never seen (benchmarks/reach_standin.py,
+    seed 3: 10 synthetic 1 m reaches), put on a uniform 250 Hz grid (robomimic files hold no stamps) and
+    written with the real writer libraries as a CSV folder, a folder of ROS 2 bags (sqlite3 and MCAP),
+    one bag cut at its gaps, a robomimic file and a LeRobot dataset: `rmp preprocess task=franka_reach`
+    gives the same demos.h5 arrays from each (to rounding), and `rmp run` on the bags, with no other
+    override, succeeds on at least 9 of the 10."""
+    import subprocess
+    import sys
+
+    from helpers_formats import bag, csv_folder, lerobot, robomimic
+
+    from rmpcli.io import read_artifact
+
+    gen = tmp_path / "generated"
+    subprocess.run([sys.executable, str(ROOT / "benchmarks/reach_standin.py"), str(gen), "--seed", "3"],
+                   check=True, capture_output=True)
+    rate = 250.0
+    demos = []
+    for d in load_demo_folder(gen, "franka"):
+        t = np.arange(0.0, d.t[-1], 1.0 / rate)
+        demos.append((t, np.stack([np.interp(t, d.t, d.x[:, j]) for j in range(7)], axis=1),
+                      np.full((t.size, 2), 0.04)))
+    bags = tmp_path / "bags"
+    bags.mkdir()
+    for k, d in enumerate(demos):
+        bag(bags / f"demo_{k:02d}", [d], storage="mcap" if k % 2 else "sqlite3")
+    paths = {"csv": csv_folder(tmp_path / "csv", demos), "bags": bags,
+             "one_bag": bag(tmp_path / "one_bag", demos, storage="mcap"),
+             "robomimic": robomimic(tmp_path / "demos.hdf5", demos, rate=rate),
+             "lerobot": lerobot(tmp_path / "lerobot", demos, fps=rate)}
+    arrays = {}
+    for name, path in paths.items():
+        run = tmp_path / f"pre_{name}"
+        res = rmp("preprocess", "task=franka_reach", f"task.demos={path}", "--run-dir", str(run), "-q")
+        assert res.returncode == 0, f"{name}: {res.stderr[-1500:]}"
+        data = read_artifact(run / "01_preprocess/demos.h5", "demos").data
+        arrays[name] = {"q": np.asarray(data["joints/q"] if "joints/q" in data else data["joints"]["q"]),
+                        **{s: np.asarray(data["subtasks"][s]["x"]) for s in ("gripper", "finger_left", "finger_right")},
+                        "duration": np.asarray(data["duration"])}
+    ref = arrays.pop("csv")
+    assert ref["q"].shape[0] == 10 * 200
+    for name, got in arrays.items():
+        for key, want in ref.items():
+            assert got[key].shape == want.shape, (name, key)
+            assert np.abs(got[key] - want).max() < 1e-6, (name, key, np.abs(got[key] - want).max())
+    res = rmp("run", "task=franka_reach", f"task.demos={bags}", "--no-report", "--run-dir", str(tmp_path / "run"),
+              "-q")
+    assert res.returncode == 0, res.stderr[-2000:]
+    agg = json.loads((tmp_path / "run/07_evaluate/metrics.json").read_text())["aggregate"]
+    assert agg["n_rollouts"] == 10 and agg["n_success"] >= 9
