@@ -4,10 +4,11 @@ Writes ``<config_dir>/task/NAME.yaml`` (``config_dir`` default ``./rmp_conf``), 
 finds with ``--config-dir <config_dir>``. The demonstrations are loaded first (the same loaders and
 the same one-line errors as ``rmp preprocess``), so a folder that would fail later fails now, and
 the kind of task follows from them: joint recordings (CSV ``t,q1..q7``, ROS 2 bags, robomimic,
-LeRobot: ``data/README.md``) make a Panda task with the three learned hand leaves, joint limits and damping
-and **no scene** (no cabinet, no handle: add your own under ``task.scene``); point paths
-(``t,x,y[,z]``) make a point task. The settings are the shipped drawer task's (tuned to 0.6-0.75 m
-motions recorded at ~30 Hz) — a starting point, written out in the file so that they can be edited.
+LeRobot: ``data/README.md``) make a Panda task that *extends* ``task=franka_reach`` (its defaults line:
+the three learned hand leaves, joint limits, damping and the joint velocity cap, **no scene**, and
+every setting derived or chosen there, ``docs/own-demos.md``), so that the file holds only what is
+yours — the name and the demonstrations — and a commented list of the settings most often changed;
+point paths (``t,x,y[,z]``) make a point task with its settings written out.
 """
 
 from __future__ import annotations
@@ -61,20 +62,27 @@ def write_task(name: str, demos: Path, config_dir: Path, units: str = "m", force
     stamp = datetime.date.today().isoformat()
     head = ["# @package _global_",
             f"# Task {name}: written by `rmp new-task` on {stamp} from {folder} ({len(loaded)} demos, {kind}).",
-            "# The settings below are the shipped drawer task's (tuned to 0.6-0.75 m motions recorded at",
-            "# ~30 Hz): a starting point. Run it with `rmp run --config-dir DIR task=NAME`."]
+            "# Run it with `rmp run --config-dir DIR task=NAME`; `--cfg job` prints every setting it composes to."]
     if kind == "franka":
-        body = ["defaults:", "  - override /robot: panda", "  - override /tree: reach  "
-                "# learned leaves on the gripper and both fingertips + joint limits + damping + a joint velocity cap",
-                "task:", f"  name: {name}", "  source: franka", f"  demos: {folder}", "  units: m",
-                "  object_frame: virtual   # identity rotation at the mean demonstrated end point of the gripper",
-                "  frame_point: gripper", "  control_points: null", "  scene: {}          # no scene objects: add "
-                "yours (rmpcli/sim/scene.py)", "  articulated: {}",
-                "potential:", "  sigma: 0.01       # m", "  eta: 100.0        # 1/m",
-                "preprocess:", "  static_threshold: auto   # rad, joint space: per demo, from its excursion",
-                "  endpoint_tolerance: 0.05  # m",
-                "evaluate:", "  success_tolerance: 0.01   # m", "simulate:", "  dt: 0.001", "  record_every: 20",
-                "  horizon_factor: 5.0"]
+        from rmpcli.config.compose import compose
+
+        ref = compose(["task=franka_reach"])  # the commented values are franka_reach's own, read from its file
+        pot, pre, ev, sim = ref.potential, ref.preprocess, ref.evaluate, ref.simulate
+        body = ["defaults:",
+                "  - /task/franka_reach   # the generic task: robot, tree, settings (conf/task/franka_reach.yaml)",
+                "task:", f"  name: {name}", f"  demos: {folder}",
+                "  # scene: {}          # no scene objects: add yours (rmpcli/sim/scene.py)",
+                "# Settings most often changed (franka_reach's values; uncomment to change):",
+                "# potential:",
+                f"#   sigma: {pot.sigma:g}          # m, width of the potential's Gaussian bases",
+                f"#   eta: {pot.eta:g}           # 1/m",
+                "# preprocess:",
+                f"#   static_threshold: {pre.static_threshold}   # rad, joint space; or a number",
+                f"#   endpoint_tolerance: {pre.endpoint_tolerance:g} # m: demos ending further away are refused",
+                "# evaluate:",
+                f"#   success_tolerance: {ev.success_tolerance:g}  # m",
+                "# simulate:",
+                f"#   horizon_factor: {sim.horizon_factor:g}      # timeout = this x the demo's duration"]
     else:
         scale = 1.0 if units == "m" else 1000.0
         body = ["task:", f"  name: {name}", "  source: point", f"  demos: {folder}", f"  units: {units}",

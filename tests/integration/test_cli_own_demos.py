@@ -32,7 +32,10 @@ def test_new_task_with_another_csv_dialect_runs_through_config_dir(tmp_path: Pat
     assert res.returncode == 0, res.stderr
     assert f"rmp run --config-dir {tmp_path / 'conf'} task=my_push" in res.stdout
     text = (tmp_path / "conf/task/my_push.yaml").read_text()
-    assert "source: franka" in text and "scene: {}" in text
+    assert "  - /task/franka_reach" in text and f"demos: {demos}" in text  # extends the generic task
+    assert "#   sigma: 0.01 " in text and "#   horizon_factor: 5 " in text  # its values, for reference
+    job = rmp("run", "--config-dir", str(tmp_path / "conf"), "task=my_push", "--cfg", "job", cwd=tmp_path)
+    assert job.returncode == 0 and "name: my_push" in job.stdout and "name: reach" in job.stdout, job.stderr
     res = rmp("run", "--config-dir", str(tmp_path / "conf"), "task=my_push", *SMOKE, "-q", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     m = json.loads((tmp_path / "outputs/my_push/profile-smoke/07_evaluate/metrics.json").read_text())
