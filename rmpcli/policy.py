@@ -105,6 +105,12 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
                 raise ConfigError(f"{key}.goal={goal!r} must be 3 finite numbers (m) to match the 3-D control point")
             if full["frame"] not in ("base", "object"):
                 raise ConfigError(f"{key}.frame={full['frame']!r}; use base or object")
+        if kind == "posture":
+            target = full["target"]
+            if not (target == "demo_end" or (isinstance(target, (list, tuple)) and len(target) == 7 and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in target))):
+                raise ConfigError(f"{key}.target={target!r} must be demo_end (the demonstrations' mean final "
+                                  "configuration) or 7 finite joint angles (rad)")
         if kind == "collision":
             if not _one_of(full["obstacle"], obstacles):
                 raise ConfigError(f"{key}.obstacle={full['obstacle']!r} is not declared under {where}.obstacles "
@@ -301,6 +307,11 @@ def _add_leaf(builder, name: str, leaf: dict, params: dict, spec: dict, model, l
         builder.add_damping(name, params)
     elif kind == "velocity_cap":
         builder.add_velocity_cap(name, model.velocity_limit, params)
+    elif kind == "posture":
+        if isinstance(leaf["target"], str):
+            raise ConfigError(f"tree.leaves.{name}.target={leaf['target']!r}: build-tree turns it into joint angles "
+                              "from the run's demonstrations; give 7 angles (rad) to build a policy without them")
+        builder.add_posture(name, leaf["target"], params)
     elif kind == "collision":
         try:
             shape, prm = pack_obstacle(spec["obstacles"][leaf["obstacle"]])

@@ -4,9 +4,10 @@
 # three learned hand leaves + joint limits + damping, no scene (add yours under task.scene), the
 # object frame virtual (identity rotation at the mean demonstrated end point of the gripper).
 # The static threshold is derived from each demonstration (auto), one nominal demonstration serves every
-# leaf (select_nominal.nominal=auto), the tree caps the joint velocities (conf/tree/reach.yaml) and the
-# horizon is 5x the demo's duration; σ, η and the tolerances are the drawer task's (tuned to 0.6-0.75 m
-# motions recorded at ~30 Hz) — check the summary (docs/own-demos.md).
+# leaf (select_nominal.nominal=auto), the tree caps the joint velocities and pulls the null space toward the
+# demonstrated final posture (conf/tree/reach.yaml), and the horizon is 5x the demo's duration; σ, η and the
+# tolerances are the drawer task's (tuned to 0.6-0.75 m motions recorded at ~30 Hz) — check the summary
+# (docs/own-demos.md).
 defaults:
   - override /robot: panda
   - override /tree: reach   # the drawer tree + a joint velocity cap (conf/tree/reach.yaml)

@@ -3,7 +3,9 @@
 # joint velocity cap (rmpcli/engine/leaves.py velocity_cap_row: damping that grows as |q̇_j| nears its
 # datasheet limit). Faster demonstrations than the drawer's (1 m reaches in 2.5-4.5 s, whose joints reach
 # 40-80 % of their limits) drove the wrist past its limit when the hand's orientation was corrected near the
-# goal; with the cap none did (docs/own-demos.md). Override e.g. tree.leaves.velocity_cap.max_ratio=0.9
+# goal; with the cap none did (docs/own-demos.md). A posture leaf (weight 0.01) pulls the arm's null space toward the
+# demonstrations' mean final joint configuration, so the arm settles instead of drifting (docs/own-demos.md).
+# Override e.g. tree.leaves.velocity_cap.max_ratio=0.9
 name: reach
 leaves:
   gripper: {type: learned, subtask: gripper, damping: 10.0}
@@ -12,4 +14,5 @@ leaves:
   joint_limits: {type: joint_limit, active_distance: 0.2, weight: 1.0, gain: 1.0, damping: 10.0}
   damping: {type: damping, gain: 1.0, weight: 0.01}
   velocity_cap: {type: velocity_cap}
+  posture: {type: posture, target: demo_end}   # a weak null-space pull toward the demos' mean final configuration
 obstacles: {}

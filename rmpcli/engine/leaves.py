@@ -156,6 +156,19 @@ def velocity_cap_row(qd, limit, gain, weight, max_ratio, f, mdiag) -> float:
     return e
 
 
+@njit
+def posture_row(q, qd, target, gain, damping, weight, f, mdiag) -> float:
+    """A null-space preference for a joint posture: M = weight·I, f = −weight·(gain·(q − q*) + damping·q̇)
+    (``target`` q* (n,) rad, ``gain`` 1/s², ``damping`` 1/s); energy ½·weight·(|q̇|² + gain·|q − q*|²)."""
+    e = 0.0
+    for i in range(qd.shape[0]):
+        dq = q[i] - target[i]
+        f[i] -= weight * (gain * dq + damping * qd[i])
+        mdiag[i] += weight
+        e += 0.5 * weight * (qd[i] * qd[i] + gain * dq * dq)
+    return e
+
+
 # ---------------------------------------------------------------------------------------------
 # learned leaf
 

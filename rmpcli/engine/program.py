@@ -15,7 +15,7 @@ import numpy as np
 
 from rmpcli.engine.kinematics import Chain
 
-KIND_ORDER = ("learned", "goal_attractor", "joint_limit", "damping", "velocity_cap", "collision")
+KIND_ORDER = ("learned", "goal_attractor", "joint_limit", "damping", "velocity_cap", "posture", "collision")
 
 
 @dataclass
@@ -43,7 +43,7 @@ class Program:
 
 _ARRAYS = ("S", "pt_frame", "pt_local", "lrn_i", "lrn_f", "lrn_ms", "lrn_tilt", "lrn_C", "lrn_b", "lrn_w",
            "lrn_layers", "goal_i", "goal_f", "goal_off", "jl_lo", "jl_hi", "jl_p", "dm_p", "vc_lim", "vc_p",
-           "col_i", "col_prm", "col_bar", "sph_pt", "sph_rad")
+           "ps_q", "ps_p", "col_i", "col_prm", "col_bar", "sph_pt", "sph_rad")
 
 # lrn_i columns: point, centre offset, n centres, first layer row, n layers, has metric
 # lrn_f columns: gain (m/s²), damping (1/s), sigma (m), eta (1/m), metric scale (m), clamp, eps, goal shift (3, m)
@@ -81,6 +81,11 @@ class ProgramBuilder:
     def add_velocity_cap(self, name: str, limit, params: dict) -> None:
         self._by_kind["velocity_cap"].append((name, np.asarray(limit, np.float64),
                                               [params["gain"], params["weight"], params["max_ratio"]]))
+
+    def add_posture(self, name: str, target, params: dict) -> None:
+        """``target`` (n_joints,) rad."""
+        self._by_kind["posture"].append((name, np.asarray(target, np.float64).reshape(self.chain.n_joints),
+                                         [params["gain"], params["damping"], params["weight"]]))
 
     def add_collision(self, name: str, shape: int, obstacle_params: np.ndarray, points, radii, params: dict) -> None:
         prm = np.zeros(16)
@@ -122,6 +127,7 @@ class ProgramBuilder:
         jl = self._by_kind["joint_limit"]
         dm = self._by_kind["damping"]
         vc = self._by_kind["velocity_cap"]
+        ps = self._by_kind["posture"]
         co = self._by_kind["collision"]
         sph_pt: list[int] = []
         sph_rad: list[float] = []
@@ -146,6 +152,7 @@ class ProgramBuilder:
             "jl_lo": arr([j[1] for j in jl], n), "jl_hi": arr([j[2] for j in jl], n),
             "jl_p": arr([j[3] for j in jl], 7), "dm_p": arr([d[1] for d in dm], 2),
             "vc_lim": arr([v[1] for v in vc], n), "vc_p": arr([v[2] for v in vc], 3),
+            "ps_q": arr([v[1] for v in ps], n), "ps_p": arr([v[2] for v in ps], 3),
             "col_i": arr(col_i, 3, np.int64), "col_prm": arr([c[2] for c in co], 16),
             "col_bar": arr([c[5] for c in co], 7),
             "sph_pt": np.asarray(sph_pt, dtype=np.int64), "sph_rad": np.asarray(sph_rad, dtype=np.float64),

@@ -61,6 +61,11 @@ def _cap_check(p: dict) -> None:
         raise ValueError("velocity_cap needs 0 < max_ratio < 1, weight > 0, gain ≥ 0")
 
 
+def _posture_check(p: dict) -> None:
+    if p["weight"] <= 0 or p["gain"] < 0 or p["damping"] < 0:
+        raise ValueError("posture needs weight > 0 and gain, damping ≥ 0")
+
+
 def _learned_check(p: dict) -> None:
     if p["damping"] < 0:
         raise ValueError(f"learned leaf damping={p['damping']} must be ≥ 0 (1/s)")
@@ -105,6 +110,13 @@ LEAF_TYPES: dict[str, LeafType] = {
                               "max_ratio": Param(0.99, "1", "|q̇|/limit where the damping stops growing",
                                                  (0.5, 0.99))},
                              builder=("limit",), check=_cap_check, dissipation=("gain",)),
+    # target: 7 joint angles (rad) or demo_end, the mean of the demonstrations' final configurations (build-tree
+    # writes the numbers into the policy's spec)
+    "posture": LeafType({"gain": Param(1.0, "1/s²", "stiffness toward the target posture", (0.2, 5.0)),
+                         "damping": Param(2.0, "1/s", "damping of the posture motion", (0.5, 10.0)),
+                         "weight": Param(0.01, "1", "metric weight·I: a null-space preference, small against the "
+                                                    "task leaves", (0.005, 0.5))},
+                        extras={"target": "demo_end"}, check=_posture_check, dissipation=("damping",)),
 }
 
 #: obstacle shape -> (required fields, optional fields); every field in m except R (3, 3) and axis (3,)

@@ -28,6 +28,7 @@ from rmpcli.engine.leaves import (
     learned_energy,
     learned_rmp,
     obstacle_distance,
+    posture_row,
     velocity_cap_row,
 )
 from rmpcli.engine.linalg import resolve_row
@@ -137,7 +138,7 @@ def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, want_energy) -> f
     """:func:`root_row` given the forward kinematics (X, XD (P, 3), J (P, 3, n), JD (P, 3)) and the
     learned leaves' metrics (LL (G, 3, 3), XIL (G, 3))."""
     (S, ptf, ptl, lrn_i, lrn_f, lrn_ms, lrn_tilt, lrn_C, lrn_b, lrn_w, lrn_layers, goal_i, goal_f, goal_off,
-     jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, col_i, col_prm, col_bar, sph_pt, sph_rad) = A
+     jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, ps_q, ps_p, col_i, col_prm, col_bar, sph_pt, sph_rad) = A
     n = q.shape[0]
     f[:] = 0.0
     M[:, :] = 0.0
@@ -182,6 +183,10 @@ def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, want_energy) -> f
     for g in range(vc_lim.shape[0]):
         if en[k]:
             energy += velocity_cap_row(qd, vc_lim[g], vc_p[g, 0], vc_p[g, 1], vc_p[g, 2], f, mdiag)
+        k += 1
+    for g in range(ps_q.shape[0]):
+        if en[k]:
+            energy += posture_row(q, qd, ps_q[g], ps_p[g, 0], ps_p[g, 1], ps_p[g, 2], f, mdiag)
         k += 1
     for i in range(n):
         M[i, i] += mdiag[i]

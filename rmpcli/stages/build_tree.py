@@ -34,6 +34,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     cps = model.point_names[: model.n_control_points]
     validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=None)  # before any I/O
     learned_kinds = [n for n, lf in (spec_in.get("leaves") or {}).items() if lf.get("type") == "learned"]
+    postures = [n for n, lf in (spec_in.get("leaves") or {}).items() if lf.get("type") == "posture"
+                and lf.get("target", "demo_end") == "demo_end"]
     src, psrc, msrc = (stage_path(cfg, s) for s in ("preprocess", "fit_potential", "fit_metric"))
     inputs: list[Path] = []
     demos: Any = None
@@ -44,7 +46,12 @@ def run(cfg: Any, force: bool = False) -> Path:
         demos, pot, met = read_input(cfg, "preprocess"), read_input(cfg, "fit_potential"), read_input(cfg, "fit_metric")
         subs = subtasks(demos)
         inputs = [src, psrc, msrc]
+    if postures and demos is None:
+        demos, inputs = read_input(cfg, "preprocess"), [src]
     spec = validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=subs)
+    for name in postures:  # the demonstrations' mean final configuration (rad), written into the spec
+        ends = [q[-1] for q in split(demos.data["joints"]["q"], demos.data["joints"]["offsets"])]
+        spec["leaves"][name]["target"] = [float(v) for v in np.mean(ends, axis=0)]
     learned: dict[str, LearnedParts] = {}
     data: dict = {"urdf": model.urdf_text, "learned": {}}
     meta: dict = {}

@@ -83,7 +83,12 @@ def test_a_folder_of_ros2_bags_runs_as_franka_reach(tmp_path: Path, shipped):
     # franka_reach: one nominal demonstration for every hand leaf, and the joint velocity cap in the tree
     nominal = read_artifact(run / "02_select_nominal/nominal.h5", "nominal").attrs["nominal"]
     assert len(set(nominal.values())) == 1 and set(nominal) == {"gripper", "finger_left", "finger_right"}
-    assert "velocity_cap" in read_artifact(run / "05_build_tree/policy.h5", "policy").attrs["leaves"]
+    policy = read_artifact(run / "05_build_tree/policy.h5", "policy")
+    assert {"velocity_cap", "posture"} <= set(policy.attrs["leaves"])
+    # the posture's target: build-tree wrote the demonstrations' mean final configuration into the spec
+    demos = read_artifact(run / "01_preprocess/demos.h5", "demos").data["joints"]
+    ends = [demos["q"][e - 1] for e in demos["offsets"][1:]]
+    assert np.allclose(policy.attrs["spec"]["leaves"]["posture"]["target"], np.mean(ends, axis=0), atol=1e-12)
 
 
 def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_path: Path):

@@ -37,6 +37,8 @@ def _spec_leaf(kind: str, params: dict) -> dict:
         leaf.update(point="gripper", goal=[0.4, 0.1, 0.3], frame="base")
     elif kind == "collision":
         leaf["obstacle"] = "ball"
+    elif kind == "posture":
+        leaf["target"] = [v + 0.2 for v in READY_Q]
     return leaf
 
 

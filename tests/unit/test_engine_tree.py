@@ -316,3 +316,28 @@ def test_a_plane_obstacle_keeps_the_hand_above_a_table_it_is_pulled_through():
     kw = {"record_every": 5}
     assert min_height(rollout_robot(free, q0, np.eye(4)[None], np.array([4.0]), **kw)) < -0.03
     assert min_height(rollout_robot(pol, q0, np.eye(4)[None], np.array([4.0]), **kw)) > 0
+
+
+def test_a_posture_leaf_moves_the_arm_through_its_null_space_and_leaves_the_hand_where_it_is():
+    """The gripper held at its place by a goal attractor, a posture 0.69 rad away (joints 1, 3, 5):
+    without the posture leaf the arm stays as it is; with it (default weight 0.01) the arm moves toward
+    the posture in the null space of the gripper task, and the gripper stays within 1 mm (forward
+    kinematics of the final configuration)."""
+    from rmpcli.sim.robot import rollout_robot
+
+    model = PandaModel.from_config({})
+    q0 = np.asarray(READY_Q)[None]
+    x0 = model.forward(q0)[0][0, 0]
+    target = np.asarray(READY_Q) + np.array([0.4, 0.0, -0.4, 0.0, 0.4, 0.0, 0.0])
+    base = {"hold": {"type": "goal_attractor", "point": "gripper", "goal": x0.tolist(), "frame": "base"},
+            "limits": {"type": "joint_limit"}, "damping": {"type": "damping"}}
+    out = {}
+    for name, extra in (("without", {}), ("with", {"posture": {"type": "posture", "target": target.tolist()}})):
+        ro = rollout_robot(_hand_policy(model, {**base, **extra}), q0, np.eye(4)[None], np.array([20.0]),
+                           record_every=10)
+        q = ro.q[0][np.isfinite(ro.q[0]).all(1)][-1]
+        out[name] = (np.linalg.norm(q - target), np.linalg.norm(model.forward(q[None])[0][0, 0] - x0))
+    start = np.linalg.norm(q0[0] - target)
+    assert out["without"][0] == pytest.approx(start, abs=1e-3)
+    assert out["with"][0] < 0.4 * start
+    assert out["with"][1] < 1e-3
