@@ -34,7 +34,10 @@ def _job(raw: Any) -> dict:
 
     out = Path(HydraConfig.get().runtime.output_dir)
     torch.set_num_threads(1)
-    overrides = list(HydraConfig.get().overrides.task)
+    overrides = []  # as typed: a deletion the jobs carry as +rmp_deleted=[...] is shown as ~key again
+    for ov in HydraConfig.get().overrides.task:
+        keys = ov.split("=", 1)[1].strip("[]").split(",") if ov.startswith("+rmp_deleted=") else None
+        overrides += [f"~{k.strip()}" for k in keys] if keys is not None else [ov]
     try:
         cfg = typed(raw, run_dir=str(out), variant=" ".join(overrides))
         metrics = run_all(cfg, force=True, quiet=True)
@@ -57,9 +60,19 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
     import hydra
     from hydra.core.global_hydra import GlobalHydra
 
+    from rmpcli.config.compose import DELETED_KEY, split_deletions
     from rmpcli.errors import RmpError
 
-    args = list(overrides)
+    deleted, args = split_deletions(list(overrides))
+    if deleted:
+        from omegaconf import OmegaConf
+
+        from rmpcli.config.compose import reset_deleted
+        from rmpcli.config.schema import RootCfg
+
+        reset_deleted(OmegaConf.structured(RootCfg), deleted)  # a key the schema lacks fails before any job
+        # Hydra cannot delete a schema field: the jobs reset these keys (config.compose.reset_deleted)
+        args.append(f"+{DELETED_KEY}=[{','.join(deleted)}]")
     if sweep_dir is None:
         sweep_dir = Path("multirun") / datetime.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
     args.append(f"hydra.sweep.dir={sweep_dir}")

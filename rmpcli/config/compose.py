@@ -60,10 +60,7 @@ def compose(overrides: list[str] | None = None) -> Any:
     for ov in overrides:
         if "=" not in ov and not ov.startswith("~"):
             raise ConfigError(f"override {ov!r} is not key=value (e.g. task.shape=Angle) or ~key (delete a key)")
-    # `~key` deletes a key: with the schema as the base, Hydra cannot delete a schema field, so the key
-    # is set back to its schema default after composing (what deleting it meant before the schema)
-    deleted = [ov[1:].strip() for ov in overrides if ov.startswith("~") and "=" not in ov]
-    overrides = [ov for ov in overrides if not (ov.startswith("~") and "=" not in ov)]
+    deleted, overrides = split_deletions(overrides)  # `~key`: reset to the schema default (reset_deleted)
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
             raw = hydra_compose(config_name="config", overrides=overrides, return_hydra_config=True)
@@ -72,11 +69,7 @@ def compose(overrides: list[str] | None = None) -> Any:
         OmegaConf.set_struct(raw, False)
         del raw["hydra"]
         OmegaConf.set_struct(raw, True)
-        defaults = OmegaConf.structured(RootCfg)
-        for key in deleted:
-            if OmegaConf.select(defaults, key, default="<absent>") == "<absent>":
-                raise ConfigError(f"~{key}: no such key to delete (check its spelling)")
-            OmegaConf.update(raw, key, OmegaConf.select(defaults, key), merge=False)
+        reset_deleted(raw, deleted)
         raw.variant = raw.get("variant") or variant  # variant=NAME on the command line wins
         if raw.variant and not any(_key(ov) == "run_dir" for ov in overrides):  # a chosen folder is kept
             raw.run_dir = f"{raw.run_dir}/{raw.variant}"
@@ -120,6 +113,31 @@ def _variant(overrides: list[str], raw: Any, compose_with: Any) -> str:
     return "+".join(f"{g}-{choice(g)}" for g in chosen if now.get(g) is None or now.get(g) != was.get(g))
 
 
+#: a multirun's ``~key`` overrides travel to its jobs as this list (Hydra cannot sweep a deletion)
+DELETED_KEY = "rmp_deleted"
+
+
+def split_deletions(overrides: list[str]) -> tuple[list[str], list[str]]:
+    """(keys of the ``~key`` overrides, the other overrides)."""
+    deleted = [ov[1:].strip() for ov in overrides if ov.startswith("~") and "=" not in ov]
+    return deleted, [ov for ov in overrides if not (ov.startswith("~") and "=" not in ov)]
+
+
+def reset_deleted(raw: Any, deleted: list[str]) -> None:
+    """``~key``: with the schema as the base, Hydra cannot delete a schema field, so each key is set back
+    to its schema default (what deleting it meant before the schema), replacing a dict rather than
+    merging into it. ConfigError for a key the schema does not have."""
+    from omegaconf import OmegaConf
+
+    from rmpcli.config.schema import RootCfg
+
+    defaults = OmegaConf.structured(RootCfg)
+    for key in deleted:
+        if OmegaConf.select(defaults, key, default="<absent>") == "<absent>":
+            raise ConfigError(f"~{key}: no such key to delete (check its spelling)")
+        OmegaConf.update(raw, key, OmegaConf.select(defaults, key), merge=False)
+
+
 def _threads(cfg: Any) -> None:
     from rmpcli.threads import apply
 
@@ -137,6 +155,7 @@ def typed(raw: Any, run_dir: str | None = None, variant: str | None = None) -> A
 
     try:
         raw = OmegaConf.create(OmegaConf.to_container(raw, resolve=True))
+        reset_deleted(raw, list(raw.pop(DELETED_KEY, None) or []))
         if run_dir is not None:
             raw.run_dir = run_dir
         if variant is not None and not raw.get("variant"):

@@ -73,3 +73,24 @@ def test_a_sweep_through_the_submitit_launcher_runs_locally(tmp_path: Path):
     assert len(logs) == 2, sorted(p.name for p in (sweep / ".submitit").rglob("*"))
     a, b = (json.loads((sweep / j / "07_evaluate/metrics.json").read_text()) for j in ("0", "1"))
     assert a["aggregate"]["mean_dtw"] != b["aggregate"]["mean_dtw"]  # two seeds, two fits
+
+
+def test_a_deleted_key_reaches_every_job_and_a_misspelt_one_fails_before_any(tmp_path: Path):
+    """``~task.scene`` in a multirun: Hydra cannot delete a schema field, so the jobs reset it to its
+    schema default (no scene objects), as a single run does; the job's status shows ``~task.scene``.
+    A key the schema lacks is refused in one line before any job starts."""
+    from rmpcli.io import read_artifact
+
+    sweep = tmp_path / "sweep"
+    res = rmp("run", "-m", "task=drawer_closing", "~task.scene", "seed=0,1", "profile=smoke", "simulate.max_starts=1",
+              "--no-report", "--sweep-dir", str(sweep), "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    for job in ("0", "1"):
+        status = json.loads((sweep / job / "job_status.json").read_text())
+        assert status["ok"] is True and "~task.scene" in status["overrides"]
+        assert read_artifact(sweep / job / "06_simulate/rollouts.h5", "rollouts").attrs["objects"] == {}
+    bad = rmp("run", "-m", "task=drawer_closing", "~task.sceen", "seed=0,1", "--sweep-dir", str(tmp_path / "bad"),
+              cwd=tmp_path)
+    lines = [ln for ln in bad.stderr.splitlines() if ln.strip()]
+    assert bad.returncode == 2 and lines == ["error: ~task.sceen: no such key to delete (check its spelling)"]
+    assert not (tmp_path / "bad").exists()
