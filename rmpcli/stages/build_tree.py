@@ -52,6 +52,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     for name in postures:  # the demonstrations' mean final configuration (rad), written into the spec
         ends = [q[-1] for q in split(demos.data["joints"]["q"], demos.data["joints"]["offsets"])]
         spec["leaves"][name]["target"] = [float(v) for v in np.mean(ends, axis=0)]
+        log.info("build-tree[%s]: posture target = the demos' mean final configuration [%s] rad", name,
+                 ", ".join(f"{v:.3f}" for v in spec["leaves"][name]["target"]))
     learned: dict[str, LearnedParts] = {}
     data: dict = {"urdf": model.urdf_text, "learned": {}}
     meta: dict = {}
@@ -72,6 +74,9 @@ def run(cfg: Any, force: bool = False) -> Path:
         goal_shift = np.asarray(sub["shift"]).mean(axis=0)  # mean demonstrated end point, object frame
         speed = (float(np.mean(np.asarray(sub["path_length"]) / np.asarray(demos.data["duration"])))
                  if leaf["speed"] == "auto" else float(leaf["speed"]))
+        log.info("build-tree[%s]: speed %.3g m/s (%s), gain %.3g m/s² at damping %g 1/s", name, speed,
+                 "auto: the demos' mean path length / duration" if leaf["speed"] == "auto" else "set",
+                 float(leaf["damping"]) * speed, float(leaf["damping"]))
         fit = pot.attrs["fit"][s]
         arch = met.attrs["architecture"][s]
         marr = None if arch["type"] == "identity" else {k: v for k, v in met.data["subtasks"][s].items()
