@@ -28,7 +28,7 @@ def _job(raw: Any) -> dict:
     import torch
     from hydra.core.hydra_config import HydraConfig
 
-    from rmpcli.config.compose import typed
+    from rmpcli.config.compose import DELETED_KEY, typed
     from rmpcli.errors import RmpError
     from rmpcli.stages.pipeline import run_all
 
@@ -36,7 +36,7 @@ def _job(raw: Any) -> dict:
     torch.set_num_threads(1)
     overrides = []  # as typed: a deletion the jobs carry as +rmp_deleted=[...] is shown as ~key again
     for ov in HydraConfig.get().overrides.task:
-        keys = ov.split("=", 1)[1].strip("[]").split(",") if ov.startswith("+rmp_deleted=") else None
+        keys = ov.split("=", 1)[1].strip("[]").split(",") if ov.startswith(f"+{DELETED_KEY}=") else None
         overrides += [f"~{k.strip()}" for k in keys] if keys is not None else [ov]
     try:
         cfg = typed(raw, run_dir=str(out), variant=" ".join(overrides))
@@ -60,17 +60,12 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
     import hydra
     from hydra.core.global_hydra import GlobalHydra
 
-    from rmpcli.config.compose import DELETED_KEY, split_deletions
+    from rmpcli.config.compose import DELETED_KEY, deletion_defaults, split_deletions
     from rmpcli.errors import RmpError
 
     deleted, args = split_deletions(list(overrides))
     if deleted:
-        from omegaconf import OmegaConf
-
-        from rmpcli.config.compose import reset_deleted
-        from rmpcli.config.schema import RootCfg
-
-        reset_deleted(OmegaConf.structured(RootCfg), deleted)  # a key the schema lacks fails before any job
+        deletion_defaults(deleted)  # a key the schema lacks fails before any job
         # Hydra cannot delete a schema field: the jobs reset these keys (config.compose.reset_deleted)
         args.append(f"+{DELETED_KEY}=[{','.join(deleted)}]")
     if sweep_dir is None:

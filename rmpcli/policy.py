@@ -36,6 +36,12 @@ def _one_of(value: Any, options) -> bool:
         return False
 
 
+def _finite_numbers(value: Any, n: int) -> bool:
+    """``value`` is a list or tuple of ``n`` finite numbers (bools are not numbers here)."""
+    return isinstance(value, (list, tuple)) and len(value) == n and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+
+
 def _close(word: str, options) -> str:
     m = difflib.get_close_matches(word, list(options), n=1)
     return f" (did you mean {m[0]!r}?)" if m else ""
@@ -100,15 +106,13 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
                 raise ConfigError(f"{key}.point={full['point']!r} is not a control point; valid: "
                                   f"{', '.join(control_points)}")
             goal = full["goal"]
-            if not (isinstance(goal, (list, tuple)) and len(goal) == 3 and all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in goal)):
+            if not _finite_numbers(goal, 3):
                 raise ConfigError(f"{key}.goal={goal!r} must be 3 finite numbers (m) to match the 3-D control point")
             if full["frame"] not in ("base", "object"):
                 raise ConfigError(f"{key}.frame={full['frame']!r}; use base or object")
         if kind == "posture":
             target = full["target"]
-            if not (target == "demo_end" or (isinstance(target, (list, tuple)) and len(target) == 7 and all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in target))):
+            if not (target == "demo_end" or _finite_numbers(target, 7)):
                 raise ConfigError(f"{key}.target={target!r} must be demo_end (the demonstrations' mean final "
                                   "configuration) or 7 finite joint angles (rad)")
         if kind == "collision":

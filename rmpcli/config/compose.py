@@ -123,19 +123,29 @@ def split_deletions(overrides: list[str]) -> tuple[list[str], list[str]]:
     return deleted, [ov for ov in overrides if not (ov.startswith("~") and "=" not in ov)]
 
 
+def deletion_defaults(deleted: list[str]) -> dict[str, Any]:
+    """{key: its schema default} for the ``~key`` overrides; ConfigError for a key the schema lacks."""
+    from omegaconf import OmegaConf
+
+    from rmpcli.config.schema import RootCfg
+
+    defaults = OmegaConf.structured(RootCfg)
+    out = {}
+    for key in deleted:
+        out[key] = OmegaConf.select(defaults, key, default="<absent>")
+        if isinstance(out[key], str) and out[key] == "<absent>":
+            raise ConfigError(f"~{key}: no such key to delete (check its spelling)")
+    return out
+
+
 def reset_deleted(raw: Any, deleted: list[str]) -> None:
     """``~key``: with the schema as the base, Hydra cannot delete a schema field, so each key is set back
     to its schema default (what deleting it meant before the schema), replacing a dict rather than
     merging into it. ConfigError for a key the schema does not have."""
     from omegaconf import OmegaConf
 
-    from rmpcli.config.schema import RootCfg
-
-    defaults = OmegaConf.structured(RootCfg)
-    for key in deleted:
-        if OmegaConf.select(defaults, key, default="<absent>") == "<absent>":
-            raise ConfigError(f"~{key}: no such key to delete (check its spelling)")
-        OmegaConf.update(raw, key, OmegaConf.select(defaults, key), merge=False)
+    for key, default in deletion_defaults(deleted).items():
+        OmegaConf.update(raw, key, default, merge=False)
 
 
 def _threads(cfg: Any) -> None:

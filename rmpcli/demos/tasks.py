@@ -72,6 +72,13 @@ def load_raw(cfg: Any) -> tuple[list[RawDemo], list[Path]]:
     raise ConfigError(f"task.source={task.source!r} needs task.demos=FOLDER of demonstration CSVs")
 
 
+def mean_speed(data: dict, subtask: str) -> float:
+    """The demos' mean speed in one subtask space (unit/s), of a ``demos`` artifact's data: the mean over
+    the demos of path length / duration. What a learned leaf's ``speed: auto`` is."""
+    lengths = data["subtasks"][subtask].get("path_length", data["path_length"])
+    return float(np.mean(np.asarray(lengths) / np.asarray(data["duration"])))
+
+
 def quality_report(data: dict, subs: list[str], units: str) -> Any:
     """Per demo: samples recorded, duration (s) after static-segment removal, path length (task
     unit), static samples removed at start/end, mean DTW per point to the nominal (the demo with

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.demos.tasks import mean_speed
 from rmpcli.engine.point import LearnedLeaf
 from rmpcli.errors import ConfigError
 from rmpcli.io.ragged import split
@@ -37,11 +38,7 @@ def point_rollouts(cfg: Any, demos: Any, pot_art: Any, met_art: Any) -> tuple[di
     for s in list(demos.attrs["subtasks"]):
         sub = demos.data["subtasks"][s]
         starts = np.stack([p[0] for p in split(sub["raw_x"], sub["raw_offsets"])])[idx]
-        if sc.speed == "auto":  # the demos' mean speed in this subtask space
-            lengths = sub.get("path_length", demos.data["path_length"])
-            speed = float(np.mean(np.asarray(lengths) / np.asarray(demos.data["duration"])))
-        else:
-            speed = float(sc.speed)
+        speed = mean_speed(demos.data, s) if sc.speed == "auto" else float(sc.speed)
         gain = gains[s] = sc.damping * speed
         leaf = LearnedLeaf(load_potential(pot_art, s), load_metric(met_art, s), gain=gain, damping=sc.damping)
         scale = float(np.abs(sub["raw_x"]).max())

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.demos.tasks import mean_speed
 from rmpcli.errors import ConfigError, FitError
 from rmpcli.inputs import plain
 from rmpcli.io import ensure_outputs_free, write_artifact
@@ -49,9 +50,11 @@ def run(cfg: Any, force: bool = False) -> Path:
     if postures and demos is None:
         demos, inputs = read_input(cfg, "preprocess"), [src]
     spec = validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=subs)
-    for name in postures:  # the demonstrations' mean final configuration (rad), written into the spec
+    if postures:  # the demonstrations' mean final configuration (rad), written into the spec
         ends = [q[-1] for q in split(demos.data["joints"]["q"], demos.data["joints"]["offsets"])]
-        spec["leaves"][name]["target"] = [float(v) for v in np.mean(ends, axis=0)]
+        end_q = [float(v) for v in np.mean(ends, axis=0)]
+    for name in postures:
+        spec["leaves"][name]["target"] = list(end_q)
         log.info("build-tree[%s]: posture target = the demos' mean final configuration [%s] rad", name,
                  ", ".join(f"{v:.3f}" for v in spec["leaves"][name]["target"]))
     learned: dict[str, LearnedParts] = {}
@@ -72,8 +75,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         certs[name] = cert
         sub = demos.data["subtasks"][s]
         goal_shift = np.asarray(sub["shift"]).mean(axis=0)  # mean demonstrated end point, object frame
-        speed = (float(np.mean(np.asarray(sub["path_length"]) / np.asarray(demos.data["duration"])))
-                 if leaf["speed"] == "auto" else float(leaf["speed"]))
+        speed = mean_speed(demos.data, s) if leaf["speed"] == "auto" else float(leaf["speed"])
         log.info("build-tree[%s]: speed %.3g m/s (%s), gain %.3g m/s² at damping %g 1/s", name, speed,
                  "auto: the demos' mean path length / duration" if leaf["speed"] == "auto" else "set",
                  float(leaf["damping"]) * speed, float(leaf["damping"]))

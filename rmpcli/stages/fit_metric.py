@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from rmpcli.demos.tasks import mean_speed
 from rmpcli.engine.metric import MetricPack
 from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
@@ -78,9 +79,7 @@ def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: n
     from rmpcli.learn.certificate import energy_rate_check
 
     fm = cfg.fit_metric
-    sub = demos.data["subtasks"][s]
-    speed = float(np.mean(np.asarray(sub.get("path_length", demos.data["path_length"]))
-                          / np.asarray(demos.data["duration"])))
+    speed = mean_speed(demos.data, s)
     damping = float(cfg.simulate.damping)
     leaf = LearnedLeaf(pot, model, gain=damping * speed, damping=damping)
     starts = certification_points(x, int(cfg.seed) + 1, n=int(fm.cert_starts))[: int(fm.cert_starts)]

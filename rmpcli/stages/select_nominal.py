@@ -50,15 +50,17 @@ def run(cfg: Any, force: bool = False) -> Path:
     k = len(next(iter(stats.values()))[0])
     if choice not in ("auto", "per_subtask") and not 0 <= int(choice) < k:
         raise ConfigError(f"select_nominal.nominal={choice} is out of range; the task has {k} demos (0..{k-1})")
-    shared = shared_nominal({s: v[2] for s, v in stats.items()}) if choice == "auto" else None
+    # one index for every subtask (auto, an int), or None: each subtask's own least mean DTW
+    fixed = (shared_nominal({s: v[2] for s, v in stats.items()}) if choice == "auto"
+             else None if choice == "per_subtask" else int(choice))
     for s, (paths, dmat, mean, outlier) in stats.items():
-        idx = int(np.argmin(mean)) if choice == "per_subtask" else shared if shared is not None else int(choice)
+        own = int(np.argmin(mean))
+        idx = own if fixed is None else fixed
         nominal[s] = idx
         outliers[s] = [int(i) for i in np.flatnonzero(outlier)]
         data["subtasks"][s] = {"dtw": dmat, "mean_dtw": mean}
         n_pts = int(np.median([len(p) for p in paths]))
         unit = demos.attrs.get("units", "units")
-        own = int(np.argmin(mean))
         log.info("select-nominal[%s]: demo %d (mean DTW to the others %.3g %s, accumulated over ~%d points per "
                  "path: %.3g %s per point)%s", s, idx, mean[idx], unit, n_pts, mean[idx] / max(n_pts, 1), unit,
                  f"; shared by every subtask (this subtask's own least: demo {own})" if idx != own else "")
