@@ -48,6 +48,7 @@ class StageCommand(TyperCommand):
                 p.metavar = ""
         super().format_help(ctx, formatter)
         from rich.console import Console
+        from rich.markup import escape
         from rich.table import Table
 
         from rmpcli.stages.keys import stage_keys
@@ -58,7 +59,7 @@ class StageCommand(TyperCommand):
         for col in ("key", "default", "unit and meaning"):
             table.add_column(col, overflow="fold")
         for row in stage_keys(stage):
-            table.add_row(*row)
+            table.add_row(*(escape(str(c)) for c in row))  # docs hold brackets ([/<variant>]): not markup
         Console().print(table)
 
 

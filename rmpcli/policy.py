@@ -141,6 +141,8 @@ class LearnedParts:
     gain: float  # m/s²
     damping: float  # 1/s
     goal_shift: np.ndarray  # (3,) m, object frame
+    #: the leaf's residual warp (rmpcli.engine.warp): {centers (K, 3) m, weights (K, 3) m, length () m}, or None
+    warp: dict | None = None
 
 
 def _as_rows(x: Any, n: int, what: str) -> tuple[np.ndarray, bool, Any]:
@@ -302,7 +304,9 @@ def _add_leaf(builder, name: str, leaf: dict, params: dict, spec: dict, model, l
         damping = params["damping"]
         gain = parts.gain * damping / parts.damping if parts.damping > 0 else parts.gain
         builder.add_learned(name, names.index(leaf["subtask"]), parts.centers, parts.biases, parts.tilt, parts.sigma,
-                            parts.eta, metric, gain, damping, parts.goal_shift)
+                            parts.eta, metric, gain, damping, parts.goal_shift,
+                            None if parts.warp is None else (parts.warp["centers"], parts.warp["weights"],
+                                                             float(parts.warp["length"])))
     elif kind == "goal_attractor":
         builder.add_goal(name, names.index(leaf["point"]), params, leaf["goal"], leaf["frame"] == "object")
     elif kind == "joint_limit":
@@ -346,7 +350,7 @@ def load_policy(path: str | Path) -> Policy:
             learned[name] = LearnedParts(
                 centers=arr["centers"], biases=arr["biases"], tilt=arr["tilt"], sigma=meta["sigma"], eta=meta["eta"],
                 metric_arch=meta["metric_arch"], metric_arrays=arr.get("metric"), gain=meta["gain"],
-                damping=meta["damping"], goal_shift=arr["goal_shift"])
+                damping=meta["damping"], goal_shift=arr["goal_shift"], warp=arr.get("warp"))
         spec, pose = art.attrs["spec"], art.data["default_object_pose"]
     except KeyError as exc:  # only the reading of the stored fields: a KeyError in the build is a bug, not bad input
         raise ArtifactError(f"{path}: policy artifact is missing {exc}; rebuild it with rmp build-tree") from None

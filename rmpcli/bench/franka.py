@@ -10,6 +10,8 @@ For each task (drawer_closing, door_reaching) and each variant, a run folder und
 - ``gripper_only`` (ablation): one learned leaf on the gripper centre, ``tree=<task>_gripper``;
 - ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``;
 - ``path_loss``: the metric fine-tuned through rollouts (rmpcli/learn/path.py), ``metric.loss=path``;
+- ``warp``: each learned leaf under its residual warp (rmpcli/learn/warp.py), ``metric.warp.type=residual``;
+- ``warp_path``: both, ``metric.warp.type=residual metric.loss=path``;
 - ``seed_<k>`` (run-to-run variation): ``nominal`` refitted with ``seed=<k>`` (the potential's
   certificate search and the metric's initialisation and training follow the seed);
 - ``dynamics`` (``scenario=dynamics``), ``dynamics_perturbed`` (drawer, 20 perturbed starts),
@@ -45,6 +47,8 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
         "gripper_only": (["tree=drawer_gripper"], "build_tree"),
         "identity_metric": (["metric=identity"], "fit_metric"),
         "path_loss": (["metric.loss=path"], "fit_metric"),
+        "warp": (["metric.warp.type=residual"], "fit_metric"),
+        "warp_path": (["metric.warp.type=residual", "metric.loss=path"], "fit_metric"),
         "dynamics": (["scenario=dynamics"], "simulate"),
         "dynamics_perturbed": (["scenario=dynamics", "simulate.starts=perturbed"], "simulate"),
         "dynamics_push": (["scenario=push"], "simulate"),
@@ -56,6 +60,8 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
         "gripper_only": (["tree=door_gripper"], "build_tree"),
         "identity_metric": (["metric=identity"], "fit_metric"),
         "path_loss": (["metric.loss=path"], "fit_metric"),
+        "warp": (["metric.warp.type=residual"], "fit_metric"),
+        "warp_path": (["metric.warp.type=residual", "metric.loss=path"], "fit_metric"),
         "dynamics": (["scenario=dynamics"], "simulate"),
         "dynamics_moved": (["scenario=[door_moved,dynamics]"], "simulate"),
     },

@@ -56,15 +56,32 @@ def synthetic_learned_parts(start: np.ndarray, *, n_centers: int = 200, metric: 
                         metric_arrays=arrays, gain=1.0, damping=10.0, goal_shift=np.asarray(goal_shift, float))
 
 
+def synthetic_warp(centers: np.ndarray, *, n: int = 20, length: float = 0.05, slope: float = 0.5,
+                   seed: int = 0) -> dict:
+    """A residual warp (:mod:`rmpcli.engine.warp`) around a leaf's centres (T, 3) m: ``n`` RBF
+    centres among them, random weights scaled so that the largest ‖∇δ‖₂ on the points and around
+    them is ``slope`` (< 1: invertible)."""
+    from rmpcli.engine.warp import max_slope
+
+    rng = np.random.default_rng(seed)
+    C = np.ascontiguousarray(centers[np.linspace(0, len(centers) - 1, n).astype(int)])
+    W = rng.normal(size=(n, 3))
+    probe = np.ascontiguousarray(np.concatenate([centers, centers + rng.normal(0.0, length, centers.shape)]))
+    W *= slope / max_slope(probe, C, np.ascontiguousarray(W), length)
+    return {"centers": C, "weights": np.ascontiguousarray(W), "length": np.float64(length)}
+
+
 def synthetic_policy(*, n_centers: int = 200, hidden: tuple[int, ...] = (128, 64), obstacles: dict | None = None,
-                     extra_leaves: dict | None = None, identity_metric: tuple[str, ...] = (), seed: int = 0):
+                     extra_leaves: dict | None = None, identity_metric: tuple[str, ...] = (), seed: int = 0,
+                     warp: bool = False):
     """The drawer-sized policy (:func:`rmpcli.policy.build_policy`) without a run folder.
 
     Leaves: learned ``gripper``, ``finger_left``, ``finger_right`` (names in ``identity_metric``
     get M = I), ``joint_limits``, one ``collision`` leaf per obstacle (default: the drawer pole
     cylinder; ``obstacles`` name -> spec replaces it), ``damping``, plus ``extra_leaves`` (spec
     entries). The default object pose places each control point at the start of its curve at
-    the Panda's ready pose (object frame rotated 30° about z).
+    the Panda's ready pose (object frame rotated 30° about z). ``warp``: each learned leaf gets a
+    :func:`synthetic_warp`.
     """
     from rmpcli.policy import build_policy, validate_tree_spec
     from rmpcli.robots.panda import PandaModel
@@ -96,4 +113,6 @@ def synthetic_policy(*, n_centers: int = 200, hidden: tuple[int, ...] = (128, 64
         start_i = R.T @ (x[i] - t) - shift  # each control point starts at its own curve's start
         learned[n] = synthetic_learned_parts(start_i, n_centers=n_centers, hidden=hidden, seed=seed + i,
                                              metric=n not in identity_metric, goal_shift=shift)
+        if warp:
+            learned[n].warp = synthetic_warp(learned[n].centers, seed=seed + i)
     return build_policy(spec, model, learned, pose)

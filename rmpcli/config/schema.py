@@ -54,6 +54,15 @@ class MetricPathCfg:
 
 
 @dataclass
+class MetricWarpCfg:
+    type: str = "none"  # none | residual: an invertible map y + delta(y) under potential and metric (learn/warp.py)
+    length: float = 0.08  # RBF length of delta / the demos' mean path length
+    ramp: float = 4.0  # the demo's end offset fades as (1 - tau^ramp) along its arc-length fraction tau
+    slope: float = 0.3  # bound on each entry of grad delta at the demo points (invertible needs ||grad delta|| < 1)
+    centres_per_demo: int = 25  # RBF centres per demonstration, evenly spaced along it
+
+
+@dataclass
 class MetricCfg:
     type: str = "cholesky_mlp"  # cholesky_mlp | identity
     hidden: list[int] = field(default_factory=lambda: [128, 64])  # hidden layer widths of the MLP
@@ -64,6 +73,7 @@ class MetricCfg:
     loss: str = "direction"  # direction (eq. 8) | path (direction fit, then the path fine-tune: rmpcli/learn/path.py)
     criterion: str = "l2"  # l2 | smooth_l1: penalty on the direction error of eq. 8
     path: MetricPathCfg = field(default_factory=lambda: MetricPathCfg())  # the path fine-tune (metric.loss=path)
+    warp: MetricWarpCfg = field(default_factory=lambda: MetricWarpCfg())  # the leaf's residual warp (robot tasks)
     max_angle_deg: float = 180.0  # deg: demo directions further than this from -grad Phi are dropped
 
 
@@ -251,6 +261,15 @@ def validate(cfg: Any) -> None:
           "use direction or path" + (f" (the direction penalty is now metric.criterion={m.loss})"
                                      if m.loss in ("l2", "smooth_l1") else ""))
     _need(m.criterion in ("l2", "smooth_l1"), "metric.criterion", m.criterion, "use l2 or smooth_l1")
+    mw = m.warp
+    _need(mw.type in ("none", "residual"), "metric.warp.type", mw.type, "use none or residual")
+    _need(mw.length > 0, "metric.warp.length", mw.length, "must be > 0 (a fraction of the mean demo length)")
+    _need(mw.ramp > 0, "metric.warp.ramp", mw.ramp, "must be > 0")
+    _need(0 < mw.slope < 1, "metric.warp.slope", mw.slope, "must be in (0, 1) (an invertible warp needs < 1)")
+    _need(mw.centres_per_demo >= 1, "metric.warp.centres_per_demo", mw.centres_per_demo, "must be >= 1")
+    _need(mw.type == "none" or cfg.robot.name != "point", "metric.warp.type", mw.type,
+          "needs a robot task (robot=panda): the warp maps the recorded frame onto the per-demo training frame for the "
+          "robot's one goal, and point rollouts (robot=point) already run in the training frame")
     mp = m.path
     _need(mp.updates >= 0, "metric.path.updates", mp.updates, "must be >= 0")
     _need(mp.lr > 0, "metric.path.lr", mp.lr, "must be > 0")

@@ -43,10 +43,13 @@ class Program:
 
 _ARRAYS = ("S", "pt_frame", "pt_local", "lrn_i", "lrn_f", "lrn_ms", "lrn_tilt", "lrn_C", "lrn_b", "lrn_w",
            "lrn_layers", "goal_i", "goal_f", "goal_off", "jl_lo", "jl_hi", "jl_p", "dm_p", "vc_lim", "vc_p",
-           "ps_q", "ps_p", "col_i", "col_prm", "col_bar", "sph_pt", "sph_rad")
+           "ps_q", "ps_p", "col_i", "col_prm", "col_bar", "sph_pt", "sph_rad", "lrn_wc", "lrn_ww")
 
-# lrn_i columns: point, centre offset, n centres, first layer row, n layers, has metric
-# lrn_f columns: gain (m/s²), damping (1/s), sigma (m), eta (1/m), metric scale (m), clamp, eps, goal shift (3, m)
+# lrn_i columns: point, centre offset, n centres, first layer row, n layers, has metric, first warp centre,
+#   n warp centres (0: no warp)
+# lrn_f columns: gain (m/s²), damping (1/s), sigma (m), eta (1/m), metric scale (m), clamp, eps, goal shift (3, m),
+#   warp length ℓ (m)
+# lrn_wc, lrn_ww (Kw, 3) m: the warps' centres and weights (rmpcli.engine.warp)
 
 
 class ProgramBuilder:
@@ -58,12 +61,17 @@ class ProgramBuilder:
         self._by_kind: dict[str, list] = {k: [] for k in KIND_ORDER}
 
     def add_learned(self, name: str, point: int, centers, biases, tilt, sigma: float, eta: float, metric,
-                    gain: float, damping: float, goal_shift) -> None:
-        """``metric``: a :class:`~rmpcli.engine.metric.MetricPack` or None (identity metric)."""
+                    gain: float, damping: float, goal_shift, warp=None) -> None:
+        """``metric``: a :class:`~rmpcli.engine.metric.MetricPack` or None (identity metric);
+        ``warp``: None or (centres (K, 3) m, weights (K, 3) m, length m) of the leaf's residual warp."""
+        if warp is not None:
+            warp = (np.asarray(warp[0], np.float64).reshape(-1, 3), np.asarray(warp[1], np.float64).reshape(-1, 3),
+                    float(warp[2]))
         self._by_kind["learned"].append((name, int(point), np.asarray(centers, np.float64).reshape(-1, 3),
                                          np.asarray(biases, np.float64).reshape(-1),
                                          np.asarray(tilt, np.float64).reshape(3), float(sigma), float(eta), metric,
-                                         float(gain), float(damping), np.asarray(goal_shift, np.float64).reshape(3)))
+                                         float(gain), float(damping), np.asarray(goal_shift, np.float64).reshape(3),
+                                         warp))
 
     def add_goal(self, name: str, point: int, params: dict, goal, object_frame: bool) -> None:
         """``goal`` (3,) m in the object frame (``object_frame``) or the base frame."""
@@ -104,13 +112,19 @@ class ProgramBuilder:
         if len(set(names)) != len(names):
             raise ValueError(f"duplicate leaf names in {names}")
         lr = self._by_kind["learned"]
-        lrn_i, lrn_f, ms, tilts, Cs, bs, ws, lays = [], [], [], [], [], [], [], []
-        c_off = l_off = w_off = 0
-        for (_, pt, C, b, tilt, sigma, eta, met, gain, damp, shift) in lr:
+        lrn_i, lrn_f, ms, tilts, Cs, bs, ws, lays, wcs, wws = [], [], [], [], [], [], [], [], [], []
+        c_off = l_off = w_off = k_off = 0
+        for (_, pt, C, b, tilt, sigma, eta, met, gain, damp, shift, warp) in lr:
             nl = 0 if met is None else met.layers.shape[0]
-            lrn_i.append([pt, c_off, C.shape[0], l_off, nl, 0 if met is None else 1])
+            nk = 0 if warp is None else warp[0].shape[0]
+            lrn_i.append([pt, c_off, C.shape[0], l_off, nl, 0 if met is None else 1, k_off, nk])
             lrn_f.append([gain, damp, sigma, eta, 1.0 if met is None else met.scale,
-                          1.0 if met is None else met.clamp, 0.0 if met is None else met.eps, *shift])
+                          1.0 if met is None else met.clamp, 0.0 if met is None else met.eps, *shift,
+                          1.0 if warp is None else warp[2]])
+            if warp is not None:
+                wcs.append(warp[0])
+                wws.append(warp[1])
+                k_off += nk
             ms.append(np.zeros(3) if met is None else met.shift)
             tilts.append(tilt)
             Cs.append(C)
@@ -142,7 +156,7 @@ class ProgramBuilder:
 
         a = {
             "S": self.chain.S, "pt_frame": self.chain.point_frame, "pt_local": self.chain.point_local,
-            "lrn_i": arr(lrn_i, 6, np.int64), "lrn_f": arr(lrn_f, 10), "lrn_ms": arr(ms, 3),
+            "lrn_i": arr(lrn_i, 8, np.int64), "lrn_f": arr(lrn_f, 11), "lrn_ms": arr(ms, 3),
             "lrn_tilt": arr(tilts, 3), "lrn_C": arr(np.concatenate(Cs) if Cs else [], 3),
             "lrn_b": np.ascontiguousarray(np.concatenate(bs) if bs else np.zeros(0)),
             "lrn_w": np.ascontiguousarray(np.concatenate(ws) if ws else np.zeros(0)),
@@ -156,6 +170,7 @@ class ProgramBuilder:
             "col_i": arr(col_i, 3, np.int64), "col_prm": arr([c[2] for c in co], 16),
             "col_bar": arr([c[5] for c in co], 7),
             "sph_pt": np.asarray(sph_pt, dtype=np.int64), "sph_rad": np.asarray(sph_rad, dtype=np.float64),
+            "lrn_wc": arr(np.concatenate(wcs) if wcs else [], 3), "lrn_ww": arr(np.concatenate(wws) if wws else [], 3),
         }
         arrays = tuple(a[k] for k in _ARRAYS)
         return Program(self.chain, names, kinds, arrays, self.rcond, {nm: i for i, nm in enumerate(names)})

@@ -7,7 +7,9 @@ Pullback of a leaf on task map y = ψ(q) with J = ∂ψ/∂q and J̇q̇: f_root 
 M_root += Jᵀ M J (METHOD.md §2). Task maps: learned leaves and object-frame goal attractors see
 their control point in the object frame shifted by ``goal_shift``, y = Rᵀ(x − t) − shift (R, t
 the object pose T_base_object; J = RᵀJ_x, J̇q̇ = RᵀJ̇_xq̇: the pose is constant within a call);
-base-frame goal attractors see x − goal; collision leaves see the clearance d(x) − radius of
+a learned leaf with a residual warp
+y ↦ y + δ(y) (:mod:`rmpcli.engine.warp`) sees y + δ(y) instead, with (I + ∇δ)J and
+(I + ∇δ)J̇q̇ + ẏᵀ∇²δẏ; base-frame goal attractors see x − goal; collision leaves see the clearance d(x) − radius of
 each collision sphere, J = ∇dᵀJ_x, J̇q̇ = ∇dᵀJ̇_xq̇ + ẋᵀ∇²dẋ; joint leaves act on q directly.
 
 Object poses: ``R`` (Bp, 3, 3), ``t`` (Bp, 3) with Bp = 1 (one pose for every row) or B.
@@ -34,6 +36,7 @@ from rmpcli.engine.leaves import (
 from rmpcli.engine.linalg import resolve_row
 from rmpcli.engine.metric import metric_block
 from rmpcli.engine.program import _ARRAYS, KIND_ORDER, Program, ProgramBuilder  # noqa: F401  (re-exported)
+from rmpcli.engine.warp import warp_into
 
 # ---------------------------------------------------------------------------------------------
 # kernels
@@ -112,6 +115,9 @@ def _learned_metrics(R, t, one, r0, en, A, X, XD, J, JD, want_xi, LL, XIL) -> No
         for k in range(nb):
             i = 0 if one else r0 + k
             _to_leaf(R[i], t[i], True, X[k, p], XD[k, p], J[k, p], JD[k, p], lrn_f[g, 7:10], Y[k], YD[k], Jl, hh)
+            if lrn_i[g, 7] > 0:
+                k0 = lrn_i[g, 6]
+                warp_into(Y[k], YD[k], Jl, hh, A[27][k0:k0 + lrn_i[g, 7]], A[28][k0:k0 + lrn_i[g, 7]], lrn_f[g, 10])
         metric_block(Y, YD, lrn_w, lrn_layers[l0:l0 + nl], lrn_ms[g], lrn_f[g, 4], lrn_f[g, 5], lrn_f[g, 6], want_xi,
                      Lb, XIb)
         for k in range(nb):
@@ -138,7 +144,7 @@ def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, want_energy) -> f
     """:func:`root_row` given the forward kinematics (X, XD (P, 3), J (P, 3, n), JD (P, 3)) and the
     learned leaves' metrics (LL (G, 3, 3), XIL (G, 3))."""
     (S, ptf, ptl, lrn_i, lrn_f, lrn_ms, lrn_tilt, lrn_C, lrn_b, lrn_w, lrn_layers, goal_i, goal_f, goal_off,
-     jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, ps_q, ps_p, col_i, col_prm, col_bar, sph_pt, sph_rad) = A
+     jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, ps_q, ps_p, col_i, col_prm, col_bar, sph_pt, sph_rad, lrn_wc, lrn_ww) = A
     n = q.shape[0]
     f[:] = 0.0
     M[:, :] = 0.0
@@ -154,6 +160,9 @@ def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, want_energy) -> f
         if en[k]:
             p, c0, nc, hm = lrn_i[g, 0], lrn_i[g, 1], lrn_i[g, 2], lrn_i[g, 5]
             _to_leaf(R, t, True, X[p], XD[p], J[p], JD[p], lrn_f[g, 7:10], y, yd, Jl, hh)
+            if lrn_i[g, 7] > 0:
+                k0, nk = lrn_i[g, 6], lrn_i[g, 7]
+                warp_into(y, yd, Jl, hh, lrn_wc[k0:k0 + nk], lrn_ww[k0:k0 + nk], lrn_f[g, 10])
             C = lrn_C[c0:c0 + nc]
             b = lrn_b[c0:c0 + nc]
             learned_rmp(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g], XIL[g], lrn_f[g, 0],

@@ -43,6 +43,9 @@ REQUIRED_IF: dict[tuple[str, str, str], tuple[str, ...]] = {
     ("rollouts", "mode", "dynamics"): ("dynamics/q_des", "dynamics/tau_cmd", "dynamics/tau_applied",
                                        "dynamics/tracking_error", "dynamics/n_clipped", "dynamics/n_ticks"),
     ("metric", "architecture/<s>/type", "cholesky_mlp"): (_SUB + "shift", _SUB + "scale"),
+    ("metric", "warp/<s>/type", "residual"): (_SUB + "warp/centers", _SUB + "warp/weights", _SUB + "warp/length"),
+    ("policy", "learned/<s>/warp", "residual"): ("learned/<s>/warp/centers", "learned/<s>/warp/weights",
+                                                 "learned/<s>/warp/length"),
 }
 
 

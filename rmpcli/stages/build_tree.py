@@ -3,7 +3,8 @@
 Layout (kind ``policy``): ``urdf`` (str) the robot's URDF text; ``default_object_pose``
 (4, 4) T_base_object; ``object_poses`` (K, 4, 4) the demonstrations' object poses;
 ``start_q`` (K, 7) rad, the demonstrations' start configurations; per learned leaf
-``learned/<leaf>/{centers (T,3) m, biases (T,) m, tilt (3,), goal_shift (3,) m, metric/...}``.
+``learned/<leaf>/{centers (T,3) m, biases (T,) m, tilt (3,), goal_shift (3,) m, metric/...}`` and, with
+``metric.warp.type=residual``, ``learned/<leaf>/warp/{centers (K,3) m, weights (K,3) m, length () m}``.
 attrs: ``spec`` the validated tree spec, ``robot`` the robot config, ``learned`` {leaf: sigma,
 eta, gain (m/s²), damping (1/s), metric_arch, subtask}, ``certificates`` {leaf: {...}}.
 """
@@ -88,13 +89,16 @@ def run(cfg: Any, force: bool = False) -> Path:
         if dim != 3:
             raise ConfigError(f"tree.leaves.{name}: learned leaf {s!r} is {dim}-D ({psrc}) but control point "
                               f"{s!r} is 3-D: dimension mismatch")
+        warp = met.data["subtasks"][s].get("warp")
         parts = LearnedParts(psub["centers"], psub["biases"], psub["tilt"], float(fit["sigma"]), float(fit["eta"]),
-                             arch, marr, float(leaf["damping"]) * speed, float(leaf["damping"]), goal_shift)
+                             arch, marr, float(leaf["damping"]) * speed, float(leaf["damping"]), goal_shift,
+                             None if warp is None else dict(warp))
         learned[name] = parts
         data["learned"][name] = {"centers": parts.centers, "biases": parts.biases, "tilt": parts.tilt,
-                                 "goal_shift": goal_shift, **({"metric": marr} if marr is not None else {})}
+                                 "goal_shift": goal_shift, **({"metric": marr} if marr is not None else {}),
+                                 **({"warp": dict(warp)} if warp is not None else {})}
         meta[name] = {"subtask": s, "sigma": parts.sigma, "eta": parts.eta, "gain": parts.gain,
-                      "damping": parts.damping, "metric_arch": arch}
+                      "damping": parts.damping, "metric_arch": arch, "warp": "none" if warp is None else "residual"}
     if demos is not None and "T_base_object" in demos.data:
         poses = np.asarray(demos.data["T_base_object"])
         q0 = np.stack([q[0] for q in split(demos.data["joints"]["q"], demos.data["joints"]["offsets"])])

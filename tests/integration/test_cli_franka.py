@@ -237,3 +237,49 @@ def test_report_renders_in_headless_chromium(drawer_base: Path, tmp_path: Path):
     assert dom.returncode == 0, dom.stderr
     assert 'data-broken-images="0"' in dom.stdout  # every image decoded and laid out
     assert [ln for ln in dom.stderr.splitlines() if "CONSOLE" in ln] == []
+
+
+def test_a_warped_run_stores_a_certified_warp_the_policy_uses(drawer_base: Path, tmp_path: Path):
+    import rmpcli
+    from rmpcli.engine.warp import apply
+
+    run = tmp_path / "warp"
+    for sub in ("01_preprocess", "02_select_nominal", "03_fit_potential"):
+        shutil.copytree(drawer_base / sub, run / sub)
+    res = rmp("run", "task=drawer_closing", "profile=smoke", "simulate.max_starts=1", "metric.warp.type=residual",
+              "--run-dir", str(run), "-q")
+    assert res.returncode == 0, res.stderr
+    met = read_artifact(run / "04_fit_metric/metric.h5", "metric")
+    demos = read_artifact(run / "01_preprocess/demos.h5", "demos")
+    pol = read_artifact(run / "05_build_tree/policy.h5", "policy")
+    for s in ("gripper", "finger_left", "finger_right"):
+        assert met.attrs["certificate"][s]["warp_lipschitz"]["passed"]
+        w = met.data["subtasks"][s]["warp"]
+        np.testing.assert_array_equal(pol.data["learned"][s]["warp"]["weights"], w["weights"])
+        # the recorded starts land near the training starts in the warp's image (what the warp is for)
+        sub = demos.data["subtasks"][s]
+        shift = np.asarray(sub["shift"])
+        off = np.asarray(sub["offsets"])
+        train = np.asarray(sub["x"])[off[:-1]]
+        recorded = train + shift - shift.mean(0)
+        before = np.linalg.norm(recorded - train, axis=1)
+        after = np.linalg.norm(apply(recorded, w["centers"], w["weights"], float(w["length"])) - train, axis=1)
+        assert after.max() < 0.3 * before.max()
+    # the loaded policy is the warped one: it differs from the unwarped policy of the same fits
+    warped = rmpcli.load_policy(run / "05_build_tree/policy.h5")
+    plain = rmpcli.load_policy(drawer_base / "05_build_tree/policy.h5")
+    q0 = pol.data["start_q"][3]
+    assert np.abs(warped(q0, np.zeros(7)) - plain(q0, np.zeros(7))).max() > 1e-3
+    agg = json.loads((run / "07_evaluate/metrics.json").read_text())["aggregate"]
+    assert agg["n_rollouts"] == 1 and agg["n_collisions"] == 0
+
+
+@pytest.mark.parametrize(("override", "needle"), [
+    ("metric.warp.type=flow", "metric.warp.type"),
+    ("metric.warp.slope=1.2", "metric.warp.slope"),
+])
+def test_bad_warp_settings_are_refused_before_any_work(tmp_path: Path, override: str, needle: str):
+    run = tmp_path / "bad"
+    msg = _user_error(rmp("run", "task=drawer_closing", "profile=smoke", override, "--run-dir", str(run)))
+    assert needle in msg
+    assert not run.exists() or not any(run.rglob("*.h5"))

@@ -121,3 +121,26 @@ def test_simulate_speed_on_a_robot_task_is_refused_naming_the_leaf_key():
     with pytest.raises(ConfigError, match=r"simulate\.speed=0\.15.*tree\.leaves\.<leaf>\.speed"):
         compose(["task=drawer_closing", "simulate.speed=0.15"])
     assert compose(["task=lasa", "simulate.speed=0.15"]).simulate.speed == 0.15
+
+
+def test_the_residual_warp_is_refused_where_rollouts_run_in_the_training_frame():
+    """Point rollouts (robot=point: LASA) start in the frame the leaves were trained in, so a warp
+    onto it would be applied to nothing; the option is for robot tasks."""
+    with pytest.raises(ConfigError, match=r"metric\.warp\.type='residual'.*robot=panda"):
+        compose(["task=lasa", "metric.warp.type=residual"])
+    assert compose(["task=drawer_closing", "metric.warp.type=residual"]).metric.warp.type == "residual"
+
+
+def _command_names() -> list[str]:
+    import typer.main
+
+    group = typer.main.get_command(app)
+    return sorted(group.commands)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("command", _command_names())
+def test_every_command_help_renders(command):
+    """`rmp run --help` once crashed: a key's doc held "[/<variant>]", which rich read as markup."""
+    res = runner.invoke(app, [command, "--help"], env={"COLUMNS": "120"})
+    assert res.exit_code == 0, res.output + repr(res.exception)
+    assert "Usage" in res.output

@@ -1,0 +1,145 @@
+"""The residual warp of a learned leaf: an invertible task map ψ(y) = y + δ(y) under its potential and metric.
+
+δ is a Gaussian RBF displacement field in the leaf's subtask space (m):
+
+    δ(y) = Σ_i W_i k_i(y),  k_i(y) = exp(−‖y − c_i‖² / 2ℓ²),
+
+with centres ``C`` (K, m) m, weights ``W`` (K, m) m and length ``ell`` ℓ m. Its Jacobian and the
+curvature term of the pullback are closed-form:
+
+    ∂δ_j/∂y = −Σ_i W_ij k_i (y − c_i)/ℓ²,
+    ẏᵀ∇²δ_j ẏ = Σ_i W_ij k_i (((y − c_i)·ẏ)²/ℓ⁴ − ‖ẏ‖²/ℓ²).
+
+ψ is a diffeomorphism of R^m whenever the spectral norm of ∇δ stays below 1 everywhere (then ψ is
+injective — ‖ψ(a) − ψ(b)‖ ≥ (1 − Lip δ)‖a − b‖ — and, δ being bounded, onto), and its inverse is the
+fixed point of z ↦ y − δ(z) (:func:`inverse`). The leaf's RMP is evaluated at (ψ(y), J_ψẏ) and
+pulled back through J_ψ = I + ∇δ like any task map (METHOD.md §2): ψ changes where the leaf's
+potential and metric are read, not its stability (a pullback through a diffeomorphism is again
+a stable RMP, with the energy ½(J_ψẏ)ᵀM(J_ψẏ) + kΦ(ψ(y))). The fit is in :mod:`rmpcli.learn.warp`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rmpcli.engine._jit import njit
+
+
+@njit
+def warp_into(y, yd, J, hh, C, W, ell) -> None:
+    """Compose a leaf's task map with ψ, in place: y (m,) ← ψ(y), ẏ (m,) ← J_ψẏ, J (m, n) ← J_ψJ,
+    hh (m,) ← J_ψ·hh + ẏᵀ∇²ψẏ (hh: the task map's J̇q̇ before the warp, ẏ the velocity before it)."""
+    m = y.shape[0]
+    K = C.shape[0]
+    inv2 = 1.0 / (ell * ell)
+    delta = np.zeros(m)
+    Jd = np.zeros((m, m))  # Jd[j, i] = ∂δ_j/∂y_i
+    curv = np.zeros(m)
+    yy = 0.0
+    for i in range(m):
+        yy += yd[i] * yd[i]
+    d = np.empty(m)
+    for c in range(K):
+        r2 = 0.0
+        dy = 0.0
+        for i in range(m):
+            d[i] = y[i] - C[c, i]
+            r2 += d[i] * d[i]
+            dy += d[i] * yd[i]
+        e = -0.5 * r2 * inv2
+        if e < -40.0:  # k < 4e-18: below rounding against the identity
+            continue
+        k = np.exp(e)
+        h = k * (dy * dy * inv2 - yy) * inv2
+        for j in range(m):
+            wk = W[c, j] * k
+            delta[j] += wk
+            curv[j] += W[c, j] * h
+            for i in range(m):
+                Jd[j, i] -= wk * d[i] * inv2
+    n = J.shape[1]
+    Jn = np.empty((m, n))
+    for j in range(m):
+        for col in range(n):
+            s = J[j, col]
+            for i in range(m):
+                s += Jd[j, i] * J[i, col]
+            Jn[j, col] = s
+    hn = np.empty(m)
+    ydn = np.empty(m)
+    for j in range(m):
+        s = hh[j] + curv[j]
+        v = yd[j]
+        for i in range(m):
+            s += Jd[j, i] * hh[i]
+            v += Jd[j, i] * yd[i]
+        hn[j] = s
+        ydn[j] = v
+    for j in range(m):
+        y[j] += delta[j]
+        yd[j] = ydn[j]
+        hh[j] = hn[j]
+        for col in range(n):
+            J[j, col] = Jn[j, col]
+
+
+@njit
+def displacement_batch(Y, C, W, ell):
+    """δ (B, m) and ∇δ (B, m, m) ([b, j, i] = ∂δ_j/∂y_i) at the rows of Y (B, m)."""
+    B, m = Y.shape
+    D = np.zeros((B, m))
+    G = np.zeros((B, m, m))
+    inv2 = 1.0 / (ell * ell)
+    d = np.empty(m)
+    for b in range(B):
+        for c in range(C.shape[0]):
+            r2 = 0.0
+            for i in range(m):
+                d[i] = Y[b, i] - C[c, i]
+                r2 += d[i] * d[i]
+            e = -0.5 * r2 * inv2
+            if e < -40.0:
+                continue
+            k = np.exp(e)
+            for j in range(m):
+                wk = W[c, j] * k
+                D[b, j] += wk
+                for i in range(m):
+                    G[b, j, i] -= wk * d[i] * inv2
+    return D, G
+
+
+@njit
+def max_slope(Y, C, W, ell) -> float:
+    """The largest spectral norm of ∇δ over the rows of Y (B, m) (the warp's sampled Lipschitz constant)."""
+    _, G = displacement_batch(Y, C, W, ell)
+    best = 0.0
+    for b in range(Y.shape[0]):
+        best = max(best, float(np.linalg.norm(G[b], 2)))
+    return best
+
+
+def apply(Y, C, W, ell) -> np.ndarray:
+    """ψ(Y) = Y + δ(Y), (B, m) (m)."""
+    Y = np.ascontiguousarray(np.asarray(Y, dtype=np.float64).reshape(-1, np.asarray(C).shape[1]))
+    D, _ = displacement_batch(Y, np.ascontiguousarray(C, dtype=np.float64), np.ascontiguousarray(W, np.float64),
+                              float(ell))
+    return Y + D
+
+
+def inverse(Z, C, W, ell, tol: float = 1e-12, max_iter: int = 200) -> np.ndarray:
+    """ψ⁻¹(Z) (B, m) by the fixed point y ← Z − δ(y), a contraction when Lip δ < 1 (error shrinks
+    by that factor per iteration); raises ValueError if it has not converged to ``tol`` (m)."""
+    Z = np.ascontiguousarray(np.asarray(Z, dtype=np.float64).reshape(-1, np.asarray(C).shape[1]))
+    C = np.ascontiguousarray(C, dtype=np.float64)
+    W = np.ascontiguousarray(W, dtype=np.float64)
+    Y = Z.copy()
+    for _ in range(max_iter):
+        D, _ = displacement_batch(Y, C, W, float(ell))
+        Yn = Z - D
+        step = float(np.abs(Yn - Y).max()) if len(Y) else 0.0
+        Y = Yn
+        if step < tol:
+            return Y
+    raise ValueError(f"warp inverse did not converge in {max_iter} iterations (last step {step:.3g} m): "
+                     "the warp is not a contraction there")
