@@ -10,6 +10,8 @@ Options (each a real ``rmp run``, subprocess, into ``outputs/bench/options/<task
 - ``warp``: ``metric.warp.type=residual`` (rmpcli/learn/warp.py);
 - ``warp_path``: both.
 
+``--report-only`` rebuilds the report from existing run folders.
+
 Each option's run starts from the same seed's preprocess, select-nominal and fit-potential (copied
 from the ``direction`` run: the options differ from fit-metric on). Per run: successes, converged
 rollouts, every control point's worst final error (mm), the mean and worst rollout's DTW per point
@@ -44,29 +46,20 @@ def _rmp(*args: str) -> None:
         raise SystemExit(f"rmp {' '.join(args)} failed: {res.stderr.strip()[-400:]}")
 
 
-def run_one(task: str, option: str, seed: int, root: Path, perturbed: bool) -> dict:
+def run_one(task: str, option: str, seed: int, root: Path, perturbed: bool, main_run: bool = True) -> dict:
     out = root / task / option / f"seed_{seed}"
     base = root / task / "direction" / f"seed_{seed}"
-    if option != "direction":
-        for sub in ("01_preprocess", "02_select_nominal", "03_fit_potential"):
-            if (out / sub).exists():
-                shutil.rmtree(out / sub)
-            shutil.copytree(base / sub, out / sub)
-    t0 = time.perf_counter()
-    args = [f"task={task}", f"seed={seed}", *OPTIONS[option], "--run-dir", str(out), "--no-report"]
-    _rmp("run", *args, *(["--force"] if option == "direction" else []))
-    wall = time.perf_counter() - t0
-    met = json.loads((out / "07_evaluate/metrics.json").read_text())
-    df = pd.read_csv(out / "07_evaluate/metrics.csv")
-    agg = met["aggregate"]
-    fit_s = _fit_metric_seconds(out)
-    row = {"task": task, "option": option, "seed": seed, "n_success": agg["n_success"], "n": agg["n_rollouts"],
-           "n_converged": agg["n_converged"], "wall_s": wall, "fit_metric_s_per_subtask": fit_s}
-    for p in POINTS:
-        d = df[df.subtask == p]
-        row[f"{p}_dtw_mean_mm"] = 1e3 * float(d.dtw_per_point.mean())
-        row[f"{p}_dtw_worst_mm"] = 1e3 * float(d.dtw_per_point.max())
-        row[f"{p}_final_max_mm"] = 1e3 * float(d.final_distance.max())
+    args = [f"task={task}", f"seed={seed}", *OPTIONS[option], "--no-report"]
+    wall = float("nan")
+    if main_run:
+        if option != "direction":
+            for sub in ("01_preprocess", "02_select_nominal", "03_fit_potential"):
+                if (out / sub).exists():
+                    shutil.rmtree(out / sub)
+                shutil.copytree(base / sub, out / sub)
+        t0 = time.perf_counter()
+        _rmp("run", *args, "--run-dir", str(out), *(["--force"] if option == "direction" else []))
+        wall = time.perf_counter() - t0
     if perturbed:
         pert = out.parent / f"seed_{seed}_perturbed"
         if pert.exists():
@@ -74,18 +67,36 @@ def run_one(task: str, option: str, seed: int, root: Path, perturbed: bool) -> d
         pert.mkdir(parents=True)
         for sub in ("01_preprocess", "02_select_nominal", "03_fit_potential", "04_fit_metric", "05_build_tree"):
             shutil.copytree(out / sub, pert / sub)
-        _rmp("run", *args[:-2], "scenario=perturbed", "--run-dir", str(pert), "--no-report")
-        pa = json.loads((pert / "07_evaluate/metrics.json").read_text())["aggregate"]
+        _rmp("run", *args, "scenario=perturbed", "--run-dir", str(pert))
+    return {**collect(task, option, seed, root), "wall_s": wall}
+
+
+def collect(task: str, option: str, seed: int, root: Path) -> dict:
+    """The row of one run folder (and its perturbed twin, if there)."""
+    out = root / task / option / f"seed_{seed}"
+    met = json.loads((out / "07_evaluate/metrics.json").read_text())
+    df = pd.read_csv(out / "07_evaluate/metrics.csv")
+    agg = met["aggregate"]
+    row = {"task": task, "option": option, "seed": seed, "n_success": agg["n_success"], "n": agg["n_rollouts"],
+           "n_converged": agg["n_converged"], "fit_metric_s_per_subtask": _fit_metric_seconds(out)}
+    for p in POINTS:
+        d = df[df.subtask == p]
+        row[f"{p}_dtw_mean_mm"] = 1e3 * float(d.dtw_per_point.mean())
+        row[f"{p}_dtw_worst_mm"] = 1e3 * float(d.dtw_per_point.max())
+        row[f"{p}_final_max_mm"] = 1e3 * float(d.final_distance.max())
+    pert = out.parent / f"seed_{seed}_perturbed" / "07_evaluate/metrics.json"
+    if pert.is_file():
+        pa = json.loads(pert.read_text())["aggregate"]
         row["perturbed_success"] = f"{pa['n_success']}/{pa['n_rollouts']}"
     return row
 
 
 def _fit_metric_seconds(run: Path) -> float | None:
-    from rmpcli.io import read_artifact
+    """fit-metric's wall time (s) per subtask: the stage's last 'fit-metric: X s' line in rmp.log."""
+    import re
 
-    art = read_artifact(run / "04_fit_metric/metric.h5", "metric")
-    return float(art.provenance.get("wall_time_s", float("nan"))) / len(POINTS) if "wall_time_s" in \
-        art.provenance else None
+    times = re.findall(r"INFO fit-metric: ([0-9.]+) s", (run / "rmp.log").read_text())
+    return float(times[-1]) / len(POINTS) if times else None
 
 
 def report(rows: list[dict]) -> str:
@@ -125,16 +136,22 @@ def main() -> None:
     ap.add_argument("--perturbed", action="store_true", help="also 20 perturbed starts per run")
     ap.add_argument("--root", type=Path, default=ROOT / "outputs/bench/options")
     ap.add_argument("--out", type=Path, default=ROOT / "docs/benchmarks/leaf_options.md")
+    ap.add_argument("--report-only", action="store_true", help="rebuild the report from the run folders")
+    ap.add_argument("--perturbed-only", action="store_true", help="only the perturbed twins of existing runs")
     a = ap.parse_args()
     options = ["direction", *[o for o in a.options if o != "direction"]]  # the others copy its first stages
     rows = []
     for task in a.tasks:
         for seed in a.seeds:
             for opt in options:
-                rows.append(run_one(task, opt, seed, a.root, a.perturbed))
+                if a.report_only:
+                    rows.append({**collect(task, opt, seed, a.root), "wall_s": float("nan")})
+                    continue
+                rows.append(run_one(task, opt, seed, a.root, a.perturbed or a.perturbed_only, not a.perturbed_only))
                 r = rows[-1]
                 print(f"{task} {opt} seed {seed}: {r['n_success']}/{r['n']}, DTW "
-                      + " / ".join(f"{r[f'{p}_dtw_mean_mm']:.1f}" for p in POINTS) + f" mm, {r['wall_s']:.0f} s",
+                      + " / ".join(f"{r[f'{p}_dtw_mean_mm']:.1f}" for p in POINTS) + f" mm, {r['wall_s']:.0f} s"
+                      + f", perturbed {r.get('perturbed_success', '-')}",
                       flush=True)
     a.out.write_text(report(rows))
     a.out.with_suffix(".json").write_text(json.dumps(rows, indent=1, default=float))

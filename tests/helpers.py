@@ -22,6 +22,17 @@ def rk4(accel, q, qd, dt, steps, record=None):
     return q, qd
 
 
+def assert_energy_falls_along_rk4(policy, q, qd, dt: float, steps: int) -> None:
+    """The tree's Lyapunov function (``policy.energy``) never rises along an RK4 rollout of
+    ``policy`` (beyond 1e-6 relative: integration error) and ends below where it started."""
+    energies = [policy.energy(q, qd)]
+    rk4(policy, q, qd, dt, steps, record=lambda a, b: energies.append(policy.energy(a, b)))
+    e = np.stack(energies)
+    assert np.isfinite(e).all()
+    assert np.diff(e, axis=0).max() <= 1e-6 * np.abs(e).max()
+    assert (e[-1] < e[0]).all()
+
+
 def random_metric(m: int = 3, seed: int = 0, scale: float = 2.0, std: float = 0.6, hidden=(128, 64)):
     """A float64 CholeskyMetric (the torch training model) with N(0, std) weights (seeded)."""
     import torch

@@ -6,6 +6,8 @@ preprocess:
   n_points: 100
 metric:
   n_updates: 60
+  path:
+    updates: 10   # the path fine-tune (metric.loss=path), shortened like the direction fit
 simulate:
   max_starts: 2
   horizon_factor: 2.0

@@ -9,9 +9,9 @@ For each task (drawer_closing, door_reaching) and each variant, a run folder und
 - ``moved`` (door): the handle turns 10° and moves 5 cm at 30 % of the run, ``scenario=door_moved``;
 - ``gripper_only`` (ablation): one learned leaf on the gripper centre, ``tree=<task>_gripper``;
 - ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``;
-- ``path_loss``: the metric fine-tuned through rollouts (rmpcli/learn/path.py), ``metric.loss=path``;
-- ``warp``: each learned leaf under its residual warp (rmpcli/learn/warp.py), ``metric.warp.type=residual``;
-- ``warp_path``: both, ``metric.warp.type=residual metric.loss=path``;
+- the leaf's options (docs/benchmarks/warp.md; the default is the paper's leaf): ``path_loss`` the metric
+  fine-tuned through rollouts (rmpcli/learn/path.py, ``metric.loss=path``), ``warp`` each learned leaf
+  under its residual warp (rmpcli/learn/warp.py, ``metric.warp.type=residual``), ``warp_path`` both;
 - ``seed_<k>`` (run-to-run variation): ``nominal`` refitted with ``seed=<k>`` (the potential's
   certificate search and the metric's initialisation and training follow the seed);
 - ``dynamics`` (``scenario=dynamics``), ``dynamics_perturbed`` (drawer, 20 perturbed starts),

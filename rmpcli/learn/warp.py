@@ -85,8 +85,9 @@ def _solve(A: np.ndarray, D: np.ndarray, anchor: np.ndarray, Gc: np.ndarray, slo
     W = np.zeros((K, D.shape[1]))
     for j in range(D.shape[1]):
         solver = osqp.OSQP()
-        solver.setup(H, -2.0 * A.T @ D[:, j], Acon, lo, hi, verbose=False, eps_abs=1e-7, eps_rel=1e-7,
-                     max_iter=50000, polish=True)
+        # polish re-solves the detected active set exactly: 1e-5 gives the 1e-7 answer here in half the time
+        solver.setup(H, -2.0 * A.T @ D[:, j], Acon, lo, hi, verbose=False, eps_abs=1e-5, eps_rel=1e-5,
+                     max_iter=10000, polish=True)
         res = solver.solve(raise_error=False)
         if res.x is None or not np.isfinite(res.x).all():
             raise FitError(f"fit-metric: the residual warp's QP failed (OSQP: {res.info.status}); "

@@ -244,16 +244,18 @@ def test_a_warped_run_stores_a_certified_warp_the_policy_uses(drawer_base: Path,
     from rmpcli.engine.warp import apply
 
     run = tmp_path / "warp"
-    for sub in ("01_preprocess", "02_select_nominal", "03_fit_potential"):
-        shutil.copytree(drawer_base / sub, run / sub)
+    for sub_dir in ("01_preprocess", "02_select_nominal", "03_fit_potential"):
+        shutil.copytree(drawer_base / sub_dir, run / sub_dir)
     res = rmp("run", "task=drawer_closing", "profile=smoke", "simulate.max_starts=1", "metric.warp.type=residual",
               "--run-dir", str(run), "-q")
     assert res.returncode == 0, res.stderr
     met = read_artifact(run / "04_fit_metric/metric.h5", "metric")
     demos = read_artifact(run / "01_preprocess/demos.h5", "demos")
     pol = read_artifact(run / "05_build_tree/policy.h5", "policy")
+    assert "warp" not in read_artifact(drawer_base / "05_build_tree/policy.h5", "policy").data["learned"]["gripper"]
     for s in ("gripper", "finger_left", "finger_right"):
         assert met.attrs["certificate"][s]["warp_lipschitz"]["passed"]
+        assert pol.attrs["learned"][s]["warp"] == "residual"
         w = met.data["subtasks"][s]["warp"]
         np.testing.assert_array_equal(pol.data["learned"][s]["warp"]["weights"], w["weights"])
         # the recorded starts land near the training starts in the warp's image (what the warp is for)
@@ -272,14 +274,3 @@ def test_a_warped_run_stores_a_certified_warp_the_policy_uses(drawer_base: Path,
     assert np.abs(warped(q0, np.zeros(7)) - plain(q0, np.zeros(7))).max() > 1e-3
     agg = json.loads((run / "07_evaluate/metrics.json").read_text())["aggregate"]
     assert agg["n_rollouts"] == 1 and agg["n_collisions"] == 0
-
-
-@pytest.mark.parametrize(("override", "needle"), [
-    ("metric.warp.type=flow", "metric.warp.type"),
-    ("metric.warp.slope=1.2", "metric.warp.slope"),
-])
-def test_bad_warp_settings_are_refused_before_any_work(tmp_path: Path, override: str, needle: str):
-    run = tmp_path / "bad"
-    msg = _user_error(rmp("run", "task=drawer_closing", "profile=smoke", override, "--run-dir", str(run)))
-    assert needle in msg
-    assert not run.exists() or not any(run.rglob("*.h5"))

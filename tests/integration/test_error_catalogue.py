@@ -211,6 +211,8 @@ def test_learned_leaf_without_its_artifact(tmp_path: Path, capsys, monkeypatch):
     ("simulate.dt=-1", ["simulate.dt"]),
     ("metric.path.step=0.5", ["metric.path.step", "metric.path.window=0.25"]),
     ("metric.loss=l2", ["metric.loss='l2'", "metric.criterion=l2"]),
+    ("metric.warp.slope=1.2", ["metric.warp.slope=1.2", "an invertible warp needs < 1"]),
+    ("metric.warp.type=residual", ["metric.warp.type='residual'", "robot=panda"]),  # the default task is LASA
     ("~task.sceen", ["~task.sceen: no such key"]),
 ])
 def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys, monkeypatch):

@@ -45,8 +45,13 @@ def _block(title: str, nth: int = 0) -> list[str]:
 
 def _smoke_overrides() -> list[str]:
     prof = yaml.safe_load((ROOT / "conf/profile/smoke.yaml").read_text())
-    out = [f"{sec}.{k}={v}" for sec, keys in prof.items() if isinstance(keys, dict) for k, v in keys.items()]
-    return [*out, "simulate.max_starts=1"]
+
+    def flat(prefix: str, node) -> list[str]:
+        if isinstance(node, dict):
+            return [o for k, v in node.items() for o in flat(f"{prefix}.{k}" if prefix else str(k), v)]
+        return [f"{prefix}={node}"] if "." in prefix else []  # top-level scalars (profile_name) are not keys
+
+    return [*flat("", prof), "simulate.max_starts=1"]
 
 
 def _argv(line: str, tmp: Path, smoke: bool = True) -> list[str]:

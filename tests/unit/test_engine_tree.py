@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from helpers import rk4
+from helpers import assert_energy_falls_along_rk4
 
 from rmpcli.bench.synthetic import READY_Q, synthetic_policy
 from rmpcli.engine.leaves import barrier_1d, goal_row, learned_row
@@ -189,12 +189,7 @@ def test_energy_never_increases_along_rk4_rollouts_of_every_leaf_type(policy):
     rng = np.random.default_rng(2)
     q, qd = _states(rng, 6)
     q = np.clip(q, policy.model.lower + 0.05, policy.model.upper - 0.05)  # starts inside every barrier
-    energies = [policy.energy(q, qd)]
-    rk4(policy, q, qd, 1e-3, 400, record=lambda a, b: energies.append(policy.energy(a, b)))
-    e = np.stack(energies)
-    assert np.isfinite(e).all()
-    assert np.diff(e, axis=0).max() <= 1e-6 * np.abs(e).max()
-    assert (e[-1] < e[0]).all()
+    assert_energy_falls_along_rk4(policy, q, qd, 1e-3, 400)
 
 
 def test_the_api_keeps_shapes_array_types_and_dtypes(policy):

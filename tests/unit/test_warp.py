@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import rk4
+from helpers import assert_energy_falls_along_rk4
 
 from rmpcli.bench.synthetic import READY_Q, synthetic_policy
 from rmpcli.engine.leaves import learned_row
@@ -151,10 +151,4 @@ def test_energy_never_increases_along_rollouts_of_a_warped_tree(warped):
     rng = np.random.default_rng(4)
     q = np.clip(np.asarray(READY_Q) + rng.normal(0, 0.2, (4, 7)), warped.model.lower + 0.05,
                 warped.model.upper - 0.05)
-    qd = rng.normal(0, 0.5, (4, 7))
-    energies = [warped.energy(q, qd)]
-    rk4(warped, q, qd, 1e-3, 300, record=lambda a, b: energies.append(warped.energy(a, b)))
-    e = np.stack(energies)
-    assert np.isfinite(e).all()
-    assert np.diff(e, axis=0).max() <= 1e-6 * np.abs(e).max()
-    assert (e[-1] < e[0]).all()
+    assert_energy_falls_along_rk4(warped, q, rng.normal(0, 0.5, (4, 7)), 1e-3, 300)
