@@ -102,10 +102,10 @@ def _fit_metric_seconds(run: Path) -> float | None:
 def report(rows: list[dict]) -> str:
     df = pd.DataFrame(rows)
     lines = ["# The learned leaf's options on the Franka tasks, over seeds", "",
-             "Produced by `python benchmarks/leaf_options.py --perturbed` (see its docstring). DTW per point to the nearest",
-             "demo (mm, 250 arc-length points), per control point gripper / finger_left / finger_right: mean over",
-             "the 6 demo-start rollouts, and the worst rollout. 'final max': the largest final distance of any",
-             "control point (mm).", ""]
+             "Produced by `python benchmarks/leaf_options.py --perturbed` (see its docstring). DTW per point to",
+             "the nearest demo (mm, 250 arc-length points), per control point gripper / finger_left /",
+             "finger_right: mean over the 6 demo-start rollouts, and the worst rollout. 'final max': the",
+             "largest final distance of any control point (mm).", ""]
     for task, dt in df.groupby("task", sort=False):
         lines += [f"## {task}", "",
                   "| option | seed | success (converged) | DTW mean g / fl / fr | DTW worst g / fl / fr | final max | "
