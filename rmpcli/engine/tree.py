@@ -94,32 +94,38 @@ def _pullback(J, hh, fl, Ml, f, M) -> None:
 
 
 @njit
-def _learned_metrics(R, t, one, r0, en, A, X, XD, J, JD, want_xi, LL, XIL) -> None:
-    """L and ξ_M of every enabled learned leaf with a metric, for the block of rows r0..r0+nb of a
-    batch whose forward kinematics are in X (nb, P, 3), XD, J (nb, P, 3, n), JD: into LL (nb, G,
-    3, 3), XIL (nb, G, 3), G = the number of learned leaves. One :func:`metric_block` call per leaf
+def _learned_metrics(R, t, one, r0, en, A, X, XD, J, JD, want_xi, LL, XIL, WY, WYD, WJ, WH) -> None:
+    """The leaf coordinates of every enabled learned leaf and L, ξ_M of those with a metric, for the
+    block of rows r0..r0+nb of a batch whose forward kinematics are in X (nb, P, 3), XD, J (nb, P,
+    3, n), JD. Leaf coordinates (after the leaf's warp, if it has one: evaluated once per state) into
+    WY, WYD (nb, G, 3), WJ (nb, G, 3, n), WH (nb, G, 3) (y, ẏ, J, J̇q̇); metrics into LL (nb, G, 3, 3),
+    XIL (nb, G, 3), G = the number of learned leaves. One :func:`metric_block` call per leaf
     evaluates its network at every row of the block (matrix products instead of vector products)."""
-    lrn_i, lrn_f, lrn_ms, lrn_w, lrn_layers = A[3], A[4], A[5], A[9], A[10]
+    lrn_i, lrn_f, lrn_ms, lrn_w, lrn_layers, lrn_wc, lrn_ww = A[3], A[4], A[5], A[9], A[10], A[27], A[28]
     nb = X.shape[0]
-    n = J.shape[3]
     Y = np.empty((nb, 3))
     YD = np.empty((nb, 3))
     Lb = np.empty((nb, 3, 3))
     XIb = np.empty((nb, 3))
-    Jl = np.empty((3, n))
-    hh = np.empty(3)
     for g in range(lrn_i.shape[0]):
-        if not en[g] or lrn_i[g, 5] == 0:
+        if not en[g]:
             continue
-        p, l0, nl = lrn_i[g, 0], lrn_i[g, 3], lrn_i[g, 4]
+        p, k0, nk = lrn_i[g, 0], lrn_i[g, 6], lrn_i[g, 7]
         for k in range(nb):
             i = 0 if one else r0 + k
-            _to_leaf(R[i], t[i], True, X[k, p], XD[k, p], J[k, p], JD[k, p], lrn_f[g, 7:10], Y[k], YD[k], Jl, hh)
-            if lrn_i[g, 7] > 0:
-                k0 = lrn_i[g, 6]
-                warp_into(Y[k], YD[k], Jl, hh, A[27][k0:k0 + lrn_i[g, 7]], A[28][k0:k0 + lrn_i[g, 7]], lrn_f[g, 10])
-        metric_block(Y, YD, lrn_w, lrn_layers[l0:l0 + nl], lrn_ms[g], lrn_f[g, 4], lrn_f[g, 5], lrn_f[g, 6], want_xi,
-                     Lb, XIb)
+            _to_leaf(R[i], t[i], True, X[k, p], XD[k, p], J[k, p], JD[k, p], lrn_f[g, 7:10], WY[k, g], WYD[k, g],
+                     WJ[k, g], WH[k, g])
+            if nk > 0:
+                warp_into(WY[k, g], WYD[k, g], WJ[k, g], WH[k, g], lrn_wc[k0:k0 + nk], lrn_ww[k0:k0 + nk],
+                          lrn_f[g, 10])
+        if lrn_i[g, 5] == 0:
+            continue
+        l0, nl = lrn_i[g, 3], lrn_i[g, 4]
+        for k in range(nb):  # contiguous rows for the network's matrix products
+            Y[k] = WY[k, g]
+            YD[k] = WYD[k, g]
+        metric_block(Y, YD, lrn_w, lrn_layers[l0:l0 + nl], lrn_ms[g], lrn_f[g, 4], lrn_f[g, 5],
+                     lrn_f[g, 6], want_xi, Lb, XIb)
         for k in range(nb):
             LL[k, g] = Lb[k]
             XIL[k, g] = XIb[k]
@@ -134,15 +140,19 @@ def root_row(q, qd, R, t, en, A, f, M, X, XD, J, JD, want_energy) -> float:
     G = A[3].shape[0]
     LL = np.empty((1, G, 3, 3))
     XIL = np.empty((1, G, 3))
+    WY, WYD, WJ, WH = np.empty((1, G, 3)), np.empty((1, G, 3)), np.empty((1, G, 3, n)), np.empty((1, G, 3))
     _learned_metrics(R.reshape((1, 3, 3)), t.reshape((1, 3)), True, 0, en, A, X.reshape((1, P, 3)),
-                     XD.reshape((1, P, 3)), J.reshape((1, P, 3, n)), JD.reshape((1, P, 3)), True, LL, XIL)
-    return _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL[0], XIL[0], want_energy)
+                     XD.reshape((1, P, 3)), J.reshape((1, P, 3, n)), JD.reshape((1, P, 3)), True, LL, XIL, WY, WYD,
+                     WJ, WH)
+    return _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL[0], XIL[0], WY[0], WYD[0], WJ[0], WH[0],
+                     want_energy)
 
 
 @njit
-def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, want_energy) -> float:
-    """:func:`root_row` given the forward kinematics (X, XD (P, 3), J (P, 3, n), JD (P, 3)) and the
-    learned leaves' metrics (LL (G, 3, 3), XIL (G, 3))."""
+def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, WY, WYD, WJ, WH, want_energy) -> float:
+    """:func:`root_row` given the forward kinematics (X, XD (P, 3), J (P, 3, n), JD (P, 3)), the
+    learned leaves' coordinates (WY, WYD (G, 3), WJ (G, 3, n), WH (G, 3)) and metrics (LL (G, 3, 3),
+    XIL (G, 3)) from :func:`_learned_metrics`."""
     (S, ptf, ptl, lrn_i, lrn_f, lrn_ms, lrn_tilt, lrn_C, lrn_b, lrn_w, lrn_layers, goal_i, goal_f, goal_off,
      jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, ps_q, ps_p, col_i, col_prm, col_bar, sph_pt, sph_rad, lrn_wc, lrn_ww) = A
     n = q.shape[0]
@@ -158,18 +168,14 @@ def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, want_energy) -> f
     k = 0
     for g in range(lrn_i.shape[0]):
         if en[k]:
-            p, c0, nc, hm = lrn_i[g, 0], lrn_i[g, 1], lrn_i[g, 2], lrn_i[g, 5]
-            _to_leaf(R, t, True, X[p], XD[p], J[p], JD[p], lrn_f[g, 7:10], y, yd, Jl, hh)
-            if lrn_i[g, 7] > 0:
-                k0, nk = lrn_i[g, 6], lrn_i[g, 7]
-                warp_into(y, yd, Jl, hh, lrn_wc[k0:k0 + nk], lrn_ww[k0:k0 + nk], lrn_f[g, 10])
+            c0, nc, hm = lrn_i[g, 1], lrn_i[g, 2], lrn_i[g, 5]
             C = lrn_C[c0:c0 + nc]
             b = lrn_b[c0:c0 + nc]
-            learned_rmp(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g], XIL[g], lrn_f[g, 0],
-                        lrn_f[g, 1], fl, Ml)
-            _pullback(Jl, hh, fl, Ml, f, M)
+            learned_rmp(WY[g], WYD[g], C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g], XIL[g],
+                        lrn_f[g, 0], lrn_f[g, 1], fl, Ml)
+            _pullback(WJ[g], WH[g], fl, Ml, f, M)
             if want_energy:
-                energy += learned_energy(y, yd, C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g],
+                energy += learned_energy(WY[g], WYD[g], C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g],
                                          lrn_f[g, 0])
         k += 1
     for g in range(goal_i.shape[0]):
@@ -226,18 +232,18 @@ BLOCK = 16  # rows whose learned metrics are evaluated together (matrix products
 
 
 @njit
-def _block(Q, QD, R, t, one, en, A, r0, r1, want_energy, X, XD, J, JD, LL, XIL, F, Ms, E) -> None:
+def _block(Q, QD, R, t, one, en, A, r0, r1, want_energy, X, XD, J, JD, LL, XIL, WY, WYD, WJ, WH, F, Ms, E) -> None:
     """Rows r0..r1 of a batch: forward kinematics of each row, the learned metrics of the block,
     then each row's pullbacks into F (B, n), Ms (B, n, n) and, with ``want_energy``, E (B,)."""
     nb = r1 - r0
     for k in range(nb):
         fk_row(Q[r0 + k], QD[r0 + k], A[0], A[1], A[2], X[k], XD[k], J[k], JD[k])
-    _learned_metrics(R, t, one, r0, en, A, X[:nb], XD[:nb], J[:nb], JD[:nb], True, LL, XIL)
+    _learned_metrics(R, t, one, r0, en, A, X[:nb], XD[:nb], J[:nb], JD[:nb], True, LL, XIL, WY, WYD, WJ, WH)
     for k in range(nb):
         r = r0 + k
         i = 0 if one else r
-        e = _assemble(Q[r], QD[r], R[i], t[i], en, A, F[r], Ms[r], X[k], XD[k], J[k], JD[k], LL[k], XIL[k],
-                      want_energy)
+        e = _assemble(Q[r], QD[r], R[i], t[i], en, A, F[r], Ms[r], X[k], XD[k], J[k], JD[k], LL[k], XIL[k], WY[k],
+                      WYD[k], WJ[k], WH[k], want_energy)
         if want_energy:
             E[r] = e
 
@@ -251,13 +257,14 @@ def _batch(Q, QD, R, t, en, A, want_energy):
     X, XD, J, JD = np.empty((nb, P, 3)), np.empty((nb, P, 3)), np.empty((nb, P, 3, n)), np.empty((nb, P, 3))
     LL = np.empty((nb, G, 3, 3))
     XIL = np.empty((nb, G, 3))
+    WY, WYD, WJ, WH = np.empty((nb, G, 3)), np.empty((nb, G, 3)), np.empty((nb, G, 3, n)), np.empty((nb, G, 3))
     F = np.empty((b, n))
     Ms = np.empty((b, n, n))
     E = np.empty(b)
     one = R.shape[0] == 1
     for r0 in range(0, b, nb):
         r1 = min(b, r0 + nb)
-        _block(Q, QD, R, t, one, en, A, r0, r1, want_energy, X, XD, J, JD, LL, XIL, F, Ms, E)
+        _block(Q, QD, R, t, one, en, A, r0, r1, want_energy, X, XD, J, JD, LL, XIL, WY, WYD, WJ, WH, F, Ms, E)
     return F, Ms, E
 
 
