@@ -257,21 +257,24 @@ def _ok(args: list[str], monkeypatch) -> None:
     assert exc.value.code in (0, None)
 
 
-def test_build_tree_refuses_an_uncertified_leaf_unless_allowed(tmp_path: Path, capsys, monkeypatch):
+@pytest.mark.parametrize(("check", "extra"), [("energy_rate", []), ("warp_lipschitz", ["metric.warp.type=residual"])])
+def test_build_tree_refuses_an_uncertified_leaf_unless_allowed(check: str, extra: list[str], tmp_path: Path, capsys,
+                                                               monkeypatch):
     from rmpcli.io import read_artifact
 
     run = tmp_path / "r"
-    common = ["task=drawer_closing", "profile=smoke", "task.control_points=[gripper]", "tree=drawer_gripper"]
+    common = ["task=drawer_closing", "profile=smoke", "task.control_points=[gripper]", "tree=drawer_gripper", *extra]
     for stage in ("preprocess", "select-nominal", "fit-potential", "fit-metric"):
         _ok([stage, *common, "--run-dir", str(run), "-q"], monkeypatch)
     metric = run / "04_fit_metric/metric.h5"
     art = read_artifact(metric, "metric")
+    assert check in art.attrs["certificate"]["gripper"]
     assert all(c["passed"] for c in art.attrs["certificate"]["gripper"].values())
-    art.attrs["certificate"]["gripper"]["energy_rate"].update(value=0.3, passed=False)  # as if it had failed
+    art.attrs["certificate"]["gripper"][check].update(value=0.95, passed=False)  # as if it had failed
     write_artifact(metric, art, force=True)
     msg = run_cli(["build-tree", *common, "--run-dir", str(run)], capsys, monkeypatch)
-    assert "tree.leaves.gripper" in msg and "energy_rate" in msg and "allow_uncertified" in msg
+    assert "tree.leaves.gripper" in msg and check in msg and "allow_uncertified" in msg
     assert not (run / "05_build_tree").exists()
     _ok(["build-tree", *common, "--allow-uncertified", "--run-dir", str(run), "-q"], monkeypatch)
     policy = read_artifact(run / "05_build_tree/policy.h5", "policy")
-    assert policy.attrs["certificates"]["gripper"]["metric_energy_rate"]["passed"] is False  # recorded as such
+    assert policy.attrs["certificates"]["gripper"][f"metric_{check}"]["passed"] is False  # recorded as such
