@@ -154,7 +154,7 @@ def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, WY, WYD, WJ, WH, 
     learned leaves' coordinates (WY, WYD (G, 3), WJ (G, 3, n), WH (G, 3)) and metrics (LL (G, 3, 3),
     XIL (G, 3)) from :func:`_learned_metrics`."""
     (S, ptf, ptl, lrn_i, lrn_f, lrn_ms, lrn_tilt, lrn_C, lrn_b, lrn_w, lrn_layers, goal_i, goal_f, goal_off,
-     jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, ps_q, ps_p, col_i, col_prm, col_bar, sph_pt, sph_rad, lrn_wc, lrn_ww) = A
+     jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, ps_q, ps_p, col_i, col_prm, col_bar, sph_pt, sph_rad, _wc, _ww) = A
     n = q.shape[0]
     f[:] = 0.0
     M[:, :] = 0.0

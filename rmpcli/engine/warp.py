@@ -26,20 +26,20 @@ from rmpcli.engine._jit import njit
 
 
 @njit
-def warp_into(y, yd, J, hh, C, W, ell) -> None:
-    """Compose a leaf's task map with ψ, in place: y (m,) ← ψ(y), ẏ (m,) ← J_ψẏ, J (m, n) ← J_ψJ,
-    hh (m,) ← J_ψ·hh + ẏᵀ∇²ψẏ (hh: the task map's J̇q̇ before the warp, ẏ the velocity before it)."""
+def _field(y, yd, C, W, ell, delta, Jd, curv) -> None:
+    """δ(y) into ``delta`` (m,), ∇δ into ``Jd`` (m, m) ([j, i] = ∂δ_j/∂y_i) and ẏᵀ∇²δ_jẏ into
+    ``curv`` (m,), each zeroed first: one pass over the centres, skipping those with k < 4e-18
+    (below rounding against the identity)."""
     m = y.shape[0]
-    K = C.shape[0]
     inv2 = 1.0 / (ell * ell)
-    delta = np.zeros(m)
-    Jd = np.zeros((m, m))  # Jd[j, i] = ∂δ_j/∂y_i
-    curv = np.zeros(m)
+    delta[:] = 0.0
+    Jd[:, :] = 0.0
+    curv[:] = 0.0
     yy = 0.0
     for i in range(m):
         yy += yd[i] * yd[i]
     d = np.empty(m)
-    for c in range(K):
+    for c in range(C.shape[0]):
         r2 = 0.0
         dy = 0.0
         for i in range(m):
@@ -47,7 +47,7 @@ def warp_into(y, yd, J, hh, C, W, ell) -> None:
             r2 += d[i] * d[i]
             dy += d[i] * yd[i]
         e = -0.5 * r2 * inv2
-        if e < -40.0:  # k < 4e-18: below rounding against the identity
+        if e < -40.0:
             continue
         k = np.exp(e)
         h = k * (dy * dy * inv2 - yy) * inv2
@@ -57,6 +57,17 @@ def warp_into(y, yd, J, hh, C, W, ell) -> None:
             curv[j] += W[c, j] * h
             for i in range(m):
                 Jd[j, i] -= wk * d[i] * inv2
+
+
+@njit
+def warp_into(y, yd, J, hh, C, W, ell) -> None:
+    """Compose a leaf's task map with ψ, in place: y (m,) ← ψ(y), ẏ (m,) ← J_ψẏ, J (m, n) ← J_ψJ,
+    hh (m,) ← J_ψ·hh + ẏᵀ∇²ψẏ (hh: the task map's J̇q̇ before the warp, ẏ the velocity before it)."""
+    m = y.shape[0]
+    delta = np.empty(m)
+    Jd = np.empty((m, m))
+    curv = np.empty(m)
+    _field(y, yd, C, W, ell, delta, Jd, curv)
     n = J.shape[1]
     Jn = np.empty((m, n))
     for j in range(m):
@@ -87,25 +98,12 @@ def warp_into(y, yd, J, hh, C, W, ell) -> None:
 def displacement_batch(Y, C, W, ell):
     """δ (B, m) and ∇δ (B, m, m) ([b, j, i] = ∂δ_j/∂y_i) at the rows of Y (B, m)."""
     B, m = Y.shape
-    D = np.zeros((B, m))
-    G = np.zeros((B, m, m))
-    inv2 = 1.0 / (ell * ell)
-    d = np.empty(m)
+    D = np.empty((B, m))
+    G = np.empty((B, m, m))
+    still = np.zeros(m)
+    curv = np.empty(m)
     for b in range(B):
-        for c in range(C.shape[0]):
-            r2 = 0.0
-            for i in range(m):
-                d[i] = Y[b, i] - C[c, i]
-                r2 += d[i] * d[i]
-            e = -0.5 * r2 * inv2
-            if e < -40.0:
-                continue
-            k = np.exp(e)
-            for j in range(m):
-                wk = W[c, j] * k
-                D[b, j] += wk
-                for i in range(m):
-                    G[b, j, i] -= wk * d[i] * inv2
+        _field(Y[b], still, C, W, ell, D[b], G[b], curv)
     return D, G
 
 

@@ -90,13 +90,14 @@ def run(cfg: Any, force: bool = False) -> Path:
             raise ConfigError(f"tree.leaves.{name}: learned leaf {s!r} is {dim}-D ({psrc}) but control point "
                               f"{s!r} is 3-D: dimension mismatch")
         warp = met.data["subtasks"][s].get("warp")
+        warp = None if warp is None else dict(warp)
         parts = LearnedParts(psub["centers"], psub["biases"], psub["tilt"], float(fit["sigma"]), float(fit["eta"]),
                              arch, marr, float(leaf["damping"]) * speed, float(leaf["damping"]), goal_shift,
-                             None if warp is None else dict(warp))
+                             warp)
         learned[name] = parts
         data["learned"][name] = {"centers": parts.centers, "biases": parts.biases, "tilt": parts.tilt,
                                  "goal_shift": goal_shift, **({"metric": marr} if marr is not None else {}),
-                                 **({"warp": dict(warp)} if warp is not None else {})}
+                                 **({"warp": warp} if warp is not None else {})}
         meta[name] = {"subtask": s, "sigma": parts.sigma, "eta": parts.eta, "gain": parts.gain,
                       "damping": parts.damping, "metric_arch": arch, "warp": "none" if warp is None else "residual"}
     if demos is not None and "T_base_object" in demos.data:
