@@ -337,11 +337,9 @@ def load_policy(path: str | Path) -> Policy:
 
     The returned :class:`Policy` is called as ``policy(q, qd, object_pose=None)`` (see its doc)."""
     from rmpcli.io import read_artifact
-    from rmpcli.io.layouts import check_layout
     from rmpcli.robots.panda import PandaModel
 
-    art = read_artifact(Path(path), "policy")
-    check_layout(art)
+    art = read_artifact(Path(path), "policy")  # layout checked (rmpcli.io.kinds)
     try:
         model = PandaModel.from_config(art.attrs["robot"], urdf_text=str(art.data["urdf"]))
         learned = {}

@@ -36,6 +36,8 @@ from rmpcli.io.atomic import (  # noqa: F401  (re-exported: rmpcli.io's API)
     write_json_atomic,
     write_text_atomic,
 )
+from rmpcli.io.kind_tables import KINDS
+from rmpcli.io.kinds import layout_error
 
 if TYPE_CHECKING:  # pragma: no cover
     import h5py
@@ -52,28 +54,14 @@ __all__ = [
     "write_text_atomic",
 ]
 
-#: current schema version written for each artifact kind
-SCHEMA_VERSION: dict[str, int] = {
-    "demos": 1,
-    "nominal": 1,
-    "potential": 1,
-    "metric": 1,
-    "policy": 1,
-    "rollouts": 2,  # 2: robot rollouts in PyBullet scenes (contacts, clearance, stop times, start sets)
-}
+#: current schema version written for each artifact kind (rmpcli/io/kind_tables.py)
+SCHEMA_VERSION: dict[str, int] = {k: kind.version for k, kind in KINDS.items()}
 
 #: oldest schema version of each kind this rmpcli can still read
-MIN_SCHEMA_VERSION: dict[str, int] = {**dict.fromkeys(SCHEMA_VERSION, 1), "rollouts": 2}
+MIN_SCHEMA_VERSION: dict[str, int] = {k: kind.min_version for k, kind in KINDS.items()}
 
 #: the command that produces each kind (named in "missing file" errors)
-KIND_PRODUCER: dict[str, str] = {
-    "demos": "rmp preprocess",
-    "nominal": "rmp select-nominal",
-    "potential": "rmp fit-potential",
-    "metric": "rmp fit-metric",
-    "policy": "rmp build-tree",
-    "rollouts": "rmp simulate",
-}
+KIND_PRODUCER: dict[str, str] = {k: kind.producer for k, kind in KINDS.items()}
 
 #: numpy dtype kinds that can be stored: bool, signed/unsigned int, float, complex,
 #: fixed-length bytes, unicode str (stored as variable-length UTF-8)
@@ -194,12 +182,14 @@ def _producers(kinds: tuple[str, ...]) -> str:
     return " or ".join(dict.fromkeys(cmds))
 
 
-def read_artifact(path: Path, kind: str | tuple[str, ...]) -> Artifact:
+def read_artifact(path: Path, kind: str | tuple[str, ...], *, layout: bool = True) -> Artifact:
     """Read an artifact of the given kind(s) eagerly into numpy arrays and str.
 
     Raises :class:`ArtifactError` with a one-line message if the file is missing, is not
-    HDF5 or is truncated, is not an rmp artifact, is of another kind, or has a schema
-    version outside ``[MIN_SCHEMA_VERSION[kind], SCHEMA_VERSION[kind]]``.
+    HDF5 or is truncated, is not an rmp artifact, is of another kind, has a schema
+    version outside ``[MIN_SCHEMA_VERSION[kind], SCHEMA_VERSION[kind]]``, or (``layout``) lacks
+    a dataset its kind documents or holds one of another dtype or shape
+    (:func:`rmpcli.io.kinds.layout_error`; ``layout=False`` reads any tree: the container tests).
     """
     path = Path(path)
     kinds = (kind,) if isinstance(kind, str) else tuple(kind)
@@ -260,6 +250,10 @@ def read_artifact(path: Path, kind: str | tuple[str, ...]) -> Artifact:
         raise ArtifactError(f"{path} is truncated or corrupt ({type(exc).__name__}: {exc})") from None
     if not isinstance(attrs, dict):
         raise ArtifactError(f"{path} is corrupt: attrs_json is not a JSON object")
+    wrong = layout_error(KINDS[found_kind], data, attrs) if layout else None
+    if wrong is not None:
+        raise ArtifactError(f"{path}: {wrong} (docs/artifacts.md); it was not written by this rmpcli, or is damaged: "
+                            f"rerun `{KIND_PRODUCER[found_kind]} --force`")
     return Artifact(
         kind=found_kind, schema_version=version, attrs=attrs, data=data, provenance=provenance, path=path
     )

@@ -23,6 +23,8 @@ from rmpcli.io.artifacts import (
     _open_h5,
 )
 from rmpcli.io.atomic import atomic_write, refuse_existing
+from rmpcli.io.kind_tables import KINDS
+from rmpcli.io.kinds import layout_error
 
 if TYPE_CHECKING:  # pragma: no cover
     import h5py
@@ -146,7 +148,7 @@ def _write_tree(group: h5py.Group, tree: Mapping[str, Any], where: str) -> None:
                 raise ArtifactError(f"{where}/{key}: cannot be stored in HDF5 ({exc})") from None
 
 
-def write_artifact(path: Path, art: Artifact, *, force: bool = False) -> Path:
+def write_artifact(path: Path, art: Artifact, *, force: bool = False, layout: bool = True) -> Path:
     """Write ``art`` to ``path`` (one HDF5 file) atomically and return ``path``.
 
     Raises :class:`OutputExistsError` if ``path`` exists and ``force`` is false, and
@@ -155,6 +157,10 @@ def write_artifact(path: Path, art: Artifact, *, force: bool = False) -> Path:
     byte-identical and removes the temp file. After a successful write, temp files left by
     dead writers of the same path are removed. Files are byte-identical for identical
     ``Artifact`` contents (no HDF5 timestamps).
+
+    ``layout``: the tree must have its kind's documented layout, and nothing undocumented
+    (:func:`rmpcli.io.kinds.layout_error`, strict); a stage that breaks it has a bug, so this is a
+    ValueError before anything is written. ``layout=False`` writes any tree (the container tests).
     """
     path = Path(path)
     if art.kind not in SCHEMA_VERSION:
@@ -169,6 +175,9 @@ def write_artifact(path: Path, art: Artifact, *, force: bool = False) -> Path:
     if not isinstance(art.data, Mapping):
         raise ArtifactError(f"data must be a dict, got {type(art.data).__name__}")
     data = _normalize_data(art.data, "data")
+    wrong = layout_error(KINDS[art.kind], data, art.attrs, strict=True) if layout else None
+    if wrong is not None:
+        raise ValueError(f"{path}: the {art.kind!r} artifact being written breaks its layout: {wrong}")
 
     def write(tmp: Path) -> None:
         h5py = _h5py()

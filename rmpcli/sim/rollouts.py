@@ -159,7 +159,7 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
     cont = ro.contacts
     data["contacts"] = {"rollout": np.asarray([c[0] for c in cont], dtype=np.int64),
                         "time": np.asarray([c[1] for c in cont], dtype=np.float64),
-                        "body": np.asarray([c[2] for c in cont], dtype=str) if cont else np.zeros(0, dtype="S1"),
+                        "body": np.asarray([c[2] for c in cont], dtype=str) if cont else np.zeros(0, dtype="U1"),
                         "distance": np.asarray([c[3] for c in cont], dtype=np.float64)}
     if dyn is not None:
         data["dynamics"] = {"q_des": dyn.q_des, "tau_cmd": dyn.tau_cmd, "tau_applied": dyn.tau_applied,

@@ -19,17 +19,15 @@ log = logging.getLogger("rmpcli")
 def read_input(cfg: Any, stage: str) -> Artifact:
     """Read the artifact ``stage`` wrote in this run folder and check it belongs to this run:
     same task, robot demonstrations for a robot run, not stale (made from files that changed
-    since; :mod:`rmpcli.stages.staleness`), and every path its kind must have is there
-    (:mod:`rmpcli.io.layouts`). ArtifactError or StaleInputError (one line) otherwise."""
+    since; :mod:`rmpcli.stages.staleness`), and in its kind's layout (``read_artifact`` checks
+    :mod:`rmpcli.io.kinds`). ArtifactError or StaleInputError (one line) otherwise."""
     from rmpcli.errors import ArtifactError
     from rmpcli.io import read_artifact
-    from rmpcli.io.layouts import check_layout
     from rmpcli.stages.staleness import check_fresh
 
     path = stage_path(cfg, stage)
     art = read_artifact(path, STAGE_KIND[stage])
     check_fresh(cfg, stage, art.provenance)
-    check_layout(art)
     task = art.attrs.get("task")
     if task is not None and task != cfg.task.name:
         raise ArtifactError(f"{path} was made for task {task!r}, but this run is task={cfg.task.name}; use a "

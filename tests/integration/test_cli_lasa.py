@@ -277,18 +277,24 @@ def test_fit_metric_with_the_path_loss_records_the_fine_tune(smoke_run: Path, tm
 def test_every_artifact_of_a_run_has_its_layout_and_a_damaged_one_is_refused(smoke_run: Path, tmp_path: Path):
     import h5py
 
-    from rmpcli.io.layouts import missing_path
+    from rmpcli.io.kind_tables import KINDS
+    from rmpcli.io.kinds import layout_error
 
     kinds = ["demos", "nominal", "potential", "metric", "rollouts"]  # a point task has no policy
     for f, kind in zip(STAGE_FILES[:5], kinds, strict=True):
         art = read_artifact(smoke_run / f, kind)
-        assert missing_path(kind, art.data, art.attrs) is None, f
+        assert layout_error(KINDS[kind], art.data, art.attrs, strict=True) is None, f
     run = tmp_path / "run"
     shutil.copytree(smoke_run, run)
     with h5py.File(run / STAGE_FILES[2], "a") as h:  # a potential without its tilt
         del h["data/subtasks/x/tilt"]
     before = (run / STAGE_FILES[3]).read_bytes()
     msg = _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(run), "--force"))
-    assert "potential.h5: this 'potential' artifact has no /data/subtasks/x/tilt" in msg
+    assert "potential.h5: no /data/subtasks/x/tilt (docs/artifacts.md)" in msg
     assert "rmp fit-potential --force" in msg
     assert (run / STAGE_FILES[3]).read_bytes() == before  # nothing written
+    with h5py.File(run / STAGE_FILES[2], "a") as h:  # a tilt of another dimension than the task's
+        h["data/subtasks/x/tilt"] = np.zeros(3)
+    msg = _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(run), "--force"))
+    assert "potential.h5: /data/subtasks/x/tilt has shape (3,), the layout has (m,) with m = 2" in msg
+    assert (run / STAGE_FILES[3]).read_bytes() == before

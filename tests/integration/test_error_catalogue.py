@@ -144,7 +144,8 @@ def _artifact_case(run: Path, kind: str) -> None:
     elif kind == "wrong_kind":
         shutil.copy(run / "02_select_nominal/nominal.h5", demos)
     elif kind == "newer_schema":
-        write_artifact(demos, Artifact("demos", 99, {"task": "lasa_Sshape"}, {"x": np.zeros(3)}, {}), force=True)
+        write_artifact(demos, Artifact("demos", 99, {"task": "lasa_Sshape"}, {"x": np.zeros(3)}, {}), force=True,
+                       layout=False)  # a future layout: refused on its version before its layout
 
 
 @pytest.mark.parametrize("kind,needles", [

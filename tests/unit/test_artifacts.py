@@ -41,6 +41,18 @@ from rmpcli.io import (
     write_text_atomic,
 )
 
+# These tests are of the container (any tree of arrays and strings round trips); each kind's own
+# layout is checked by tests/unit/test_layouts.py, so they write and read with layout=False.
+_write_any, _read_any = write_artifact, read_artifact
+
+
+def write_artifact(path, art, **kw):  # noqa: F811
+    return _write_any(path, art, layout=False, **kw)
+
+
+def read_artifact(path, kind, **kw):  # noqa: F811
+    return _read_any(path, kind, layout=False, **kw)
+
 # ----------------------------------------------------------------------------- helpers
 
 
@@ -388,7 +400,7 @@ _KILL_CHILD = textwrap.dedent(
     art = Artifact("rollouts", 2, {}, {"chunks": chunks}, {})
     print("ready", flush=True)
     while True:
-        write_artifact(Path(sys.argv[1]), art, force=True)
+        write_artifact(Path(sys.argv[1]), art, force=True, layout=False)
     """
 )
 

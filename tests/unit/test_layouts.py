@@ -1,81 +1,173 @@
-"""The artifact layouts checked on read (rmpcli/io/layouts.py) against docs/artifacts.md, and the check
-itself on small trees: a required path missing at any depth, an empty group, a row that applies only
-to some artifacts."""
+"""The artifact kinds' one declaration (rmpcli/io/kind_tables.py): docs/artifacts.md's tables are its
+rendering, and the check (rmpcli/io/kinds.py) finds each way a tree can break it — a missing path at
+any depth, an empty group, a row that applies only to some artifacts, another dtype, another shape,
+a symbol whose sizes disagree, a dataset nobody documented — on small trees built by hand here.
+Every artifact the pipeline writes passes it strictly: the writer checks each one
+(rmpcli/io/h5write.py), so every stage test exercises that; test_cli_lasa also checks a run's files
+afterwards."""
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
-from rmpcli.io.layouts import REQUIRED, REQUIRED_IF, missing_path
+import numpy as np
+import pytest
 
-DOC = (Path(__file__).resolve().parents[2] / "docs" / "artifacts.md").read_text()
+from rmpcli.errors import ArtifactError
+from rmpcli.io import Artifact, read_artifact, write_artifact
+from rmpcli.io.kind_tables import KINDS
+from rmpcli.io.kinds import DTYPES, layout_error, render_table, rewrite_doc
 
-
-def _norm(path: str) -> str:
-    return "/".join("<*>" if (seg.startswith("<") and seg.endswith(">")) or seg == "NN" else seg
-                    for seg in path.split("/"))
-
-
-def _documented(kind: str) -> set[str]:
-    """Every path in the first column of the tables of the doc's ``## kind`` section (its ``###``
-    subsections included): ``a/b/x``, ``y`` -> a/b/x, a/b/y; ``{w,b}`` expanded; ``.../y`` and a
-    name whose first segment occurs in the first path are placed beside it."""
-    section = DOC.split(f"\n## {kind}\n", 1)[1].split("\n## ", 1)[0]
-    out: set[str] = set()
-    for line in section.splitlines():
-        if not line.startswith("| `"):
-            continue
-        names = re.findall(r"`([^`]+)`", line.split("|")[1])
-        first = names[0].split("/")
-        for name in names:
-            segs = name.split("/")
-            if name is names[0]:
-                full = segs
-            elif segs[0] == "...":
-                full = first[:-1] + segs[1:]
-            elif segs[0] in first:
-                full = first[: first.index(segs[0])] + segs
-            else:
-                full = first[:-1] + segs
-            path = "/".join(full)
-            brace = re.search(r"\{([^}]+)\}", path)
-            alts = [path[: brace.start()] + a.strip() + path[brace.end():] for a in brace.group(1).split(",")] \
-                if brace else [path]
-            out.update(_norm(p) for p in alts)
-    return out
+DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "artifacts.md"
 
 
-def test_the_doc_parser_reads_the_tables():
-    demos = _documented("demos")
-    assert {"demo_names", "subtasks/<*>/raw_t", "joints/raw_offsets", "T_base_object"} <= demos
-    assert {"learned/<*>/metric/layers/<*>/bias", "learned/<*>/metric/scale", "demos/frame_point/offsets"} <= \
-        _documented("policy")
-    assert {"contacts/body", "dynamics/tracking_p99", "objects/<*>/q_final"} <= _documented("rollouts")
+def test_the_doc_tables_are_the_declarations_rendering():
+    doc = DOC_PATH.read_text()
+    assert rewrite_doc(doc, KINDS) == doc, "docs/artifacts.md differs from rmpcli/io/kind_tables.py: run " \
+        "`python -m rmpcli.io docs/artifacts.md`"
+    # each kind's table sits in that kind's own section, and shows every row
+    for name, kind in KINDS.items():
+        section = doc.split(f"\n## {name}\n", 1)[1].split("\n## ", 1)[0]
+        assert render_table(kind) in section
+        assert all(f"| `{e.path}` |" in section for e in kind.entries)
 
 
-def test_every_required_path_is_documented_under_its_kind():
-    rows = [(k, p) for k, ps in REQUIRED.items() for p in ps]
-    rows += [(k, p) for (k, _attr, _value), ps in REQUIRED_IF.items() for p in ps]
-    assert len(rows) > 50
-    missing = [(k, p) for k, p in rows if _norm(p) not in _documented(k)]
-    assert not missing, missing
+def test_every_declaration_is_well_formed():
+    for kind in KINDS.values():
+        paths = [e.path for e in kind.entries]
+        assert len(paths) == len(set(paths)), kind.name
+        for e in kind.entries:
+            assert e.dtype in DTYPES, (kind.name, e.path)
+            assert e.when in ("", "optional") or e.when in kind.when, (kind.name, e.path, e.when)
+            assert e.doc and all(isinstance(d, int) or d == "*" or d.replace("+1", "").isalpha() for d in e.shape)
+            assert e.dtype != "str" or len(e.shape) <= 1
 
 
-def test_missing_path_finds_the_first_gap_at_any_depth():
-    demos = {k: 1 for k in REQUIRED["demos"] if "/" not in k}
-    sub = {k.split("/")[-1]: 1 for k in REQUIRED["demos"] if "/" in k}
-    data = {**demos, "subtasks": {"gripper": dict(sub), "finger_left": dict(sub)}}
-    assert missing_path("demos", data, {"robot": "point"}) is None
-    del data["subtasks"]["finger_left"]["raw_t"]
-    assert missing_path("demos", data, {"robot": "point"}) == "subtasks/finger_left/raw_t"
+def _potential(m: int = 2, T: int = 4, subtasks=("a", "b")) -> tuple[dict, dict]:
+    data = {"subtasks": {s: {"centers": np.zeros((T, m)), "biases": np.zeros(T), "tilt": np.zeros(m)}
+                         for s in subtasks}}
+    attrs = {"task": "t", "subtasks": list(subtasks), "fit": {}, "certificate": {}}
+    return data, attrs
+
+
+def test_a_complete_tree_passes_and_each_gap_is_named():
+    kind = KINDS["potential"]
+    data, attrs = _potential()
+    assert layout_error(kind, data, attrs, strict=True) is None
+    del data["subtasks"]["b"]["tilt"]
+    assert layout_error(kind, data, attrs) == "no /data/subtasks/b/tilt"
     data["subtasks"] = {}
-    assert missing_path("demos", data, {"robot": "point"}) == "subtasks/<s> (an empty group)"
-    data["subtasks"] = {"gripper": dict(sub)}
-    # a robot task's demos also need the joint trajectories
-    assert missing_path("demos", data, {"robot": "panda"}) == "joints"
-    # a cholesky metric's subtask needs its input normalisation; an identity one does not
-    metric = {"subtasks": {"a": {"loss_history": 1}, "b": {"loss_history": 1}}}
+    assert layout_error(kind, data, attrs) == "no /data/subtasks/<s> (an empty group)"
+    data, attrs = _potential()
+    del attrs["fit"]
+    assert layout_error(kind, data, attrs) == "no root attribute 'fit'"
+    data, attrs = _potential()
+    data["subtasks"]["a"]["tilt"] = {"x": np.zeros(2)}
+    assert layout_error(kind, data, attrs) == "/data/subtasks/a/tilt is a group where the layout has a dataset"
+    data["subtasks"] = np.zeros(3)
+    assert "is a dataset where the layout has a group" in layout_error(kind, data, attrs)
+
+
+def test_dtypes_and_shapes_are_checked_with_their_symbols():
+    kind = KINDS["potential"]
+    data, attrs = _potential()
+    data["subtasks"]["a"]["biases"] = np.zeros(4, dtype=np.int64)
+    assert layout_error(kind, data, attrs) == "/data/subtasks/a/biases has dtype int64, the layout has float"
+    data, attrs = _potential()
+    data["subtasks"]["a"]["biases"] = np.zeros(5)  # T is 4 in this subtask's centers
+    assert layout_error(kind, data, attrs) == "/data/subtasks/a/biases has shape (5,), the layout has (T,) with T = 4"
+    data, attrs = _potential()
+    data["subtasks"]["a"]["tilt"] = np.zeros((2, 1))
+    assert layout_error(kind, data, attrs) == \
+        "/data/subtasks/a/tilt has shape (2, 1), the layout has 1 dimension(s) (m,)"
+    # symbols under a placeholder are per key: another subtask may have another m and T
+    data, attrs = _potential()
+    data["subtasks"]["b"] = _potential(m=3, T=7)[0]["subtasks"]["a"]
+    assert layout_error(kind, data, attrs) is None
+    # a global symbol (K demos) must agree everywhere, K+1 included
+    demos = KINDS["demos"]
+    names = np.array(["d0", "d1", "d2"])
+    assert "duration has shape (4,), the layout has (K,) with K = 3" in _demos_error(demos, names, duration=np.ones(4))
+    assert _demos_error(demos, names) is None
+    assert "offsets has shape (3,), the layout has (K+1,) with K = 3" in \
+        _demos_error(demos, names, offsets=np.array([0, 2, 4]))
+    # a fixed size
+    pol = KINDS["policy"]
+    assert "/data/default_object_pose has shape (3, 3), the layout has (4, 4)" == \
+        layout_error(pol, {"urdf": "<robot/>", "default_object_pose": np.eye(3), "object_poses": np.zeros((1, 4, 4)),
+                           "start_q": np.zeros((1, 7))},
+                     {"task": "t", "spec": {}, "robot": {}, "learned": {}, "certificates": {}, "leaves": []})
+
+
+def _demos_error(kind, names, duration=None, offsets=None) -> str | None:
+    K, n = len(names), 2
+    sub = {"x": np.zeros((K * n, 2)), "v": np.zeros((K * n, 2)), "u": np.zeros((K * n, 2)), "t": np.zeros(K * n),
+           "offsets": np.arange(0, K * n + 1, n) if offsets is None else offsets, "shift": np.zeros((K, 2)),
+           "raw_x": np.zeros((9, 2)), "raw_t": np.zeros(9), "raw_offsets": np.array([0, 3, 6, 9]),
+           "path_length": np.ones(K)}
+    data = {"demo_names": names, "duration": np.ones(K) if duration is None else duration, "speed": np.ones(K),
+            "path_length": np.ones(K), "n_static_start": np.zeros(K, dtype=np.int64),
+            "n_static_end": np.zeros(K, dtype=np.int64), "static_threshold": np.zeros((K, 2)), "subtasks": {"x": sub}}
+    attrs = {"task": "t", "units": "mm", "subtasks": ["x"], "dim": 2, "robot": "point", "sources": []}
+    return layout_error(kind, data, attrs, strict=True)
+
+
+def test_rows_for_some_artifacts_apply_where_their_attribute_says():
+    metric = KINDS["metric"]
+    sub = {"loss_history": np.zeros(3)}
+    data = {"subtasks": {"a": dict(sub), "b": dict(sub)}}
+    base = {"task": "t", "subtasks": ["a", "b"], "fit": {}, "certificate": {}}
+    ident = {"a": {"type": "identity"}, "b": {"type": "identity"}}
+    assert layout_error(metric, data, {**base, "architecture": ident}) is None
+    # a network metric's subtask needs its layers and input normalisation; an identity one does not
     arch = {"a": {"type": "identity"}, "b": {"type": "cholesky_mlp"}}
-    assert missing_path("metric", metric, {"architecture": arch}) == "subtasks/b/shift"
-    assert missing_path("metric", metric, {"architecture": {"a": {"type": "identity"}}}) is None
+    assert layout_error(metric, data, {**base, "architecture": arch}) == "no /data/subtasks/b/layers"
+    layer = {"weight": np.zeros((4, 2), np.float32), "bias": np.zeros(4, np.float32)}
+    data["subtasks"]["b"].update(layers={"00": layer}, shift=np.zeros(2, np.float32), scale=np.float64(1.0))
+    assert layout_error(metric, data, {**base, "architecture": arch}, strict=True) is None
+    data["subtasks"]["b"]["layers"]["01"] = {"weight": np.zeros((4, 2))}  # float64, and no bias
+    assert layout_error(metric, data, {**base, "architecture": arch}) == \
+        "/data/subtasks/b/layers/01/weight has dtype float64, the layout has float32"
+    # the path loss's histories, per subtask whose fit says loss=path
+    del data["subtasks"]["b"]["layers"]["01"]
+    fit = {"a": {"loss": "direction"}, "b": {"loss": "path"}}
+    assert layout_error(metric, data, {**base, "architecture": arch, "fit": fit}) == \
+        "no /data/subtasks/b/path_loss_history"
+    # a row with no placeholder of its condition's group is required once (a policy's demos/ group)
+    pol = KINDS["policy"]
+    pdata = {"urdf": "<robot/>", "default_object_pose": np.eye(4), "object_poses": np.zeros((2, 4, 4)),
+             "start_q": np.zeros((2, 7)), "learned": {"g": {"centers": np.zeros((5, 3)), "biases": np.zeros(5),
+                                                           "tilt": np.zeros(3), "goal_shift": np.zeros(3)}}}
+    pattrs = {"task": "t", "spec": {}, "robot": {}, "learned": {"g": {"metric_arch": "identity"}},
+              "certificates": {}, "leaves": ["g"]}
+    assert layout_error(pol, pdata, pattrs) == "no /data/demos"
+    assert layout_error(pol, {k: v for k, v in pdata.items() if k != "learned"}, {**pattrs, "learned": {}}) is None
+
+
+def test_strict_refuses_an_undocumented_dataset_or_group():
+    kind = KINDS["potential"]
+    data, attrs = _potential()
+    data["subtasks"]["a"]["extra"] = np.zeros(1)
+    assert layout_error(kind, data, attrs) is None  # a reader tolerates it
+    assert layout_error(kind, data, attrs, strict=True).startswith("/data/subtasks/a/extra is not in the 'potential'")
+    data, attrs = _potential()
+    data["notes"] = {"x": np.zeros(1)}
+    assert layout_error(kind, data, attrs, strict=True).startswith("/data/notes/ is not in the 'potential'")
+
+
+def test_the_writer_and_the_reader_hold_to_the_layout(tmp_path: Path):
+    data, attrs = _potential()
+    good = Artifact("potential", 1, attrs, data, {"seed": 0})
+    path = write_artifact(tmp_path / "p.h5", good)
+    assert read_artifact(path, "potential").data["subtasks"]["a"]["tilt"].shape == (2,)
+    bad = Artifact("potential", 1, attrs, {"subtasks": {"a": {**data["subtasks"]["a"], "tilt": np.zeros(3)}}}, {})
+    with pytest.raises(ValueError, match=r"breaks its layout: /data/subtasks/a/tilt has shape \(3,\)"):
+        write_artifact(tmp_path / "q.h5", bad)
+    assert not (tmp_path / "q.h5").exists() and not list(tmp_path.glob(".*.tmp"))
+    # a file written by another tool with that layout is refused on read in one line
+    write_artifact(tmp_path / "q.h5", bad, layout=False)
+    with pytest.raises(ArtifactError) as err:
+        read_artifact(tmp_path / "q.h5", "potential")
+    msg = str(err.value)
+    assert "q.h5: /data/subtasks/a/tilt has shape (3,), the layout has (m,) with m = 2" in msg
+    assert "rmp fit-potential --force" in msg and "\n" not in msg
