@@ -142,7 +142,7 @@ def test_the_demonstrated_push_is_the_final_stretch_on_the_closing_line():
     push = [-0.25 * d * (1 - s) for s in np.linspace(0, 1, 60)[1:]]  # 0.25 m along d to the end
     length, per_demo = demonstrated_push([np.array(approach + push)], d, lateral_tolerance=0.02)
     # the line is reached 0.02 m of lateral before the approach ends: 0.25 m + a little more
-    assert 0.25 <= length <= 0.25 + 0.02 * 0.25 / 0.5 + 1e-9 and per_demo.shape == (1,)
+    assert 0.25 - 1e-12 <= length <= 0.25 + 0.02 * 0.25 / 0.5 + 1e-9 and per_demo.shape == (1,)  # to rounding
 
 
 def test_pushes_are_seeded_and_validated():
