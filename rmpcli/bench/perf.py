@@ -236,7 +236,7 @@ def pipeline_timings(run_dir: Path, n_batch: int = 1000, n_steps: int = 2000) ->
     from rmpcli.config.compose import compose
     from rmpcli.io import read_artifact
     from rmpcli.policy import load_policy
-    from rmpcli.sim.robot import rollout_robot
+    from rmpcli.sim.robot import RolloutSettings, rollout_robot
     from rmpcli.sim.starts import robot_starts
     from rmpcli.stages.common import stage_path
     from rmpcli.stages.table import ORDER, run_stage
@@ -266,8 +266,8 @@ def pipeline_timings(run_dir: Path, n_batch: int = 1000, n_steps: int = 2000) ->
                               model.lower, model.upper, 0)
     poses = np.asarray(pol.data["object_poses"])[idx]
     t0 = time.perf_counter()
-    big = rollout_robot(policy, q0, poses, np.full(len(q0), n_steps * 1e-3), dt=1e-3, learned_every=20,
-                        check_every=10, record_every=100)
+    big = rollout_robot(policy, q0, poses, np.full(len(q0), n_steps * 1e-3),
+                        RolloutSettings(dt=1e-3, learned_every=20, check_every=10, record_every=100))
     batch_s = time.perf_counter() - t0
     return {"stages_s": times, "total_s": total,
             "fit_potential_qp_s": {s: v["solve_time_s"] for s, v in pot.items()},

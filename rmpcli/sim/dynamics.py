@@ -46,7 +46,7 @@ import numpy as np
 from rmpcli.errors import ConfigError
 from rmpcli.inputs import mapping_with, number
 from rmpcli.robots.panda_dynamics import TORQUE_LIMIT
-from rmpcli.sim.robot import Event, RobotRollout, _event_step
+from rmpcli.sim.robot import RobotRollout, RolloutSettings, _event_step
 
 PUSH_FIELDS = ("at", "at_fraction", "force", "duration", "direction")
 
@@ -150,12 +150,8 @@ def rollout_dynamics(
     poses: np.ndarray,
     horizon: np.ndarray,
     scenes: Sequence[Any],
+    settings: RolloutSettings = RolloutSettings(),  # noqa: B008  (frozen)
     *,
-    dt: float = 1e-3,
-    learned_every: int = 20,
-    hand_every: int = 1,
-    check_every: int = 10,
-    record_every: int = 20,
     kp: float = 900.0,
     kd: float = 60.0,
     delay_ticks: int = 0,
@@ -163,23 +159,15 @@ def rollout_dynamics(
     torque_limit: np.ndarray = TORQUE_LIMIT,
     pushes: Sequence[Sequence[tuple[float, float, np.ndarray]]] = (),
     openings: Mapping[str, float] | None = None,
-    obstacle_names: Sequence[str] = (),
-    events: Sequence[Event] = (),
-    point_leaves: dict[str, int] | None = None,
-    goal_shift: dict[str, np.ndarray] | None = None,
-    stop_points: Sequence[str] | None = None,
-    stop_tolerance: float = 0.005,
-    stop_speed: float = 0.01,
-    contact_distance: float = 0.0,
-    max_clearance: float = 0.5,
     seed: int = 0,
     settle_time: float = 1.0,
     reference: str = "desired",
     progress: Callable[[int], None] | None = None,
 ) -> tuple[RobotRollout, DynamicsRecord]:
     """Roll out ``policy`` under torque control from rest at ``q0`` (R, 7) rad, rollout r in
-    ``scenes[r]`` (a dynamics :class:`rmpcli.sim.scene.Scene`). ``openings``: each articulation's
-    initial opening (m). Other arguments as :func:`rmpcli.sim.robot.rollout_robot`; ``progress(k)``
+    ``scenes[r]`` (a dynamics :class:`rmpcli.sim.scene.Scene`), with the rates, checks, events,
+    recorded points and stop rule of ``settings`` (:class:`rmpcli.sim.robot.RolloutSettings`; ``dt``
+    is the control tick). ``openings``: each articulation's initial opening (m); ``progress(k)``
     gets the cumulative number of control ticks over all rollouts. A rollout that converges runs on
     for ``settle_time`` s under control (a pushed drawer comes to rest) and then stops as
     ``converged``; its stop time is the end of the settling."""
@@ -189,16 +177,9 @@ def rollout_dynamics(
     model, prog = policy.model, policy.program
     R = q0.shape[0]
     poses = np.array(poses, dtype=np.float64, copy=True)
-    point_leaves = dict(point_leaves or {})
-    names = list(point_leaves)
-    idx_pts = [point_leaves[n] for n in names]
-    stop_cols = [names.index(n) for n in (names if stop_points is None else stop_points)]
-    shifts = np.stack([np.asarray((goal_shift or {}).get(n, np.zeros(3))) for n in names]) if names \
-        else np.zeros((0, 3))
-    learned = list(policy.learned_leaves)
-    hand_all = [n for n in policy.leaf_names if n not in learned]
-    pending = {str(e.obstacle) for e in events if e.kind == "add_obstacle"}
-    obstacle_of = {n: policy.spec["leaves"].get(n, {}).get("obstacle") for n in hand_all}
+    st, dt, record_every, check_every = settings, settings.dt, settings.record_every, settings.check_every
+    names, idx_pts, stop_cols, shifts, learned, pending, hand_mask = settings.plan(policy)
+    events, obstacle_names = list(st.events), list(st.obstacle_names)
     arrays, rcond = prog.arrays, policy.rcond
     lower, upper, vmax = model.lower, model.upper, model.velocity_limit
     limit = np.asarray(torque_limit, dtype=np.float64)
@@ -246,10 +227,6 @@ def rollout_dynamics(
         active: set[str] = set()
         for name in pending:  # an obstacle that appears later is out of the world until then
             sc.client.resetBasePositionAndOrientation(sc.bodies[name], [0.0, 0.0, -50.0], [0, 0, 0, 1])
-
-        def hand_mask(act: set[str]) -> np.ndarray:
-            return prog.mask([n for n in hand_all if not (obstacle_of[n] in pending and obstacle_of[n] not in act)])
-
         en_l, en_h = prog.mask(learned), hand_mask(active)
         for j, v in zip(arm, q0[r], strict=True):
             c.resetJointState(robot, j, float(v), 0.0)
@@ -308,15 +285,15 @@ def rollout_dynamics(
                 for o in sc.objects:
                     if o.name in pending and o.name not in active:
                         continue
-                    dist = sc.distance(o.name, max_clearance if o.role == "obstacle" else 0.05)
+                    dist = sc.distance(o.name, st.max_clearance if o.role == "obstacle" else 0.05)
                     if o.role == "obstacle":
                         last_clear[obstacle_names.index(o.name)] = dist
-                    if dist <= contact_distance:
+                    if dist <= st.contact_distance:
                         contacts.append((r, t, o.name, float(dist)))
                         if o.role != "target":
                             why = "collision"
-                if why is None and stop_cols and np.linalg.norm(pts[stop_cols], axis=-1).max() < stop_tolerance \
-                        and np.abs(qd).max() < stop_speed:
+                if why is None and stop_cols and np.linalg.norm(pts[stop_cols], axis=-1).max() < st.stop_tolerance \
+                        and np.abs(qd).max() < st.stop_speed:
                     why = "converged"
             if recording or why is not None:
                 i = k // record_every if recording else min(k // record_every + 1, n_rec - 1)
@@ -341,9 +318,9 @@ def rollout_dynamics(
             qm = q + (rng.normal(0.0, encoder_noise, 7) if encoder_noise > 0 else 0.0)
             # the state the policy sees: measured, or (reference = desired) the desired state
             Qm, QDm = (q_des[None], qd_des[None]) if reference == "desired" else (qm[None], qd[None])
-            if k % learned_every == 0:
+            if k % st.learned_every == 0:
                 FL, ML = root_batch(Qm, QDm, policy._R, policy._t, en_l, arrays)
-            if k % hand_every == 0:
+            if k % st.hand_every == 0:
                 FH, MH = root_batch(Qm, QDm, policy._R, policy._t, en_h, arrays)
             qdd = resolve(FL + FH, ML + MH, rcond)[0]
             if reference == "anchored":  # one tick ahead of the measured state

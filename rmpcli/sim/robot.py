@@ -26,7 +26,7 @@ obstacle body appears and its collision leaves switch on for that rollout).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,6 +44,63 @@ class Event:
     at: np.ndarray
     T: np.ndarray | None = None
     obstacle: str | None = None
+
+
+@dataclass(frozen=True)
+class RolloutSettings:
+    """What both integrators take (:func:`rollout_robot`, kinematic; and
+    :func:`rmpcli.sim.dynamics.rollout_dynamics`, torque-controlled): the rates, the checks, the
+    events, the recorded points with their goals, and the stop rule.
+
+    ``dt`` s, the integration step; ``learned_every`` / ``hand_every`` / ``check_every`` /
+    ``record_every`` steps between evaluations of the learned leaves (20 at 1 ms = 50 Hz), of the
+    hand-designed leaves, between PyBullet checks and between recorded samples. ``obstacle_names``
+    the obstacles whose clearance is recorded (m); ``events`` scripted :class:`Event` s.
+    ``point_leaves`` {control point: index in the model's points} recorded, ``goal_shift``
+    {name: (3,) m} the goal of each in object coordinates (the learned leaves' goals),
+    ``stop_points`` the names whose distance decides convergence (None: all of them): a rollout
+    converges once each is within ``stop_tolerance`` m of its goal and the joints move slower than
+    ``stop_speed`` rad/s. ``contact_distance`` m: a body closer than this is a contact;
+    ``max_clearance`` m: distances are capped there.
+    """
+
+    dt: float = 1e-3
+    learned_every: int = 20
+    hand_every: int = 1
+    check_every: int = 10
+    record_every: int = 20
+    obstacle_names: Sequence[str] = ()
+    events: Sequence[Event] = ()
+    point_leaves: Mapping[str, int] = field(default_factory=dict)
+    goal_shift: Mapping[str, np.ndarray] = field(default_factory=dict)
+    stop_points: Sequence[str] | None = None
+    stop_tolerance: float = 0.005
+    stop_speed: float = 0.01
+    contact_distance: float = 0.0
+    max_clearance: float = 0.5
+
+    def plan(self, policy) -> tuple[list[str], list[int], list[int], np.ndarray, list[str], set[str],
+                                    Callable[[set[str]], np.ndarray]]:
+        """What both integrators derive from these settings and ``policy``: the recorded points'
+        names, their indices in the model's points, the columns that decide convergence, their goals
+        (C, 3) m in object coordinates; the learned leaves; the obstacles an ``add_obstacle`` event
+        adds later (absent until then); and ``hand_mask(active)``, the program's enable mask of the
+        hand-designed leaves without those of the later obstacles not yet in ``active``."""
+        names = list(self.point_leaves)
+        idx = [self.point_leaves[n] for n in names]
+        stop_cols = [names.index(n) for n in (names if self.stop_points is None else self.stop_points)]
+        shifts = np.stack([np.asarray(self.goal_shift.get(n, np.zeros(3)), dtype=np.float64) for n in names]) \
+            if names else np.zeros((0, 3))
+        learned = list(policy.learned_leaves)
+        hand_all = [n for n in policy.leaf_names if n not in learned]
+        pending = {str(e.obstacle) for e in self.events if e.kind == "add_obstacle"}
+        obstacle_of = {n: policy.spec["leaves"].get(n, {}).get("obstacle") for n in hand_all}
+
+        def hand_mask(active: set[str]) -> np.ndarray:
+            return policy.program.mask([n for n in hand_all if not (obstacle_of[n] in pending
+                                                                    and obstacle_of[n] not in active)])
+
+        return names, idx, stop_cols, shifts, learned, pending, hand_mask
 
 
 @dataclass
@@ -90,53 +147,27 @@ def rollout_robot(
     q0: np.ndarray,
     poses: np.ndarray,
     horizon: np.ndarray,
+    settings: RolloutSettings = RolloutSettings(),  # noqa: B008  (frozen)
     *,
-    dt: float = 1e-3,
-    learned_every: int = 20,
-    hand_every: int = 1,
-    check_every: int = 10,
-    record_every: int = 20,
     scenes: Sequence | None = None,
-    obstacle_names: Sequence[str] = (),
-    events: Sequence[Event] = (),
-    point_leaves: dict[str, int] | None = None,
-    goal_shift: dict[str, np.ndarray] | None = None,
-    stop_points: Sequence[str] | None = None,
-    stop_tolerance: float = 0.005,
-    stop_speed: float = 0.01,
-    contact_distance: float = 0.0,
-    max_clearance: float = 0.5,
     progress: Callable[[int], None] | None = None,
 ) -> RobotRollout:
     """Roll out ``policy`` (:class:`rmpcli.policy.Policy`) from rest at ``q0`` (R, 7) rad.
 
-    ``poses`` (R, 4, 4) each rollout's T_base_object; ``horizon`` (R,) s. ``point_leaves``:
-    recorded control points {name: index in the model's points}; ``goal_shift`` {name: (3,) m}
-    the goal of each in object coordinates (the learned leaves' goals); ``stop_points``: the
-    names whose distance decides convergence (default all: give the learned ones). Obstacles named in an
-    ``add_obstacle`` event are absent (no leaf, no body check) until it fires. ``progress(k)`` gets
-    the cumulative number of integrated steps.
+    ``poses`` (R, 4, 4) each rollout's T_base_object; ``horizon`` (R,) s; ``settings`` the rates,
+    checks, events, recorded points and stop rule (:class:`RolloutSettings`); ``scenes`` one
+    PyBullet :class:`rmpcli.sim.scene.Scene` per rollout (None: no collision checks). Obstacles
+    named in an ``add_obstacle`` event are absent (no leaf, no body check) until it fires.
+    ``progress(k)`` gets the cumulative number of integrated steps.
     """
     from rmpcli.engine.integrate import robot_steps
 
     model, prog = policy.model, policy.program
     R = q0.shape[0]
     poses = np.array(poses, dtype=np.float64, copy=True)
-    point_leaves = dict(point_leaves or {})
-    goal_shift = {k: np.asarray(v, dtype=np.float64) for k, v in (goal_shift or {}).items()}
-    names = list(point_leaves)
-    idx_pts = [point_leaves[n] for n in names]
-    stop_cols = [names.index(n) for n in (names if stop_points is None else stop_points)]
-    shifts = np.stack([goal_shift.get(n, np.zeros(3)) for n in names]) if names else np.zeros((0, 3))
-
-    learned = list(policy.learned_leaves)
-    hand_all = [n for n in policy.leaf_names if n not in learned]
-    pending = {e.obstacle for e in events if e.kind == "add_obstacle"}
-    obstacle_of = {n: policy.spec["leaves"].get(n, {}).get("obstacle") for n in hand_all}
-
-    def hand_mask(active: set[str]) -> np.ndarray:
-        return policy.program.mask([n for n in hand_all if not (obstacle_of[n] in pending
-                                                                and obstacle_of[n] not in active)])
+    st, dt, record_every, check_every = settings, settings.dt, settings.record_every, settings.check_every
+    names, idx_pts, stop_cols, shifts, learned, pending, hand_mask = settings.plan(policy)
+    events, obstacle_names = st.events, list(st.obstacle_names)
 
     n_steps = int(np.ceil(float(np.max(horizon)) / dt))
     n_rec = n_steps // record_every + 1
@@ -165,8 +196,8 @@ def rollout_robot(
     en_learned = prog.mask(learned)
     en_hand = np.stack([hand_mask(set())] * R)
     boundaries = {n_steps}
-    for st in ev_steps:
-        boundaries.update(int(k) for k in st if k < n_steps)
+    for ev_st in ev_steps:
+        boundaries.update(int(k) for k in ev_st if k < n_steps)
     FL, FH = np.zeros((R, 7)), np.zeros((R, 7))
     ML, MH = np.zeros((R, 7, 7)), np.zeros((R, 7, 7))
 
@@ -208,15 +239,15 @@ def rollout_robot(
                     for o in sc.objects:
                         if o.name in pending and o.name not in active_obst[r]:
                             continue
-                        d = sc.distance(o.name, max_clearance if o.role == "obstacle" else 0.05)
+                        d = sc.distance(o.name, st.max_clearance if o.role == "obstacle" else 0.05)
                         if o.role == "obstacle":
                             last_clear[r, obstacle_names.index(o.name)] = d
-                        if d <= contact_distance:
+                        if d <= st.contact_distance:
                             contacts.append((int(r), t, o.name, float(d)))
                             if o.role != "target" and alive[r]:
                                 alive[r], reasons[r], stop_time[r] = False, "collision", t
-                if alive[r] and stop_cols and np.linalg.norm(pts[r, stop_cols], axis=-1).max() < stop_tolerance \
-                        and speed[r] < stop_speed:
+                if alive[r] and stop_cols and np.linalg.norm(pts[r, stop_cols], axis=-1).max() < st.stop_tolerance \
+                        and speed[r] < st.stop_speed:
                     alive[r], reasons[r], stop_time[r] = False, "converged", t
         if recording:
             i = k // record_every
@@ -233,9 +264,9 @@ def rollout_robot(
         nxt = min([n_steps, (k // check_every + 1) * check_every, (k // record_every + 1) * record_every]
                   + [b for b in boundaries if b > k])
         live_before = alive.copy()
-        robot_steps(q, qd, alive, code, stop_time, horizon, k, nxt, float(dt), int(learned_every), int(hand_every),
-                    policy._R, policy._t, en_learned, en_hand, prog.arrays, policy.rcond, lower, upper, vmax,
-                    FL, ML, FH, MH, min_margin, max_ratio)
+        robot_steps(q, qd, alive, code, stop_time, horizon, k, nxt, float(dt), int(st.learned_every),
+                    int(st.hand_every), policy._R, policy._t, en_learned, en_hand, prog.arrays, policy.rcond, lower,
+                    upper, vmax, FL, ML, FH, MH, min_margin, max_ratio)
         for r in np.flatnonzero(live_before & ~alive & (code > 0)):
             reasons[r] = _CODES[int(code[r])]
         k = nxt

@@ -80,7 +80,7 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
     """
     from rmpcli.policy import load_policy
     from rmpcli.robots.panda_dynamics import TORQUE_LIMIT
-    from rmpcli.sim.robot import rollout_robot
+    from rmpcli.sim.robot import RolloutSettings, rollout_robot
     from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects, scene_urdf
 
     sc = cfg.simulate
@@ -125,11 +125,12 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
               for r in range(len(q0))] if sc.pybullet else None
     n_steps = int(np.ceil(horizon.max() / sc.dt))
     # what both integrators take: rates, checks, events, the goals and the stop rule
-    common = dict(dt=sc.dt, learned_every=learned_every, hand_every=hand_every, check_every=check_every,
-                  record_every=sc.record_every, obstacle_names=list(obstacles), events=events,
-                  point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift,
-                  stop_points=learned or None, stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed,
-                  contact_distance=sc.contact_distance, max_clearance=sc.max_clearance)
+    common = RolloutSettings(
+        dt=sc.dt, learned_every=learned_every, hand_every=hand_every, check_every=check_every,
+        record_every=sc.record_every, obstacle_names=list(obstacles), events=events,
+        point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift, stop_points=learned or None,
+        stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed, contact_distance=sc.contact_distance,
+        max_clearance=sc.max_clearance)
     try:
         if dynamics:
             from rmpcli.sim.dynamics import parse_pushes, push_schedule, rollout_dynamics
@@ -139,13 +140,13 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
             total = int((np.ceil(horizon / sc.dt) + round(sc.settle_time / sc.dt) + 1).sum())
             with progress_bar("simulate [panda, dynamics]", total) as advance:
                 ro, dyn = rollout_dynamics(
-                    policy, q0, poses, horizon, scenes or [], **common, kp=sc.kp, kd=sc.kd,
+                    policy, q0, poses, horizon, scenes or [], common, kp=sc.kp, kd=sc.kd,
                     delay_ticks=int(sc.delay_ticks), encoder_noise=float(sc.encoder_noise), pushes=sched,
                     openings=openings, seed=int(cfg.seed), settle_time=float(sc.settle_time),
                     reference=str(sc.reference), progress=advance)
         else:
             with progress_bar("simulate [panda]", n_steps) as advance:
-                ro = rollout_robot(policy, q0, poses, horizon, scenes=scenes, **common, progress=advance)
+                ro = rollout_robot(policy, q0, poses, horizon, common, scenes=scenes, progress=advance)
     finally:
         for s_ in scenes or []:
             s_.close()

@@ -191,11 +191,13 @@ def test_rpy_of_the_drawer_joint_matches_the_scene():
 def _short_rollout(**kw):
     from rmpcli.bench.synthetic import READY_Q, synthetic_policy
     from rmpcli.sim.dynamics import rollout_dynamics
+    from rmpcli.sim.robot import RolloutSettings
 
     policy = synthetic_policy()
     q0 = np.asarray([READY_Q])
     with Scene([], np.eye(4), dynamics=True) as sc:
-        return rollout_dynamics(policy, q0, np.eye(4)[None], np.array([0.4]), [sc], record_every=10, **kw)
+        return rollout_dynamics(policy, q0, np.eye(4)[None], np.array([0.4]), [sc], RolloutSettings(record_every=10),
+                                **kw)
 
 
 def test_encoder_noise_is_seeded_and_a_late_torque_is_the_previous_ticks():

@@ -255,7 +255,7 @@ def test_the_joint_limit_barrier_stops_a_joint_thrown_at_its_limit():
 def test_collision_avoidance_keeps_every_sphere_out_of_an_obstacle_on_the_way_to_a_goal():
     from rmpcli.engine.leaves import obstacle_distance
     from rmpcli.engine.registry import pack_obstacle
-    from rmpcli.sim.robot import rollout_robot
+    from rmpcli.sim.robot import RolloutSettings, rollout_robot
 
     model = PandaModel.from_config({})
     x0 = model.forward(np.asarray([READY_Q]))[0][0, 0]
@@ -277,9 +277,9 @@ def test_collision_avoidance_keeps_every_sphere_out_of_an_obstacle_on_the_way_to
         d = np.array([[obstacle_distance(shape, prm, xs, np.zeros(3), g)[0] for xs in row] for row in x])
         return float((d - model.sphere_radii).min())
 
-    kw = {"record_every": 5}
-    hit = rollout_robot(free, q0, np.eye(4)[None], np.array([4.0]), **kw)
-    ok = rollout_robot(pol, q0, np.eye(4)[None], np.array([4.0]), **kw)
+    every5 = RolloutSettings(record_every=5)
+    hit = rollout_robot(free, q0, np.eye(4)[None], np.array([4.0]), every5)
+    ok = rollout_robot(pol, q0, np.eye(4)[None], np.array([4.0]), every5)
     assert min_clearance(hit) < 0  # without the leaf the arm goes through the ball
     assert min_clearance(ok) > 0
 
@@ -287,7 +287,7 @@ def test_collision_avoidance_keeps_every_sphere_out_of_an_obstacle_on_the_way_to
 def test_a_plane_obstacle_keeps_the_hand_above_a_table_it_is_pulled_through():
     """A goal 10 cm below a table top (a plane obstacle 5 cm below the hand): without the collision
     leaf the hand goes through the table; with it every collision sphere of the hand stays above."""
-    from rmpcli.sim.robot import rollout_robot
+    from rmpcli.sim.robot import RolloutSettings, rollout_robot
 
     model = PandaModel.from_config({})
     x0 = model.forward(np.asarray([READY_Q]))[0][0, 0]
@@ -308,9 +308,9 @@ def test_a_plane_obstacle_keeps_the_hand_above_a_table_it_is_pulled_through():
         x = model.forward(q)[0][:, model.n_control_points:][:, hand]
         return float((x[..., 2] - table["point"][2] - model.sphere_radii[hand]).min())
 
-    kw = {"record_every": 5}
-    assert min_height(rollout_robot(free, q0, np.eye(4)[None], np.array([4.0]), **kw)) < -0.03
-    assert min_height(rollout_robot(pol, q0, np.eye(4)[None], np.array([4.0]), **kw)) > 0
+    every5 = RolloutSettings(record_every=5)
+    assert min_height(rollout_robot(free, q0, np.eye(4)[None], np.array([4.0]), every5)) < -0.03
+    assert min_height(rollout_robot(pol, q0, np.eye(4)[None], np.array([4.0]), every5)) > 0
 
 
 def test_a_posture_leaf_moves_the_arm_through_its_null_space_and_leaves_the_hand_where_it_is():
@@ -318,7 +318,7 @@ def test_a_posture_leaf_moves_the_arm_through_its_null_space_and_leaves_the_hand
     without the posture leaf the arm stays as it is; with it (default weight 0.01) the arm moves toward
     the posture in the null space of the gripper task, and the gripper stays within 1 mm (forward
     kinematics of the final configuration)."""
-    from rmpcli.sim.robot import rollout_robot
+    from rmpcli.sim.robot import RolloutSettings, rollout_robot
 
     model = PandaModel.from_config({})
     q0 = np.asarray(READY_Q)[None]
@@ -329,7 +329,7 @@ def test_a_posture_leaf_moves_the_arm_through_its_null_space_and_leaves_the_hand
     out = {}
     for name, extra in (("without", {}), ("with", {"posture": {"type": "posture", "target": target.tolist()}})):
         ro = rollout_robot(_hand_policy(model, {**base, **extra}), q0, np.eye(4)[None], np.array([20.0]),
-                           record_every=10)
+                           RolloutSettings(record_every=10))
         q = ro.q[0][np.isfinite(ro.q[0]).all(1)][-1]
         out[name] = (np.linalg.norm(q - target), np.linalg.norm(model.forward(q[None])[0][0, 0] - x0))
     start = np.linalg.norm(q0[0] - target)

@@ -7,7 +7,7 @@ import pytest
 
 from rmpcli.policy import build_policy, validate_tree_spec
 from rmpcli.robots.panda import PandaModel
-from rmpcli.sim.robot import Event, rollout_robot
+from rmpcli.sim.robot import Event, RolloutSettings, rollout_robot
 from rmpcli.sim.scene import Scene, parse_task_objects
 
 Q0 = np.array([[0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8]])
@@ -38,9 +38,9 @@ def test_a_moved_object_moves_the_goal_and_the_rollout_follows(model):
     T0 = _pose([0.45, 0.1, 0.35])[None]
     move = np.eye(4)
     move[:3, 3] = [0.0, -0.15, 0.05]
-    ro = rollout_robot(policy, Q0, T0, np.array([12.0]), dt=2e-3, learned_every=10, check_every=5,
-                       record_every=10, events=[Event("move_object", np.array([0.5]), T=move)],
-                       point_leaves={"gripper": 0}, stop_tolerance=1e-3)
+    ro = rollout_robot(policy, Q0, T0, np.array([12.0]), RolloutSettings(
+        dt=2e-3, learned_every=10, check_every=5, record_every=10,
+        events=[Event("move_object", np.array([0.5]), T=move)], point_leaves={"gripper": 0}, stop_tolerance=1e-3))
     assert np.allclose(ro.object_pose[0], move @ T0[0])
     x, _, _ = model.forward(ro.q[0][np.isfinite(ro.q[0]).all(1)][-1:])
     # the gripper ends at the *moved* object origin (base frame), and the recorded point (object
@@ -80,7 +80,8 @@ def _guard_case(reason: str):
 @pytest.mark.parametrize("reason", ["velocity", "limit", "diverged", "timeout"])
 def test_guards_stop_a_rollout_and_keep_its_data(reason):
     model, policy, pose = _guard_case(reason)
-    ro = rollout_robot(policy, Q0, pose[None], np.array([3.0]), dt=1e-3, record_every=10, check_every=10)
+    ro = rollout_robot(policy, Q0, pose[None], np.array([3.0]),
+                       RolloutSettings(dt=1e-3, record_every=10, check_every=10))
     assert ro.stop_reason[0] == reason
     q = ro.q[0]
     finite = np.isfinite(q).all(1)
@@ -108,8 +109,8 @@ def test_contact_with_a_fixture_stops_the_rollout_but_a_target_does_not(model):
         objs = parse_task_objects({"wall": {"shape": "sphere", "role": role, "position": mid.tolist(), "radius": 0.04}})
         scene = Scene(objs, np.eye(4))
         try:
-            out[role] = rollout_robot(policy, Q0, np.eye(4)[None], np.array([6.0]), dt=2e-3, check_every=5,
-                                      record_every=10, scenes=[scene], point_leaves={"gripper": 0})
+            out[role] = rollout_robot(policy, Q0, np.eye(4)[None], np.array([6.0]), RolloutSettings(
+                dt=2e-3, check_every=5, record_every=10, point_leaves={"gripper": 0}), scenes=[scene])
         finally:
             scene.close()
     hit = out["fixture"]
@@ -131,9 +132,9 @@ def test_an_added_obstacle_appears_at_its_time(model):
 
     scene = Scene(obstacle_objects(spec["obstacles"]), np.eye(4))
     try:
-        ro = rollout_robot(policy, Q0, np.eye(4)[None], np.array([1.0]), dt=2e-3, check_every=5, record_every=5,
-                           scenes=[scene], obstacle_names=["ball"],
-                           events=[Event("add_obstacle", np.array([0.5]), obstacle="ball")])
+        ro = rollout_robot(policy, Q0, np.eye(4)[None], np.array([1.0]), RolloutSettings(
+            dt=2e-3, check_every=5, record_every=5, obstacle_names=["ball"],
+            events=[Event("add_obstacle", np.array([0.5]), obstacle="ball")]), scenes=[scene])
     finally:
         scene.close()
     clear = ro.clearance[0, :, 0]
@@ -149,7 +150,7 @@ def test_the_compiled_integrator_equals_a_python_loop_over_the_public_api(model)
     T0 = np.repeat(_pose([0.45, 0.1, 0.35])[None], 2, 0)
     q0 = np.repeat(Q0, 2, axis=0)
     q0[1, 0] += 0.3
-    ro = rollout_robot(policy, q0, T0, np.array([1.0, 1.0]), dt=2e-3, check_every=5, record_every=10)
+    ro = rollout_robot(policy, q0, T0, np.array([1.0, 1.0]), RolloutSettings(dt=2e-3, check_every=5, record_every=10))
     policy.set_object_pose(T0)
     q, qd = q0.copy(), np.zeros_like(q0)
     for k in range(1, 501):
@@ -164,6 +165,6 @@ def test_progress_is_reported_as_a_cumulative_step_count(model):
     it was given 1 per step)."""
     policy = _policy(model)
     seen: list[int] = []
-    rollout_robot(policy, Q0, _pose([0.45, 0.1, 0.35])[None], np.array([0.5]), dt=1e-3, check_every=10,
-                  record_every=20, progress=seen.append)
+    rollout_robot(policy, Q0, _pose([0.45, 0.1, 0.35])[None], np.array([0.5]),
+                  RolloutSettings(dt=1e-3, check_every=10, record_every=20), progress=seen.append)
     assert seen == sorted(seen) and len(set(seen)) == len(seen) and seen[-1] == 500 and len(seen) >= 25
