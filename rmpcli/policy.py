@@ -24,22 +24,16 @@ from typing import Any
 
 import numpy as np
 
-from rmpcli.engine.registry import LEAF_TYPES, OBSTACLE_SHAPES, leaf_fields, leaf_params, pack_obstacle
+from rmpcli.engine.registry import (
+    LEAF_TYPES,
+    OBSTACLE_SHAPES,
+    TreeContext,
+    leaf_fields,
+    leaf_params,
+    one_of,
+    pack_obstacle,
+)
 from rmpcli.errors import ArtifactError, ConfigError
-
-
-def _one_of(value: Any, options) -> bool:
-    """``value in options`` for a dict or set of names; False (not a TypeError) for a list or mapping value."""
-    try:
-        return value in options
-    except TypeError:  # unhashable: a YAML list or mapping where a name belongs
-        return False
-
-
-def _finite_numbers(value: Any, n: int) -> bool:
-    """``value`` is a list or tuple of ``n`` finite numbers (bools are not numbers here)."""
-    return isinstance(value, (list, tuple)) and len(value) == n and all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
 
 
 def _close(word: str, options) -> str:
@@ -62,7 +56,7 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown_top)}; valid: name, leaves, obstacles")
     obstacles = {}
     for oname, o in (spec.get("obstacles") or {}).items():
-        if not isinstance(o, dict) or not _one_of(o.get("shape"), OBSTACLE_SHAPES):
+        if not isinstance(o, dict) or not one_of(o.get("shape"), OBSTACLE_SHAPES):
             raise ConfigError(f"{where}.obstacles.{oname}.shape={None if not isinstance(o, dict) else o.get('shape')!r}"
                               f" is not valid; use one of {sorted(OBSTACLE_SHAPES)}")
         allowed = set(OBSTACLE_SHAPES[o["shape"]][0]) | set(OBSTACLE_SHAPES[o["shape"]][1])
@@ -73,14 +67,20 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
         missing = set(OBSTACLE_SHAPES[o["shape"]][0]) - set(o)
         if missing:
             raise ConfigError(f"{where}.obstacles.{oname}: missing {sorted(missing)} for a {o['shape']}")
+        try:
+            pack_obstacle(o)  # the values: finite, positive sizes, a non-zero axis or normal
+        except ValueError as exc:
+            raise ConfigError(f"{where}.obstacles.{oname}: {exc}") from None
         obstacles[oname] = dict(o)
+    ctx = TreeContext(control_points=control_points, n_spheres=n_spheres, obstacles=list(obstacles),
+                      subtasks=subtasks)
     leaves = {}
     for name, leaf in spec["leaves"].items():
         key = f"{where}.leaves.{name}"
         if not isinstance(leaf, dict) or "type" not in leaf:
             raise ConfigError(f"{key}: needs a 'type'; one of {sorted(LEAF_TYPES)}")
         kind = leaf["type"]
-        if not _one_of(kind, LEAF_TYPES):
+        if not one_of(kind, LEAF_TYPES):
             raise ConfigError(f"{key}.type={kind!r} is not a leaf type{_close(str(kind), LEAF_TYPES)}; "
                               f"valid: {', '.join(sorted(LEAF_TYPES))}")
         fields = leaf_fields(kind)
@@ -94,35 +94,16 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
             if isinstance(default, (int, float)) and not isinstance(default, bool) and not (
                     isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
                 raise ConfigError(f"{key}.{k}={v!r} must be a finite number (default {default})")
-        if kind == "learned":
-            if subtasks is not None and full["subtask"] not in subtasks:
-                raise ConfigError(f"{key}.subtask={full['subtask']!r} has no learned artifact; the run's subtasks "
-                                  f"are {', '.join(subtasks)}")
-            if full["subtask"] not in control_points:
-                raise ConfigError(f"{key}.subtask={full['subtask']!r} is not a control point of the robot "
-                                  f"({', '.join(control_points)}): dimension mismatch between the leaf and the tree")
-        if kind == "goal_attractor":
-            if full["point"] not in control_points:
-                raise ConfigError(f"{key}.point={full['point']!r} is not a control point; valid: "
-                                  f"{', '.join(control_points)}")
-            goal = full["goal"]
-            if not _finite_numbers(goal, 3):
-                raise ConfigError(f"{key}.goal={goal!r} must be 3 finite numbers (m) to match the 3-D control point")
-            if full["frame"] not in ("base", "object"):
-                raise ConfigError(f"{key}.frame={full['frame']!r}; use base or object")
-        if kind == "posture":
-            target = full["target"]
-            if not (target == "demo_end" or _finite_numbers(target, 7)):
-                raise ConfigError(f"{key}.target={target!r} must be demo_end (the demonstrations' mean final "
-                                  "configuration) or 7 finite joint angles (rad)")
-        if kind == "collision":
-            if not _one_of(full["obstacle"], obstacles):
-                raise ConfigError(f"{key}.obstacle={full['obstacle']!r} is not declared under {where}.obstacles "
-                                  f"({', '.join(obstacles) or 'none declared'})")
-            if full["points"] != "spheres":
-                raise ConfigError(f"{key}.points={full['points']!r}; only 'spheres' (the robot's collision spheres)")
-            if n_spheres == 0:
-                raise ConfigError(f"{key}: the robot declares no collision_spheres")
+        try:  # the registry's rules for this type: its numbers together ...
+            leaf_params(kind, full)
+        except ValueError as exc:
+            raise ConfigError(f"{key}: {exc}") from None
+        rules = LEAF_TYPES[kind].rules
+        try:  # ... and its other fields (each message starts with the field: "point=...")
+            if rules is not None:
+                rules(full, ctx)
+        except ValueError as exc:
+            raise ConfigError(f"{key}.{exc}") from None
         leaves[name] = full
     return {"name": spec.get("name", "tree"), "leaves": leaves, "obstacles": obstacles}
 
@@ -276,15 +257,12 @@ class Policy:
 def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_pose: np.ndarray) -> Policy:
     """Compile a validated spec into a :class:`Policy` on ``model`` (a PandaModel).
 
-    A leaf whose field values the registry's checks reject raises ConfigError naming the leaf."""
+    ``spec`` has passed :func:`validate_tree_spec` (every field checked by the registry)."""
     from rmpcli.engine.tree import ProgramBuilder
 
     builder = ProgramBuilder(model.chain)
     for name, leaf in spec["leaves"].items():
-        try:
-            params = leaf_params(leaf["type"], leaf)
-        except ValueError as exc:
-            raise ConfigError(f"tree.leaves.{name}: {exc} (fields: {leaf})") from None
+        params = leaf_params(leaf["type"], leaf)  # validate_tree_spec has checked them
         _add_leaf(builder, name, leaf, params, spec, model, learned)
     return Policy(model, builder.build(), default_pose, spec)
 
@@ -321,10 +299,7 @@ def _add_leaf(builder, name: str, leaf: dict, params: dict, spec: dict, model, l
                               "from the run's demonstrations; give 7 angles (rad) to build a policy without them")
         builder.add_posture(name, leaf["target"], params)
     elif kind == "collision":
-        try:
-            shape, prm = pack_obstacle(spec["obstacles"][leaf["obstacle"]])
-        except ValueError as exc:
-            raise ConfigError(f"tree.obstacles.{leaf['obstacle']}: {exc}") from None
+        shape, prm = pack_obstacle(spec["obstacles"][leaf["obstacle"]])  # checked by validate_tree_spec
         n_cp = model.n_control_points
         radii = model.sphere_radii.tolist()  # one leaf, all collision spheres
         builder.add_collision(name, shape, prm, [n_cp + i for i in range(len(radii))], radii, params)

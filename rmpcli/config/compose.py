@@ -11,6 +11,9 @@ from typing import Any
 from rmpcli.errors import ConfigError
 from rmpcli.inputs import config_dir
 
+#: config keys whose contents the YAML files declare (not the schema): trees, scene objects, articulations
+_FREE_FORM = ("tree.", "task.scene.", "task.articulated.")
+
 
 def _one_line(exc: Exception) -> str:
     """Hydra/OmegaConf errors span several lines: keep the informative ones on one line."""
@@ -21,7 +24,11 @@ def _one_line(exc: Exception) -> str:
     kept = [ln for ln in lines if ln and not ln.startswith(skip)]
     text = "; ".join(kept) or type(exc).__name__
     if text.startswith("Could not override"):
-        text = text.replace("Could not override", "unknown key").rstrip(".") + " (check its spelling)"
+        name = text.split("'")[1] if text.count("'") >= 2 else ""
+        hint = ""
+        if name.startswith(_FREE_FORM):  # mappings the YAML fills: a field it does not set is added with +
+            hint = f"; a field the YAML does not set is added with a leading +: +{name}=..."
+        text = text.replace("Could not override", "unknown key").rstrip(".") + f" (check its spelling{hint})"
     text = text.replace("Available options:;", "available options:").replace(":;", ":")
     if key and key not in text:
         text += f" (key: {key})"
@@ -101,7 +108,9 @@ def _variant(overrides: list[str], raw: Any, compose_with: Any) -> str:
     chosen = [g for g in VARIANT_GROUPS if any(_key(ov) == g for ov in overrides)]
     if not chosen:
         return ""
-    base = compose_with([ov for ov in overrides if _key(ov) not in VARIANT_GROUPS])
+    # the default choices need only the other group choices (task=..., robot=...): a value override such
+    # as tree.obstacles.pole.radius=0.05 may name a key that only the chosen group's config has
+    base = compose_with([ov for ov in overrides if _key(ov) not in VARIANT_GROUPS and "." not in _key(ov)])
     now, was = raw.hydra.runtime.choices, base.hydra.runtime.choices
 
     def choice(g: str) -> str:  # a list of configs (scenario=[door_moved,dynamics]) has no single choice

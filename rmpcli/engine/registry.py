@@ -10,7 +10,8 @@ entry here; the agreement tests iterate over this registry (every type, every pa
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,11 +28,25 @@ class Param:
 
 
 @dataclass(frozen=True)
+class TreeContext:
+    """What a leaf's fields are checked against: the robot's control points and collision spheres,
+    the tree's obstacles, and the run's learned subtasks (None: not known yet, structure only)."""
+
+    control_points: Collection[str]
+    n_spheres: int
+    obstacles: Collection[str]
+    subtasks: Collection[str] | None = None
+
+
+@dataclass(frozen=True)
 class LeafType:
     params: dict[str, Param]
     extras: dict[str, Any] = field(default_factory=dict)  # spec fields that are not numbers, with defaults
     builder: tuple[str, ...] = ()  # fields the robot or the fitted artifacts supply
     check: Callable[[dict], None] | None = None  # raises ValueError naming the bad value
+    #: the extras' rules, ``rules(leaf, ctx)`` with every field filled in: raises ValueError whose
+    #: message starts with the field (``point='x' is not a control point; valid: ...``)
+    rules: Callable[[dict, TreeContext], None] | None = None
     #: the parameters that only scale dissipation (B ∝ them): with these at 0 the leaf conserves
     #: its energy, which the tests check by finite differences for every leaf type
     dissipation: tuple[str, ...] = ()
@@ -71,6 +86,54 @@ def _learned_check(p: dict) -> None:
         raise ValueError(f"learned leaf damping={p['damping']} must be ≥ 0 (1/s)")
 
 
+def one_of(value: Any, options: Collection[str]) -> bool:
+    """``value in options`` for a collection of names; False (not a TypeError) for a list or mapping."""
+    try:
+        return value in options
+    except TypeError:  # unhashable: a YAML list or mapping where a name belongs
+        return False
+
+
+def finite_numbers(value: Any, n: int) -> bool:
+    """``value`` is a list or tuple of ``n`` finite numbers (bools are not numbers here)."""
+    return isinstance(value, (list, tuple)) and len(value) == n and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+
+
+def _learned_rules(leaf: dict, ctx: TreeContext) -> None:
+    sub = leaf["subtask"]
+    if ctx.subtasks is not None and not one_of(sub, ctx.subtasks):
+        raise ValueError(f"subtask={sub!r} has no learned artifact; the run's subtasks are {', '.join(ctx.subtasks)}")
+    if not one_of(sub, ctx.control_points):
+        raise ValueError(f"subtask={sub!r} is not a control point of the robot ({', '.join(ctx.control_points)}): "
+                         "dimension mismatch between the leaf and the tree")
+
+
+def _goal_rules(leaf: dict, ctx: TreeContext) -> None:
+    if not one_of(leaf["point"], ctx.control_points):
+        raise ValueError(f"point={leaf['point']!r} is not a control point; valid: {', '.join(ctx.control_points)}")
+    if not finite_numbers(leaf["goal"], 3):
+        raise ValueError(f"goal={leaf['goal']!r} must be 3 finite numbers (m) to match the 3-D control point")
+    if leaf["frame"] not in ("base", "object"):
+        raise ValueError(f"frame={leaf['frame']!r}; use base or object")
+
+
+def _posture_rules(leaf: dict, ctx: TreeContext) -> None:
+    if not (leaf["target"] == "demo_end" or finite_numbers(leaf["target"], 7)):
+        raise ValueError(f"target={leaf['target']!r} must be demo_end (the demonstrations' mean final configuration) "
+                         "or 7 finite joint angles (rad)")
+
+
+def _collision_rules(leaf: dict, ctx: TreeContext) -> None:
+    if not one_of(leaf["obstacle"], ctx.obstacles):
+        raise ValueError(f"obstacle={leaf['obstacle']!r} is not declared under tree.obstacles "
+                         f"({', '.join(ctx.obstacles) or 'none declared'})")
+    if leaf["points"] != "spheres":
+        raise ValueError(f"points={leaf['points']!r}; only 'spheres' (the robot's collision spheres)")
+    if ctx.n_spheres == 0:
+        raise ValueError("points=spheres: the robot declares no collision_spheres")
+
+
 def _barrier(active: float, what: str, unit: str) -> dict[str, Param]:
     return {
         "active_distance": Param(active, unit, f"buffer inside which the leaf acts ({what})", (0.1, 0.4)),
@@ -88,7 +151,7 @@ LEAF_TYPES: dict[str, LeafType] = {
     "learned": LeafType(
         {"damping": Param(10.0, "1/s", "γ_d: B = γ_d M; terminal speed ≈ gain/γ_d", (1.0, 20.0))},
         extras={"subtask": None, "speed": "auto"}, builder=("potential", "metric", "gain"), check=_learned_check,
-        dissipation=("damping",)),
+        rules=_learned_rules, dissipation=("damping",)),
     "goal_attractor": LeafType(
         {"gain": Param(2.0, "m/s²", "far-field acceleration", (0.5, 5.0)),
          "alpha": Param(10.0, "1/m", "soft-normalisation sharpness (s ≈ 1 beyond ~2/alpha)", (2.0, 30.0)),
@@ -96,12 +159,13 @@ LEAF_TYPES: dict[str, LeafType] = {
          "metric_scalar": Param(1.0, "1", "priority c", (0.2, 3.0)),
          "metric_length": Param(0.1, "m", "radius ℓ of the isotropic region", (0.03, 0.5)),
          "min_metric": Param(0.05, "1", "metric floor ε", (0.01, 0.5))},
-        extras={"point": None, "goal": None, "frame": "object"}, check=_goal_check, dissipation=("damping",)),
+        extras={"point": None, "goal": None, "frame": "object"}, check=_goal_check, rules=_goal_rules,
+        dissipation=("damping",)),
     "joint_limit": LeafType(_barrier(0.2, "from each joint limit", "rad"), builder=("lower", "upper"),
                             check=_barrier_check, dissipation=("damping",)),
     "collision": LeafType(_barrier(0.1, "from the obstacle's surface to a collision sphere's", "m"),
                           extras={"obstacle": None, "points": "spheres"}, check=_barrier_check,
-                          dissipation=("damping",)),
+                          rules=_collision_rules, dissipation=("damping",)),
     "damping": LeafType({"gain": Param(1.0, "1/s", "B = gain·weight·I", (0.2, 5.0)),
                          "weight": Param(0.01, "1", "metric weight·I (keeps the root metric definite)", (0.005, 0.5))},
                         check=_damping_check, dissipation=("gain",)),
@@ -116,7 +180,8 @@ LEAF_TYPES: dict[str, LeafType] = {
                          "damping": Param(2.0, "1/s", "damping of the posture motion", (0.5, 10.0)),
                          "weight": Param(0.01, "1", "metric weight·I: a null-space preference, small against the "
                                                     "task leaves", (0.005, 0.5))},
-                        extras={"target": "demo_end"}, check=_posture_check, dissipation=("damping",)),
+                        extras={"target": "demo_end"}, check=_posture_check, rules=_posture_rules,
+                        dissipation=("damping",)),
 }
 
 #: obstacle shape -> (required fields, optional fields); every field in m except R (3, 3) and axis (3,)

@@ -232,6 +232,12 @@ def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys
     (["task.scene.drawer_front.shape=cone"], "task.scene.drawer_front.shape = 'cone'"),
     (["simulate.starts=explicit"], "simulate.start_q"),
     (["scenario=dynamics", "simulate.pushes=[{force:20}]"], "simulate.pushes[0]"),
+    # a leaf's numbers together and an obstacle's values: these failed in build-tree, after the fits
+    (["+tree.leaves.joint_limits.min_distance=0.5"], "tree.leaves.joint_limits: need 0 < min_distance (0.5) < "
+                                                     "active_distance (0.2)"),
+    (["scenario=drawer_obstacle", "tree.obstacles.pole.radius=-0.01"],
+     "tree.obstacles.pole: radius=-0.01 must be a finite number > 0 (m)"),
+    (["tree.leaves.joint_limits.min_distance=0.5"], "added with a leading +: +tree.leaves.joint_limits.min_distance="),
 ])
 def test_rules_across_sections_fail_before_any_stage(overrides: list[str], needle: str, tmp_path: Path, capsys,
                                                      monkeypatch):

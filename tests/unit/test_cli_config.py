@@ -42,6 +42,18 @@ def test_variant_choice_is_kept_in_the_config():
     assert cfg.scenario_name == "drawer_obstacle" and "obstacle" in cfg.tree.leaves
 
 
+def test_a_key_only_the_chosen_variant_has_can_be_overridden():
+    """The variant's name is found by composing the command line without its groups; a value override of a
+    key that only the chosen group's config declares (the obstacle tree's pole) used to be refused there as
+    an unknown key."""
+    cfg = compose(["task=drawer_closing", "scenario=drawer_obstacle", "tree.obstacles.pole.radius=0.05",
+                   "tree.leaves.obstacle.active_distance=0.15"])
+    assert cfg.tree.obstacles.pole.radius == 0.05 and cfg.tree.leaves.obstacle.active_distance == 0.15
+    assert cfg.variant == "scenario-drawer_obstacle"
+    with pytest.raises(ConfigError, match="tree.obstacles.pole.radius"):  # without that group it is unknown
+        compose(["task=drawer_closing", "tree.obstacles.pole.radius=0.05"])
+
+
 def test_cfg_job_prints_the_composed_config_and_does_nothing(tmp_path: Path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     res = runner.invoke(app, ["run", "task=drawer_closing", "tree=drawer_gripper", "--cfg", "job"])
