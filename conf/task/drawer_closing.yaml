@@ -35,9 +35,10 @@ task:
     drawer: {fixed: cabinet, moving: drawer_front, axis: [-0.633, 0.774, 0.0], mass: 2.0, friction: 2.0, damping: 5.0, opening: auto, max_opening: 0.4, closed_tolerance: 0.005}
 # The paper's leaf (metric.loss=direction, no warp) stays the default. The residual warp
 # (metric.warp.type=residual) shortens the paths' DTW per point to 12.6-13.5 mm over seeds 0-2 (15.0-15.7
-# now), and with metric.loss=path as well to 11.3-12.5 mm. But in the dynamics mode the warp left one of
-# 20 perturbed starts pushing 3 cm short with its torques clipped half the time, and the path loss hits
-# the drawer front twice as hard (254 vs 113 N). docs/benchmarks/warp.md has the evidence.
+# now), and with metric.loss=path as well to 11.3-12.5 mm. Under physics the warp alone closes 58 of 60
+# perturbed starts over seeds 0-2 against 57 (re-measured; an earlier lost start was chaotic contact),
+# but it loses on the door and doubles fit-metric; the path loss hits the drawer front twice as hard
+# (254 vs 113 N). docs/benchmarks/warp.md has the evidence.
 potential:
   sigma: 0.01
   eta: 100.0
