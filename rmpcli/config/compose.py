@@ -108,9 +108,11 @@ def _variant(overrides: list[str], raw: Any, compose_with: Any) -> str:
     chosen = [g for g in VARIANT_GROUPS if any(_key(ov) == g for ov in overrides)]
     if not chosen:
         return ""
-    # the default choices need only the other group choices (task=..., robot=...): a value override such
-    # as tree.obstacles.pole.radius=0.05 may name a key that only the chosen group's config has
-    base = compose_with([ov for ov in overrides if _key(ov) not in VARIANT_GROUPS and "." not in _key(ov)])
+    # the default choices need only the other group choices (task=..., robot=...) and where to find them
+    # (hydra.searchpath: --config-dir): a value override such as tree.obstacles.pole.radius=0.05 may name
+    # a key that only the chosen group's config has
+    base = compose_with([ov for ov in overrides if _key(ov) not in VARIANT_GROUPS
+                         and ("." not in _key(ov) or _key(ov).startswith("hydra."))])
     now, was = raw.hydra.runtime.choices, base.hydra.runtime.choices
 
     def choice(g: str) -> str:  # a list of configs (scenario=[door_moved,dynamics]) has no single choice
