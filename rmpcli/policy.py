@@ -327,4 +327,9 @@ def load_policy(path: str | Path) -> Policy:
         spec, pose = art.attrs["spec"], art.data["default_object_pose"]
     except KeyError as exc:  # only the reading of the stored fields: a KeyError in the build is a bug, not bad input
         raise ArtifactError(f"{path}: policy artifact is missing {exc}; rebuild it with rmp build-tree") from None
+    try:  # the stored spec is input too: a hand-edited or foreign file gets the tree's checks
+        validate_tree_spec(spec, control_points=model.point_names[: model.n_control_points], n_spheres=model.n_spheres,
+                           subtasks=None, where=f"{path}: spec")
+    except ConfigError as exc:
+        raise ArtifactError(f"{exc}; rebuild it with rmp build-tree") from None
     return build_policy(spec, model, learned, pose)

@@ -135,7 +135,7 @@ POLICY = Kind(
               "learned"),
     ),
     {"learned": Condition("learned/<s>/metric_arch", "*", "trees with learned leaves", "<leaf>"),
-     "cholesky": Condition("learned/<s>/metric_arch", "cholesky_mlp", "learned leaves with a network metric",
+     "cholesky": Condition("learned/<s>/metric_arch/type", "cholesky_mlp", "learned leaves with a network metric",
                            "<leaf>"),
      "warp": Condition("learned/<s>/warp", "residual", "`metric.warp.type=residual`", "<leaf>")},
 )

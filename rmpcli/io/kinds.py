@@ -114,9 +114,10 @@ def _fmt_shape(spec: tuple[int | str, ...]) -> str:
     return "(" + ", ".join(str(d) for d in spec) + ("," if len(spec) == 1 else "") + ")"
 
 
-def _expand(tree: Any, parts: list[str], done: list[str], scope: tuple[str, ...]
+def _expand(tree: Any, parts: list[str], done: list[str], scope: tuple[str, ...], only: Mapping[str, str]
             ) -> Iterator[tuple[str, Any, tuple[str, ...]]]:
-    """(concrete path, value or None if absent / an empty group, placeholder keys) for each match."""
+    """(concrete path, value or None if absent / an empty group, placeholder keys) for each match.
+    ``only`` {placeholder: key}: that placeholder stands for that one key (a conditional row)."""
     if not parts:
         yield "/".join(done), tree, scope
         return
@@ -124,16 +125,25 @@ def _expand(tree: Any, parts: list[str], done: list[str], scope: tuple[str, ...]
     if not isinstance(tree, Mapping):
         yield "/".join(done) or "/", _NOT_GROUP, scope
         return
+    if head in only:
+        key = only[head]
+        if key not in tree:
+            yield "/".join([*done, key]), None, scope
+            return
+        yield from _expand(tree[key], rest, [*done, key], (*scope, f"{head}={key}"), only)
+        return
     if head == "NN" or (head.startswith("<") and head.endswith(">")):
-        if not tree:
+        keys = [k for k in tree if str(k).isdigit()] if head == "NN" else list(tree)
+        if not keys:
             yield "/".join([*done, head]) + " (an empty group)", None, scope
-        for key in tree:
-            yield from _expand(tree[key], rest, [*done, str(key)], (*scope, str(key)) if head != "NN" else scope)
+        for key in keys:
+            sub = scope if head == "NN" else (*scope, f"{head}={key}")
+            yield from _expand(tree[key], rest, [*done, str(key)], sub, only)
         return
     if head not in tree:
         yield "/".join([*done, head]), None, scope
         return
-    yield from _expand(tree[head], rest, [*done, head], scope)
+    yield from _expand(tree[head], rest, [*done, head], scope, only)
 
 
 _NOT_GROUP = object()
@@ -152,46 +162,54 @@ def _holds(attrs: Any, parts: list[str], value: str) -> list[str | None]:
     return _holds(attrs.get(head), rest, value)
 
 
-def _rows(kind: Kind, attrs: Mapping[str, Any]) -> Iterator[tuple[Entry, str, bool]]:
-    """(entry, path with the conditions' keys filled in, required?) for every row that applies."""
+def _rows(kind: Kind, attrs: Mapping[str, Any]) -> Iterator[tuple[Entry, dict[str, str], bool]]:
+    """(entry, {placeholder: key} that a condition restricts it to, required?) for every row that
+    applies, the rows without a placeholder first (so that a symbol they bind, such as a demos
+    artifact's N, holds under every placeholder key too)."""
+    rows: list[tuple[Entry, dict[str, str], bool]] = []
     for e in kind.entries:
         if e.when in ("", "optional"):
-            yield e, e.path, e.when == ""
+            rows.append((e, {}, e.when == ""))
             continue
         cond = kind.when[e.when]
         keys = _holds(attrs, cond.attr.split("/"), cond.value)
         if cond.fills not in e.path.split("/"):
             keys = keys[:1]
-        for key in keys:
-            yield e, e.path if key is None else e.path.replace(cond.fills, key, 1), True
+        rows += [(e, {} if key is None or cond.fills not in e.path.split("/") else {cond.fills: str(key)}, True)
+                 for key in keys]
+    yield from sorted(rows, key=lambda row: "<" in row[0].path or "/NN/" in row[0].path)
 
 
 def _dtype_ok(value: Any, dtype: str) -> bool:
     if dtype == "str" and isinstance(value, str):
         return True
-    return isinstance(value, np.ndarray) and value.dtype.kind in DTYPES[dtype] \
-        and (dtype != "float32" or value.dtype == np.float32)
+    if not isinstance(value, np.ndarray):
+        return False
+    if dtype == "str" and value.size == 0 and value.dtype.kind == "S":  # an empty list of names, as rmpcli
+        return True  # before December 20 2026 stored it (bytes); the same artifact schema
+    return value.dtype.kind in DTYPES[dtype] and (dtype != "float32" or value.dtype == np.float32)
 
 
 def _shape_of(value: Any) -> tuple[int, ...]:
     return () if isinstance(value, str) else tuple(value.shape)
 
 
-def _declared(kind: Kind) -> list[list[str]]:
-    return [e.path.split("/") for e in kind.entries]
+def _declared_paths(rows: list[tuple[Entry, dict[str, str], bool]]) -> list[list[str]]:
+    """The paths the applicable rows declare, a condition's key filled in."""
+    return [[only.get(seg, seg) for seg in e.path.split("/")] for e, only, _ in rows]
 
 
-def _undeclared(kind: Kind, tree: Mapping[str, Any], prefix: list[str]) -> str | None:
-    """The first dataset of ``tree`` that no entry of ``kind`` declares, or None."""
+def _undeclared(declared: list[list[str]], tree: Mapping[str, Any], prefix: list[str]) -> str | None:
+    """The first dataset of ``tree`` that no applicable row declares, or None."""
     for key, value in tree.items():
         path = [*prefix, str(key)]
         if isinstance(value, Mapping):
-            if not any(_covers(d, path, prefix_only=True) for d in _declared(kind)):
+            if not any(_covers(d, path, prefix_only=True) for d in declared):
                 return "/".join(path) + "/"
-            found = _undeclared(kind, value, path)
+            found = _undeclared(declared, value, path)
             if found:
                 return found
-        elif not any(_covers(d, path) for d in _declared(kind)):
+        elif not any(_covers(d, path) for d in declared):
             return "/".join(path)
     return None
 
@@ -209,14 +227,15 @@ def _covers(decl: list[str], path: list[str], prefix_only: bool = False) -> bool
 def layout_error(kind: Kind, data: Mapping[str, Any], attrs: Mapping[str, Any], *, strict: bool = False) -> str | None:
     """What is wrong with an artifact of ``kind`` holding ``data`` (``/data``) and root ``attrs``,
     in a few words naming the path (``no /data/subtasks/gripper/x``, ``/data/t is (3, 2), the layout
-    has (S,)``); None when it has the documented layout. ``strict``: a dataset no entry declares is
-    an error too (the writer's check: nothing undocumented is written)."""
+    has (S,)``); None when it has the documented layout. ``strict``: a dataset that no row applying
+    to this artifact declares is an error too (the writer's check: nothing undocumented is written)."""
     missing = [a for a in kind.attrs if a not in attrs]
     if missing:
         return f"no root attribute {missing[0]!r}"
     dims = _Dims()
-    for e, path, required in _rows(kind, attrs):
-        for concrete, value, scope in _expand(data, path.split("/"), [], ()):
+    rows = list(_rows(kind, attrs))
+    for e, only, required in rows:
+        for concrete, value, scope in _expand(data, e.path.split("/"), [], (), only):
             if value is _NOT_GROUP:
                 return f"/data/{concrete} is a dataset where the layout has a group"
             if value is None:
@@ -228,15 +247,16 @@ def layout_error(kind: Kind, data: Mapping[str, Any], attrs: Mapping[str, Any], 
             if isinstance(value, (np.generic, bool, int, float)):  # a scalar, stored as a 0-d dataset
                 value = np.asarray(value)
             if not _dtype_ok(value, e.dtype):
-                found = "str" if isinstance(value, str) else f"{value.dtype}"
+                found = "str" if isinstance(value, str) else getattr(value, "dtype", type(value).__name__)
                 return f"/data/{concrete} has dtype {found}, the layout has {e.dtype}"
             wrong = dims.check(_shape_of(value), e.shape, scope)
             if wrong:
                 return f"/data/{concrete} has shape {_shape_of(value)}, the layout has {wrong}"
     if strict:
-        extra = _undeclared(kind, data, [])
+        extra = _undeclared(_declared_paths(rows), data, [])
         if extra:
-            return f"/data/{extra} is not in the {kind.name!r} layout (rmpcli/io/kind_tables.py, docs/artifacts.md)"
+            return (f"/data/{extra} is not in the {kind.name!r} layout for this artifact "
+                    "(rmpcli/io/kind_tables.py, docs/artifacts.md)")
     return None
 
 

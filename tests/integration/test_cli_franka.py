@@ -189,6 +189,26 @@ def test_a_policy_copied_alone_loads_and_simulates(drawer_base: Path, tmp_path: 
     assert ro.attrs["goal_shift"] == ref.attrs["goal_shift"]
 
 
+def test_load_policy_refuses_a_stored_spec_that_breaks_the_tree_rules(drawer_base: Path, tmp_path: Path):
+    """The spec inside policy.h5 is input too: a hand-edited one gets the tree's one-line checks, not a
+    ValueError from the build."""
+    import json
+
+    import h5py
+
+    import rmpcli
+    from rmpcli.errors import ArtifactError
+
+    path = tmp_path / "policy.h5"
+    shutil.copy(drawer_base / "05_build_tree/policy.h5", path)
+    with h5py.File(path, "a") as h:
+        attrs = json.loads(h.attrs["attrs_json"])
+        attrs["spec"]["leaves"]["joint_limits"]["min_distance"] = 0.5
+        h.attrs["attrs_json"] = json.dumps(attrs)
+    with pytest.raises(ArtifactError, match=r"policy.h5: spec.leaves.joint_limits: need 0 < min_distance \(0.5\)"):
+        rmpcli.load_policy(path)
+
+
 def test_load_policy_needs_no_config_folder(drawer_base: Path, monkeypatch):
     """policy.h5 carries its robot in full: the Panda's yaml defaults are read only when a field is
     missing, so a robot computer without the project's conf/ can load a policy."""

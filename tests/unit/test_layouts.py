@@ -171,3 +171,85 @@ def test_the_writer_and_the_reader_hold_to_the_layout(tmp_path: Path):
     msg = str(err.value)
     assert "q.h5: /data/subtasks/a/tilt has shape (3,), the layout has (m,) with m = 2" in msg
     assert "rmp fit-potential --force" in msg and "\n" not in msg
+
+
+def _policy(leaves: dict[str, int], arch: str = "identity", demos: bool = True) -> tuple[dict, dict]:
+    data = {"urdf": "<robot/>", "default_object_pose": np.eye(4), "object_poses": np.zeros((2, 4, 4)),
+            "start_q": np.zeros((2, 7)),
+            "learned": {n: {"centers": np.zeros((T, 3)), "biases": np.zeros(T), "tilt": np.zeros(3),
+                            "goal_shift": np.zeros(3)} for n, T in leaves.items()}}
+    if demos:
+        data["demos"] = {"duration": np.ones(2), "goal_shift": {n: np.zeros(3) for n in leaves},
+                         "frame_point": {"x": np.zeros((6, 3)), "offsets": np.array([0, 3, 6])}}
+    attrs = {"task": "t", "spec": {}, "robot": {}, "certificates": {}, "leaves": list(leaves),
+             "learned": {n: {"metric_arch": {"type": arch}, "warp": "none"} for n in leaves}}
+    return data, attrs
+
+
+def test_a_rows_symbols_are_per_key_also_where_a_condition_picks_the_key():
+    """Two learned leaves may have potentials of different lengths T (a row required because the
+    attributes say the leaf is learned); a network metric's layers are checked for the leaves whose
+    stored architecture says so, and only there."""
+    pol = KINDS["policy"]
+    data, attrs = _policy({"g": 5, "h": 8})
+    assert layout_error(pol, data, attrs, strict=True) is None
+    data, attrs = _policy({"g": 5, "h": 8}, arch="cholesky_mlp")
+    assert layout_error(pol, data, attrs) == "no /data/learned/g/metric"
+    layer = {"00": {"weight": np.zeros((4, 3), np.float32), "bias": np.zeros(4, np.float32)}}
+    for n in ("g", "h"):
+        data["learned"][n]["metric"] = {"layers": layer, "shift": np.zeros(3, np.float32), "scale": np.float64(1)}
+    assert layout_error(pol, data, attrs, strict=True) is None
+    attrs["learned"]["h"]["metric_arch"]["type"] = "identity"  # h's network is then undocumented
+    assert layout_error(pol, data, attrs, strict=True).startswith("/data/learned/h/metric/ is not in the 'policy'")
+    # per key also under a condition: two warps with different numbers of centres
+    metric = KINDS["metric"]
+    warp = {s: {"loss_history": np.zeros(2), "warp": {"centers": np.zeros((W, 3)), "weights": np.zeros((W, 3)),
+                                                      "length": np.float64(0.1)}} for s, W in (("a", 4), ("b", 6))}
+    attrs_m = {"task": "t", "subtasks": ["a", "b"], "fit": {}, "certificate": {},
+               "architecture": {"a": {"type": "identity"}, "b": {"type": "identity"}},
+               "warp": {"a": {"type": "residual"}, "b": {"type": "residual"}}}
+    assert layout_error(metric, {"subtasks": warp}, attrs_m, strict=True) is None
+    warp["b"]["warp"]["weights"] = np.zeros((5, 3))
+    assert layout_error(metric, {"subtasks": warp}, attrs_m) == \
+        "/data/subtasks/b/warp/weights has shape (5, 3), the layout has (W, m) with W = 6"
+
+
+def test_a_symbol_of_a_row_without_placeholder_holds_under_every_key():
+    """A demos artifact's N (resampled points) is the joints' and every subtask's."""
+    demos = KINDS["demos"]
+    names = np.array(["d0", "d1", "d2"])
+    assert _demos_error(demos, names) is None
+    K, n = 3, 2
+    sub = {"x": np.zeros((K * n, 3)), "v": np.zeros((K * n, 3)), "u": np.zeros((K * n, 3)), "t": np.zeros(K * n),
+           "offsets": np.arange(0, K * n + 1, n), "shift": np.zeros((K, 3)), "raw_x": np.zeros((9, 3)),
+           "raw_t": np.zeros(9), "raw_offsets": np.array([0, 3, 6, 9]), "path_length": np.ones(K)}
+    data = {"demo_names": names, "duration": np.ones(K), "speed": np.ones(K), "path_length": np.ones(K),
+            "n_static_start": np.zeros(K, dtype=np.int64), "n_static_end": np.zeros(K, dtype=np.int64),
+            "static_threshold": np.zeros((K, 2)), "subtasks": {"g": sub},
+            "joints": {"q": np.zeros((K * n, 7)), "offsets": np.arange(0, K * n + 1, n), "raw_q": np.zeros((9, 7)),
+                       "raw_offsets": np.array([0, 3, 6, 9])}, "T_base_object": np.zeros((K, 4, 4))}
+    attrs = {"task": "t", "units": "m", "subtasks": ["g"], "dim": 3, "robot": "panda", "sources": []}
+    assert layout_error(demos, data, attrs, strict=True) is None
+    data["joints"]["q"] = np.zeros((4, 7))
+    assert layout_error(demos, data, attrs) == \
+        "/data/subtasks/g/x has shape (6, 3), the layout has (N, m) with N = 4"
+
+
+def test_strict_refuses_a_row_whose_condition_does_not_hold_and_reads_accept_old_empty_names():
+    ro = KINDS["rollouts"]
+    data = {"t": np.zeros(4), "demo_index": np.zeros(2, dtype=np.int64), "horizon": np.ones(2),
+            "stop_reason": np.array(["timeout", "timeout"]),
+            "subtasks": {"x": {"x": np.zeros((2, 4, 2)), "xd": np.zeros((2, 4, 2)), "energy": np.zeros((2, 4))}}}
+    attrs = {"task": "t", "subtasks": ["x"], "units": "mm", "robot": "point", "space": "subtask", "dt": 0.01}
+    assert layout_error(ro, data, attrs, strict=True) is None
+    data["q"] = np.zeros(99)  # a robot rollout's row in a point rollout
+    assert layout_error(ro, data, attrs, strict=True).startswith("/data/q is not in the 'rollouts' layout")
+    # an empty contact list written by rmpcli before December 20 2026 (bytes) still reads
+    from rmpcli.io.kinds import _dtype_ok
+
+    assert _dtype_ok(np.zeros(0, dtype="S1"), "str") and not _dtype_ok(np.zeros(2, dtype="S1"), "str")
+    kind = KINDS["potential"]
+    d, a = _potential()
+    d["subtasks"]["a"]["tilt"] = [0.0, 0.0]  # a list, not an array: named, not a crash
+    assert layout_error(kind, d, a) == "/data/subtasks/a/tilt has dtype list, the layout has float"
+
