@@ -37,7 +37,7 @@ task:
 # (metric.warp.type=residual) shortens the paths' DTW per point to 12.6-13.5 mm over seeds 0-2 (15.0-15.7
 # now), and with metric.loss=path as well to 11.3-12.5 mm. Under physics the warp alone closes 58 of 60
 # perturbed starts over seeds 0-2 against 57 (re-measured; an earlier lost start was chaotic contact),
-# but it loses on the door and doubles fit-metric; the path loss hits the drawer front twice as hard
+# but it loses on the door and makes fit-metric 2-3x as long; the path loss hits the drawer front twice as hard
 # (254 vs 113 N). docs/benchmarks/warp.md has the evidence.
 potential:
   sigma: 0.01
