@@ -73,7 +73,7 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
             raise ConfigError(f"{where}.obstacles.{oname}: {exc}") from None
         obstacles[oname] = dict(o)
     ctx = TreeContext(control_points=control_points, n_spheres=n_spheres, obstacles=list(obstacles),
-                      subtasks=subtasks)
+                      subtasks=subtasks, where=where)
     leaves = {}
     for name, leaf in spec["leaves"].items():
         key = f"{where}.leaves.{name}"

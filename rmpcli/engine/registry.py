@@ -36,6 +36,7 @@ class TreeContext:
     n_spheres: int
     obstacles: Collection[str]
     subtasks: Collection[str] | None = None
+    where: str = "tree"  # how messages name the tree (``tree``, or a policy file's stored spec)
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,7 @@ def _posture_rules(leaf: dict, ctx: TreeContext) -> None:
 
 def _collision_rules(leaf: dict, ctx: TreeContext) -> None:
     if not one_of(leaf["obstacle"], ctx.obstacles):
-        raise ValueError(f"obstacle={leaf['obstacle']!r} is not declared under tree.obstacles "
+        raise ValueError(f"obstacle={leaf['obstacle']!r} is not declared under {ctx.where}.obstacles "
                          f"({', '.join(ctx.obstacles) or 'none declared'})")
     if leaf["points"] != "spheres":
         raise ValueError(f"points={leaf['points']!r}; only 'spheres' (the robot's collision spheres)")

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 #: dtype names an entry may declare -> the numpy dtype kinds each accepts
-DTYPES: dict[str, str] = {"float": "f", "float32": "f", "int": "iu", "bool": "b", "str": "U", "number": "fiub"}
+DTYPES: dict[str, str] = {"float": "f", "float32": "f", "int": "iu", "bool": "b", "str": "U"}
 
 
 @dataclass(frozen=True)
