@@ -26,6 +26,7 @@ import numpy as np
 
 from rmpcli.engine.registry import (
     LEAF_TYPES,
+    OBSTACLE_COMMON,
     OBSTACLE_SHAPES,
     TreeContext,
     leaf_fields,
@@ -59,7 +60,7 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
         if not isinstance(o, dict) or not one_of(o.get("shape"), OBSTACLE_SHAPES):
             raise ConfigError(f"{where}.obstacles.{oname}.shape={None if not isinstance(o, dict) else o.get('shape')!r}"
                               f" is not valid; use one of {sorted(OBSTACLE_SHAPES)}")
-        allowed = set(OBSTACLE_SHAPES[o["shape"]][0]) | set(OBSTACLE_SHAPES[o["shape"]][1])
+        allowed = set(OBSTACLE_SHAPES[o["shape"]][0]) | set(OBSTACLE_SHAPES[o["shape"]][1]) | set(OBSTACLE_COMMON)
         bad = set(o) - allowed - {"shape"}
         if bad:
             raise ConfigError(f"{where}.obstacles.{oname}: unknown field(s) {sorted(bad)} for a {o['shape']}; "
@@ -67,6 +68,11 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
         missing = set(OBSTACLE_SHAPES[o["shape"]][0]) - set(o)
         if missing:
             raise ConfigError(f"{where}.obstacles.{oname}: missing {sorted(missing)} for a {o['shape']}")
+        if o.get("frame", "base") not in ("base", "object"):
+            raise ConfigError(f"{where}.obstacles.{oname}.frame={o['frame']!r}; use base (panda_link0) or object "
+                              "(the task's object frame: the obstacle moves with the object)")
+        if "scene" in o and not isinstance(o["scene"], str):
+            raise ConfigError(f"{where}.obstacles.{oname}.scene={o['scene']!r} must be the name of a task.scene object")
         try:
             pack_obstacle(o)  # the values: finite, positive sizes, a non-zero axis or normal
         except ValueError as exc:
@@ -299,10 +305,12 @@ def _add_leaf(builder, name: str, leaf: dict, params: dict, spec: dict, model, l
                               "from the run's demonstrations; give 7 angles (rad) to build a policy without them")
         builder.add_posture(name, leaf["target"], params)
     elif kind == "collision":
-        shape, prm = pack_obstacle(spec["obstacles"][leaf["obstacle"]])  # checked by validate_tree_spec
+        obstacle = spec["obstacles"][leaf["obstacle"]]
+        shape, prm = pack_obstacle(obstacle)  # checked by validate_tree_spec
         n_cp = model.n_control_points
         radii = model.sphere_radii.tolist()  # one leaf, all collision spheres
-        builder.add_collision(name, shape, prm, [n_cp + i for i in range(len(radii))], radii, params)
+        builder.add_collision(name, shape, prm, [n_cp + i for i in range(len(radii))], radii, params,
+                              in_object_frame=obstacle.get("frame", "base") == "object")
     else:  # validate_tree_spec admits only registered types
         raise ConfigError(f"tree.leaves.{name}.type={kind!r} has no builder")
 

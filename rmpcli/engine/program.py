@@ -95,11 +95,14 @@ class ProgramBuilder:
         self._by_kind["posture"].append((name, np.asarray(target, np.float64).reshape(self.chain.n_joints),
                                          [params["gain"], params["damping"], params["weight"]]))
 
-    def add_collision(self, name: str, shape: int, obstacle_params: np.ndarray, points, radii, params: dict) -> None:
+    def add_collision(self, name: str, shape: int, obstacle_params: np.ndarray, points, radii, params: dict,
+                      in_object_frame: bool = False) -> None:
+        """``obstacle_params`` in the base frame, or in the object frame with ``in_object_frame`` (the
+        obstacle then moves with the object pose the policy is called with)."""
         prm = np.zeros(16)
         prm[: len(obstacle_params)] = obstacle_params
         self._by_kind["collision"].append((name, int(shape), prm, [int(p) for p in points],
-                                           [float(r) for r in radii], _barrier_row(params)))
+                                           [float(r) for r in radii], _barrier_row(params), bool(in_object_frame)))
 
     def build(self) -> Program:
         n = self.chain.n_joints
@@ -146,8 +149,8 @@ class ProgramBuilder:
         sph_pt: list[int] = []
         sph_rad: list[float] = []
         col_i = []
-        for (_, shape, _, pts, radii, _) in co:
-            col_i.append([shape, len(sph_pt), len(pts)])
+        for (_, shape, _, pts, radii, _, obj) in co:
+            col_i.append([shape, len(sph_pt), len(pts), int(obj)])
             sph_pt += pts
             sph_rad += radii
 
@@ -167,7 +170,7 @@ class ProgramBuilder:
             "jl_p": arr([j[3] for j in jl], 7), "dm_p": arr([d[1] for d in dm], 2),
             "vc_lim": arr([v[1] for v in vc], n), "vc_p": arr([v[2] for v in vc], 3),
             "ps_q": arr([v[1] for v in ps], n), "ps_p": arr([v[2] for v in ps], 3),
-            "col_i": arr(col_i, 3, np.int64), "col_prm": arr([c[2] for c in co], 16),
+            "col_i": arr(col_i, 4, np.int64), "col_prm": arr([c[2] for c in co], 16),
             "col_bar": arr([c[5] for c in co], 7),
             "sph_pt": np.asarray(sph_pt, dtype=np.int64), "sph_rad": np.asarray(sph_rad, dtype=np.float64),
             "lrn_wc": arr(np.concatenate(wcs) if wcs else [], 3), "lrn_ww": arr(np.concatenate(wws) if wws else [], 3),

@@ -10,7 +10,8 @@ the object pose T_base_object; J = RᵀJ_x, J̇q̇ = RᵀJ̇_xq̇: the pose is c
 a learned leaf with a residual warp
 y ↦ y + δ(y) (:mod:`rmpcli.engine.warp`) sees y + δ(y) instead, with (I + ∇δ)J and
 (I + ∇δ)J̇q̇ + ẏᵀ∇²δẏ; base-frame goal attractors see x − goal; collision leaves see the clearance d(x) − radius of
-each collision sphere, J = ∇dᵀJ_x, J̇q̇ = ∇dᵀJ̇_xq̇ + ẋᵀ∇²dẋ; joint leaves act on q directly.
+each collision sphere, J = ∇dᵀJ_x, J̇q̇ = ∇dᵀJ̇_xq̇ + ẋᵀ∇²dẋ (an obstacle in the object frame: d(Rᵀ(x − t)), its
+gradient rotated back by R; ẋᵀ∇²dẋ does not depend on the frame); joint leaves act on q directly.
 
 Object poses: ``R`` (Bp, 3, 3), ``t`` (Bp, 3) with Bp = 1 (one pose for every row) or B.
 Shapes: ``Q``, ``QD`` (B, n) rad, rad/s -> q̈ (B, n) rad/s², root f (B, n), M (B, n, n).
@@ -206,13 +207,24 @@ def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, WY, WYD, WJ, WH, 
     for i in range(n):
         M[i, i] += mdiag[i]
     grad = np.empty(3)
+    go = np.empty(3)
+    xo = np.empty(3)
+    xdo = np.empty(3)
     jr = np.empty(n)
     for g in range(col_i.shape[0]):
         if en[k]:
-            shape, s0, ns = col_i[g, 0], col_i[g, 1], col_i[g, 2]
+            shape, s0, ns, obj = col_i[g, 0], col_i[g, 1], col_i[g, 2], col_i[g, 3]
             for s in range(s0, s0 + ns):
                 p = sph_pt[s]
-                d, curv = obstacle_distance(shape, col_prm[g], X[p], XD[p], grad)
+                if obj:  # an object-frame obstacle: d at Rᵀ(x − t), ∇d rotated back; ẋᵀ∇²dẋ is frame-free
+                    for i in range(3):
+                        xo[i] = R[0, i] * (X[p, 0] - t[0]) + R[1, i] * (X[p, 1] - t[1]) + R[2, i] * (X[p, 2] - t[2])
+                        xdo[i] = R[0, i] * XD[p, 0] + R[1, i] * XD[p, 1] + R[2, i] * XD[p, 2]
+                    d, curv = obstacle_distance(shape, col_prm[g], xo, xdo, go)
+                    for i in range(3):
+                        grad[i] = R[i, 0] * go[0] + R[i, 1] * go[1] + R[i, 2] * go[2]
+                else:
+                    d, curv = obstacle_distance(shape, col_prm[g], X[p], XD[p], grad)
                 sd = grad[0] * XD[p, 0] + grad[1] * XD[p, 1] + grad[2] * XD[p, 2]
                 h2 = grad[0] * JD[p, 0] + grad[1] * JD[p, 1] + grad[2] * JD[p, 2] + curv
                 fb, mb, e = barrier_1d(d - sph_rad[s], sd, col_bar[g])

@@ -265,7 +265,8 @@ def snapshots_figure(figs: Figures, run: Path, ro: Any, policy: Any, cfg_yaml: s
     """PyBullet TinyRenderer images of rollout 0 at 4 moments (robot runs)."""
     import yaml
 
-    from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects
+    from rmpcli.sim.obstacles import obstacle_objects
+    from rmpcli.sim.scene import Scene, parse_task_objects
 
     cfg = yaml.safe_load(cfg_yaml) or {}
     objects = parse_task_objects((cfg.get("task") or {}).get("scene") or {})

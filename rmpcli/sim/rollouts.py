@@ -80,8 +80,9 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
     """
     from rmpcli.policy import load_policy
     from rmpcli.robots.panda_dynamics import TORQUE_LIMIT
+    from rmpcli.sim.obstacles import obstacle_objects
     from rmpcli.sim.robot import RolloutSettings, rollout_robot
-    from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects, scene_urdf
+    from rmpcli.sim.scene import Scene, parse_task_objects, scene_urdf
 
     sc = cfg.simulate
     learned_every = steps_per(sc.learned_rate, sc.dt, "simulate.learned_rate")
@@ -96,6 +97,9 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
     all_poses = np.asarray(pol_art.data["object_poses"])
     poses = np.stack([all_poses[i] if i >= 0 else pol_art.data["default_object_pose"] for i in idx])
     obstacles = policy.spec.get("obstacles", {})
+    # clearances are recorded to the tree's own obstacle bodies; one taken from the scene (a fixture such
+    # as the cabinet) is checked for contact as every scene body is
+    recorded = [n for n, o in obstacles.items() if o.get("scene") is None]
     events = parse_events(sc, poses, np.where(idx >= 0, durations[np.maximum(idx, 0)], durations.mean()), obstacles)
     objects = task_objects + obstacle_objects(obstacles)
     cps = [s for s in facts["goal_shift"] if s in model.point_names[: model.n_control_points]]
@@ -127,7 +131,7 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
     # what both integrators take: rates, checks, events, the goals and the stop rule
     common = RolloutSettings(
         dt=sc.dt, learned_every=learned_every, hand_every=hand_every, check_every=check_every,
-        record_every=sc.record_every, obstacle_names=list(obstacles), events=events,
+        record_every=sc.record_every, obstacle_names=recorded, events=events,
         point_leaves={s: model.point_names.index(s) for s in cps}, goal_shift=goal_shift, stop_points=learned or None,
         stop_tolerance=sc.stop_tolerance, stop_speed=sc.stop_speed, contact_distance=sc.contact_distance,
         max_clearance=sc.max_clearance)
@@ -176,7 +180,7 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
                           "force": np.asarray([p[3] for p in pushes], dtype=np.float64).reshape(-1, 3)}
     attrs = {"task": pol_art.attrs["task"], "subtasks": cps, "learned": learned, "robot": "panda", "space": "joint",
              "dt": sc.dt, "units": "m", "goal_shift": {s: v.tolist() for s, v in goal_shift.items()},
-             "obstacles": list(obstacles), "objects": {o.name: o.role for o in objects}, "starts": sc.starts,
+             "obstacles": recorded, "objects": {o.name: o.role for o in objects}, "starts": sc.starts,
              "rates_hz": {"integration": 1.0 / sc.dt, "learned": sc.learned_rate, "hand_designed": sc.hand_rate,
                           "scene_checks": sc.check_rate},
              "mode": str(sc.mode),

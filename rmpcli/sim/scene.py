@@ -132,50 +132,6 @@ def parse_task_objects(scene: Mapping | None) -> list[SceneObject]:
     return out
 
 
-def obstacle_objects(obstacles: Mapping | None) -> list[SceneObject]:
-    """The tree spec's obstacles (already validated by the tree parser) as base-frame bodies."""
-    out = []
-    for name, o in (obstacles or {}).items():
-        shape = o["shape"]
-        T = np.eye(4)
-        if shape == "sphere":
-            T[:3, 3] = o["center"]
-            dims: dict[str, Any] = {"radius": float(o["radius"])}
-        elif shape == "box":
-            T[:3, 3] = o["center"]
-            if o.get("R") is not None:
-                T[:3, :3] = np.asarray(o["R"], dtype=np.float64)
-            dims = {"half_extents": np.asarray(o["half_extents"], dtype=np.float64)}
-        elif shape in ("cylinder", "capsule"):
-            if shape == "cylinder":
-                c, axis = np.asarray(o["center"], float), np.asarray(o["axis"], float)
-                length = 2.0 * float(o["half_length"])
-            else:
-                p0, p1 = np.asarray(o["p0"], float), np.asarray(o["p1"], float)
-                c, axis, length = (p0 + p1) / 2, p1 - p0, float(np.linalg.norm(p1 - p0))
-            T[:3, 3] = c
-            T[:3, :3] = _rotation_z_to(axis)
-            dims = {"radius": float(o["radius"]), "length": length}
-        elif shape == "plane":  # drawn and checked as a 4 m x 4 m slab, 2 cm thick, its top face on the plane
-            n = np.asarray(o["normal"], float) / np.linalg.norm(o["normal"])
-            T[:3, :3], T[:3, 3] = _rotation_z_to(n), np.asarray(o["point"], float) - PLANE_SLAB * n
-            shape, dims = "box", {"half_extents": np.array([2.0, 2.0, PLANE_SLAB])}
-        else:
-            raise ConfigError(f"tree.obstacles.{name}.shape = {shape!r}; use {', '.join(SHAPES)}")
-        out.append(SceneObject(str(name), shape, "obstacle", "base", T, dims))
-    return out
-
-
-def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
-    """A rotation whose z column is ``axis`` (normalised)."""
-    z = np.asarray(axis, dtype=np.float64)
-    z = z / np.linalg.norm(z)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], axis=1)
-
-
 @contextlib.contextmanager
 def _quiet(stream_name: str = "stdout"):
     """Silence C-level writes to ``sys.stdout`` or ``sys.stderr``'s file descriptor inside the block."""

@@ -52,5 +52,8 @@ def parse_events(sc: Any, poses: np.ndarray, durations: np.ndarray, obstacles: d
             if name not in obstacles:
                 raise ConfigError(f"{key}.obstacle={name!r} is not declared under tree.obstacles "
                                   f"({', '.join(obstacles) or 'none declared'})")
+            if obstacles[name].get("scene") is not None:
+                raise ConfigError(f"{key}.obstacle={name!r} is the scene's {obstacles[name]['scene']!r}, there from "
+                                  "the start; add_obstacle adds one of the tree's own obstacles")
             out.append(Event("add_obstacle", at, obstacle=str(name)))
     return out

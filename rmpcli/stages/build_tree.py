@@ -21,6 +21,7 @@ from rmpcli.errors import ConfigError, FitError
 from rmpcli.inputs import plain
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
+from rmpcli.sim.obstacles import resolve_scene_obstacles
 from rmpcli.stages.common import demo_facts, log, new_artifact, read_input, split, stage_path, subtasks
 
 
@@ -32,7 +33,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     if cfg.robot.name != "panda":
         raise ConfigError(f"rmp build-tree compiles a robot policy: robot={cfg.robot.name} has none (use robot=panda)")
     model = PandaModel.from_config(cfg.robot)
-    spec_in = plain(cfg.tree)
+    spec_in = resolve_scene_obstacles(plain(cfg.tree), cfg.task.scene)  # {scene: NAME} -> its geometry
     cps = model.point_names[: model.n_control_points]
     validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=None)  # before any I/O
     learned_kinds = [n for n, lf in (spec_in.get("leaves") or {}).items() if lf.get("type") == "learned"]
@@ -92,8 +93,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         warp = met.data["subtasks"][s].get("warp")
         warp = None if warp is None else dict(warp)
         parts = LearnedParts(psub["centers"], psub["biases"], psub["tilt"], float(fit["sigma"]), float(fit["eta"]),
-                             arch, marr, float(leaf["damping"]) * speed, float(leaf["damping"]), goal_shift,
-                             warp)
+                             arch, marr, float(leaf["damping"]) * speed, float(leaf["damping"]), goal_shift, warp)
         learned[name] = parts
         data["learned"][name] = {"centers": parts.centers, "biases": parts.biases, "tilt": parts.tilt,
                                  "goal_shift": goal_shift, **({"metric": marr} if marr is not None else {}),

@@ -25,6 +25,7 @@ def preflight(cfg: Any) -> None:
     from rmpcli.inputs import plain
     from rmpcli.policy import validate_tree_spec
     from rmpcli.robots.panda import PandaModel
+    from rmpcli.sim.obstacles import resolve_scene_obstacles
     from rmpcli.sim.scene import parse_task_objects
     from rmpcli.sim.settings import parse_events, steps_per
     from rmpcli.sim.starts import robot_starts
@@ -34,7 +35,8 @@ def preflight(cfg: Any) -> None:
         steps_per(getattr(sc, key), sc.dt, f"simulate.{key}")
     objects = parse_task_objects(cfg.task.scene)
     model = PandaModel.from_config(cfg.robot)
-    spec = validate_tree_spec(plain(cfg.tree), control_points=model.point_names[: model.n_control_points],
+    tree = resolve_scene_obstacles(plain(cfg.tree), cfg.task.scene)  # {scene: NAME} -> that body's geometry
+    spec = validate_tree_spec(tree, control_points=model.point_names[: model.n_control_points],
                               n_spheres=model.n_spheres, subtasks=None)
     parse_events(sc, np.eye(4)[None], np.ones(1), spec.get("obstacles") or {})
     if sc.starts == "explicit":

@@ -238,6 +238,12 @@ def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys
     (["scenario=drawer_obstacle", "tree.obstacles.pole.radius=-0.01"],
      "tree.obstacles.pole: radius=-0.01 must be a finite number > 0 (m)"),
     (["tree.leaves.joint_limits.min_distance=0.5"], "added with a leading +: +tree.leaves.joint_limits.min_distance="),
+    # an obstacle taken from the scene: a body it does not have, other fields beside it, a frame that is not one
+    (["+tree.obstacles.c={scene:cupboard}"], "tree.obstacles.c.scene='cupboard' is not an object of task.scene "
+                                             "(drawer_front, cabinet)"),
+    (["+tree.obstacles.c={scene:cabinet,radius:0.1}"], "tree.obstacles.c: an obstacle taken from the scene has the one "
+                                                       "field 'scene'"),
+    (["scenario=drawer_obstacle", "+tree.obstacles.pole.frame=drawer"], "tree.obstacles.pole.frame='drawer'; use base"),
 ])
 def test_rules_across_sections_fail_before_any_stage(overrides: list[str], needle: str, tmp_path: Path, capsys,
                                                      monkeypatch):

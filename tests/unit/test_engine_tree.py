@@ -336,3 +336,58 @@ def test_a_posture_leaf_moves_the_arm_through_its_null_space_and_leaves_the_hand
     assert out["without"][0] == pytest.approx(start, abs=1e-3)
     assert out["with"][0] < 0.4 * start
     assert out["with"][1] < 1e-3
+
+
+def _to_base(o: dict, T: np.ndarray) -> dict:
+    """An obstacle spec given in the object frame T_base_object (4, 4), rewritten in the base frame."""
+    R, t = T[:3, :3], T[:3, 3]
+    out = {k: v for k, v in o.items() if k != "frame"}
+    for k in ("center", "p0", "p1", "point"):
+        if k in o:
+            out[k] = (R @ np.asarray(o[k]) + t).tolist()
+    for k in ("axis", "normal"):
+        if k in o:
+            out[k] = (R @ np.asarray(o[k])).tolist()
+    if o["shape"] == "box":
+        out["R"] = (R @ np.asarray(o.get("R", np.eye(3)))).tolist()
+    return out
+
+
+@pytest.mark.parametrize("shape", ["sphere", "capsule", "cylinder", "box", "plane"])
+def test_an_obstacle_in_the_object_frame_is_the_same_obstacle_moved_by_the_object_pose(shape):
+    """Independent answer: the same collision leaf with the obstacle's fields moved into the base frame by
+    hand (numpy). Root f and M agree at random states and two object poses, and the object pose moves it."""
+    from rmpcli.engine.registry import OBSTACLE_EXAMPLES
+
+    model = PandaModel.from_config({})
+    rng = np.random.default_rng(11)
+    local = {**OBSTACLE_EXAMPLES[shape], "frame": "object"}
+    for k in ("center", "p0", "p1", "point"):  # put it near the arm once moved (object frame ~ 0.3 m from base)
+        if k in local:
+            local[k] = (np.asarray(local[k]) - [0.4, 0.0, 0.3] + rng.normal(0, 0.03, 3)).tolist()
+    if shape == "plane":
+        local["point"] = [0.0, 0.0, -0.25]
+    leaves = {"avoid": {"type": "collision", "obstacle": "o", "active_distance": 0.3}}
+    obj = _hand_policy(model, leaves, {"o": local})
+    q, qd = _states(rng, 6)
+    poses = []
+    for yaw, t in ((0.4, [0.45, 0.05, 0.35]), (-1.1, [0.35, -0.15, 0.45])):
+        T = np.eye(4)
+        tilt = np.linalg.qr(np.eye(3) + rng.normal(0, 0.3, (3, 3)))[0]
+        T[:3, :3] = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]) @ tilt
+        T[:3, :3] *= np.sign(np.linalg.det(T[:3, :3]))  # a proper rotation
+        T[:3, 3] = t
+        poses.append(T)
+        base = _hand_policy(model, leaves, {"o": _to_base(local, T)})
+        obj.set_object_pose(T)
+        f, M = obj.root_rmp(q, qd)
+        fb, Mb = base.root_rmp(q, qd)
+        assert np.abs(fb).max() > 1e-3  # the leaf acts at these states
+        # to rounding: some spheres are inside the obstacle, where the barrier's f reaches 1e5
+        np.testing.assert_allclose(f, fb, rtol=1e-7, atol=1e-10 * np.abs(fb).max())
+        np.testing.assert_allclose(M, Mb, rtol=1e-7, atol=1e-10 * np.abs(Mb).max())
+        np.testing.assert_allclose(obj.energy(q, qd), base.energy(q, qd), rtol=1e-9)
+    obj.set_object_pose(poses[0])
+    f0 = obj.root_rmp(q, qd)[0]
+    obj.set_object_pose(poses[1])
+    assert np.abs(obj.root_rmp(q, qd)[0] - f0).max() > 1e-3  # the obstacle moved with the object

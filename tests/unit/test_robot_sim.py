@@ -128,7 +128,7 @@ def test_an_added_obstacle_appears_at_its_time(model):
         "obstacles": {"ball": {"shape": "sphere", "center": [0.3, 0.4, 0.3], "radius": 0.05}}},
         control_points=model.point_names[:3], n_spheres=model.n_spheres, subtasks=[])
     policy = build_policy(spec, model, {}, np.eye(4))
-    from rmpcli.sim.scene import obstacle_objects
+    from rmpcli.sim.obstacles import obstacle_objects
 
     scene = Scene(obstacle_objects(spec["obstacles"]), np.eye(4))
     try:

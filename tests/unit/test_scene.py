@@ -7,7 +7,8 @@ import pytest
 
 from rmpcli.errors import ConfigError
 from rmpcli.robots.panda import PandaModel
-from rmpcli.sim.scene import Scene, obstacle_objects, parse_task_objects, rpy_matrix
+from rmpcli.sim.obstacles import obstacle_objects
+from rmpcli.sim.scene import Scene, parse_task_objects, rpy_matrix
 
 Q = np.array([0.1, -0.4, 0.2, -2.1, 0.1, 1.8, 0.6])
 
@@ -97,3 +98,49 @@ def test_bad_scene_objects_are_named(spec, needle):
     with pytest.raises(ConfigError) as exc:
         parse_task_objects(spec)
     assert needle in str(exc.value)
+
+
+def test_a_scene_body_taken_as_a_tree_obstacle_has_the_distance_pybullet_measures_to_it():
+    """``{scene: NAME}`` -> the body's geometry in its frame: the engine's distance (object-frame obstacle at
+    Rᵀ(x − t)) against PyBullet's closest points between a probe sphere and the body itself."""
+    from rmpcli.engine.leaves import obstacle_distance
+    from rmpcli.engine.registry import pack_obstacle
+    from rmpcli.sim.obstacles import resolve_scene_obstacles
+
+    scene = {"cab": {"shape": "box", "role": "fixture", "frame": "object", "position": [0.15, -0.18, -0.18],
+                     "rpy_deg": [5, -10, -50.7], "half_extents": [0.2, 0.25, 0.2]},
+             "ball": {"shape": "sphere", "role": "fixture", "frame": "object", "position": [0.0, 0.3, 0.1],
+                      "radius": 0.07},
+             "post": {"shape": "cylinder", "role": "fixture", "frame": "base", "position": [0.3, 0.4, 0.2],
+                      "rpy_deg": [30, 0, 20], "radius": 0.04, "length": 0.3}}
+    tree = resolve_scene_obstacles({"leaves": {}, "obstacles": {k: {"scene": k} for k in scene}}, scene)
+    T = np.eye(4)
+    T[:3, :3] = rpy_matrix([0.1, -0.2, 0.7])
+    T[:3, 3] = [0.55, -0.1, 0.3]
+    rng = np.random.default_rng(5)
+    objs = parse_task_objects(scene)
+    assert obstacle_objects(tree["obstacles"]) == []  # the bodies are the scene's: no second copy
+    with Scene(objs, T) as sc:
+        c, pb = sc.client, sc._pb
+        probe_r = 0.01
+        probe = c.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=c.createCollisionShape(pb.GEOM_SPHERE,
+                                                                                                 radius=probe_r))
+        for name, o in tree["obstacles"].items():
+            assert o["scene"] == name and o["frame"] == scene[name]["frame"]
+            shape, prm = pack_obstacle(o)
+            p = np.zeros(16)
+            p[: len(prm)] = prm
+            centre = sc.pose(name)[:3, 3]
+            n_checked = 0
+            for _ in range(40):
+                x = centre + rng.normal(size=3) * 0.25
+                R, t = (T[:3, :3], T[:3, 3]) if o["frame"] == "object" else (np.eye(3), np.zeros(3))
+                d, _ = obstacle_distance(shape, p, R.T @ (x - t), np.zeros(3), np.empty(3))
+                if not 0.02 < d < 0.2:  # outside, within PyBullet's query distance
+                    continue
+                c.resetBasePositionAndOrientation(probe, x.tolist(), [0, 0, 0, 1])
+                pts = c.getClosestPoints(probe, sc.bodies[name], 0.5)
+                assert pts, name
+                assert abs(min(pt[8] for pt in pts) + probe_r - d) < 1e-3, (name, x)
+                n_checked += 1
+            assert n_checked >= 10, name
