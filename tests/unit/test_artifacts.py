@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -470,7 +471,8 @@ def test_truncated_file(tmp_path: Path) -> None:
     assert str(p) in str(exc.value)
 
 
-@pytest.mark.parametrize("content", [os.urandom(4096), b"", b"kind: demos\n"])
+@pytest.mark.parametrize("content", [random.Random(0).randbytes(4096), b"", b"kind: demos\n"],
+                         ids=["random_bytes", "empty", "yaml_text"])
 def test_not_an_hdf5_file(tmp_path: Path, content: bytes) -> None:
     p = tmp_path / "junk.h5"
     p.write_bytes(content)
