@@ -134,29 +134,53 @@ def split_deletions(overrides: list[str]) -> tuple[list[str], list[str]]:
     return deleted, [ov for ov in overrides if not (ov.startswith("~") and "=" not in ov)]
 
 
+#: :func:`deletion_defaults`' value for a key inside a free-form section (``tree``, ``task.scene``, ...):
+#: the key is removed, not reset
+DELETE = "<delete>"
+
+
 def deletion_defaults(deleted: list[str]) -> dict[str, Any]:
-    """{key: its schema default} for the ``~key`` overrides; ConfigError for a key the schema lacks."""
-    from omegaconf import OmegaConf
+    """{key: its schema default, or :data:`DELETE` for a key inside a section the schema leaves free-form
+    (``tree``, ``task.scene``: their content is the YAML's)}; ConfigError for a key the schema lacks."""
+    from omegaconf import DictConfig, OmegaConf
 
     from rmpcli.config.schema import RootCfg
 
     defaults = OmegaConf.structured(RootCfg)
-    out = {}
+    absent = "<absent>"
+    out: dict[str, Any] = {}
     for key in deleted:
-        out[key] = OmegaConf.select(defaults, key, default="<absent>")
-        if isinstance(out[key], str) and out[key] == "<absent>":
+        value = OmegaConf.select(defaults, key, default=absent)
+        if not (isinstance(value, str) and value == absent):
+            out[key] = value
+            continue
+        parts = key.split(".")
+        parent = next((n for i in range(len(parts) - 1, 0, -1)
+                       if not isinstance(n := OmegaConf.select(defaults, ".".join(parts[:i]), default=absent), str)),
+                      None)
+        if not (isinstance(parent, DictConfig) and OmegaConf.get_type(parent) is dict):
             raise ConfigError(f"~{key}: no such key to delete (check its spelling)")
+        out[key] = DELETE
     return out
 
 
 def reset_deleted(raw: Any, deleted: list[str]) -> None:
     """``~key``: with the schema as the base, Hydra cannot delete a schema field, so each key is set back
     to its schema default (what deleting it meant before the schema), replacing a dict rather than
-    merging into it. ConfigError for a key the schema does not have."""
-    from omegaconf import OmegaConf
+    merging into it; a key inside a free-form section (``~tree.leaves.avoid_cabinet``) is removed.
+    ConfigError for a key the schema does not have, or a free-form key this config does not hold."""
+    from omegaconf import OmegaConf, open_dict
 
     for key, default in deletion_defaults(deleted).items():
-        OmegaConf.update(raw, key, default, merge=False)
+        if isinstance(default, str) and default == DELETE:
+            head, leaf = key.rsplit(".", 1)
+            parent = OmegaConf.select(raw, head, default=None)
+            if not (OmegaConf.is_dict(parent) and leaf in parent):
+                raise ConfigError(f"~{key}: no such key to delete (check its spelling)")
+            with open_dict(parent):
+                del parent[leaf]
+        else:
+            OmegaConf.update(raw, key, default, merge=False)
 
 
 def _threads(cfg: Any) -> None:

@@ -156,3 +156,19 @@ def test_every_command_help_renders(command):
     res = runner.invoke(app, [command, "--help"], env={"COLUMNS": "120"})
     assert res.exit_code == 0, res.output + repr(res.exception)
     assert "Usage" in res.output
+
+
+def test_a_key_inside_a_free_form_section_is_deleted_and_a_misspelt_one_is_refused():
+    """``~tree.leaves.X`` removes a leaf the YAML declares (tree and task.scene are the YAML's content, not
+    schema fields that could only be reset); a key neither the schema nor the YAML has is refused."""
+    base = compose(["task=drawer_closing"])
+    assert "avoid_cabinet" in base.tree.leaves and "cabinet" in base.tree.obstacles
+    cfg = compose(["task=drawer_closing", "task.scene=null", "~tree.obstacles.cabinet", "~tree.leaves.avoid_cabinet",
+                   "~tree.leaves.damping"])
+    assert set(cfg.tree.leaves) == set(base.tree.leaves) - {"avoid_cabinet", "damping"}
+    assert "cabinet" not in cfg.tree.obstacles and "joint_limits" in cfg.tree.leaves
+    one = compose(["task=drawer_closing", "~task.scene.drawer_front"])
+    assert set(one.task.scene) == {"cabinet"}
+    for bad in ("~tree.leaves.avoid_cabnet", "~tree.nothing.here", "~task.sceen"):
+        with pytest.raises(ConfigError, match="no such key to delete"):
+            compose(["task=drawer_closing", bad])
