@@ -33,6 +33,18 @@ task:
   # front: 2 kg, 2 N of sliding friction, 5 N·s/m of viscous damping (chosen, not measured).
   articulated:
     drawer: {fixed: cabinet, moving: drawer_front, axis: [-0.633, 0.774, 0.0], mass: 2.0, friction: 2.0, damping: 5.0, opening: auto, max_opening: 0.4, closed_tolerance: 0.005}
+# The task keeps the arm off its own cabinet, whichever tree is chosen: a collision leaf on the scene's cabinet
+# body (rmpcli/sim/obstacles.py: its geometry, in the object frame), acting only within 2 cm of it. The closing
+# hand's collision spheres stay >= 3.1 cm from the cabinet (4.2 cm at the goal), so it is idle on the
+# demonstrated motion (6/6, DTW unchanged); it catches the perturbed starts that leave the joint-limit buffer
+# toward the cabinet (with the drawer trees' joint-limit epsilon = 1: 20/20 perturbed starts on seeds 0-2,
+# kinematic and under physics, where the drawer tree without it gave 20/18/19; docs/benchmarks/warp.md). With
+# task.scene=null (your own demonstrations on this task) drop it too: ~tree.obstacles.cabinet ~tree.leaves.avoid_cabinet.
+tree:
+  obstacles:
+    cabinet: {scene: cabinet}
+  leaves:
+    avoid_cabinet: {type: collision, obstacle: cabinet, active_distance: 0.02, min_distance: 0.0005}
 # The paper's leaf (metric.loss=direction, no warp) stays the default. The residual warp
 # (metric.warp.type=residual) shortens the paths' DTW per point to 12.6-13.5 mm over seeds 0-2 (15.0-15.7
 # now), and with metric.loss=path as well to 11.3-12.5 mm. Under physics the warp alone closes 58 of 60

@@ -3,6 +3,6 @@
 name: drawer_gripper
 leaves:
   gripper: {type: learned, subtask: gripper, damping: 10.0}
-  joint_limits: {type: joint_limit, active_distance: 0.2, weight: 1.0, gain: 1.0, damping: 10.0}
+  joint_limits: {type: joint_limit, active_distance: 0.2, weight: 1.0, gain: 1.0, damping: 10.0, epsilon: 1.0}
   damping: {type: damping, gain: 1.0, weight: 0.01}
 obstacles: {}

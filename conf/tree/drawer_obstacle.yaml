@@ -8,7 +8,7 @@ leaves:
   gripper: {type: learned, subtask: gripper, damping: 10.0}
   finger_left: {type: learned, subtask: finger_left, damping: 10.0}
   finger_right: {type: learned, subtask: finger_right, damping: 10.0}
-  joint_limits: {type: joint_limit, active_distance: 0.2, weight: 1.0, gain: 1.0, damping: 10.0}
+  joint_limits: {type: joint_limit, active_distance: 0.2, weight: 1.0, gain: 1.0, damping: 10.0, epsilon: 1.0}
   obstacle: {type: collision, obstacle: pole, active_distance: 0.1}
   damping: {type: damping, gain: 1.0, weight: 0.01}
 obstacles:

@@ -39,8 +39,11 @@ def resolve_scene_obstacles(tree: dict, scene: Mapping | None) -> dict:
                               f"scene object's); got {sorted(o)}")
         obj = by_name.get(o["scene"]) if isinstance(o["scene"], str) else None
         if obj is None:
+            users = [n for n, lf in (tree.get("leaves") or {}).items() if isinstance(lf, Mapping)
+                     and lf.get("obstacle") == name]
+            drop = " ".join([f"~tree.obstacles.{name}", *(f"~tree.leaves.{n}" for n in users)])
             raise ConfigError(f"{key}.scene={o['scene']!r} is not an object of task.scene "
-                              f"({', '.join(by_name) or 'the task has no scene'})")
+                              f"({', '.join(by_name) or 'the task has no scene'}); without that body, drop it: {drop}")
         out[name] = scene_obstacle(obj)
     return {**tree, "obstacles": out}
 

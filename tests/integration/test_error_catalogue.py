@@ -240,7 +240,9 @@ def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys
     (["tree.leaves.joint_limits.min_distance=0.5"], "added with a leading +: +tree.leaves.joint_limits.min_distance="),
     # an obstacle taken from the scene: a body it does not have, other fields beside it, a frame that is not one
     (["+tree.obstacles.c={scene:cupboard}"], "tree.obstacles.c.scene='cupboard' is not an object of task.scene "
-                                             "(drawer_front, cabinet)"),
+                                             "(drawer_front, cabinet); without that body, drop it: ~tree.obstacles.c"),
+    (["task.scene=null"], "tree.obstacles.cabinet.scene='cabinet' is not an object of task.scene (the task has no "
+                          "scene); without that body, drop it: ~tree.obstacles.cabinet ~tree.leaves.avoid_cabinet"),
     (["+tree.obstacles.c={scene:cabinet,radius:0.1}"], "tree.obstacles.c: an obstacle taken from the scene has the one "
                                                        "field 'scene'"),
     (["scenario=drawer_obstacle", "+tree.obstacles.pole.frame=drawer"], "tree.obstacles.pole.frame='drawer'; use base"),
