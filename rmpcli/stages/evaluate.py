@@ -51,7 +51,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     unit = result["units"] or "units"
     scale, unit = (1e3, "mm") if unit == "m" else (1.0, unit)
     n = agg["n_rollouts"]
-    log.info("evaluate: %d/%d rollout%s converged, mean DTW per point %.3g %s (%d points per path)",
-             agg["n_converged"], n, "" if n == 1 else "s", agg["mean_dtw_per_point"] * scale, unit,
-             int(cfg.evaluate.n_resample))
+    # "end within": the stop reasons' "converged" (settled within simulate.stop_tolerance) is another test
+    log.info("evaluate: %d/%d rollout%s end within %.3g %s of the goal, mean DTW per point %.3g %s (%d points per "
+             "path)", agg["n_converged"], n, "" if n == 1 else "s", result["converge_tolerance"] * scale, unit,
+             agg["mean_dtw_per_point"] * scale, unit, int(cfg.evaluate.n_resample))
     return out

@@ -82,9 +82,9 @@ def test_a_deleted_key_reaches_every_job_and_a_misspelt_one_fails_before_any(tmp
     from rmpcli.io import read_artifact
 
     sweep = tmp_path / "sweep"
-    res = rmp("run", "-m", "task=drawer_closing", "~task.scene", "~tree.obstacles.cabinet", "~tree.leaves.avoid_cabinet",
-              "seed=0,1", "profile=smoke", "simulate.max_starts=1", "--no-report", "--sweep-dir", str(sweep), "-q",
-              cwd=tmp_path)
+    res = rmp("run", "-m", "task=drawer_closing", "~task.scene", "~tree.obstacles.cabinet",
+              "~tree.leaves.avoid_cabinet", "seed=0,1", "profile=smoke", "simulate.max_starts=1", "--no-report",
+              "--sweep-dir", str(sweep), "-q", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     for job in ("0", "1"):
         status = json.loads((sweep / job / "job_status.json").read_text())
