@@ -24,6 +24,17 @@ log = logging.getLogger("rmpcli")
 STATUS = "job_status.json"
 
 
+def _first_job(overrides: list[str]) -> list[str]:
+    """The first job's overrides: each sweep (``seed=0,1``, ``x=range(0,3)``) replaced by its first value."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    out: list[str] = []
+    for ov in OverridesParser.create().parse_overrides(overrides):
+        out.append(f"{ov.get_key_element()}={next(iter(ov.sweep_string_iterator()))}" if ov.is_sweep_override()
+                   else str(ov.input_line))
+    return out
+
+
 def _job(raw: Any) -> dict:
     import torch
     from hydra.core.hydra_config import HydraConfig
@@ -60,12 +71,15 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
     import hydra
     from hydra.core.global_hydra import GlobalHydra
 
-    from rmpcli.config.compose import DELETED_KEY, deletion_defaults, split_deletions
+    from rmpcli.config.compose import DELETE, DELETED_KEY, compose, deletion_defaults, split_deletions
     from rmpcli.errors import RmpError
 
     deleted, args = split_deletions(list(overrides))
     if deleted:
-        deletion_defaults(deleted)  # a key the schema lacks fails before any job
+        # a key the schema lacks fails before any job; so does a key inside tree / task.scene that the first
+        # job's config does not hold (composed once, with the first value of every sweep)
+        if any(isinstance(v, str) and v == DELETE for v in deletion_defaults(deleted).values()):
+            compose([*_first_job(args), *(f"~{k}" for k in deleted)])
         # Hydra cannot delete a schema field: the jobs reset these keys (config.compose.reset_deleted)
         args.append(f"+{DELETED_KEY}=[{','.join(deleted)}]")
     if sweep_dir is None:

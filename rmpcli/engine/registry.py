@@ -197,7 +197,7 @@ OBSTACLE_SHAPES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 #: fields every obstacle may have: ``frame`` base (default: the fields are in ``panda_link0``) or object
 #: (in the task's object frame: the obstacle moves with the object pose the policy is called with, like the
 #: learned leaves' goals); ``scene`` the ``task.scene`` object it was taken from (``{scene: NAME}`` in a tree
-#: is resolved into that object's geometry by :func:`rmpcli.sim.scene.resolve_scene_obstacles`)
+#: is resolved into that object's geometry by :func:`rmpcli.sim.obstacles.resolve_scene_obstacles`)
 OBSTACLE_COMMON: tuple[str, ...] = ("frame", "scene")
 
 #: one valid obstacle of each shape (the registry-driven tests check every shape's distance, gradient

@@ -25,15 +25,18 @@ def resolve_scene_obstacles(tree: dict, scene: Mapping | None) -> dict:
     frame), so that a collision leaf avoids exactly the body the simulation holds and the scene is
     declared once. ConfigError naming the obstacle if NAME is not a scene object or has other fields."""
     obstacles = tree.get("obstacles") or {}
-    if not any(isinstance(o, Mapping) and "scene" in o and "shape" not in o for o in obstacles.values()):
+    if not any(isinstance(o, Mapping) and "scene" in o for o in obstacles.values()):
         return tree
     by_name = {o.name: o for o in parse_task_objects(scene)}
     out = {}
     for name, o in obstacles.items():
-        if not (isinstance(o, Mapping) and "scene" in o and "shape" not in o):
+        key = f"tree.obstacles.{name}"
+        if isinstance(o, Mapping) and "scene" in o and "shape" in o:
+            raise ConfigError(f"{key}: declare either {{scene: NAME}} (a task.scene body) or a shape with its fields, "
+                              "not both (rmp writes 'scene' beside the geometry it resolves into policy.h5)")
+        if not (isinstance(o, Mapping) and "scene" in o):
             out[name] = o
             continue
-        key = f"tree.obstacles.{name}"
         if set(o) != {"scene"}:
             raise ConfigError(f"{key}: an obstacle taken from the scene has the one field 'scene' (its geometry is the "
                               f"scene object's); got {sorted(o)}")

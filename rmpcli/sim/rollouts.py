@@ -97,9 +97,10 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
     all_poses = np.asarray(pol_art.data["object_poses"])
     poses = np.stack([all_poses[i] if i >= 0 else pol_art.data["default_object_pose"] for i in idx])
     obstacles = policy.spec.get("obstacles", {})
-    # clearances are recorded to the tree's own obstacle bodies; one taken from the scene (a fixture such
-    # as the cabinet) is checked for contact as every scene body is
+    # clearances are recorded to every body of role obstacle: the tree's own and the scene's; a tree
+    # obstacle taken from the scene (a fixture such as the cabinet) is checked for contact as every scene body is
     recorded = [n for n, o in obstacles.items() if o.get("scene") is None]
+    recorded += [o.name for o in task_objects if o.role == "obstacle" and o.name not in recorded]  # scene obstacles
     events = parse_events(sc, poses, np.where(idx >= 0, durations[np.maximum(idx, 0)], durations.mean()), obstacles)
     objects = task_objects + obstacle_objects(obstacles)
     cps = [s for s in facts["goal_shift"] if s in model.point_names[: model.n_control_points]]

@@ -95,6 +95,25 @@ def drawer_base(tmp_path_factory) -> Path:
     return run
 
 
+def test_a_scene_body_avoided_as_a_tree_obstacle_records_its_clearance(drawer_base: Path, tmp_path: Path):
+    """A scene sphere of role obstacle, avoided through {scene: ball}: one body in the world (not two), its
+    clearance recorded (a scene body of role obstacle used to stop the rollout with a ValueError)."""
+    run = tmp_path / "ball"
+    shutil.copytree(drawer_base, run)
+    ball = ["+task.scene.ball={shape:sphere,role:obstacle,frame:base,position:[0.3,-0.6,0.6],radius:0.05}",
+            "+tree.obstacles.ball={scene:ball}", "+tree.leaves.avoid_ball={type:collision,obstacle:ball}"]
+    for stage in ("build-tree", "simulate"):
+        res = rmp(stage, "task=drawer_closing", "profile=smoke", "simulate.max_starts=1", *ball, "--run-dir", str(run),
+                  "--force", "-q")
+        assert res.returncode == 0, res.stderr[-2000:]
+    policy = read_artifact(run / "05_build_tree/policy.h5", "policy")
+    assert policy.attrs["spec"]["obstacles"]["ball"] == {"shape": "sphere", "center": [0.3, -0.6, 0.6], "radius": 0.05,
+                                                         "frame": "base", "scene": "ball"}
+    ro = read_artifact(run / "06_simulate/rollouts.h5", "rollouts")
+    assert ro.attrs["obstacles"] == ["ball"] and list(ro.attrs["objects"]).count("ball") == 1
+    assert np.nanmin(ro.data["clearance"]) > 0.05  # m: well clear of the hand's path, and recorded
+
+
 def test_perturbed_starts_are_seeded_and_within_limits(drawer_base: Path, tmp_path: Path):
     src = drawer_base
     starts = []

@@ -246,6 +246,8 @@ def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys
     (["+tree.obstacles.c={scene:cabinet,radius:0.1}"], "tree.obstacles.c: an obstacle taken from the scene has the one "
                                                        "field 'scene'"),
     (["scenario=drawer_obstacle", "+tree.obstacles.pole.frame=drawer"], "tree.obstacles.pole.frame='drawer'; use base"),
+    (["+tree.obstacles.x={shape:sphere,center:[0.5,0.4,0.3],radius:0.05,scene:cabinet}"],
+     "tree.obstacles.x: declare either {scene: NAME} (a task.scene body) or a shape with its fields, not both"),
 ])
 def test_rules_across_sections_fail_before_any_stage(overrides: list[str], needle: str, tmp_path: Path, capsys,
                                                      monkeypatch):

@@ -95,3 +95,10 @@ def test_a_deleted_key_reaches_every_job_and_a_misspelt_one_fails_before_any(tmp
     lines = [ln for ln in bad.stderr.splitlines() if ln.strip()]
     assert bad.returncode == 2 and lines == ["error: ~task.sceen: no such key to delete (check its spelling)"]
     assert not (tmp_path / "bad").exists()
+    # a misspelt key inside the YAML's tree: the first job's config is composed once, before any job
+    bad = rmp("run", "-m", "task=drawer_closing", "~tree.leaves.avoid_cabnet", "seed=0,1", "--sweep-dir",
+              str(tmp_path / "bad2"), cwd=tmp_path)
+    lines = [ln for ln in bad.stderr.splitlines() if ln.strip()]
+    assert bad.returncode == 2 and lines == ["error: ~tree.leaves.avoid_cabnet: no such key to delete (check its "
+                                             "spelling)"]
+    assert not (tmp_path / "bad2").exists()
