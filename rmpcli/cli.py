@@ -84,13 +84,13 @@ def _searchpath(config_dir: Path | None) -> list[str]:
 def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None = None,
             config_dir: Path | None = None):
     """Compose the config; with ``--cfg job`` print it and exit (no work, nothing written)."""
-    from rmpcli.config.compose import compose, to_yaml
+    from rmpcli.config.compose import compose, quoted, to_yaml
 
     if cfg_ is not None and cfg_ != "job":
         raise RmpError(f"--cfg {cfg_} is not supported; use --cfg job (the composed config of this command)")
     ov = [*_searchpath(config_dir), *(overrides or [])]
     if run_dir is not None:
-        ov.append(f"run_dir={run_dir}")
+        ov.append(f"run_dir={quoted(run_dir)}")
     cfg = compose(ov)
     if cfg_ is not None:
         typer.echo(to_yaml(cfg), nl=False)

@@ -71,7 +71,7 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
     import hydra
     from hydra.core.global_hydra import GlobalHydra
 
-    from rmpcli.config.compose import DELETE, DELETED_KEY, compose, deletion_defaults, split_deletions
+    from rmpcli.config.compose import DELETE, DELETED_KEY, compose, deletion_defaults, quoted, split_deletions
     from rmpcli.errors import RmpError
 
     deleted, args = split_deletions(list(overrides))
@@ -84,7 +84,7 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
         args.append(f"+{DELETED_KEY}=[{','.join(deleted)}]")
     if sweep_dir is None:
         sweep_dir = Path("multirun") / datetime.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
-    args.append(f"hydra.sweep.dir={sweep_dir}")
+    args.append(f"hydra.sweep.dir={quoted(sweep_dir)}")
     args += ["hydra.job.chdir=false", "hydra.job_logging.handlers.file.filename=${hydra.runtime.output_dir}/run.log",
              f"+hydra.job_logging.handlers.console.level={console_level}",
              # parallel jobs interleave their lines: each console line starts with its job's number

@@ -128,6 +128,12 @@ def _variant(overrides: list[str], raw: Any, compose_with: Any) -> str:
 DELETED_KEY = "rmp_deleted"
 
 
+def quoted(value: object) -> str:
+    """``value`` as a quoted Hydra override value: a folder with spaces, parentheses, commas, brackets or
+    ``=`` (``outputs/run (v2)``) would otherwise be read as override grammar."""
+    return "'" + str(value).replace("'", "\\'") + "'"
+
+
 def split_deletions(overrides: list[str]) -> tuple[list[str], list[str]]:
     """(keys of the ``~key`` overrides, the other overrides)."""
     deleted = [ov[1:].strip() for ov in overrides if ov.startswith("~") and "=" not in ov]

@@ -172,3 +172,12 @@ def test_a_key_inside_a_free_form_section_is_deleted_and_a_misspelt_one_is_refus
     for bad in ("~tree.leaves.avoid_cabnet", "~tree.nothing.here", "~task.sceen"):
         with pytest.raises(ConfigError, match="no such key to delete"):
             compose(["task=drawer_closing", bad])
+
+
+@pytest.mark.parametrize("folder", ["/tmp/my run (v2)", "/tmp/a,b=c [x]", "/tmp/it's {here}"])
+def test_a_run_folder_with_grammar_characters_is_taken_as_it_is(folder: str):
+    """--run-dir becomes a quoted override: parentheses, commas, brackets, '=' and quotes in a folder name used
+    to stop the command with Hydra's "mismatched input '('"."""
+    res = runner.invoke(app, ["preprocess", "task=lasa", "--run-dir", folder, "--cfg", "job"])
+    assert res.exit_code == 0, res.output
+    assert yaml.safe_load(res.output)["run_dir"] == folder
