@@ -78,7 +78,9 @@ def _searchpath(config_dir: Path | None) -> list[str]:
     d = Path(config_dir).expanduser().resolve()
     if not d.is_dir():
         raise RmpError(f"--config-dir {config_dir}: not a folder (give the folder that holds task/NAME.yaml)")
-    return [f"hydra.searchpath=[file://{d}]"]
+    from rmpcli.config.compose import quoted
+
+    return [f"hydra.searchpath=[{quoted(f'file://{d}')}]"]
 
 
 def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None = None,

@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 from rmpcli.bench.markdown import write_keeping_notes
-from rmpcli.config.compose import compose
+from rmpcli.config.compose import compose, quoted
 from rmpcli.stages.common import STAGE_FILES
 from rmpcli.stages.pipeline import run_all
 from rmpcli.stages.table import ORDER, run_stage
@@ -85,7 +85,7 @@ def _variant(task: str, variant: str) -> tuple[list[str], str]:
 def _run_variant(task: str, variant: str, root: Path, overrides: list[str]) -> tuple[dict, float]:
     extra, first = _variant(task, variant)
     run_dir = root / task / variant
-    cfg = compose([f"task={task}", f"run_dir={run_dir}", *extra, *overrides])
+    cfg = compose([f"task={task}", f"run_dir={quoted(run_dir)}", *extra, *overrides])
     t0 = time.perf_counter()
     if first == "preprocess":
         metrics = run_all(cfg, force=True, quiet=True)

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from rmpcli.bench.markdown import write_keeping_notes
-from rmpcli.config.compose import compose
+from rmpcli.config.compose import compose, quoted
 from rmpcli.demos.loaders import LASA_SHAPES, load_lasa
 from rmpcli.eval.curves import compare_paths
 from rmpcli.stages.pipeline import run_all
@@ -99,7 +99,7 @@ def _rmp_extra(cfg: Any, n: int) -> dict:
 
 
 def _rmp_row(shape: str, run_dir: str, overrides: list[str]) -> tuple[dict, Any]:
-    cfg = compose([f"task.shape={shape}", f"run_dir={run_dir}", *overrides])
+    cfg = compose([f"task.shape={shape}", f"run_dir={quoted(run_dir)}", *overrides])
     t0 = time.perf_counter()
     metrics = run_all(cfg, force=True, quiet=True)
     wall = time.perf_counter() - t0

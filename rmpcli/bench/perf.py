@@ -233,7 +233,7 @@ def pipeline_timings(run_dir: Path, n_batch: int = 1000, n_steps: int = 2000) ->
     ``run_dir``, the fit times per subtask from its artifacts, ``rmp simulate``'s wall time per
     simulated second, and a batched study: ``n_batch`` perturbed starts × ``n_steps`` steps of
     1 ms without PyBullet (learned leaves at 50 Hz)."""
-    from rmpcli.config.compose import compose
+    from rmpcli.config.compose import compose, quoted
     from rmpcli.io import read_artifact
     from rmpcli.policy import load_policy
     from rmpcli.sim.robot import RolloutSettings, rollout_robot
@@ -241,7 +241,7 @@ def pipeline_timings(run_dir: Path, n_batch: int = 1000, n_steps: int = 2000) ->
     from rmpcli.stages.common import stage_path
     from rmpcli.stages.table import ORDER, run_stage
 
-    cfg = compose(["task=drawer_closing", f"run_dir={run_dir}"])
+    cfg = compose(["task=drawer_closing", f"run_dir={quoted(run_dir)}"])
     times = {}
 
     t_all = time.perf_counter()

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from rmpcli.config.compose import compose
+from rmpcli.config.compose import compose, quoted
 from rmpcli.errors import RmpError
 from rmpcli.io import write_text_atomic
 from rmpcli.report import build_report
@@ -37,7 +37,7 @@ def run_smoke_bench(out: Path) -> dict:
     out = Path(out)
     rows, failed = [], []
     for name, (overrides, checks) in THRESHOLDS.items():
-        cfg = compose([*overrides, "profile=smoke", "simulate.max_starts=2", f"run_dir={out / name}"])
+        cfg = compose([*overrides, "profile=smoke", "simulate.max_starts=2", f"run_dir={quoted(out / name)}"])
         t0 = time.perf_counter()
         metrics = run_all(cfg, force=True, quiet=True)
         build_report(out / name)

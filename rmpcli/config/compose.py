@@ -160,10 +160,11 @@ def deletion_defaults(deleted: list[str]) -> dict[str, Any]:
         if not (isinstance(value, str) and value == absent):
             out[key] = value
             continue
-        parts = key.split(".")
-        parent = next((n for i in range(len(parts) - 1, 0, -1)
-                       if not isinstance(n := OmegaConf.select(defaults, ".".join(parts[:i]), default=absent), str)),
-                      None)
+        head = key.rsplit(".", 1)[0] if "." in key else ""
+        parent = OmegaConf.select(defaults, head, default=absent) if head else absent
+        while isinstance(parent, str) and "." in head:  # the nearest section the schema has
+            head = head.rsplit(".", 1)[0]
+            parent = OmegaConf.select(defaults, head, default=absent)
         if not (isinstance(parent, DictConfig) and OmegaConf.get_type(parent) is dict):
             raise ConfigError(f"~{key}: no such key to delete (check its spelling)")
         out[key] = DELETE
