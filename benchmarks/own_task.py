@@ -1,21 +1,27 @@
 """``task=franka_reach`` on demonstrations it was not tuned on: before / after its derived choices.
 
     python benchmarks/own_task.py [--standin-seeds 0 1 2 3 4] [--noisy-seeds 0 1 2] [--real-seeds 0 1 2]
-                                  [--out docs/benchmarks/own_task.md]
+                                  [--fit-seeds 0] [--variants "drawer's choices" "franka_reach defaults"]
+                                  [--jobs 1] [--out docs/benchmarks/own_task.md]
 
 Rows:
 
 - **stand-in S**: 10 synthetic 1 m reaches logged at ~250 Hz (``benchmarks/reach_standin.py --seed S``;
-  generated, not recorded: see that file), fitted with seed 0;
+  generated, not recorded: see that file), fitted with every ``--fit-seeds`` seed (default 0);
 - **noisy stand-in S**: the same with 0.5 mrad of white encoder noise and 1 mrad of tremor per joint
-  (``--noise 5e-4 --tremor 1e-3``);
+  (``--noise 5e-4 --tremor 1e-3``); each stand-in set fitted with every ``--fit-seeds`` seed;
 - **drawer / door, seed S**: the shipped real recordings (``data/franka/drawer_closing``,
   ``data/franka/chewie_door_reaching``) through ``task=franka_reach`` (virtual object frame, no scene),
   fitted with seed S.
 
-Columns: the drawer task's choices (``tree=drawer select_nominal.nominal=per_subtask
-simulate.horizon_factor=3``: a nominal per leaf, no velocity cap, 3x horizon) against ``franka_reach``'s
-defaults (one shared nominal, ``conf/tree/reach.yaml`` with the joint velocity cap, 5x horizon). Each cell:
+Columns (``--variants``, any of): the drawer task's choices (``tree=drawer select_nominal.nominal=per_subtask
+simulate.horizon_factor=3 potential.sigma=0.01 metric.max_angle_deg=180``: a nominal per leaf, no velocity cap,
+3x horizon, σ = 1 cm, every point fitted); the drawer's fixed
+σ = 1 cm (``potential.sigma=0.01``) in place of ``franka_reach``'s σ from the path length; η = 1/σ
+(``potential.eta=auto``) in place of the drawer's 100 /m; every training point fitted
+(``metric.max_angle_deg=180``) in place of ``franka_reach``'s 90°; ``franka_reach``'s
+defaults (one shared nominal, ``conf/tree/reach.yaml`` with the joint velocity cap, 5x horizon, σ auto,
+points ≥ 90° from −∇Φ left out of the metric fit). Each cell:
 successes / rollouts, the stop reasons, mean DTW per point to the nearest demo (mm, mean of the three
 control points). Every run is a real ``rmp run`` (subprocess), into ``outputs/bench/own/``.
 """
@@ -27,11 +33,16 @@ import json
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = {
-    "drawer's choices": ["tree=drawer", "select_nominal.nominal=per_subtask", "simulate.horizon_factor=3"],
+    "drawer's choices": ["tree=drawer", "select_nominal.nominal=per_subtask", "simulate.horizon_factor=3",
+                         "potential.sigma=0.01", "metric.max_angle_deg=180"],
+    "fixed σ = 1 cm": ["potential.sigma=0.01"],
+    "η = 1/σ": ["potential.eta=auto"],
+    "every point fitted (180°)": ["metric.max_angle_deg=180"],
     "franka_reach defaults": [],
 }
 
@@ -49,15 +60,20 @@ def run_one(demos: Path, seed: int, variant: str, out: Path) -> dict:
     agg = m["aggregate"]
     reasons = dict(agg["stop_reasons"])
     dtw = [v["dtw_per_point"] for v in m["per_subtask"].values()]
+    from rmpcli.io import read_artifact
+
+    fit = read_artifact(out / "03_fit_potential/potential.h5", "potential").attrs["fit"]
     return {"n_success": agg["n_success"], "n": agg["n_rollouts"], "reasons": reasons,
-            "dtw_mm": 1e3 * sum(dtw) / len(dtw), "wall_s": wall}
+            "dtw_mm": 1e3 * sum(dtw) / len(dtw), "sigma_m": {s: f["sigma"] for s, f in fit.items()}, "wall_s": wall}
 
 
 def cell(r: dict) -> str:
     if "error" in r:
         return f"refused: {r['error']}"
     why = ", ".join(f"{k} {v}" for k, v in sorted(r["reasons"].items(), key=lambda kv: -kv[1]))
-    return f"{r['n_success']}/{r['n']} ({why}), {r['dtw_mm']:.1f} mm"
+    sig = sorted(r["sigma_m"].values())
+    sig_txt = f"{100 * sig[0]:.2f}" + (f"-{100 * sig[-1]:.2f}" if sig[-1] - sig[0] >= 5e-5 else "")
+    return f"{r['n_success']}/{r['n']} ({why}), {r['dtw_mm']:.1f} mm, σ {sig_txt} cm"
 
 
 def main() -> None:
@@ -65,6 +81,10 @@ def main() -> None:
     ap.add_argument("--standin-seeds", type=int, nargs="*", default=[0, 1, 2, 3, 4])
     ap.add_argument("--noisy-seeds", type=int, nargs="*", default=[0, 1, 2])
     ap.add_argument("--real-seeds", type=int, nargs="*", default=[0, 1, 2])
+    ap.add_argument("--fit-seeds", type=int, nargs="*", default=[0], help="seeds each stand-in set is fitted with")
+    ap.add_argument("--variants", nargs="+", default=["drawer's choices", "franka_reach defaults"],
+                    choices=list(VARIANTS))
+    ap.add_argument("--jobs", type=int, default=1, help="runs at once (each is one process on one thread)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs/benchmarks/own_task.md")
     a = ap.parse_args()
     base = ROOT / "outputs/bench/own"
@@ -73,33 +93,45 @@ def main() -> None:
         demos = base / f"standin_{s}/demos"
         subprocess.run([sys.executable, str(ROOT / "benchmarks/reach_standin.py"), str(demos), "--seed", str(s)],
                        check=True, capture_output=True)
-        cases.append((f"stand-in {s} (synthetic, 10 demos)", demos, 0, f"standin_{s}"))
+        for f in a.fit_seeds:
+            cases.append((f"stand-in {s} (synthetic, 10 demos), fit seed {f}", demos, f, f"standin_{s}_fit{f}"))
     for s in a.noisy_seeds:
         demos = base / f"noisy_{s}/demos"
         subprocess.run([sys.executable, str(ROOT / "benchmarks/reach_standin.py"), str(demos), "--seed", str(s),
                         "--noise", "5e-4", "--tremor", "1e-3"], check=True, capture_output=True)
-        cases.append((f"noisy stand-in {s} (synthetic, 10 demos)", demos, 0, f"noisy_{s}"))
+        for f in a.fit_seeds:
+            cases.append((f"noisy stand-in {s} (synthetic, 10 demos), fit seed {f}", demos, f, f"noisy_{s}_fit{f}"))
     for name, folder in (("drawer", "drawer_closing"), ("door", "chewie_door_reaching")):
         for s in a.real_seeds:
             cases.append((f"{name} (real, 6 demos), seed {s}", ROOT / "data/franka" / folder, s, f"{name}_{s}"))
+    variants = list(dict.fromkeys(a.variants))
+    folder = {"drawer's choices": "before", "fixed σ = 1 cm": "fixed_sigma", "η = 1/σ": "eta_auto",
+              "every point fitted (180°)": "angle_180", "franka_reach defaults": "after"}
+
+    def job(case: tuple, v: str) -> dict:
+        label, demos, seed, key = case
+        r = run_one(demos, seed, v, base / key / folder[v])
+        print(f"{label} | {v}: {cell(r)} ({r['wall_s']:.0f} s)", flush=True)
+        return r
+
+    with ThreadPoolExecutor(max(1, a.jobs)) as pool:
+        futures = {(c[3], v): pool.submit(job, c, v) for c in cases for v in variants}
+        results = {k: f.result() for k, f in futures.items()}
     rows, raw = [], {}
-    for label, demos, seed, key in cases:
-        got = {}
-        for v in VARIANTS:
-            got[v] = run_one(demos, seed, v, base / key / ("before" if v.startswith("drawer") else "after"))
-            print(f"{label} | {v}: {cell(got[v])} ({got[v]['wall_s']:.0f} s)", flush=True)
+    for label, _, _, key in cases:
+        got = {v: results[(key, v)] for v in variants}
         raw[key] = got
-        rows.append(f"| {label} | " + " | ".join(cell(got[v]) for v in VARIANTS) + " |")
+        rows.append(f"| {label} | " + " | ".join(cell(got[v]) for v in variants) + " |")
     cmd = "python benchmarks/own_task.py " + " ".join(sys.argv[1:])
     text = "\n".join([
         "# `task=franka_reach` on demonstrations it was not tuned on",
         "",
         f"Produced by `{cmd.strip()}` (see its docstring). Each cell: successes / rollouts (stop reasons),",
-        "mean DTW per point to the nearest demonstration over the three hand points. 'drawer's choices' =",
-        "`" + " ".join(VARIANTS["drawer's choices"]) + "`; 'franka_reach defaults' = no override.",
+        "mean DTW per point to the nearest demonstration over the three hand points. Overrides per column: "
+        + "; ".join(f"{v}: `{' '.join(VARIANTS[v]) or 'none'}`" for v in variants) + ".",
         "",
-        "| demonstrations | " + " | ".join(VARIANTS) + " |",
-        "|---|" + "---|" * len(VARIANTS),
+        "| demonstrations | " + " | ".join(variants) + " |",
+        "|---|" + "---|" * len(variants),
         *rows,
         "",
     ])

@@ -5,9 +5,9 @@
 # object frame virtual (identity rotation at the mean demonstrated end point of the gripper).
 # The static threshold is derived from each demonstration (auto), one nominal demonstration serves every
 # leaf (select_nominal.nominal=auto), the tree caps the joint velocities and pulls the null space toward the
-# demonstrated final posture (conf/tree/reach.yaml), and the horizon is 5x the demo's duration; σ, η and the
-# tolerances are the drawer task's (tuned to 0.6-0.75 m motions recorded at ~30 Hz) — check the summary
-# (docs/own-demos.md).
+# demonstrated final posture (conf/tree/reach.yaml), the horizon is 5x the demo's duration, and σ scales with
+# each leaf's demonstrated path length (potential.sigma: auto); η and the tolerances are the drawer task's
+# (tuned to 0.6-0.75 m motions recorded at ~30 Hz) — check the summary (docs/own-demos.md).
 defaults:
   - override /robot: panda
   - override /tree: reach   # the drawer tree + a joint velocity cap (conf/tree/reach.yaml)
@@ -22,8 +22,12 @@ task:
   scene: {}
   articulated: {}
 potential:
-  sigma: 0.01          # m
+  sigma: auto          # m: 0.0147 x each leaf's mean demonstrated path length (1 cm for the drawer's 0.68 m)
   eta: 100.0           # 1/m
+metric:
+  max_angle_deg: 90.0  # deg: points whose demonstrated direction is 90° or more from -grad Phi are not fitted
+                       # (no positive-definite metric can turn -grad Phi that far; fitting them drove the metric
+                       # toward singular and froze whole rollout sets: docs/own-demos.md)
 preprocess:
   static_threshold: auto    # rad, joint space: per demo, from its excursion (rmpcli/demos/preprocess.py)
   endpoint_tolerance: 0.05  # m, in the object frame

@@ -36,8 +36,9 @@ class TaskCfg:
 
 @dataclass
 class PotentialCfg:
-    sigma: float = 0.02  # task units: width of each Gaussian basis of the potential
-    eta: float = 100.0  # 1/task unit: sharpness of the soft-min over the bases (1/eta is a length)
+    sigma: Any = 0.02  # task units: width of each Gaussian basis; auto: sigma_per_length x the mean demo path length
+    sigma_per_length: float = 0.0147  # dimensionless, for sigma=auto: the drawer's 1 cm / its 0.68 m mean path
+    eta: Any = 100.0  # 1/task unit: sharpness of the soft-min over the bases (1/eta is a length); auto: 1/sigma
     ridge: float = 1e-6  # ridge on the QP weights (dimensionless)
     min_slope: float = 0.0  # dimensionless: least bias drop per path length / nominal length
     max_slope: float = float("inf")  # dimensionless: largest bias drop per path length / nominal length
@@ -235,8 +236,13 @@ def validate(cfg: Any) -> None:
     _need(nom in ("auto", "per_subtask") or (isinstance(nom, int) and not isinstance(nom, bool) and nom >= 0),
           "select_nominal.nominal", nom, "use auto, per_subtask or a demo index >= 0")
     pot = cfg.potential
-    _need(pot.sigma > 0, "potential.sigma", pot.sigma, "must be > 0 (task length unit)")
-    _need(pot.eta > 0, "potential.eta", pot.eta, "must be > 0 (1/length unit)")
+    sg = pot.sigma
+    _need(sg == "auto" or (isinstance(sg, (int, float)) and not isinstance(sg, bool) and sg > 0),
+          "potential.sigma", sg, "give a number > 0 (task length unit) or auto")
+    _need(pot.sigma_per_length > 0, "potential.sigma_per_length", pot.sigma_per_length, "must be > 0 (dimensionless)")
+    et = pot.eta
+    _need(et == "auto" or (isinstance(et, (int, float)) and not isinstance(et, bool) and et > 0),
+          "potential.eta", et, "give a number > 0 (1/length unit) or auto (1/sigma)")
     _need(pot.ridge >= 0, "potential.ridge", pot.ridge, "must be >= 0")
     _need(pot.max_slope > pot.min_slope, "potential.max_slope", pot.max_slope,
           f"must be > potential.min_slope={pot.min_slope} (use .inf for no bound)")

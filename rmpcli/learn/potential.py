@@ -26,6 +26,19 @@ import numpy as np
 from rmpcli.errors import FitError
 
 
+def resolve_sigma(sigma, per_length: float, path_lengths) -> tuple[float, dict]:
+    """The potential's σ (subtask unit) from ``potential.sigma``: a number as given, or ``"auto"`` =
+    ``per_length`` (dimensionless) × the mean of ``path_lengths`` (K,), the subtask's demos' path lengths
+    in its unit. Returns σ and what it was derived from (stored in the fit attrs)."""
+    if sigma != "auto":
+        return float(sigma), {"rule": "fixed"}
+    lengths = np.asarray(path_lengths, dtype=np.float64).reshape(-1)
+    mean = float(lengths.mean()) if lengths.size else 0.0
+    if not mean > 0:
+        raise FitError("potential.sigma=auto: the demonstrations have no path length; give potential.sigma a number")
+    return per_length * mean, {"rule": "auto", "per_length": float(per_length), "mean_path_length": mean}
+
+
 class Potential:
     """Φ and ∇Φ of one subtask (numpy float64 in and out), evaluated by
     :mod:`rmpcli.engine.potential`: ``centers`` (T, m), ``biases`` (T,), ``tilt`` (m,) (subtask units;

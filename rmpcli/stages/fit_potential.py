@@ -2,7 +2,8 @@
 
 Layout (kind ``potential``): ``subtasks/s/centers`` (T, m) nominal points (subtask unit, goal
 last, at the origin); ``subtasks/s/biases`` (T,) φ0 (unit); ``subtasks/s/tilt`` (m,) goal
-correction (dimensionless). attrs ``fit`` {s: {sigma, eta, ridge, grad_goal_norm, ...}},
+correction (dimensionless). attrs ``fit`` {s: {sigma, sigma_rule (fixed, or auto with per_length and
+mean_path_length), eta (1/unit; auto = 1/σ before escalation), ridge, grad_goal_norm, ...}},
 ``certificate`` {s: {check: {value, limit, passed}}}.
 """
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
-from rmpcli.learn.potential import Potential, fit_biases, spurious_minima
+from rmpcli.learn.potential import Potential, fit_biases, resolve_sigma, spurious_minima
 from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
 
 
@@ -51,15 +52,23 @@ def run(cfg: Any, force: bool = False) -> Path:
         u = split(sub["u"], sub["offsets"])[idx]
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) or 1.0
         starts = np.concatenate(split(sub["x"], sub["offsets"]))[:: max(1, len(sub["x"]) // 200)]
+        sigma0, sigma_rule = resolve_sigma(pc.sigma, pc.sigma_per_length, sub["path_length"])
+        if sigma_rule["rule"] == "auto":
+            u_ = demos.attrs["units"]
+            log.info("fit-potential[%s]: sigma=auto: %g x the demos' mean path length %.4g %s = %.4g %s", s,
+                     pc.sigma_per_length, sigma_rule["mean_path_length"], u_, sigma0, u_)
+        eta = 1.0 / sigma0 if pc.eta == "auto" else float(pc.eta)  # auto: 1/σ before any escalation
+        if pc.eta == "auto":
+            log.info("fit-potential[%s]: eta=auto: 1/sigma = %.4g per %s", s, eta, demos.attrs["units"])
         tried = []
         t_sub = time.perf_counter()
         t_search = 0.0
         for factor in fc.sigma_escalation:  # the configured σ first, larger ones only if it fails
-            sigma = float(pc.sigma) * float(factor)
-            fit = fit_biases(x, u, sigma=sigma, eta=pc.eta, ridge=pc.ridge, solver=fc.solver.upper(),
+            sigma = sigma0 * float(factor)
+            fit = fit_biases(x, u, sigma=sigma, eta=eta, ridge=pc.ridge, solver=fc.solver.upper(),
                              goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight,
                              min_slope=pc.min_slope, max_slope=pc.max_slope)
-            pot = Potential(x, fit.biases, sigma, pc.eta, fit.tilt)
+            pot = Potential(x, fit.biases, sigma, eta, fit.tilt)
             step = sigma / 2
             t0 = time.perf_counter()
             stuck = spurious_minima(pot, starts, step=step, n_iter=int(3 * length / step) + 50,
@@ -81,8 +90,8 @@ def run(cfg: Any, force: bool = False) -> Path:
                 "try another potential.sigma / potential.eta"
             )
         info = {k: v for k, v in asdict(fit).items() if k not in ("biases", "tilt")}
-        fits[s] = {"sigma": sigma, "sigma_tried": tried, "eta": pc.eta, "ridge": pc.ridge, "min_slope": pc.min_slope,
-                   "max_slope": pc.max_slope, "nominal": idx, **info}
+        fits[s] = {"sigma": sigma, "sigma_rule": sigma_rule, "sigma_tried": tried, "eta": eta, "ridge": pc.ridge,
+                   "min_slope": pc.min_slope, "max_slope": pc.max_slope, "nominal": idx, **info}
         certs[s] = cert
         data["subtasks"][s] = {"centers": x, "biases": fit.biases, "tilt": fit.tilt}
         fits[s]["stage_time_s"] = time.perf_counter() - t_sub

@@ -139,6 +139,44 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
     return lines
 
 
+def _derived_lines(cfg: Any) -> list[str]:
+    """What this run derived from its demonstrations (the settings left at ``auto``, and the horizon),
+    read back from the artifacts that store them; empty when nothing was derived."""
+    import numpy as np
+
+    from rmpcli.io import read_artifact
+
+    rows = []
+    demos = read_artifact(stage_path(cfg, "preprocess"), "demos")
+    u = str(demos.attrs["units"])
+    if cfg.preprocess.static_threshold == "auto":
+        th = np.asarray(demos.data["static_threshold"])
+        rows.append(("static threshold at the start / end (`preprocess.static_threshold=auto`), range over the demos",
+                     f"{th[:, 0].min():.3g}-{th[:, 0].max():.3g} / {th[:, 1].min():.3g}-{th[:, 1].max():.3g} "
+                     f"{'rad' if cfg.robot.name == 'panda' else u}"))
+    fits = read_artifact(stage_path(cfg, "fit_potential"), "potential").attrs["fit"]
+    if cfg.potential.sigma == "auto":
+        rows.append((f"σ of each potential (`potential.sigma=auto`: {cfg.potential.sigma_per_length:g} × its demos' "
+                     "mean path length)", ", ".join(f"{k} {f['sigma']:.3g}" + (" (widened)" if f["sigma"] !=
+                                                    f["sigma_tried"][0]["sigma"] else "") for k, f in fits.items())
+                     + f" {u}"))
+    if cfg.potential.eta == "auto":
+        rows.append(("η of each potential (`potential.eta=auto`: 1/σ)",
+                     ", ".join(f"{k} {f['eta']:.3g}" for k, f in fits.items()) + f" per {u}"))
+    if cfg.robot.name == "panda":
+        pol = read_artifact(stage_path(cfg, "build_tree"), "policy").attrs
+        auto = [n for n, m in pol["learned"].items() if pol["spec"]["leaves"][n].get("speed") == "auto"]
+        if auto:
+            rows.append(("terminal speed of each learned leaf (`speed: auto`: mean path length / duration)",
+                         ", ".join(f"{n} {pol['learned'][n]['gain'] / pol['learned'][n]['damping']:.3g}"
+                                   for n in auto) + f" {u}/s"))
+    horizon = np.asarray(read_artifact(stage_path(cfg, "simulate"), "rollouts").data["horizon"])
+    rows.append((f"horizon (`simulate.horizon_factor={cfg.simulate.horizon_factor:g}` × each demo's duration)",
+                 f"{horizon.min():.3g}-{horizon.max():.3g} s"))
+    return ["| derived from the demonstrations | value |", "|---|---|",
+            *[f"| {k} | {v} |" for k, v in rows], ""]
+
+
 def _small(v: float, tol: float, unit: str) -> str:
     """A distance that should be tiny, with no float noise: below tol/1000 it reads "< tol/1000"."""
     floor = tol * 1e-3
@@ -171,6 +209,7 @@ def _summary(cfg: Any, metrics: dict, times: dict, kept: list[str] | None = None
             f"{_small(agg['max_final_distance'], metrics['converge_tolerance'], u)} |",
             "",
         ]
+    lines += _derived_lines(cfg)
     lines += ["| stage | output | time (s) |", "|---|---|---|"]
     kept = kept or []
     lines += [f"| {s.replace('_', '-')} | `{'/'.join(STAGE_FILES[s])}` | "

@@ -89,6 +89,25 @@ def test_a_folder_of_ros2_bags_runs_as_franka_reach(tmp_path: Path, shipped):
     demos = read_artifact(run / "01_preprocess/demos.h5", "demos").data["joints"]
     ends = [demos["q"][e - 1] for e in demos["offsets"][1:]]
     assert np.allclose(policy.attrs["spec"]["leaves"]["posture"]["target"], np.mean(ends, axis=0), atol=1e-12)
+    # sigma=auto: each leaf's sigma is 0.0147 x its demos' mean path length, from the preprocessed points
+    fit = read_artifact(run / "03_fit_potential/potential.h5", "potential").attrs["fit"]
+    subs = read_artifact(run / "01_preprocess/demos.h5", "demos").data["subtasks"]
+    built = {m["subtask"]: m["sigma"] for m in policy.attrs["learned"].values()}
+    assert set(built) == set(fit)
+    for s, f in fit.items():
+        x, off = subs[s]["x"], subs[s]["offsets"]
+        mean_len = np.mean([np.linalg.norm(np.diff(x[a:b], axis=0), axis=1).sum()
+                            for a, b in zip(off[:-1], off[1:], strict=True)])
+        # the first sigma tried is the derived one (fit_potential.sigma_escalation may widen it after)
+        assert f["sigma_rule"]["rule"] == "auto"
+        assert f["sigma_tried"][0]["sigma"] == pytest.approx(0.0147 * mean_len, rel=1e-9)
+        assert built[s] == pytest.approx(f["sigma"], rel=1e-12)
+    assert "sigma=auto: 0.0147 x the demos' mean path length" in (run / "rmp.log").read_text()
+    # and the run's summary lists what was derived, read back from the artifacts
+    summary = (run / "07_evaluate/summary.md").read_text()
+    row = next(ln for ln in summary.splitlines() if ln.startswith("| σ of each potential"))
+    assert f"gripper {fit['gripper']['sigma']:.3g}" in row and row.endswith(" m |")
+    assert "| static threshold at the start / end" in summary and "| horizon (" in summary
 
 
 def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_path: Path):
@@ -114,8 +133,8 @@ def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_
 def test_franka_reach_on_fast_one_metre_reaches_needs_its_shared_nominal_and_velocity_cap(tmp_path: Path):
     """10 synthetic 1 m reaches logged at ~250 Hz (benchmarks/reach_standin.py, seed 1; two groups, with
     and without a via point over an obstacle). With the drawer's choices (a nominal per leaf, no
-    velocity cap, 3x horizon) no rollout succeeded: the hand rolled 80-85° and stalled 0.1-0.2 m
-    short. franka_reach's defaults: every rollout succeeds."""
+    velocity cap, 3x horizon, sigma 1 cm, every point in the metric fit) no rollout succeeded: the hand
+    rolled 80-85° and stalled 0.1-0.2 m short. franka_reach's defaults: every rollout succeeds."""
     import subprocess
     import sys
 
@@ -123,7 +142,8 @@ def test_franka_reach_on_fast_one_metre_reaches_needs_its_shared_nominal_and_vel
     subprocess.run([sys.executable, str(ROOT / "benchmarks/reach_standin.py"), str(demos), "--seed", "1"],
                    check=True, capture_output=True)
     old = rmp("run", "task=franka_reach", f"task.demos={demos}", "tree=drawer", "select_nominal.nominal=per_subtask",
-              "simulate.horizon_factor=3", "--no-report", "--run-dir", str(tmp_path / "old"), "-q")
+              "simulate.horizon_factor=3", "potential.sigma=0.01", "metric.max_angle_deg=180", "--no-report",
+              "--run-dir", str(tmp_path / "old"), "-q")
     assert old.returncode == 0, old.stderr[-2000:]
     new = rmp("run", "task=franka_reach", f"task.demos={demos}", "--no-report", "--run-dir", str(tmp_path / "new"),
               "-q")

@@ -215,6 +215,7 @@ def test_learned_leaf_without_its_artifact(tmp_path: Path, capsys, monkeypatch):
     ("metric.warp.slope=1.2", ["metric.warp.slope=1.2", "an invertible warp needs < 1"]),
     ("metric.warp.type=residual", ["metric.warp.type='residual'", "robot=panda"]),  # the default task is LASA
     ("~task.sceen", ["~task.sceen: no such key"]),
+    ("potential.sigma=wide", ["potential.sigma='wide'", "or auto"]),
 ])
 def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys, monkeypatch):
     msg = run_cli(["run", override, "--run-dir", str(tmp_path / "r")], capsys, monkeypatch)

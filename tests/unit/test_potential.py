@@ -5,7 +5,7 @@ import pytest
 from scipy.special import logsumexp, softmax
 
 from rmpcli.errors import FitError
-from rmpcli.learn.potential import Potential, _affine_at, fit_biases
+from rmpcli.learn.potential import Potential, _affine_at, fit_biases, resolve_sigma
 
 
 def _arc(n=80, radius=10.0):
@@ -135,3 +135,15 @@ def test_bad_parameters_raise_fit_error():
         fit_biases(x, u, sigma=1.0, eta=2.0, ridge=0.0, goal_constraint="nope")
     with pytest.raises(FitError, match="sigma"):
         Potential(x, np.zeros(len(x)), -1.0, 1.0)
+
+
+def test_sigma_auto_scales_with_the_mean_path_length_and_a_number_is_kept():
+    # the quarter circle's length is pi/2 x radius; two demos of it at two sizes
+    lengths = [np.linalg.norm(np.diff(_arc(radius=r)[0], axis=0), axis=1).sum() for r in (10.0, 20.0)]
+    assert lengths[0] == pytest.approx(5 * np.pi, rel=1e-3) and lengths[1] == pytest.approx(10 * np.pi, rel=1e-3)
+    sigma, rule = resolve_sigma("auto", 0.02, lengths)
+    assert sigma == pytest.approx(0.02 * 7.5 * np.pi, rel=1e-3)
+    assert rule == {"rule": "auto", "per_length": 0.02, "mean_path_length": pytest.approx(7.5 * np.pi, rel=1e-3)}
+    assert resolve_sigma(0.5, 0.02, lengths) == (0.5, {"rule": "fixed"})
+    with pytest.raises(FitError, match="potential.sigma=auto"):
+        resolve_sigma("auto", 0.02, [0.0, 0.0])
