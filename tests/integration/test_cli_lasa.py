@@ -118,6 +118,24 @@ def test_single_stages_rerun_with_force_reproduce_the_arrays(smoke_run: Path, tm
     assert before == after
 
 
+def test_sigma_and_eta_auto_follow_the_demos_path_length(smoke_run: Path, tmp_path: Path):
+    """potential.sigma=auto is sigma_per_length x the mean path length of the demos (computed here from
+    the preprocessed points), potential.eta=auto is 1/sigma; both stored in the fit attrs."""
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    res = rmp("fit-potential", "profile=smoke", "potential.sigma=auto", "potential.eta=auto",
+              "potential.sigma_per_length=0.02", "--run-dir", str(run), "--force", "-q")
+    assert res.returncode == 0, res.stderr
+    sub = read_artifact(run / STAGE_FILES[0], "demos").data["subtasks"]["x"]
+    x, off = sub["x"], sub["offsets"]
+    mean_len = np.mean([np.linalg.norm(np.diff(x[a:b], axis=0), axis=1).sum()
+                        for a, b in zip(off[:-1], off[1:], strict=True)])
+    fit = read_artifact(run / STAGE_FILES[2], "potential").attrs["fit"]["x"]
+    assert fit["sigma_rule"] == {"rule": "auto", "per_length": 0.02, "mean_path_length": pytest.approx(mean_len)}
+    assert fit["sigma_tried"][0]["sigma"] == pytest.approx(0.02 * mean_len, rel=1e-9)
+    assert fit["eta"] == pytest.approx(1.0 / fit["sigma_tried"][0]["sigma"], rel=1e-12)
+
+
 def test_missing_input_artifact_names_the_producing_stage(tmp_path: Path):
     msg = _user_error(rmp("fit-potential", "--run-dir", str(tmp_path / "empty")))
     assert "demos.h5" in msg and "rmp preprocess" in msg
