@@ -1,6 +1,7 @@
 """``task=franka_reach`` on demonstrations it was not tuned on: before / after its derived choices.
 
     python benchmarks/own_task.py [--standin-seeds 0 1 2 3 4] [--noisy-seeds 0 1 2] [--real-seeds 0 1 2]
+                                  [--short-seeds] [--short-scale 0.4]
                                   [--fit-seeds 0] [--variants "drawer's choices" "franka_reach defaults"]
                                   [--jobs 1] [--out docs/benchmarks/own_task.md]
 
@@ -10,6 +11,8 @@ Rows:
   generated, not recorded: see that file), fitted with every ``--fit-seeds`` seed (default 0);
 - **noisy stand-in S**: the same with 0.5 mrad of white encoder noise and 1 mrad of tremor per joint
   (``--noise 5e-4 --tremor 1e-3``); each stand-in set fitted with every ``--fit-seeds`` seed;
+- **short stand-in S**: the stand-in shrunk about its goal (``--scale``, default 0.4: ~0.4 m reaches in the
+  same 2.5-4.5 s), fitted with every ``--fit-seeds`` seed (``--short-seeds``, none by default);
 - **drawer / door, seed S**: the shipped real recordings (``data/franka/drawer_closing``,
   ``data/franka/chewie_door_reaching``) through ``task=franka_reach`` (virtual object frame, no scene),
   fitted with seed S.
@@ -30,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import subprocess
 import sys
 import time
@@ -81,6 +85,8 @@ def main() -> None:
     ap.add_argument("--standin-seeds", type=int, nargs="*", default=[0, 1, 2, 3, 4])
     ap.add_argument("--noisy-seeds", type=int, nargs="*", default=[0, 1, 2])
     ap.add_argument("--real-seeds", type=int, nargs="*", default=[0, 1, 2])
+    ap.add_argument("--short-seeds", type=int, nargs="*", default=[], help="stand-in sets shrunk to --short-scale")
+    ap.add_argument("--short-scale", type=float, default=0.4, help="reach_standin.py --scale of the short sets")
     ap.add_argument("--fit-seeds", type=int, nargs="*", default=[0], help="seeds each stand-in set is fitted with")
     ap.add_argument("--variants", nargs="+", default=["drawer's choices", "franka_reach defaults"],
                     choices=list(VARIANTS))
@@ -101,6 +107,13 @@ def main() -> None:
                         "--noise", "5e-4", "--tremor", "1e-3"], check=True, capture_output=True)
         for f in a.fit_seeds:
             cases.append((f"noisy stand-in {s} (synthetic, 10 demos), fit seed {f}", demos, f, f"noisy_{s}_fit{f}"))
+    for s in a.short_seeds:
+        demos = base / f"short_{s}/demos"
+        subprocess.run([sys.executable, str(ROOT / "benchmarks/reach_standin.py"), str(demos), "--seed", str(s),
+                        "--scale", str(a.short_scale)], check=True, capture_output=True)
+        for f in a.fit_seeds:
+            cases.append((f"short stand-in {s} (synthetic, 10 demos, x{a.short_scale:g}), fit seed {f}", demos, f,
+                          f"short_{s}_fit{f}"))
     for name, folder in (("drawer", "drawer_closing"), ("door", "chewie_door_reaching")):
         for s in a.real_seeds:
             cases.append((f"{name} (real, 6 demos), seed {s}", ROOT / "data/franka" / folder, s, f"{name}_{s}"))
@@ -122,7 +135,7 @@ def main() -> None:
         got = {v: results[(key, v)] for v in variants}
         raw[key] = got
         rows.append(f"| {label} | " + " | ".join(cell(got[v]) for v in variants) + " |")
-    cmd = "python benchmarks/own_task.py " + " ".join(sys.argv[1:])
+    cmd = "python benchmarks/own_task.py " + shlex.join(sys.argv[1:])
     text = "\n".join([
         "# `task=franka_reach` on demonstrations it was not tuned on",
         "",

@@ -20,6 +20,7 @@ settings of ``task=franka_reach`` can be checked on something other than the two
 Usage::
 
     python benchmarks/reach_standin.py OUT_FOLDER [--n 10] [--seed 0] [--rate 250] [--tremor 3e-4] [--noise 2e-5]
+                                       [--scale 1.0]
 
 writes ``OUT_FOLDER/demo_00.csv ...`` (columns ``t,q1..q7,finger1,finger2``; no ``record_on``).
 """
@@ -55,17 +56,20 @@ def lowpass_noise(rng: np.random.Generator, n: int, dim: int, std: float, alpha:
 
 
 def one_demo(p, robot: int, rng: np.random.Generator, group: str, rate: float, tremor_std: float = 3e-4,
-             noise_std: float = 2e-5) -> tuple[np.ndarray, np.ndarray]:
-    """Stamps (T,) s and joints (T, 7) rad of one demonstration."""
+             noise_std: float = 2e-5, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps (T,) s and joints (T, 7) rad of one demonstration; ``scale`` shrinks the reach about the
+    goal (start region, bow and via point; durations unchanged)."""
     start = START + rng.uniform(-0.06, 0.06, 3)
+    if scale != 1.0:  # (scale 1 leaves the sets of earlier measurements bit for bit as they were)
+        start = GOAL + scale * (start - GOAL)
     goal = GOAL + rng.uniform(-0.004, 0.004, 3)
     mid = 0.5 * (start + goal)
     side = np.cross(goal - start, [0.0, 0.0, 1.0])
     side /= np.linalg.norm(side)
     if group == "over":
-        via = mid + np.array([0.0, 0.0, 0.25 + rng.uniform(-0.03, 0.03)]) + side * rng.uniform(-0.03, 0.03)
+        via = mid + scale * (np.array([0.0, 0.0, 0.25 + rng.uniform(-0.03, 0.03)]) + side * rng.uniform(-0.03, 0.03))
     else:
-        via = mid + side * rng.uniform(-0.08, 0.08) + np.array([0.0, 0.0, rng.uniform(-0.03, 0.03)])
+        via = mid + scale * (side * rng.uniform(-0.08, 0.08) + np.array([0.0, 0.0, rng.uniform(-0.03, 0.03)]))
     t_move = rng.uniform(2.5, 4.5)
     t_pre, t_post = rng.uniform(2.0, 5.0), rng.uniform(1.5, 4.0)
     total = t_pre + t_move + t_post
@@ -113,7 +117,10 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=250.0)
     ap.add_argument("--tremor", type=float, default=3e-4, help="rad, std of the hand tremor (0.3x of it when static)")
     ap.add_argument("--noise", type=float, default=2e-5, help="rad, std of the white encoder noise")
+    ap.add_argument("--scale", type=float, default=1.0, help="shrink the reach about the goal (0.4: ~0.4 m reaches)")
     a = ap.parse_args()
+    if not 0 < a.scale <= 1:
+        ap.error(f"--scale {a.scale}: give a number in (0, 1] (longer reaches leave the Panda's workspace)")
     import pybullet as p
     import pybullet_data
 
@@ -124,7 +131,7 @@ def main() -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     for i in range(a.n):
         group = "direct" if i % 2 == 0 else "over"
-        t, q = one_demo(p, robot, rng, group, a.rate, a.tremor, a.noise)
+        t, q = one_demo(p, robot, rng, group, a.rate, a.tremor, a.noise, a.scale)
         fingers = np.full((t.size, 2), 0.04)
         table = np.column_stack([t, q, fingers])
         header = "t,q1,q2,q3,q4,q5,q6,q7,finger1,finger2"
