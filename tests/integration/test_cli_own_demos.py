@@ -33,7 +33,7 @@ def test_new_task_with_another_csv_dialect_runs_through_config_dir(tmp_path: Pat
     assert f"rmp run --config-dir {tmp_path / 'conf'} task=my_push" in res.stdout
     text = (tmp_path / "conf/task/my_push.yaml").read_text()
     assert "  - /task/franka_reach" in text and f"demos: {demos}" in text  # extends the generic task
-    assert "#   sigma: 0.01 " in text and "#   horizon_factor: 5 " in text  # its values, for reference
+    assert "#   sigma: auto " in text and "#   horizon_factor: 5 " in text  # its values, for reference
     job = rmp("run", "--config-dir", str(tmp_path / "conf"), "task=my_push", "--cfg", "job", cwd=tmp_path)
     assert job.returncode == 0 and "name: my_push" in job.stdout and "name: reach" in job.stdout, job.stderr
     res = rmp("run", "--config-dir", str(tmp_path / "conf"), "task=my_push", *SMOKE, "-q", cwd=tmp_path)
@@ -114,7 +114,10 @@ def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_
     """The door recordings creep for ~1 s before moving: with a fixed 1 mrad static threshold the
     potential fitted on them has spurious minima and build-tree refuses it; the derived threshold
     (auto, franka_reach's default) cuts the creep, and the leaves pass their certificate."""
-    args = ["run", "task=franka_reach", "task.demos=data/franka/chewie_door_reaching", *SMOKE, "--no-report", "-q"]
+    # sigma pinned to the 1 cm this was found with: franka_reach's sigma=auto widens to 2.8 cm on the
+    # creeping demos (their path is longer), and the escalation to 5.5 cm then passes (docs/own-demos.md)
+    args = ["run", "task=franka_reach", "task.demos=data/franka/chewie_door_reaching", "potential.sigma=0.01", *SMOKE,
+            "--no-report", "-q"]
     fixed = rmp(*args, "preprocess.static_threshold=0.001", "--run-dir", str(tmp_path / "fixed"), cwd=ROOT)
     assert fixed.returncode == 2 and "failed its stability certificate (spurious_minima=" in fixed.stderr
     auto = rmp(*args, "--run-dir", str(tmp_path / "auto"), cwd=ROOT)
