@@ -136,8 +136,9 @@ def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_
 def test_franka_reach_on_fast_one_metre_reaches_needs_its_shared_nominal_and_velocity_cap(tmp_path: Path):
     """10 synthetic 1 m reaches logged at ~250 Hz (benchmarks/reach_standin.py, seed 1; two groups, with
     and without a via point over an obstacle). With the drawer's choices (a nominal per leaf, no
-    velocity cap, 3x horizon, sigma 1 cm, every point in the metric fit) no rollout succeeded: the hand
-    rolled 80-85° and stalled 0.1-0.2 m short. franka_reach's defaults: every rollout succeeds."""
+    velocity cap, 3x horizon, sigma 1 cm, every point in the metric fit) no rollout succeeded on one
+    machine (the hand rolled 80-85° and stalled 0.1-0.2 m short) and 5 of 10 on another, where 5 stopped
+    at a joint velocity limit. franka_reach's defaults: 9 or 10 of 10, none past a velocity limit."""
     import subprocess
     import sys
 
@@ -153,8 +154,9 @@ def test_franka_reach_on_fast_one_metre_reaches_needs_its_shared_nominal_and_vel
     assert new.returncode == 0, new.stderr[-2000:]
     got = {k: json.loads((tmp_path / k / "07_evaluate/metrics.json").read_text())["aggregate"] for k in ("old", "new")}
     assert got["old"]["n_rollouts"] == got["new"]["n_rollouts"] == 10
-    assert got["old"]["n_success"] <= 2
-    assert got["new"]["n_success"] >= 9
+    assert got["new"]["n_success"] >= 9 and got["new"]["stop_reasons"].get("velocity", 0) == 0
+    assert got["old"]["n_success"] < got["new"]["n_success"]
+    assert got["old"]["stop_reasons"].get("velocity", 0) >= 1  # no cap: a joint ran past its velocity limit
 
 
 @pytest.mark.slow
