@@ -3,7 +3,7 @@
     python benchmarks/own_task.py [--standin-seeds 0 1 2 3 4] [--noisy-seeds 0 1 2] [--real-seeds 0 1 2]
                                   [--short-seeds] [--short-scale 0.4]
                                   [--fit-seeds 0] [--variants "drawer's choices" "franka_reach defaults"]
-                                  [--jobs 1] [--out docs/benchmarks/own_task.md]
+                                  [--jobs 1] [--out outputs/bench/own/own_task.md]
 
 Rows:
 
@@ -75,8 +75,8 @@ def cell(r: dict) -> str:
     if "error" in r:
         return f"refused: {r['error']}"
     why = ", ".join(f"{k} {v}" for k, v in sorted(r["reasons"].items(), key=lambda kv: -kv[1]))
-    sig = sorted(r["sigma_m"].values())
-    sig_txt = f"{100 * sig[0]:.2f}" + (f"-{100 * sig[-1]:.2f}" if sig[-1] - sig[0] >= 5e-5 else "")
+    lo, hi = (f"{100 * v:.2f}" for v in (min(r["sigma_m"].values()), max(r["sigma_m"].values())))
+    sig_txt = lo if lo == hi else f"{lo}-{hi}"
     return f"{r['n_success']}/{r['n']} ({why}), {r['dtw_mm']:.1f} mm, σ {sig_txt} cm"
 
 
@@ -91,7 +91,8 @@ def main() -> None:
     ap.add_argument("--variants", nargs="+", default=["drawer's choices", "franka_reach defaults"],
                     choices=list(VARIANTS))
     ap.add_argument("--jobs", type=int, default=1, help="runs at once (each is one process on one thread)")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs/benchmarks/own_task.md")
+    ap.add_argument("--out", type=Path, default=ROOT / "outputs/bench/own/own_task.md",
+                    help="the report (the tables in docs/benchmarks/own_task*.md were written with --out there)")
     a = ap.parse_args()
     base = ROOT / "outputs/bench/own"
     cases = []

@@ -140,8 +140,8 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
 
 
 def _derived_lines(cfg: Any) -> list[str]:
-    """What this run derived from its demonstrations (the settings left at ``auto``, and the horizon),
-    read back from the artifacts that store them; empty when nothing was derived."""
+    """What this run derived from its demonstrations (the settings left at ``auto``, and the horizon,
+    always: a multiple of each demo's duration), read back from the artifacts that store them."""
     import numpy as np
 
     from rmpcli.io import read_artifact
@@ -157,11 +157,11 @@ def _derived_lines(cfg: Any) -> list[str]:
     fits = read_artifact(stage_path(cfg, "fit_potential"), "potential").attrs["fit"]
     if cfg.potential.sigma == "auto":
         rows.append((f"σ of each potential (`potential.sigma=auto`: {cfg.potential.sigma_per_length:g} × its demos' "
-                     "mean path length)", ", ".join(f"{k} {f['sigma']:.3g}" + (" (widened)" if f["sigma"] !=
-                                                    f["sigma_tried"][0]["sigma"] else "") for k, f in fits.items())
-                     + f" {u}"))
+                     "mean path length)", ", ".join(f"{k} {f['sigma']:.3g}" + (" (widened)" if not np.isclose(
+                         f["sigma"], f["sigma_rule"]["per_length"] * f["sigma_rule"]["mean_path_length"],
+                         rtol=1e-9) else "") for k, f in fits.items()) + f" {u}"))
     if cfg.potential.eta == "auto":
-        rows.append(("η of each potential (`potential.eta=auto`: 1/σ)",
+        rows.append(("η of each potential (`potential.eta=auto`: 1/σ before any widening)",
                      ", ".join(f"{k} {f['eta']:.3g}" for k, f in fits.items()) + f" per {u}"))
     if cfg.robot.name == "panda":
         pol = read_artifact(stage_path(cfg, "build_tree"), "policy").attrs

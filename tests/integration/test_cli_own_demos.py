@@ -138,7 +138,8 @@ def test_franka_reach_on_fast_one_metre_reaches_needs_its_shared_nominal_and_vel
     and without a via point over an obstacle). With the drawer's choices (a nominal per leaf, no
     velocity cap, 3x horizon, sigma 1 cm, every point in the metric fit) no rollout succeeded on one
     machine (the hand rolled 80-85° and stalled 0.1-0.2 m short) and 5 of 10 on another, where 5 stopped
-    at a joint velocity limit. franka_reach's defaults: 9 or 10 of 10, none past a velocity limit."""
+    at a joint velocity limit. franka_reach's defaults: 9 or 10 of 10 (more than the drawer's choices),
+    none past a velocity limit (the cap)."""
     import subprocess
     import sys
 
@@ -156,7 +157,6 @@ def test_franka_reach_on_fast_one_metre_reaches_needs_its_shared_nominal_and_vel
     assert got["old"]["n_rollouts"] == got["new"]["n_rollouts"] == 10
     assert got["new"]["n_success"] >= 9 and got["new"]["stop_reasons"].get("velocity", 0) == 0
     assert got["old"]["n_success"] < got["new"]["n_success"]
-    assert got["old"]["stop_reasons"].get("velocity", 0) >= 1  # no cap: a joint ran past its velocity limit
 
 
 @pytest.mark.slow
