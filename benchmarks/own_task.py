@@ -41,19 +41,20 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: column -> (the run folder's name under each case, the overrides)
 VARIANTS = {
-    "drawer's choices": ["tree=drawer", "select_nominal.nominal=per_subtask", "simulate.horizon_factor=3",
-                         "potential.sigma=0.01", "metric.max_angle_deg=180"],
-    "fixed σ = 1 cm": ["potential.sigma=0.01"],
-    "η = 1/σ": ["potential.eta=auto"],
-    "every point fitted (180°)": ["metric.max_angle_deg=180"],
-    "franka_reach defaults": [],
+    "drawer's choices": ("before", ["tree=drawer", "select_nominal.nominal=per_subtask", "simulate.horizon_factor=3",
+                                    "potential.sigma=0.01", "metric.max_angle_deg=180"]),
+    "fixed σ = 1 cm": ("fixed_sigma", ["potential.sigma=0.01"]),
+    "η = 1/σ": ("eta_auto", ["potential.eta=auto"]),
+    "every point fitted (180°)": ("angle_180", ["metric.max_angle_deg=180"]),
+    "franka_reach defaults": ("after", []),
 }
 
 
 def run_one(demos: Path, seed: int, variant: str, out: Path) -> dict:
     t0 = time.perf_counter()
-    cmd = ["rmp", "run", "task=franka_reach", f"task.demos={demos}", f"seed={seed}", *VARIANTS[variant],
+    cmd = ["rmp", "run", "task=franka_reach", f"task.demos={demos}", f"seed={seed}", *VARIANTS[variant][1],
            "--no-report", "--force", "--run-dir", str(out), "-q"]
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     wall = time.perf_counter() - t0
@@ -119,12 +120,9 @@ def main() -> None:
         for s in a.real_seeds:
             cases.append((f"{name} (real, 6 demos), seed {s}", ROOT / "data/franka" / folder, s, f"{name}_{s}"))
     variants = list(dict.fromkeys(a.variants))
-    folder = {"drawer's choices": "before", "fixed σ = 1 cm": "fixed_sigma", "η = 1/σ": "eta_auto",
-              "every point fitted (180°)": "angle_180", "franka_reach defaults": "after"}
-
     def job(case: tuple, v: str) -> dict:
         label, demos, seed, key = case
-        r = run_one(demos, seed, v, base / key / folder[v])
+        r = run_one(demos, seed, v, base / key / VARIANTS[v][0])
         print(f"{label} | {v}: {cell(r)} ({r['wall_s']:.0f} s)", flush=True)
         return r
 
@@ -142,7 +140,7 @@ def main() -> None:
         "",
         f"Produced by `{cmd.strip()}` (see its docstring). Each cell: successes / rollouts (stop reasons),",
         "mean DTW per point to the nearest demonstration over the three hand points. Overrides per column: "
-        + "; ".join(f"{v}: `{' '.join(VARIANTS[v]) or 'none'}`" for v in variants) + ".",
+        + "; ".join(f"{v}: `{' '.join(VARIANTS[v][1]) or 'none'}`" for v in variants) + ".",
         "",
         "| demonstrations | " + " | ".join(variants) + " |",
         "|---|" + "---|" * len(variants),

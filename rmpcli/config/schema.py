@@ -209,6 +209,15 @@ def _need(cond: bool, key: str, value: Any, valid: str) -> None:
         raise ConfigError(f"{key}={value!r} is not valid; {valid}")
 
 
+def _auto_or_number(value: Any, *, zero_ok: bool) -> bool:
+    """``value`` is ``"auto"`` or a real number (not a bool) > 0, or >= 0 with ``zero_ok``."""
+    if value == "auto":
+        return True
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    return value >= 0 if zero_ok else value > 0
+
+
 def validate(cfg: Any) -> None:
     """Value and range checks on a schema-typed config (raises ConfigError, one line)."""
     t = cfg.task
@@ -227,22 +236,19 @@ def validate(cfg: Any) -> None:
     _need(p.smooth_window == 1 or 0 <= p.smooth_order < p.smooth_window, "preprocess.smooth_order",
           p.smooth_order, f"must be >= 0 and < smooth_window={p.smooth_window}")
     _need(p.n_points >= 3, "preprocess.n_points", p.n_points, "must be >= 3")
-    st = p.static_threshold
-    _need(st == "auto" or (isinstance(st, (int, float)) and not isinstance(st, bool) and st >= 0),
-          "preprocess.static_threshold", st, "give a number >= 0 (task units) or auto")
+    _need(_auto_or_number(p.static_threshold, zero_ok=True), "preprocess.static_threshold", p.static_threshold,
+          "give a number >= 0 (task units) or auto")
     _need(p.goal_shift in ("per_demo", "mean"), "preprocess.goal_shift", p.goal_shift, "use per_demo or mean")
     _need(p.min_demos >= 1, "preprocess.min_demos", p.min_demos, "must be >= 1")
     nom = cfg.select_nominal.nominal
     _need(nom in ("auto", "per_subtask") or (isinstance(nom, int) and not isinstance(nom, bool) and nom >= 0),
           "select_nominal.nominal", nom, "use auto, per_subtask or a demo index >= 0")
     pot = cfg.potential
-    sg = pot.sigma
-    _need(sg == "auto" or (isinstance(sg, (int, float)) and not isinstance(sg, bool) and sg > 0),
-          "potential.sigma", sg, "give a number > 0 (task length unit) or auto")
+    _need(_auto_or_number(pot.sigma, zero_ok=False), "potential.sigma", pot.sigma,
+          "give a number > 0 (task length unit) or auto")
     _need(pot.sigma_per_length > 0, "potential.sigma_per_length", pot.sigma_per_length, "must be > 0 (dimensionless)")
-    et = pot.eta
-    _need(et == "auto" or (isinstance(et, (int, float)) and not isinstance(et, bool) and et > 0),
-          "potential.eta", et, "give a number > 0 (1/length unit) or auto (1/sigma)")
+    _need(_auto_or_number(pot.eta, zero_ok=False), "potential.eta", pot.eta,
+          "give a number > 0 (1/length unit) or auto (1/sigma)")
     _need(pot.ridge >= 0, "potential.ridge", pot.ridge, "must be >= 0")
     _need(pot.max_slope > pot.min_slope, "potential.max_slope", pot.max_slope,
           f"must be > potential.min_slope={pot.min_slope} (use .inf for no bound)")

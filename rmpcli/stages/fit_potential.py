@@ -52,14 +52,16 @@ def run(cfg: Any, force: bool = False) -> Path:
         u = split(sub["u"], sub["offsets"])[idx]
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) or 1.0
         starts = np.concatenate(split(sub["x"], sub["offsets"]))[:: max(1, len(sub["x"]) // 200)]
+        unit = demos.attrs["units"]
         sigma0, sigma_rule = resolve_sigma(pc.sigma, pc.sigma_per_length, sub["path_length"])
         if sigma_rule["rule"] == "auto":
-            u_ = demos.attrs["units"]
             log.info("fit-potential[%s]: sigma=auto: %g x the demos' mean path length %.4g %s = %.4g %s", s,
-                     pc.sigma_per_length, sigma_rule["mean_path_length"], u_, sigma0, u_)
-        eta = 1.0 / sigma0 if pc.eta == "auto" else float(pc.eta)  # auto: 1/σ before any escalation
-        if pc.eta == "auto":
-            log.info("fit-potential[%s]: eta=auto: 1/sigma = %.4g per %s", s, eta, demos.attrs["units"])
+                     pc.sigma_per_length, sigma_rule["mean_path_length"], unit, sigma0, unit)
+        if pc.eta == "auto":  # 1/σ before any escalation
+            eta = 1.0 / sigma0
+            log.info("fit-potential[%s]: eta=auto: 1/sigma = %.4g per %s", s, eta, unit)
+        else:
+            eta = float(pc.eta)
         tried = []
         t_sub = time.perf_counter()
         t_search = 0.0
