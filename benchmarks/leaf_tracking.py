@@ -5,7 +5,7 @@
 RUN_DIR: robot run folders with every stage done (default: the ``nominal`` runs of
 ``rmp bench franka``, outputs/bench/franka/<task>/nominal). For every learned leaf of a run:
 
-- **leaf alone**: the leaf's own policy (METHOD.md eq. 1, the learned potential, metric,
+- **leaf alone**: the leaf's own policy (docs/method.md eq. 1, the learned potential, metric,
   gain and damping) integrated in its subtask space (point robot, semi-implicit Euler,
   2 ms steps, 3x the longest demo's duration) from each demo's start. The start is taken
   (a) where the demo really started, in the object frame, relative to the leaf's goal,

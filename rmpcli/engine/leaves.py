@@ -1,6 +1,6 @@
 """Leaf RMPs in natural form (f, M), one leaf-space state at a time, and their energies.
 
-Every leaf is a geometric dynamical system in the stable form (1) of METHOD.md, generalised to
+Every leaf is a geometric dynamical system in the stable form (1) of docs/method.md, generalised to
 a metric G(y, ẏ) that may depend on the velocity:
 
     M = G + Ξ_G,  Ξ_G = ½ Σ_i ẏ_i ∂G_{:,i}/∂ẏ,

@@ -1,4 +1,4 @@
-"""The learned Riemannian metric M(y) = L(y) L(y)ᵀ (METHOD.md §3) and its curvature term ξ_M.
+"""The learned Riemannian metric M(y) = L(y) L(y)ᵀ (docs/method.md §3) and its curvature term ξ_M.
 
 Network (the one :class:`rmpcli.learn.metric.CholeskyMetric` trains): y -> z = clamp((y − shift)
 /scale, ±clamp) -> [Linear -> ReLU]* -> Linear -> m + m(m−1)/2 outputs o; L's diagonal is

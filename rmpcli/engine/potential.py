@@ -1,4 +1,4 @@
-"""The warped-demonstration potential Φ (METHOD.md §3) and its gradient, one point at a time.
+"""The warped-demonstration potential Φ (docs/method.md §3) and its gradient, one point at a time.
 
 One subtask space of dimension m; T nominal points:
 

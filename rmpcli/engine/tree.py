@@ -4,7 +4,7 @@ The kernels take a compiled tree packed as a :class:`~rmpcli.engine.program.Prog
 ``arrays``; leaves grouped by type, a boolean ``enable`` (n_leaves,) selecting which are summed).
 
 Pullback of a leaf on task map y = ψ(q) with J = ∂ψ/∂q and J̇q̇: f_root += Jᵀ(f − M J̇q̇),
-M_root += Jᵀ M J (METHOD.md §2). Task maps: learned leaves and object-frame goal attractors see
+M_root += Jᵀ M J (docs/method.md §2). Task maps: learned leaves and object-frame goal attractors see
 their control point in the object frame shifted by ``goal_shift``, y = Rᵀ(x − t) − shift (R, t
 the object pose T_base_object; J = RᵀJ_x, J̇q̇ = RᵀJ̇_xq̇: the pose is constant within a call);
 a learned leaf with a residual warp

@@ -13,7 +13,7 @@ curvature term of the pullback are closed-form:
 ψ is a diffeomorphism of R^m whenever the spectral norm of ∇δ stays below 1 everywhere (then ψ is
 injective — ‖ψ(a) − ψ(b)‖ ≥ (1 − Lip δ)‖a − b‖ — and, δ being bounded, onto), and its inverse is the
 fixed point of z ↦ y − δ(z) (:func:`inverse`). The leaf's RMP is evaluated at (ψ(y), J_ψẏ) and
-pulled back through J_ψ = I + ∇δ like any task map (METHOD.md §2): ψ changes where the leaf's
+pulled back through J_ψ = I + ∇δ like any task map (docs/method.md §2): ψ changes where the leaf's
 potential and metric are read, not its stability (a pullback through a diffeomorphism is again
 a stable RMP, with the energy ½(J_ψẏ)ᵀM(J_ψẏ) + kΦ(ψ(y))). The fit is in :mod:`rmpcli.learn.warp`.
 """

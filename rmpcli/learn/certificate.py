@@ -1,7 +1,7 @@
 """Stability certificate of a learned leaf: the energy of system (1) must not increase.
 
 For the learned leaf a = -M⁻¹(k∇Φ + ξ_M) - γ ẋ the energy E(x, ẋ) = ½ ẋᵀM(x)ẋ + kΦ(x)
-obeys, exactly, dE/dt = -γ ẋᵀMẋ ≤ 0 (METHOD.md §1). The check rolls the leaf out from
+obeys, exactly, dE/dt = -γ ẋᵀMẋ ≤ 0 (docs/method.md §1). The check rolls the leaf out from
 sampled starts and, at every recorded state, measures dE/dt along the flow by central finite
 differences of E, (E(x + hẋ, ẋ + ha) − E(x − hẋ, ẋ − ha))/2h — an answer independent of the
 analytic ξ_M and ∇Φ the dynamics use (E needs only Φ and L). Any inconsistency between Φ, M, ξ_M

@@ -1,4 +1,4 @@
-"""The learned Riemannian metric M(x) = L(x) L(x)ᵀ (METHOD.md §3, paper Fig. 2) and its fit.
+"""The learned Riemannian metric M(x) = L(x) L(x)ᵀ (docs/method.md §3, paper Fig. 2) and its fit.
 
 Shapes: ``x`` (B, m) subtask coordinates (units of the subtask, m or mm); ``L`` (B, m, m)
 lower triangular with diagonal |·| + ε > 0, so M is positive definite everywhere;

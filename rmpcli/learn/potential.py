@@ -1,4 +1,4 @@
-"""The warped-demonstration potential of Rana et al. (2019), METHOD.md §3, and its bias QP.
+"""The warped-demonstration potential of Rana et al. (2019), docs/method.md §3, and its bias QP.
 
 Notation (one subtask space of dimension m; batch B; T nominal points). The evaluation lives in
 :mod:`rmpcli.engine.potential` (the one implementation); this module holds the fit.

@@ -23,7 +23,7 @@ def _random_potential(rng, m=3, t=30):
 
 
 def _direct_value(pot, x):
-    """Φ(x) straight from METHOD.md §3 with numpy/scipy (every centre, no window)."""
+    """Φ(x) straight from docs/method.md §3 with numpy/scipy (every centre, no window)."""
     d = x[:, None, :] - pot.centers[None]
     r = np.linalg.norm(d, axis=-1)
     w = softmax(-(r**2) / (2 * pot.sigma**2), axis=1)
