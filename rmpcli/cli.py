@@ -11,12 +11,33 @@ import sys
 from pathlib import Path
 
 import typer
-from typer.core import TyperCommand
+from typer.core import TyperCommand, TyperGroup
 
 from rmpcli.errors import RmpError
 from rmpcli.stages.table import STAGES
 
+
+def _flags_take_no_value(params) -> None:
+    """Typer shows a flag (``--help``, ``--force``) as ``<bool>``, as if it took a value: show none."""
+    for p in params:
+        if getattr(p, "is_flag", False) and p.metavar is None:
+            p.metavar = ""
+
+
+class Group(TyperGroup):
+    def format_help(self, ctx, formatter):
+        _flags_take_no_value(self.get_params(ctx))
+        super().format_help(ctx, formatter)
+
+
+class Command(TyperCommand):
+    def format_help(self, ctx, formatter):
+        _flags_take_no_value(self.get_params(ctx))
+        super().format_help(ctx, formatter)
+
+
 app = typer.Typer(
+    cls=Group,
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -38,14 +59,11 @@ CFG = typer.Option(None, "--cfg", metavar="job", help="print the composed config
                    "without doing any work")
 
 
-class StageCommand(TyperCommand):
+class StageCommand(Command):
     """A command whose ``--help`` ends with the config keys it reads: their defaults (the default
     task's) and units, generated from the schema (:mod:`rmpcli.stages.keys`)."""
 
     def format_help(self, ctx, formatter):
-        for p in self.get_params(ctx):  # flags take no value: show no type
-            if getattr(p, "is_flag", False) and p.metavar is None:
-                p.metavar = ""
         super().format_help(ctx, formatter)
         from rich.console import Console
         from rich.markup import escape
@@ -145,7 +163,9 @@ for _s in STAGES:  # one command per stage of the stage table, in its order; bui
 
 
 @app.command(cls=StageCommand)
-def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
+def run(overrides: list[str] | None = OVERRIDES,
+        force: bool = typer.Option(False, "--force", metavar="", help="remake every stage, stale or not (without "
+                                   "it: only the stages whose inputs or config changed)"),
         run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET,
         multirun: bool = typer.Option(False, "--multirun", "-m", help="Hydra multirun: sweep comma lists "
                                       "(seed=0,1 metric=default,identity); hydra/launcher=joblib runs jobs in "
@@ -176,7 +196,7 @@ def run(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
         typer.echo(f"report: {index}")
 
 
-@app.command()
+@app.command(cls=Command)
 def report(run_dir: Path = typer.Argument(..., help="a run folder (every stage done), or with --sweep a sweep folder"),
            sweep: bool = typer.Option(False, "--sweep", help="RUN_DIR is a multirun's sweep folder: one comparison "
                                       "table over its jobs (mean ± std over seeds per variant)"),
@@ -194,19 +214,23 @@ def report(run_dir: Path = typer.Argument(..., help="a run folder (every stage d
         typer.echo("\n".join(ln for ln in md if ln.startswith("|") or ln.startswith("Sweep folder")))
         typer.echo(str(out_html))
         return
+    if (run_dir / "multirun.yaml").is_file():
+        raise RmpError(f"{run_dir} is a sweep folder (it holds multirun.yaml): use rmp report --sweep {run_dir}")
     from rmpcli.report import build_report
 
     typer.echo(str(build_report(run_dir, out, snapshots=snapshots)))
 
 
-@app.command("new-task")
+@app.command("new-task", cls=Command)
 def new_task(name: str = typer.Argument(..., help="the task's name (task=NAME)"),
-             demos: Path = typer.Option(..., "--demos", metavar="FOLDER", help="a folder of demonstration CSVs "
-                                        "(joint recordings t,q1..q7 or point paths t,x,y[,z]; data/README.md)"),
+             demos: Path = typer.Option(..., "--demos", metavar="PATH", help="your demonstrations: a folder of "
+                                        "CSVs (joint recordings t,q1..q7 or point paths t,x,y[,z]), a ROS 2 bag, a "
+                                        "robomimic .hdf5 or a LeRobot folder (data/README.md, docs/own-demos.md)"),
              config_dir: Path = typer.Option(Path("rmp_conf"), "--config-dir", metavar="DIR",
                                              help="your config folder: the task goes to DIR/task/NAME.yaml"),
              units: str = typer.Option("m", "--units", help="point paths: their length unit, m or mm"),
-             force: bool = FORCE) -> None:
+             force: bool = typer.Option(False, "--force", metavar="", help="overwrite DIR/task/NAME.yaml if it "
+                                        "exists")) -> None:
     """Write a task config for your own demonstrations and print how to run it."""
     from rmpcli.config.new_task import write_task
 
@@ -214,7 +238,7 @@ def new_task(name: str = typer.Argument(..., help="the task's name (task=NAME)")
     typer.echo(f"wrote {out}\nrun it:  rmp run --config-dir {config_dir} task={name}")
 
 
-@app.command()
+@app.command(cls=Command)
 def shapes() -> None:
     """List the LASA shapes (task.shape=...)."""
     from rmpcli.demos.loaders import LASA_SHAPES
@@ -222,7 +246,7 @@ def shapes() -> None:
     typer.echo("\n".join(LASA_SHAPES))
 
 
-@app.command()
+@app.command(cls=Command)
 def bench(
     suite: str = typer.Argument("lasa", help="lasa: all 26 LASA shapes with the GMR and DMP baselines; "
                                 "franka: the drawer and door experiments and ablations on the simulated Panda; "

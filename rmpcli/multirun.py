@@ -71,15 +71,16 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
     import hydra
     from hydra.core.global_hydra import GlobalHydra
 
-    from rmpcli.config.compose import DELETE, DELETED_KEY, compose, deletion_defaults, quoted, split_deletions
+    from rmpcli.config.compose import DELETED_KEY, compose, deletion_defaults, override_key, quoted, split_deletions
     from rmpcli.errors import RmpError
 
     deleted, args = split_deletions(list(overrides))
     if deleted:
-        # a key the schema lacks fails before any job; so does a key inside tree / task.scene that the first
-        # job's config does not hold (composed once, with the first value of every sweep)
-        if any(isinstance(v, str) and v == DELETE for v in deletion_defaults(deleted).values()):
-            compose([*_first_job(args), *(f"~{k}" for k in deleted)])
+        deletion_defaults(deleted)  # a key the schema lacks fails here, before any job
+    # the first job's config, composed once (the first value of every sweep): a misspelt key, a value of the
+    # wrong type or out of range fails here in one line, not in Hydra's launcher after the sweep folder exists
+    compose([*(a for a in _first_job(args) if not override_key(a).startswith("hydra")), *(f"~{k}" for k in deleted)])
+    if deleted:
         # Hydra cannot delete a schema field: the jobs reset these keys (config.compose.reset_deleted)
         args.append(f"+{DELETED_KEY}=[{','.join(deleted)}]")
     if sweep_dir is None:

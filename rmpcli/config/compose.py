@@ -19,7 +19,11 @@ def _one_line(exc: Exception) -> str:
     """Hydra/OmegaConf errors span several lines: keep the informative ones on one line."""
     skip = ("full_key:", "object_type=", "reference_type=", "Set the environment variable",
             "To append to your config", "Config search path", "provider=")
-    lines = [ln.strip() for ln in str(exc).strip().splitlines()]
+    text = str(exc).strip()
+    cause = exc.__cause__
+    if cause is not None and text.startswith("Error merging override"):  # the reason is in the cause
+        text = str(cause).strip()
+    lines = [ln.strip() for ln in text.splitlines()]
     key = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("full_key:")), None)
     kept = [ln for ln in lines if ln and not ln.startswith(skip)]
     text = "; ".join(kept) or type(exc).__name__
@@ -78,7 +82,7 @@ def compose(overrides: list[str] | None = None) -> Any:
         OmegaConf.set_struct(raw, True)
         reset_deleted(raw, deleted)
         raw.variant = raw.get("variant") or variant  # variant=NAME on the command line wins
-        if raw.variant and not any(_key(ov) == "run_dir" for ov in overrides):  # a chosen folder is kept
+        if raw.variant and not any(override_key(ov) == "run_dir" for ov in overrides):  # a chosen folder is kept
             raw.run_dir = f"{raw.run_dir}/{raw.variant}"
         OmegaConf.resolve(raw)
         cfg = OmegaConf.merge(OmegaConf.structured(RootCfg), raw)
@@ -96,7 +100,7 @@ def compose(overrides: list[str] | None = None) -> Any:
 VARIANT_GROUPS = ("scenario", "tree", "metric", "potential", "profile")
 
 
-def _key(override: str) -> str:
+def override_key(override: str) -> str:
     return override.split("=", 1)[0].lstrip("+~").removeprefix("override ").strip()
 
 
@@ -105,20 +109,20 @@ def _variant(overrides: list[str], raw: Any, compose_with: Any) -> str:
     with a choice other than the task's own default, as ``group-choice`` joined by ``+`` in that
     order (``scenario-door_moved``, ``tree-drawer_gripper+profile-smoke``); "" for the task's
     nominal run. The defaults come from composing the same command line without those groups."""
-    chosen = [g for g in VARIANT_GROUPS if any(_key(ov) == g for ov in overrides)]
+    chosen = [g for g in VARIANT_GROUPS if any(override_key(ov) == g for ov in overrides)]
     if not chosen:
         return ""
     # the default choices need only the other group choices (task=..., robot=...) and where to find them
     # (hydra.searchpath: --config-dir): a value override such as tree.obstacles.pole.radius=0.05 may name
     # a key that only the chosen group's config has
-    base = compose_with([ov for ov in overrides if _key(ov) not in VARIANT_GROUPS
-                         and ("." not in _key(ov) or _key(ov).startswith("hydra."))])
+    base = compose_with([ov for ov in overrides if override_key(ov) not in VARIANT_GROUPS
+                         and ("." not in override_key(ov) or override_key(ov).startswith("hydra."))])
     now, was = raw.hydra.runtime.choices, base.hydra.runtime.choices
 
     def choice(g: str) -> str:  # a list of configs (scenario=[door_moved,dynamics]) has no single choice
         if now.get(g) is not None:
             return str(now.get(g))
-        value = next(ov.split("=", 1)[1] for ov in overrides if _key(ov) == g)
+        value = next(ov.split("=", 1)[1] for ov in overrides if override_key(ov) == g)
         return ",".join(v.strip() for v in value.strip("[]").split(","))
 
     return "+".join(f"{g}-{choice(g)}" for g in chosen if now.get(g) is None or now.get(g) != was.get(g))

@@ -26,7 +26,7 @@ class TaskCfg:
     rate_hz: float | None = None  # Hz, robomimic: the sampling rate when the file does not say
     state_joints: list[int] | None = None  # lerobot: the 7 entries of observation.state that are the joints
     units: str = "m"  # length unit of the demonstrations: m or mm
-    object_frame: str = "none"  # robot tasks: virtual | measured
+    object_frame: str = "none"  # robot tasks: virtual | measured (none: point tasks, no object frame)
     frame_point: str = "gripper"  # control point whose mean end point places a virtual frame
     control_points: list[str] | None = None  # subtasks of a robot task (null = all of the robot's)
     # PyBullet scene objects (rmpcli/sim/scene.py); task.scene=null (or ~task.scene) clears a task's scene
@@ -47,7 +47,7 @@ class PotentialCfg:
 @dataclass
 class MetricPathCfg:
     updates: int = 100  # Adam updates of the fine-tune
-    lr: float = 1e-3  # its learning rate
+    lr: float = 1e-3  # its Adam learning rate (dimensionless, on the network weights)
     window: float = 0.25  # arc length of each window / the mean demo length
     step: float = 0.015  # Euler step of the windows' rollouts / the mean demo length
     starts_per_demo: int = 12  # windows per demonstration, evenly spaced along it
@@ -68,7 +68,7 @@ class MetricCfg:
     type: str = "cholesky_mlp"  # cholesky_mlp | identity
     hidden: list[int] = field(default_factory=lambda: [128, 64])  # hidden layer widths of the MLP
     eps: float = 1e-3  # added to the metric's diagonal: M >= eps I (dimensionless)
-    lr: float = 5e-3  # Adam learning rate
+    lr: float = 5e-3  # Adam learning rate (dimensionless, on the network weights)
     weight_decay: float = 3e-5  # Adam weight decay
     n_updates: int = 1000  # optimizer steps
     loss: str = "direction"  # direction (eq. 8) | path (direction fit, then the path fine-tune: rmpcli/learn/path.py)
@@ -111,7 +111,7 @@ class SelectNominalCfg:
 class FitPotentialCfg:
     solver: str = "CLARABEL"  # cvxpy QP solver: CLARABEL (exact here) | OSQP (struggles) | SCS | ECOS | PIQP | PROXQP
     goal_constraint: str = "penalty"  # penalty | exact: grad Phi(goal) = 0 as a penalty or a constraint
-    goal_weight: float = 1e3  # weight of the goal penalty
+    goal_weight: float = 1e3  # dimensionless weight of the goal penalty (goal_constraint=penalty)
     sigma_escalation: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.0])  # x sigma tried in turn
     goal_tolerance_sigmas: float = 2.0  # sigmas: the only stationary point must lie this close to the goal
 
@@ -152,7 +152,7 @@ class SimulateCfg:
     gui: bool = False  # watch the first rollout in PyBullet's window (needs a display)
     # scripted events, e.g. [{type: move_object, at_fraction: 0.3, translate: [dx, dy, dz] m, rotate_deg: 10},
     # {type: add_obstacle, obstacle: NAME, at: 2.0 s}]
-    events: list[Any] = field(default_factory=list)  # scripted events (move_object, add_obstacle) at a time/fraction
+    events: list[Any] = field(default_factory=list)  # move_object (translate m, rotate_deg), add_obstacle; at (s)
     pybullet: bool = True  # robot rollouts: PyBullet scenes (contacts, clearance); false = kinematics only
     mode: str = "kinematic"  # robot: kinematic (q̈ integrated) | dynamics (torque control in PyBullet physics)
     kp: float = 900.0  # 1/s², dynamics: computed-torque joint PD stiffness per unit inertia (ω = 30 rad/s)
@@ -160,7 +160,7 @@ class SimulateCfg:
     delay_ticks: int = 0  # dynamics: torque applied this many control ticks late (0 or 1)
     encoder_noise: float = 0.0  # rad, dynamics: std of the seeded Gaussian noise on the measured q
     # e.g. [{at_fraction: 0.3 | random, force: 20 N, duration: 0.2 s, direction: random | [x, y, z]}]
-    pushes: list[Any] = field(default_factory=list)  # dynamics: external forces on the hand (sim/dynamics.py)
+    pushes: list[Any] = field(default_factory=list)  # dynamics: hand forces: force N, duration s, at s | at_fraction
     settle_time: float = 1.0  # s, dynamics: a converged rollout runs on this long (pushed objects come to rest)
     # desired: the policy runs on the desired state (open loop), the arm tracks it; integrated: on the measured
     # state, desired open loop (winds up in contact); anchored: desired one tick ahead of the measured (stalls on
@@ -227,6 +227,9 @@ def validate(cfg: Any) -> None:
     _need(t.format in FORMATS, "task.format", t.format, f"use {', '.join(FORMATS)}")
     _need(t.format in ("auto", "csv") or t.source == "franka", "task.format", t.format,
           "bags, robomimic and LeRobot files hold joint recordings: they need task.source=franka")
+    _need(t.units in ("m", "mm"), "task.units", t.units, "use m or mm (the length unit of the demonstrations)")
+    _need(t.source != "franka" or t.units == "m", "task.units", t.units,
+          "robot tasks (task.source=franka) are in m: joint recordings give hand positions in m")
     _need(t.split_gap > 0, "task.split_gap", t.split_gap, "must be > 0 (s)")
     _need(t.rate_hz is None or t.rate_hz > 0, "task.rate_hz", t.rate_hz, "null or > 0 (Hz)")
     p = cfg.preprocess
@@ -291,8 +294,8 @@ def validate(cfg: Any) -> None:
     _need(mp.starts_per_demo >= 1, "metric.path.starts_per_demo", mp.starts_per_demo, "must be >= 1")
     _need(mp.direction_weight >= 0, "metric.path.direction_weight", mp.direction_weight, "must be >= 0")
     _need(0 < m.max_angle_deg <= 180, "metric.max_angle_deg", m.max_angle_deg, "must be in (0, 180] degrees")
-    _need(cfg.fit_metric.threads >= 1, "fit_metric.threads", cfg.fit_metric.threads, "must be >= 1")
     _need(cfg.threads >= 1, "threads", cfg.threads, "must be >= 1 (threads of torch and BLAS)")
+    _need(cfg.fit_metric.threads >= 1, "fit_metric.threads", cfg.fit_metric.threads, "must be >= 1")
     _need(cfg.fit_metric.cert_starts >= 1, "fit_metric.cert_starts", cfg.fit_metric.cert_starts, "must be >= 1")
     _need(cfg.fit_metric.cert_dt > 0, "fit_metric.cert_dt", cfg.fit_metric.cert_dt, "must be > 0 (s)")
     _need(cfg.fit_metric.cert_steps >= 1, "fit_metric.cert_steps", cfg.fit_metric.cert_steps, "must be >= 1")

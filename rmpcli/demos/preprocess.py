@@ -98,17 +98,20 @@ def static_mask_bounds(x: np.ndarray, threshold: float, end_threshold: float | N
     return i0, i1
 
 
-def remove_static(t: np.ndarray, x: np.ndarray, threshold: float | str, name: str = "demo") -> tuple[
-    np.ndarray, np.ndarray, int, int
-]:
+def remove_static(t: np.ndarray, x: np.ndarray, threshold: float | str, name: str = "demo",
+                  unit: str = "task units") -> tuple[np.ndarray, np.ndarray, int, int]:
     """Cut the static segments at the start and end; returns ``t`` re-zeroed, ``x``, counts.
-    ``threshold``: a number (both ends) or ``"auto"`` (:func:`static_thresholds`)."""
+    ``threshold``: a number (both ends) or ``"auto"`` (:func:`static_thresholds`), in ``unit`` (the
+    unit of ``x``, named in the error)."""
     th0, th1 = static_thresholds(x, threshold)
     i0, i1 = static_mask_bounds(x, th0, th1)
     if i1 - i0 < 2:
+        reach = float(np.linalg.norm(x - x[0], axis=1).max()) if len(x) else 0.0
+        hint = "; if the file is in metres, set task.units=m" if unit == "mm" and reach < 5.0 else ""
         raise DemoError(
-            f"{name}: the demonstration never moves more than preprocess.static_threshold="
-            f"{threshold} from its first/last sample; lower the threshold or check the file"
+            f"{name}: under 2 samples are more than preprocess.static_threshold={threshold} {unit} from both its "
+            f"first and its last sample (it reaches {reach:.3g} {unit} from the first); lower the threshold or "
+            f"check the file{hint}"
         )
     return t[i0:i1] - t[i0], x[i0:i1], i0, len(x) - i1
 
@@ -162,12 +165,15 @@ def preprocess_one(
     smooth_window: int,
     smooth_order: int,
     n_points: int,
+    unit: str = "task units",
+    where: str | None = None,
 ) -> Processed:
     """Static removal -> Savitzky-Golay -> cubic resampling -> velocities -> directions.
 
-    The result is *not* shifted; see :func:`shift_to_origin`.
+    The result is *not* shifted; see :func:`shift_to_origin`. ``unit``: the unit of ``x``; ``where``:
+    the demo's file, named in errors (default ``name``).
     """
-    t1, x1, n0, n1 = remove_static(t, x, static_threshold, name)
+    t1, x1, n0, n1 = remove_static(t, x, static_threshold, where or name, unit)
     xs = smooth(x1, smooth_window, smooth_order, name)
     tr, xr = resample(t1, xs, n_points)
     v = velocities(tr, xr)

@@ -157,7 +157,8 @@ def point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
     p = cfg.preprocess
     procs = [
         preprocess_one(d.name, d.t, d.x, static_threshold=p.static_threshold, smooth_window=p.smooth_window,
-                       smooth_order=p.smooth_order, n_points=p.n_points)
+                       smooth_order=p.smooth_order, n_points=p.n_points, unit=str(cfg.task.units),
+                       where=str(d.source))
         for d in raw
     ]
     ths = [static_thresholds(d.x, p.static_threshold) for d in raw]
@@ -207,7 +208,7 @@ def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, d
     for d in raw:
         ths.append(static_thresholds(d.x, p.static_threshold))
         check_within_limits(d, lower, upper, " rad (the robot's joint limits, robot.lower / robot.upper)")
-        t1, q1, n0, n1 = remove_static(d.t, d.x, p.static_threshold, d.source)
+        t1, q1, n0, n1 = remove_static(d.t, d.x, p.static_threshold, d.source, "rad")
         qs = smooth(q1, p.smooth_window, p.smooth_order, d.source)
         tr, qr = resample(t1, qs, p.n_points)
         q_proc.append(qr)

@@ -30,10 +30,11 @@ def robot_starts(sc: Any, q_demo: np.ndarray, durations: np.ndarray, lower: np.n
         if q0.ndim != 2 or q0.shape[1] != q_demo.shape[1] or not np.isfinite(q0).all():
             raise ConfigError(f"simulate.start_q must be a list of rows of {q_demo.shape[1]} finite joint angles "
                               f"(rad); got shape {q0.shape}")
-        out = np.flatnonzero(((q0 < lower) | (q0 > upper)).any(1))
-        if out.size:
-            raise ConfigError(f"simulate.start_q[{out[0]}] = {q0[out[0]].round(4).tolist()} is outside the joint "
-                              f"limits [{lower.round(4).tolist()}, {upper.round(4).tolist()}] rad")
+        bad = np.argwhere((q0 < lower) | (q0 > upper))
+        if bad.size:
+            r, j = (int(v) for v in bad[0])
+            raise ConfigError(f"simulate.start_q[{r}]: q{j + 1} = {q0[r, j]:.4g} rad is outside its joint limits "
+                              f"[{lower[j]:.4g}, {upper[j]:.4g}] rad (robot.lower / robot.upper)")
         di = np.full(len(q0), -1)
     if sc.max_starts is not None:
         q0, di = q0[: int(sc.max_starts)], di[: int(sc.max_starts)]

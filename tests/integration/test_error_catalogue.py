@@ -208,7 +208,10 @@ def test_learned_leaf_without_its_artifact(tmp_path: Path, capsys, monkeypatch):
 
 @pytest.mark.parametrize("override,needles", [
     ("task.shpe=Angle", ["task.shpe"]),
-    ("metric.lr=fast", ["metric.lr", "fast"]),
+    ("metric.lr=fast", ["Value 'fast' of type 'str' could not be converted to Float (key: metric.lr)"]),
+    ("seed=abc", ["could not be converted to Integer (key: seed)"]),
+    ("task.units=cm", ["task.units='cm' is not valid; use m or mm"]),
+    ("threads=0", ["threads=0 is not valid"]),  # not fit_metric.threads, which the user did not type
     ("simulate.dt=-1", ["simulate.dt"]),
     ("metric.path.step=0.5", ["metric.path.step", "metric.path.window=0.25"]),
     ("metric.loss=l2", ["metric.loss='l2'", "metric.criterion=l2"]),
@@ -296,3 +299,37 @@ def test_build_tree_refuses_an_uncertified_leaf_unless_allowed(check: str, extra
     _ok(["build-tree", *common, "--allow-uncertified", "--run-dir", str(run), "-q"], monkeypatch)
     policy = read_artifact(run / "05_build_tree/policy.h5", "policy")
     assert policy.attrs["certificates"]["gripper"][f"metric_{check}"]["passed"] is False  # recorded as such
+
+
+def test_a_bad_override_in_a_sweep_is_refused_before_the_launcher(tmp_path: Path, capsys, monkeypatch):
+    """The first job's config is composed before Hydra's launcher: a misspelt key or a wrong type is one line,
+    exit 2, and no sweep folder (Hydra's own message was 7 lines, exit 1, and suggested +task.shpe)."""
+    sweep = tmp_path / "sweep"
+    for bad, needle in (("task.shpe=x", "unknown key 'task.shpe'"),
+                        ("metric.lr=fast", "could not be converted to Float (key: metric.lr)")):
+        msg = run_cli(["run", "-m", "seed=0,1", bad, "profile=smoke", "--sweep-dir", str(sweep)], capsys, monkeypatch)
+        assert needle in msg and "+task" not in msg, msg
+        assert not sweep.exists()
+
+
+@pytest.mark.parametrize("args,needles", [
+    (["task=drawer_closing", "task.units=mm"], ["task.units='mm'", "robot tasks", "in m"]),
+    (["task=drawer_closing", "simulate.starts=explicit", "simulate.start_q=[[0,-0.3,0,-2.2,0,2.0,9]]"],
+     ["simulate.start_q[0]: q7 = 9 rad is outside its joint limits [-2.897, 2.897] rad"]),
+    # the shipped gripper paths are in m; the default point task (LASA) is in mm
+    (["task.source=point", f"task.demos={REPO / 'data/examples/drawer_gripper_paths'}", "task.name=mine"],
+     ["drawer_gripper_paths/demo_00.csv", "static_threshold=0.5 mm", "it reaches 0.588 mm",
+      "if the file is in metres, set task.units=m"]),
+])
+def test_unit_and_start_errors_name_the_value(args: list[str], needles: list[str], tmp_path: Path, capsys,
+                                              monkeypatch):
+    msg = run_cli(["run", *args, "profile=smoke", "--run-dir", str(tmp_path / "r"), "-q"], capsys, monkeypatch)
+    for n in needles:
+        assert n in msg, msg
+    assert not (tmp_path / "r").exists()
+
+
+def test_report_on_a_sweep_folder_points_to_sweep(tmp_path: Path, capsys, monkeypatch):
+    (tmp_path / "multirun.yaml").write_text("hydra: {}\n")
+    msg = run_cli(["report", str(tmp_path)], capsys, monkeypatch)
+    assert f"rmp report --sweep {tmp_path}" in msg

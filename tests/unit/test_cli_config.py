@@ -84,7 +84,7 @@ def test_stage_help_lists_every_key_of_its_sections_with_default_and_unit(stage)
             assert f.name in docs, f"{key} has no comment (unit and meaning) in rmpcli/config/schema.py"
     rows = {k: (v, d) for k, v, d in stage_keys(stage, cfg)}
     if stage == "fit_metric":  # the default task's composed value, with the schema's comment
-        assert rows["metric.lr"] == ("0.005", "Adam learning rate")
+        assert rows["metric.lr"] == ("0.005", "Adam learning rate (dimensionless, on the network weights)")
     if stage == "simulate":
         assert rows["simulate.dt"][1].startswith("s,")
 
