@@ -21,6 +21,15 @@ from rmpcli.io import write_text_atomic
 
 METRICS = ("success_rate", "n_converged", "mean_dtw", "mean_dtw_per_point", "mean_frechet", "max_final_distance",
            "mean_final_distance", "min_joint_margin", "min_clearance", "mean_orientation_error_deg")
+#: each metric's unit; "length" is the task's length unit (metrics.json's ``units``)
+UNITS = {"success_rate": "fraction", "n_converged": "count", "mean_dtw": "length", "mean_dtw_per_point": "length",
+         "mean_frechet": "length", "max_final_distance": "length", "mean_final_distance": "length",
+         "min_joint_margin": "rad", "min_clearance": "m", "mean_orientation_error_deg": "deg"}
+
+
+def _label(metric: str, length_unit: str) -> str:
+    unit = UNITS.get(metric, "")
+    return f"{metric} ({length_unit if unit == 'length' else unit})" if unit else metric
 
 
 def collect(sweep: Path) -> Any:
@@ -37,8 +46,9 @@ def collect(sweep: Path) -> Any:
         overrides = [str(o) for o in (yaml.safe_load(ov_file.read_text()) or [])]
         seed = next((o.split("=", 1)[1] for o in overrides if o.startswith("seed=")), "0")
         variant = " ".join(o for o in overrides if not o.startswith("seed=")) or "(defaults)"
-        agg = json.loads(metrics_file.read_text())["aggregate"]
-        rows.append({"job": job.name, "variant": variant, "seed": seed,
+        metrics = json.loads(metrics_file.read_text())
+        agg = metrics["aggregate"]
+        rows.append({"job": job.name, "variant": variant, "seed": seed, "units": metrics.get("units"),
                      **{k: agg.get(k) for k in METRICS if k in agg}})
     if not rows:
         raise ArtifactError(f"{sweep}: no finished jobs (folders with .hydra/overrides.yaml and "
@@ -71,7 +81,9 @@ def build_sweep_report(sweep: Path) -> Path:
     write_text_atomic(sweep / "sweep.csv", df.to_csv(index=False), force=True)
     write_text_atomic(sweep / "sweep_summary.csv", summ.to_csv(index=False), force=True)
     metric_cols = [c[:-5] for c in summ.columns if c.endswith("_mean")]
-    head = ["variant", "jobs"] + metric_cols
+    units = {u for u in df["units"] if u}
+    length_unit = units.pop() if len(units) == 1 else "task unit"
+    head = ["variant", "jobs"] + [_label(c, length_unit) for c in metric_cols]
     md = ["# Sweep comparison", "",
           f"Sweep folder: `{sweep}`; mean ± sample std (n − 1) over the jobs (seeds) of each variant.",
           "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -84,7 +96,7 @@ def build_sweep_report(sweep: Path) -> Path:
     ax.bar(range(len(summ)), summ[f"{key}_mean"], yerr=summ[f"{key}_std"], capsize=4, color="C0")
     ax.set_xticks(range(len(summ)))
     ax.set_xticklabels(summ["variant"], rotation=20, ha="right", fontsize=7)
-    ax.set_ylabel(key)
+    ax.set_ylabel(_label(key, length_unit))
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
     plt.close(fig)

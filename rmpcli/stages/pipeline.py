@@ -106,6 +106,8 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
         lines.append(f"| {s} | {v['mean_final_distance'] * mm:.2f} / {v['max_final_distance'] * mm:.2f} | "
                      f"{v['dtw_per_point'] * mm:.1f} | {v['frechet'] * mm:.1f} |")
     reasons = ", ".join(f"{k} {v}" for k, v in agg.get("stop_reasons", {}).items())
+    clearance = ("— (no obstacle bodies)" if agg.get("min_clearance") is None
+                 else opt(agg.get("min_clearance"), ".1f", mm, " mm"))
     lines += [
         "",
         "| outcome | value |",
@@ -115,7 +117,7 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
         f"| why each rollout stopped (converged: still within {cfg.simulate.stop_tolerance * mm:g} mm and "
         f"slow; timeout: at the horizon) | {reasons} |",
         f"| mean time to converge | {opt(agg.get('mean_time_to_converge'), '.2f', unit=' s')} |",
-        f"| min clearance to obstacles | {opt(agg.get('min_clearance'), '.1f', mm, ' mm')} |",
+        f"| min clearance to obstacles | {clearance} |",
         f"| collisions | {agg['n_collisions']} |",
         f"| min joint-limit margin | {agg['min_joint_margin']:.3f} rad ({agg['n_limit_violations']} violations) |",
         f"| fingertip-axis (wrist) error at the stop, mean / max | "
@@ -152,8 +154,7 @@ def _derived_lines(cfg: Any) -> list[str]:
     if cfg.preprocess.static_threshold == "auto":
         th = np.asarray(demos.data["static_threshold"])
         rows.append(("static threshold at the start / end (`preprocess.static_threshold=auto`), range over the demos",
-                     f"{th[:, 0].min():.3g}-{th[:, 0].max():.3g} / {th[:, 1].min():.3g}-{th[:, 1].max():.3g} "
-                     f"{'rad' if cfg.robot.name == 'panda' else u}"))
+                     f"{_span(th[:, 0])} / {_span(th[:, 1], 'rad' if cfg.robot.name == 'panda' else u)}"))
     fits = read_artifact(stage_path(cfg, "fit_potential"), "potential").attrs["fit"]
     if cfg.potential.sigma == "auto":
         rows.append((f"σ of each potential (`potential.sigma=auto`: {cfg.potential.sigma_per_length:g} × its demos' "
@@ -172,9 +173,15 @@ def _derived_lines(cfg: Any) -> list[str]:
                                    for n in auto) + f" {u}/s"))
     horizon = np.asarray(read_artifact(stage_path(cfg, "simulate"), "rollouts").data["horizon"])
     rows.append((f"horizon (`simulate.horizon_factor={cfg.simulate.horizon_factor:g}` × each demo's duration)",
-                 f"{horizon.min():.3g}-{horizon.max():.3g} s"))
+                 _span(horizon, "s")))
     return ["| derived from the demonstrations | value |", "|---|---|",
             *[f"| {k} | {v} |" for k, v in rows], ""]
+
+
+def _span(values: Any, unit: str = "") -> str:
+    """'a-b unit' over ``values``, or one number where the range rounds to one."""
+    lo, hi = f"{min(values):.3g}", f"{max(values):.3g}"
+    return (lo if lo == hi else f"{lo}-{hi}") + (f" {unit}" if unit else "")
 
 
 def _small(v: float, tol: float, unit: str) -> str:
