@@ -14,6 +14,12 @@ than 1e-8 of the largest dissipation are left out and counted (``n_kinks``; typi
 ten thousand). Value reported: max over states of dE/dt, divided by the largest dissipation
 γ ẋᵀMẋ seen (dimensionless; ≤ 0 up to ~1e-9 for a correct leaf). Shapes: ``starts`` (N, m) in
 the subtask unit; ``dt`` s.
+
+A stable leaf can still fail to arrive: where the learned metric grows large, −M⁻¹∇Φ ≈ 0 while
+∇Φ is not, and the state crawls (LASA BendedLine, seed 0: every rollout 10-12 mm short after 5× the
+demo's duration, moving 0.16 mm in the last 200 steps). Energy decreases there, so the check above
+passes. :func:`convergence_check` measures arrival instead, on the rollouts of a point task's
+simulate (:func:`rmpcli.sim.rollouts.leaf_rollouts`).
 """
 
 from __future__ import annotations
@@ -63,3 +69,19 @@ def energy_rate_check(leaf, starts: np.ndarray, dt: float = 0.01, n_steps: int =
     value = float(r2[smooth].max() / dmax) if smooth.any() else 0.0
     return {"value": value, "limit": ENERGY_RATE_LIMIT, "passed": bool(value <= ENERGY_RATE_LIMIT),
             "n_states": int(smooth.sum()), "n_kinks": int((~smooth).sum())}
+
+
+def convergence_check(ro, horizon: np.ndarray, tolerance: float) -> dict:
+    """{value, limit, passed, n_rollouts, n_converged}: the largest distance to the goal (the origin)
+    of rollouts ``ro`` (:class:`~rmpcli.engine.point.PointRollout`, B rollouts) at each one's
+    ``horizon`` (B,) s, against ``tolerance`` (subtask unit), as ``rmp evaluate`` measures it."""
+    t = np.asarray(ro.t)
+    finals = []
+    for r, hz in enumerate(np.asarray(horizon, dtype=np.float64)):
+        k = min(int(np.searchsorted(t, hz - 1e-9)), len(t) - 1)
+        x = ro.x[: k + 1, r]
+        x = x[np.isfinite(x).all(1)]
+        finals.append(float(np.linalg.norm(x[-1])) if len(x) else float("inf"))
+    value = max(finals) if finals else 0.0
+    return {"value": value, "limit": float(tolerance), "passed": bool(value < tolerance),
+            "n_rollouts": len(finals), "n_converged": int(sum(f < tolerance for f in finals))}

@@ -23,6 +23,26 @@ from rmpcli.sim.starts import robot_starts
 log = logging.getLogger("rmpcli")
 
 
+def leaf_rollouts(cfg: Any, demos: Any, s: str, potential: Any, metric: Any, idx: np.ndarray,
+                  progress: Any = None) -> tuple[Any, float]:
+    """Subtask ``s``'s learned leaf rolled out alone from the starts of demos ``idx`` (in the frame the
+    leaf learned in: each demo ends at the origin), for ``simulate.horizon_factor`` × the longest of their
+    durations, as a point task's simulate does it (``simulate.dt``, ``damping``, ``speed``): the
+    :class:`~rmpcli.engine.point.PointRollout` and the gain (units/s²). fit-metric's convergence check
+    runs the same rollouts."""
+    sc = cfg.simulate
+    sub = demos.data["subtasks"][s]
+    n_steps = int(np.ceil((sc.horizon_factor * np.asarray(demos.data["duration"])[idx]).max() / sc.dt))
+    starts = np.stack([p[0] for p in split(sub["raw_x"], sub["raw_offsets"])])[idx]
+    speed = mean_speed(demos.data, s) if sc.speed == "auto" else float(sc.speed)
+    gain = sc.damping * speed
+    leaf = LearnedLeaf(potential, metric, gain=gain, damping=sc.damping)
+    scale = float(np.abs(sub["raw_x"]).max())
+    ro = leaf.rollout(starts, dt=sc.dt, n_steps=n_steps, record_every=sc.record_every, diverge_radius=1e3 * scale,
+                      progress=progress)
+    return ro, gain
+
+
 def point_rollouts(cfg: Any, demos: Any, pot_art: Any, met_art: Any) -> tuple[dict, dict]:
     """Every learned leaf rolled out from each demo's start (the layout in the stage's doc)."""
     sc = cfg.simulate
@@ -36,15 +56,10 @@ def point_rollouts(cfg: Any, demos: Any, pot_art: Any, met_art: Any) -> tuple[di
     reasons = np.array(["timeout"] * len(idx), dtype=object)
     t = None
     for s in list(demos.attrs["subtasks"]):
-        sub = demos.data["subtasks"][s]
-        starts = np.stack([p[0] for p in split(sub["raw_x"], sub["raw_offsets"])])[idx]
-        speed = mean_speed(demos.data, s) if sc.speed == "auto" else float(sc.speed)
-        gain = gains[s] = sc.damping * speed
-        leaf = LearnedLeaf(load_potential(pot_art, s), load_metric(met_art, s), gain=gain, damping=sc.damping)
-        scale = float(np.abs(sub["raw_x"]).max())
         with progress_bar(f"simulate [{s}]", n_steps) as advance:
-            ro = leaf.rollout(starts, dt=sc.dt, n_steps=n_steps, record_every=sc.record_every,
-                              diverge_radius=1e3 * scale, progress=advance)
+            ro, gains[s] = leaf_rollouts(cfg, demos, s, load_potential(pot_art, s), load_metric(met_art, s), idx,
+                                         progress=advance)
+        gain = gains[s]
         t = ro.t
         data["subtasks"][s] = {"x": ro.x.transpose(1, 0, 2), "xd": ro.xd.transpose(1, 0, 2),
                                "energy": ro.energy.T}

@@ -11,8 +11,9 @@ final_loss, ...}} (rmpcli/learn/training.py),
 of the demos' box and a 10x larger one; ``energy_rate``: the largest dE/dt of system (1) along
 rollouts from sampled starts, relative to the dissipation (rmpcli/learn/certificate.py); with
 ``metric.warp.type=residual`` also ``warp_lipschitz``: the warp's largest ‖∇δ‖₂ on a grid over the
-demos' box (rmpcli/learn/warp.py). The warp itself: ``subtasks/s/warp/{centers, weights}`` (K, m)
-subtask unit, ``length`` () the RBF length (subtask unit); attrs ``warp`` {s: the fit's record}.
+demos' box (rmpcli/learn/warp.py); point tasks: ``convergence`` (rmpcli/learn/training.py), refitted
+with seed + 1000 k up to ``fit_metric.convergence_refits`` times. The warp: ``subtasks/s/warp/{centers,
+weights}`` (K, m) subtask unit, ``length`` () the RBF length (subtask unit); attrs ``warp`` {s: its record}.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
 from rmpcli.learn.stored import load_potential
-from rmpcli.learn.training import train_subtask
+from rmpcli.learn.training import convergence, train_subtask
 from rmpcli.learn.warp import fit_warp
 from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
 
@@ -61,17 +62,27 @@ def run(cfg: Any, force: bool = False) -> Path:
             data["subtasks"][s] = {**data["subtasks"].get(s, {}), "loss_history": np.zeros(0)}
             continue
         pot = load_potential(pot_art, s)
-        model_t, fits[s], histories = train_subtask(s, x, u, np.asarray(sub["offsets"]), pot, mc, int(cfg.seed),
-                                                    str(demos.attrs["units"]))
-        arrays = metric_to_arrays(model_t)
-        arch[s] = model_t.architecture()
-        # certificate on the model as stored (float32 weights evaluated in float64)
-        model = MetricPack.from_arrays(arch[s], arrays)
-        lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
-        certs[s] = {**certs.get(s, {}), "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": bool(lam > 0)},
-                    "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x)}
-        if not lam > 0:
-            raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
+        warp_cert = certs.get(s, {})
+        for attempt in range(int(cfg.fit_metric.convergence_refits) + 1):  # a leaf that crawls is refitted
+            seed = int(cfg.seed) + 1000 * attempt
+            model_t, fits[s], histories = train_subtask(s, x, u, np.asarray(sub["offsets"]), pot, mc, seed,
+                                                        str(demos.attrs["units"]))
+            arrays = metric_to_arrays(model_t)
+            arch[s] = model_t.architecture()
+            # certificate on the model as stored (float32 weights evaluated in float64)
+            model = MetricPack.from_arrays(arch[s], arrays)
+            lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
+            certs[s] = {**warp_cert, "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": bool(lam > 0)},
+                        "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x)}
+            if not lam > 0:
+                raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
+            conv = convergence(cfg, demos, s, pot, model, seed, attempt)
+            if conv is None:
+                break
+            certs[s]["convergence"] = {k: conv[k] for k in ("value", "limit", "passed")}
+            fits[s]["convergence"] = {**conv, "attempt": attempt, "seed": seed}
+            if conv["passed"]:
+                break
         data["subtasks"][s] = {**data["subtasks"].get(s, {}), **arrays, **histories}
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "architecture": arch, "fit": fits,
              "certificate": certs, **({"warp": warps} if warps else {})}

@@ -316,3 +316,33 @@ def test_every_artifact_of_a_run_has_its_layout_and_a_damaged_one_is_refused(smo
     msg = _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(run), "--force"))
     assert "potential.h5: /data/subtasks/x/tilt has shape (3,), the layout has (m,) with m = 2" in msg
     assert (run / STAGE_FILES[3]).read_bytes() == before
+
+
+def test_fit_metric_certifies_that_the_leaf_arrives_and_refits_one_that_does_not(smoke_run: Path, tmp_path: Path):
+    met = read_artifact(smoke_run / STAGE_FILES[3], "metric")
+    cert, fit = met.attrs["certificate"]["x"]["convergence"], met.attrs["fit"]["x"]["convergence"]
+    n_demos = len(read_artifact(smoke_run / STAGE_FILES[0], "demos").data["demo_names"])
+    assert cert["passed"] and fit["attempt"] == 0 and fit["seed"] == 0
+    assert fit["n_rollouts"] == fit["n_converged"] == n_demos
+    # simulate rolls out the same leaf from the first demos' starts: evaluate's final distances are among the check's
+    agg = json.loads((smoke_run / "07_evaluate/metrics.json").read_text())["aggregate"]
+    assert agg["max_final_distance"] <= cert["value"] + 1e-12 < 1.0  # mm
+    # a tolerance no rollout meets: refitted with seed 1000, then kept with the certificate failed
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    res = rmp("fit-metric", "profile=smoke", "evaluate.converge_tolerance=1e-30", "fit_metric.convergence_refits=1",
+              "--run-dir", str(run), "--force")
+    assert res.returncode == 0, res.stderr
+    assert "the metric stalls them (seed 0); refitting with seed 1000" in res.stderr
+    assert "(seed 1000); no refit left (fit_metric.convergence_refits)" in res.stderr
+    art = read_artifact(run / STAGE_FILES[3], "metric")
+    cert, fit = art.attrs["certificate"]["x"]["convergence"], art.attrs["fit"]["x"]["convergence"]
+    assert not cert["passed"] and cert["limit"] == 1e-30 and fit["attempt"] == 1 and fit["seed"] == 1000
+    # the refit is the fit seed 1000 gives (the same network, bit for bit)
+    other = tmp_path / "seed1000"
+    shutil.copytree(smoke_run, other)
+    res = rmp("fit-metric", "profile=smoke", "seed=1000", "--run-dir", str(other), "--force", "-q")
+    assert res.returncode == 0, res.stderr
+    ref = read_artifact(other / STAGE_FILES[3], "metric").data["subtasks"]["x"]["layers"]
+    for name, layer in art.data["subtasks"]["x"]["layers"].items():
+        np.testing.assert_array_equal(layer["weight"], ref[name]["weight"])

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from helpers import metric_pack
 
 from rmpcli.engine.metric import MetricPack
-from rmpcli.engine.point import LearnedLeaf
-from rmpcli.learn.certificate import ENERGY_RATE_LIMIT, energy_rate_check
+from rmpcli.engine.point import LearnedLeaf, PointRollout
+from rmpcli.learn.certificate import ENERGY_RATE_LIMIT, convergence_check, energy_rate_check
 from rmpcli.learn.metric import CholeskyMetric, min_eigenvalue
 from rmpcli.learn.potential import Potential, spurious_minima
 
@@ -93,3 +94,42 @@ def test_a_potential_with_its_minimum_away_from_the_goal_fails():
     assert len(spurious_minima(good, starts, **kw)) == 0
     stuck = spurious_minima(bad, starts, **kw)
     assert len(stuck) > 0 and np.linalg.norm(stuck - goal, axis=1).min() > 0.2
+
+
+def _scaled_metric(factor: float) -> MetricPack:
+    """A constant metric factor² · I (the last layer's weights zeroed, its diagonal bias set)."""
+    m = CholeskyMetric(2, hidden=(8,), eps=1e-3, shift=np.zeros(2), scale=1.0).double()
+    with torch.no_grad():
+        m.layers[-1].weight.zero_()
+        m.layers[-1].bias.zero_()
+        m.layers[-1].bias[:2] = factor - 1e-3
+    return metric_pack(m)
+
+
+def test_a_leaf_that_crawls_passes_the_energy_check_and_fails_the_convergence_check():
+    """M = 1e6 I: −M⁻¹∇Φ is a millionth of ∇Φ, so the state barely moves, yet energy falls as it should."""
+    s = np.linspace(1.0, 0.0, 30)[:, None]
+    pot = Potential(s * np.array([[1.0, 0.5]]), s[:, 0].copy(), sigma=0.1, eta=20.0)  # a line into the origin
+    starts = pot.centers[[0, 10]]
+    horizon = np.array([20.0, 20.0])  # s
+    crawl = LearnedLeaf(pot, _scaled_metric(1e3), gain=1.0, damping=3.0)
+    assert energy_rate_check(crawl, starts)["passed"]
+    ro = crawl.rollout(starts, dt=0.01, n_steps=2000)
+    res = convergence_check(ro, horizon, tolerance=0.02)
+    start_dist = float(np.linalg.norm(starts, axis=1).max())
+    assert not res["passed"] and res["n_converged"] == 0 and res["value"] == pytest.approx(start_dist, rel=1e-3)
+    good = LearnedLeaf(pot, _scaled_metric(1.0), gain=1.0, damping=3.0)
+    res = convergence_check(good.rollout(starts, dt=0.01, n_steps=2000), horizon, tolerance=0.02)
+    assert res["passed"] and res["n_converged"] == 2 and res["value"] < 0.02
+
+
+def test_convergence_is_read_at_each_rollouts_own_horizon():
+    t = np.arange(11) * 0.1  # s
+    x = np.zeros((11, 2, 1))
+    x[:, 0, 0] = np.maximum(0.0, 1.0 - 2 * t)  # at the goal from t = 0.5
+    x[:, 1, 0] = np.maximum(0.0, 1.0 - t)  # at the goal only at t = 1.0
+    x[9:, 0, 0] = np.nan  # an unfinished tail is skipped
+    ro = PointRollout(t, x, np.zeros_like(x), np.zeros((11, 2)), ["timeout", "timeout"])
+    res = convergence_check(ro, np.array([1.0, 0.7]), tolerance=0.05)
+    assert res["value"] == pytest.approx(0.3) and res["n_converged"] == 1 and not res["passed"]
+    assert convergence_check(ro, np.array([1.0, 1.0]), tolerance=0.05)["passed"]
