@@ -11,7 +11,7 @@ final_loss, ...}} (rmpcli/learn/training.py),
 of the demos' box and a 10x larger one; ``energy_rate``: the largest dE/dt of system (1) along
 rollouts from sampled starts, relative to the dissipation (rmpcli/learn/certificate.py); with
 ``metric.warp.type=residual`` also ``warp_lipschitz``: the warp's largest ‖∇δ‖₂ on a grid over the
-demos' box (rmpcli/learn/warp.py); point tasks: ``convergence`` (rmpcli/learn/training.py), refitted
+demos' box (rmpcli/learn/warp.py); point tasks: ``convergence`` (rmpcli/stages/convergence.py), refitted
 with seed + 1000 k up to ``fit_metric.convergence_refits`` times. The warp: ``subtasks/s/warp/{centers,
 weights}`` (K, m) subtask unit, ``length`` () the RBF length (subtask unit); attrs ``warp`` {s: its record}.
 """
@@ -30,9 +30,10 @@ from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
 from rmpcli.learn.stored import load_potential
-from rmpcli.learn.training import convergence, train_subtask
+from rmpcli.learn.training import train_subtask
 from rmpcli.learn.warp import fit_warp
 from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
+from rmpcli.stages.convergence import convergence
 
 
 def run(cfg: Any, force: bool = False) -> Path:
