@@ -24,14 +24,22 @@ log = logging.getLogger("rmpcli")
 STATUS = "job_status.json"
 
 
-def _first_job(overrides: list[str]) -> list[str]:
-    """The first job's overrides: each sweep (``seed=0,1``, ``x=range(0,3)``) replaced by its first value."""
+def _first_job(overrides: list[str]) -> list[str] | None:
+    """The first job's overrides: each sweep (``seed=0,1``, ``x=range(0,3)``) replaced by its first value;
+    ``None`` where that cannot be known before Hydra's sweeper runs (``glob(...)``, ``interval(...)``,
+    ``${hydra:...}`` values, an override Hydra's own parser should report)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
 
+    if any("${hydra:" in ov for ov in overrides):
+        return None
     out: list[str] = []
-    for ov in OverridesParser.create().parse_overrides(overrides):
-        out.append(f"{ov.get_key_element()}={next(iter(ov.sweep_string_iterator()))}" if ov.is_sweep_override()
-                   else str(ov.input_line))
+    try:
+        for ov in OverridesParser.create().parse_overrides(overrides):
+            out.append(f"{ov.get_key_element()}={next(iter(ov.sweep_string_iterator()))}" if ov.is_sweep_override()
+                       else str(ov.input_line))
+    except (HydraException, ValueError, TypeError):
+        return None
     return out
 
 
@@ -71,7 +79,7 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
     import hydra
     from hydra.core.global_hydra import GlobalHydra
 
-    from rmpcli.config.compose import DELETED_KEY, compose, deletion_defaults, override_key, quoted, split_deletions
+    from rmpcli.config.compose import DELETED_KEY, compose, deletion_defaults, quoted, split_deletions
     from rmpcli.errors import RmpError
 
     deleted, args = split_deletions(list(overrides))
@@ -79,7 +87,9 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
         deletion_defaults(deleted)  # a key the schema lacks fails here, before any job
     # the first job's config, composed once (the first value of every sweep): a misspelt key, a value of the
     # wrong type or out of range fails here in one line, not in Hydra's launcher after the sweep folder exists
-    compose([*(a for a in _first_job(args) if not override_key(a).startswith("hydra")), *(f"~{k}" for k in deleted)])
+    first = _first_job(args)
+    if first is not None:
+        compose([*first, *(f"~{k}" for k in deleted)])
     if deleted:
         # Hydra cannot delete a schema field: the jobs reset these keys (config.compose.reset_deleted)
         args.append(f"+{DELETED_KEY}=[{','.join(deleted)}]")

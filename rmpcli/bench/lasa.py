@@ -112,7 +112,9 @@ def _rmp_row(shape: str, run_dir: str, overrides: list[str]) -> tuple[dict, Any]
         "max_final": agg["max_final_distance"], "wall_s": wall,
         "fit_potential_s": pot["fit"]["x"]["solve_time_s"],
         # the direction fit, plus the path fine-tune with metric.loss=path
-        "fit_metric_s": met["fit"]["x"]["train_time_s"] + met["fit"]["x"].get("path", {}).get("train_time_s", 0.0),
+        "fit_metric_s": met["fit"]["x"]["train_time_s"] + met["fit"]["x"].get("path", {}).get("train_time_s", 0.0)
+        + met["fit"]["x"].get("convergence", {}).get("discarded_train_time_s", 0.0),  # and any refit's discarded fit
+        "metric_attempt": met["fit"]["x"].get("convergence", {}).get("attempt"),
         **_rmp_extra(cfg, int(cfg.evaluate.n_resample)),
     }, cfg
 

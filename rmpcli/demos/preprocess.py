@@ -107,11 +107,14 @@ def remove_static(t: np.ndarray, x: np.ndarray, threshold: float | str, name: st
     i0, i1 = static_mask_bounds(x, th0, th1)
     if i1 - i0 < 2:
         reach = float(np.linalg.norm(x - x[0], axis=1).max()) if len(x) else 0.0
-        hint = "; if the file is in metres, set task.units=m" if unit == "mm" and reach < 5.0 else ""
+        used = (f"preprocess.static_threshold={threshold} {unit}" if not isinstance(threshold, str) else
+                f"preprocess.static_threshold=auto ({th0:.3g} / {th1:.3g} {unit} at the start / end)")
+        # metres read as mm: a real demo that moves, but under 5 mm, from a user's file
+        metres = unit == "mm" and 0 < reach < 5.0 and name.endswith(".csv")
         raise DemoError(
-            f"{name}: under 2 samples are more than preprocess.static_threshold={threshold} {unit} from both its "
-            f"first and its last sample (it reaches {reach:.3g} {unit} from the first); lower the threshold or "
-            f"check the file{hint}"
+            f"{name}: no sample lies more than {used} from both its first and its last sample (its farthest is "
+            f"{reach:.3g} {unit} from the first); lower the threshold or check the file"
+            + ("; if the file is in metres, set task.units=m" if metres else "")
         )
     return t[i0:i1] - t[i0], x[i0:i1], i0, len(x) - i1
 

@@ -11,7 +11,7 @@ final_loss, ...}} (rmpcli/learn/training.py),
 of the demos' box and a 10x larger one; ``energy_rate``: the largest dE/dt of system (1) along
 rollouts from sampled starts, relative to the dissipation (rmpcli/learn/certificate.py); with
 ``metric.warp.type=residual`` also ``warp_lipschitz``: the warp's largest ‖∇δ‖₂ on a grid over the
-demos' box (rmpcli/learn/warp.py); point tasks: ``convergence`` (rmpcli/stages/convergence.py), refitted
+demos' box (rmpcli/learn/warp.py); point tasks: ``convergence`` (rmpcli/stages/certified_fit.py), refitted
 with seed + 1000 k up to ``fit_metric.convergence_refits`` times. The warp: ``subtasks/s/warp/{centers,
 weights}`` (K, m) subtask unit, ``length`` () the RBF length (subtask unit); attrs ``warp`` {s: its record}.
 """
@@ -24,16 +24,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from rmpcli.demos.tasks import mean_speed
-from rmpcli.engine.metric import MetricPack
-from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
-from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
 from rmpcli.learn.stored import load_potential
-from rmpcli.learn.training import train_subtask
 from rmpcli.learn.warp import fit_warp
+from rmpcli.stages.certified_fit import fit_certified
 from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
-from rmpcli.stages.convergence import convergence
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -52,7 +47,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     warps: dict = {}
     for s in subtasks(demos):
         sub = demos.data["subtasks"][s]
-        x, u = sub["x"], sub["u"]
+        x = sub["x"]
         if mc.warp.type == "residual":
             warps[s], data["subtasks"][s] = _warp(s, sub, mc.warp, str(demos.attrs["units"]))
             certs[s] = {"warp_lipschitz": {k: warps[s]["certificate"][k] for k in ("value", "limit", "passed")}}
@@ -62,28 +57,8 @@ def run(cfg: Any, force: bool = False) -> Path:
             certs[s] = {**certs.get(s, {}), "min_eigenvalue": {"value": 1.0, "limit": 0.0, "passed": True}}
             data["subtasks"][s] = {**data["subtasks"].get(s, {}), "loss_history": np.zeros(0)}
             continue
-        pot = load_potential(pot_art, s)
-        warp_cert = certs.get(s, {})
-        for attempt in range(int(cfg.fit_metric.convergence_refits) + 1):  # a leaf that crawls is refitted
-            seed = int(cfg.seed) + 1000 * attempt
-            model_t, fits[s], histories = train_subtask(s, x, u, np.asarray(sub["offsets"]), pot, mc, seed,
-                                                        str(demos.attrs["units"]))
-            arrays = metric_to_arrays(model_t)
-            arch[s] = model_t.architecture()
-            # certificate on the model as stored (float32 weights evaluated in float64)
-            model = MetricPack.from_arrays(arch[s], arrays)
-            lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
-            certs[s] = {**warp_cert, "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": bool(lam > 0)},
-                        "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x)}
-            if not lam > 0:
-                raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
-            conv = convergence(cfg, demos, s, pot, model, seed, attempt)
-            if conv is None:
-                break
-            certs[s]["convergence"] = {k: conv[k] for k in ("value", "limit", "passed")}
-            fits[s]["convergence"] = {**conv, "attempt": attempt, "seed": seed}
-            if conv["passed"]:
-                break
+        arch[s], fits[s], certs[s], arrays, histories = fit_certified(cfg, demos, s, load_potential(pot_art, s),
+                                                                      certs.get(s, {}))
         data["subtasks"][s] = {**data["subtasks"].get(s, {}), **arrays, **histories}
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "architecture": arch, "fit": fits,
              "certificate": certs, **({"warp": warps} if warps else {})}
@@ -104,17 +79,3 @@ def _warp(s: str, sub: dict, wc: Any, units: str) -> tuple[dict, dict]:
              c["n_points"], c["limit"], "" if c["passed"] else " FAILED")
     return i, {"warp": {"centers": w.centers, "weights": w.weights, "length": np.float64(w.length)}}
 
-
-def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: np.ndarray) -> dict:
-    """dE/dt ≤ 0 along rollouts of the leaf (rmpcli.learn.certificate) from
-    ``fit_metric.cert_starts`` starts sampled in the demos' box grown by 50 %, with the gain and
-    damping the rollouts use (simulate.damping × the mean demonstrated speed)."""
-    from rmpcli.engine.point import LearnedLeaf
-    from rmpcli.learn.certificate import energy_rate_check
-
-    fm = cfg.fit_metric
-    speed = mean_speed(demos.data, s)
-    damping = float(cfg.simulate.damping)
-    leaf = LearnedLeaf(pot, model, gain=damping * speed, damping=damping)
-    starts = certification_points(x, int(cfg.seed) + 1, n=int(fm.cert_starts))[: int(fm.cert_starts)]
-    return energy_rate_check(leaf, starts, dt=float(fm.cert_dt), n_steps=int(fm.cert_steps))

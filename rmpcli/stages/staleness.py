@@ -81,7 +81,15 @@ def _sections(yaml_text: str, names: tuple[str, ...]) -> dict:
     from omegaconf import OmegaConf
 
     recorded = OmegaConf.to_container(OmegaConf.create(yaml_text), resolve=True)
-    return {n: recorded.get(n) for n in names} if isinstance(recorded, dict) else {}
+    if not isinstance(recorded, dict):
+        return {}
+    out = {}
+    for n in names:  # a section, or one key inside one (simulate.dt)
+        node: Any = recorded
+        for part in n.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        out[n] = node
+    return out
 
 
 def _diff(a: Any, b: Any, prefix: str = "") -> list[str]:

@@ -44,6 +44,11 @@ class Stage:
         return importlib.import_module(f"rmpcli.stages.{self.name}").run(cfg, force=force)
 
 
+#: what fit-metric's certificates read besides its own sections: simulate's leaf rollouts (energy_rate, and the
+#: convergence check of point tasks, which decides whether a leaf is refitted) and the arrival tolerance
+CONVERGENCE_KEYS = ("robot.name", "simulate.dt", "simulate.horizon_factor", "simulate.damping", "simulate.speed",
+                    "simulate.record_every", "evaluate.converge_tolerance")
+
 STAGES: tuple[Stage, ...] = (
     Stage("preprocess", "01_preprocess", "demos.h5", "demos", (), ("task", "preprocess"), ("robot", "seed"),
           "Load demonstrations; remove static segments; smooth; resample; shift to the origin."),
@@ -52,7 +57,8 @@ STAGES: tuple[Stage, ...] = (
     Stage("fit_potential", "03_fit_potential", "potential.h5", "potential", ("preprocess", "select_nominal"),
           ("potential", "fit_potential"), (), "Fit the potential's biases on the nominal (QP, eq. 7)."),
     Stage("fit_metric", "04_fit_metric", "metric.h5", "metric", ("preprocess", "fit_potential"),
-          ("metric", "fit_metric"), (), "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations."),
+          ("metric", "fit_metric"), CONVERGENCE_KEYS, "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all "
+          "demonstrations."),
     Stage("build_tree", "05_build_tree", "policy.h5", "policy", ("preprocess", "fit_potential", "fit_metric"),
           ("build_tree",), ("tree",), "Compile the tree YAML and the learned leaves into one self-contained "
           "policy.h5.", robot_only=True),

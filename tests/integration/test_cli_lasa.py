@@ -327,22 +327,53 @@ def test_fit_metric_certifies_that_the_leaf_arrives_and_refits_one_that_does_not
     # simulate rolls out the same leaf from the first demos' starts: evaluate's final distances are among the check's
     agg = json.loads((smoke_run / "07_evaluate/metrics.json").read_text())["aggregate"]
     assert agg["max_final_distance"] <= cert["value"] + 1e-12 < 1.0  # mm
-    # a tolerance no rollout meets: refitted with seed 1000, then kept with the certificate failed
+    # the rollouts the check ran are simulate's, sample for sample (the same code path, leaf_rollouts)
+    from rmpcli.config.compose import compose
+    from rmpcli.learn.stored import load_metric, load_potential
+    from rmpcli.sim.rollouts import leaf_rollouts
+
+    cfg = compose(["profile=smoke", "task.shape=Sshape"])
+    ro, _ = leaf_rollouts(cfg, read_artifact(smoke_run / STAGE_FILES[0], "demos"), "x",
+                          load_potential(read_artifact(smoke_run / STAGE_FILES[2], "potential"), "x"),
+                          load_metric(met, "x"), np.arange(n_demos))
+    sim = read_artifact(smoke_run / "06_simulate/rollouts.h5", "rollouts").data["subtasks"]["x"]["x"]
+    # (simulate's smoke run has 2 starts and their horizon; the check all of them and the longest horizon)
+    np.testing.assert_array_equal(ro.x.transpose(1, 0, 2)[: sim.shape[0], : sim.shape[1]], sim)
+    # a tolerance no rollout meets: refitted with seed 1000, then the nearer of the two kept, its certificate failed
     run = tmp_path / "run"
     shutil.copytree(smoke_run, run)
     res = rmp("fit-metric", "profile=smoke", "evaluate.converge_tolerance=1e-30", "fit_metric.convergence_refits=1",
               "--run-dir", str(run), "--force")
     assert res.returncode == 0, res.stderr
-    assert "the metric stalls them (seed 0); refitting with seed 1000" in res.stderr
-    assert "(seed 1000); no refit left (fit_metric.convergence_refits)" in res.stderr
+    assert "(seed 0); refitting with seed 1000" in res.stderr
+    assert "(seed 1000); no refit left (fit_metric.convergence_refits): the best fit is kept" in res.stderr
     art = read_artifact(run / STAGE_FILES[3], "metric")
     cert, fit = art.attrs["certificate"]["x"]["convergence"], art.attrs["fit"]["x"]["convergence"]
-    assert not cert["passed"] and cert["limit"] == 1e-30 and fit["attempt"] == 1 and fit["seed"] == 1000
-    # the refit is the fit seed 1000 gives (the same network, bit for bit)
-    other = tmp_path / "seed1000"
+    tried = fit["attempts"]
+    assert [t["seed"] for t in tried] == [0, 1000] and not any(t["passed"] for t in tried)
+    kept = min(range(2), key=lambda i: tried[i]["value"])  # neither arrives: the nearer one
+    assert fit["attempt"] == kept and fit["seed"] == tried[kept]["seed"] and cert["value"] == tried[kept]["value"]
+    assert not cert["passed"] and cert["limit"] == 1e-30
+    assert fit["discarded_train_time_s"] == pytest.approx(tried[1 - kept]["train_time_s"])
+    # the kept network is the one its seed gives, bit for bit
+    other = tmp_path / "seeded"
     shutil.copytree(smoke_run, other)
-    res = rmp("fit-metric", "profile=smoke", "seed=1000", "--run-dir", str(other), "--force", "-q")
+    res = rmp("fit-metric", "profile=smoke", f"seed={fit['seed']}", "--run-dir", str(other), "--force", "-q")
     assert res.returncode == 0, res.stderr
     ref = read_artifact(other / STAGE_FILES[3], "metric").data["subtasks"]["x"]["layers"]
     for name, layer in art.data["subtasks"]["x"]["layers"].items():
         np.testing.assert_array_equal(layer["weight"], ref[name]["weight"])
+
+
+def test_a_change_to_what_the_convergence_check_reads_remakes_the_metric(smoke_run: Path):
+    from rmpcli.config.compose import compose
+    from rmpcli.stages.staleness import rerun_reason
+
+    def reason(*extra: str) -> str | None:
+        return rerun_reason(compose(["profile=smoke", "task.shape=Sshape", f"run_dir={smoke_run}", *extra]),
+                            "fit_metric")
+
+    assert reason() is None
+    assert reason("evaluate.converge_tolerance=0.5") == "config changed: evaluate.converge_tolerance 1.0 -> 0.5"
+    assert reason("simulate.damping=10") == "config changed: simulate.damping 30.0 -> 10.0"
+    assert reason("evaluate.n_resample=100") is None  # evaluate's other keys do not touch the fit

@@ -318,8 +318,8 @@ def test_a_bad_override_in_a_sweep_is_refused_before_the_launcher(tmp_path: Path
      ["simulate.start_q[0]: q7 = 9 rad is outside its joint limits [-2.897, 2.897] rad"]),
     # the shipped gripper paths are in m; the default point task (LASA) is in mm
     (["task.source=point", f"task.demos={REPO / 'data/examples/drawer_gripper_paths'}", "task.name=mine"],
-     ["drawer_gripper_paths/demo_00.csv", "static_threshold=0.5 mm", "it reaches 0.588 mm",
-      "if the file is in metres, set task.units=m"]),
+     ["drawer_gripper_paths/demo_00.csv", "no sample lies more than preprocess.static_threshold=0.5 mm from both",
+      "its farthest is 0.588 mm from the first", "if the file is in metres, set task.units=m"]),
 ])
 def test_unit_and_start_errors_name_the_value(args: list[str], needles: list[str], tmp_path: Path, capsys,
                                               monkeypatch):

@@ -102,3 +102,17 @@ def test_a_deleted_key_reaches_every_job_and_a_misspelt_one_fails_before_any(tmp
     assert bad.returncode == 2 and lines == ["error: ~tree.leaves.avoid_cabnet: no such key to delete (check its "
                                              "spelling)"]
     assert not (tmp_path / "bad2").exists()
+
+
+def test_a_sweep_over_a_task_of_your_own_config_folder(tmp_path: Path):
+    """-m with --config-dir: the first job is composed (to refuse a bad override at once) with the user's folder."""
+    conf = tmp_path / "my_conf" / "task"
+    conf.mkdir(parents=True)
+    (conf / "mine.yaml").write_text("# @package _global_\ndefaults:\n  - lasa\n  - _self_\ntask:\n  name: mine\n"
+                                    "  shape: Angle\n")
+    sweep = tmp_path / "sweep"
+    res = rmp("run", "-m", "--config-dir", str(tmp_path / "my_conf"), "task=mine", "seed=0,1", "profile=smoke",
+              "simulate.max_starts=1", "--sweep-dir", str(sweep), "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert sorted(p.name for p in sweep.iterdir() if p.is_dir()) == ["0", "1"]
+    assert all(json.loads((sweep / j / "job_status.json").read_text())["ok"] for j in ("0", "1"))

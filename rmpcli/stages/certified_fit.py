@@ -1,0 +1,122 @@
+"""One subtask's metric fit as ``rmp fit-metric`` makes it: trained, certified, and refitted while it
+does not arrive.
+
+The certificates (the artifact's ``certificate`` {s: {check: {value, limit, passed}}}):
+
+- ``min_eigenvalue`` of M over samples of the demos' box and a 10x larger one (> 0);
+- ``energy_rate``: the largest dE/dt of system (1) along rollouts from sampled starts, relative to the
+  dissipation (rmpcli/learn/certificate.py);
+- point tasks: ``convergence``. A stable leaf can still crawl where its metric grows large (the energy
+  falls, so ``energy_rate`` passes). This check runs simulate's own rollouts of the leaf from every
+  demo's start (:func:`rmpcli.sim.rollouts.leaf_rollouts`) and needs each to end within
+  ``evaluate.converge_tolerance`` of the goal at its horizon. Robot tasks are not checked here: there,
+  arrival is the whole tree's, and ``rmp evaluate`` measures it.
+
+A point task's fit that fails a certificate is refitted with seed + 1000 k, k = 1 ..
+``fit_metric.convergence_refits``. The first fit that passes every check is kept; if none does, the
+best one (every check passed, then the most rollouts that arrive, then the nearest) is kept, with its
+certificate failed. Each attempt is recorded in ``fit`` {s: {convergence: {..., attempt, seed,
+attempts, discarded_train_time_s}}}. Here, not in rmpcli.learn, because it runs simulate's rollouts.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from rmpcli.demos.tasks import mean_speed
+from rmpcli.engine.metric import MetricPack
+from rmpcli.errors import FitError
+from rmpcli.learn.certificate import convergence_check, energy_rate_check
+from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
+from rmpcli.learn.training import train_subtask
+from rmpcli.sim.rollouts import leaf_rollouts
+
+log = logging.getLogger("rmpcli")
+
+
+def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tuple[dict, dict, dict, dict, dict]:
+    """(architecture, fit record, certificates, metric arrays, histories) of subtask ``s``; ``pot`` its
+    fitted potential, ``warp_cert`` the warp's certificate (empty without a warp)."""
+    sub = demos.data["subtasks"][s]
+    x, u = sub["x"], sub["u"]
+    refits = int(cfg.fit_metric.convergence_refits) if cfg.robot.name == "point" else 0
+    best: tuple | None = None
+    tried: list[dict] = []
+    for attempt in range(refits + 1):
+        seed = int(cfg.seed) + 1000 * attempt
+        model_t, fit, histories = train_subtask(s, x, u, np.asarray(sub["offsets"]), pot, cfg.metric, seed,
+                                                str(demos.attrs["units"]))
+        arrays = metric_to_arrays(model_t)
+        arch = model_t.architecture()
+        # the certificates on the model as stored (float32 weights evaluated in float64)
+        model = MetricPack.from_arrays(arch, arrays)
+        lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
+        if not lam > 0:
+            raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
+        cert = {**warp_cert, "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": True},
+                "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x)}
+        conv = _convergence(cfg, demos, s, pot, model) if cfg.robot.name == "point" else None
+        if conv is not None:
+            cert["convergence"] = {k: conv[k] for k in ("value", "limit", "passed")}
+        passed = all(c["passed"] for c in cert.values())
+        spent = fit["train_time_s"] + fit.get("path", {}).get("train_time_s", 0.0)
+        if conv is not None:
+            tried.append({"seed": seed, "passed": passed, "value": conv["value"], "n_converged": conv["n_converged"],
+                          "train_time_s": spent})
+        score = (passed, conv["n_converged"] if conv else 0, -conv["value"] if conv else 0.0)
+        if best is None or score > best[0]:
+            best = (score, arch, fit, cert, arrays, histories, conv, attempt, seed)
+        if passed or attempt == refits:
+            _log(s, conv, passed, seed, attempt, refits, str(demos.attrs["units"]))
+            break
+        _log(s, conv, passed, seed, attempt, refits, str(demos.attrs["units"]))
+    assert best is not None
+    _, arch, fit, cert, arrays, histories, conv, attempt, seed = best
+    if conv is not None:
+        fit["convergence"] = {**conv, "attempt": attempt, "seed": seed, "attempts": tried,
+                              "discarded_train_time_s": float(sum(t["train_time_s"] for i, t in enumerate(tried)
+                                                                  if i != attempt))}
+    return arch, fit, cert, arrays, histories
+
+
+def _log(s: str, conv: dict | None, passed: bool, seed: int, attempt: int, refits: int, units: str) -> None:
+    if conv is None:  # robot tasks: not refitted here; build-tree refuses a failed certificate
+        return
+    if passed:
+        if attempt:
+            log.info("fit-metric[%s]: refit with seed %d: every certificate passes, and every rollout from the "
+                     "demo starts arrives", s, seed)
+        return
+    if conv["passed"]:
+        why = "its energy certificate failed"
+    else:
+        why = (f"{conv['n_rollouts'] - conv['n_converged']} of {conv['n_rollouts']} rollouts from the demo starts "
+               f"end farther than evaluate.converge_tolerance={conv['limit']:g} {units} from the goal (up to "
+               f"{conv['value']:.3g}) after simulate.horizon_factor x their duration")
+    then = (f"refitting with seed {seed + 1000}" if attempt < refits else
+            "no refit left (fit_metric.convergence_refits): the best fit is kept, its certificate failed")
+    log.warning("fit-metric[%s]: %s (seed %d); %s", s, why, seed, then)
+
+
+def _convergence(cfg: Any, demos: Any, s: str, pot: Any, metric: Any) -> dict:
+    idx = np.arange(len(demos.data["demo_names"]))
+    ro, _ = leaf_rollouts(cfg, demos, s, pot, metric, idx)
+    horizon = float(cfg.simulate.horizon_factor) * np.asarray(demos.data["duration"])[idx]
+    return convergence_check(ro, horizon, float(cfg.evaluate.converge_tolerance))
+
+
+def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: np.ndarray) -> dict:
+    """dE/dt ≤ 0 along rollouts of the leaf (rmpcli.learn.certificate) from
+    ``fit_metric.cert_starts`` starts sampled in the demos' box grown by 50 %, with the gain and
+    damping the rollouts use (simulate.damping × the mean demonstrated speed)."""
+    from rmpcli.engine.point import LearnedLeaf
+
+    fm = cfg.fit_metric
+    speed = mean_speed(demos.data, s)
+    damping = float(cfg.simulate.damping)
+    leaf = LearnedLeaf(pot, model, gain=damping * speed, damping=damping)
+    starts = certification_points(x, int(cfg.seed) + 1, n=int(fm.cert_starts))[: int(fm.cert_starts)]
+    return energy_rate_check(leaf, starts, dt=float(fm.cert_dt), n_steps=int(fm.cert_steps))
