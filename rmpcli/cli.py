@@ -24,16 +24,18 @@ def _flags_take_no_value(params) -> None:
             p.metavar = ""
 
 
-class Group(TyperGroup):
+class _NoBoolFlags:
     def format_help(self, ctx, formatter):
-        _flags_take_no_value(self.get_params(ctx))
-        super().format_help(ctx, formatter)
+        _flags_take_no_value(self.get_params(ctx))  # type: ignore[attr-defined]
+        super().format_help(ctx, formatter)  # type: ignore[misc]
 
 
-class Command(TyperCommand):
-    def format_help(self, ctx, formatter):
-        _flags_take_no_value(self.get_params(ctx))
-        super().format_help(ctx, formatter)
+class Group(_NoBoolFlags, TyperGroup):
+    pass
+
+
+class Command(_NoBoolFlags, TyperCommand):
+    pass
 
 
 app = typer.Typer(

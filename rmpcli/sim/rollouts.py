@@ -23,6 +23,13 @@ from rmpcli.sim.starts import robot_starts
 log = logging.getLogger("rmpcli")
 
 
+def horizons(cfg: Any, demos: Any, idx: np.ndarray) -> tuple[np.ndarray, int]:
+    """Each of demos ``idx``'s horizon (s), ``simulate.horizon_factor`` × its duration, and the steps of
+    ``simulate.dt`` that cover the longest."""
+    horizon = cfg.simulate.horizon_factor * np.asarray(demos.data["duration"])[idx]
+    return horizon, int(np.ceil(horizon.max() / cfg.simulate.dt))
+
+
 def leaf_rollouts(cfg: Any, demos: Any, s: str, potential: Any, metric: Any, idx: np.ndarray,
                   progress: Any = None) -> tuple[Any, float]:
     """Subtask ``s``'s learned leaf rolled out alone from the starts of demos ``idx`` (in the frame the
@@ -32,7 +39,7 @@ def leaf_rollouts(cfg: Any, demos: Any, s: str, potential: Any, metric: Any, idx
     runs the same rollouts."""
     sc = cfg.simulate
     sub = demos.data["subtasks"][s]
-    n_steps = int(np.ceil((sc.horizon_factor * np.asarray(demos.data["duration"])[idx]).max() / sc.dt))
+    _, n_steps = horizons(cfg, demos, idx)
     starts = np.stack([p[0] for p in split(sub["raw_x"], sub["raw_offsets"])])[idx]
     speed = mean_speed(demos.data, s) if sc.speed == "auto" else float(sc.speed)
     gain = sc.damping * speed
@@ -48,18 +55,16 @@ def point_rollouts(cfg: Any, demos: Any, pot_art: Any, met_art: Any) -> tuple[di
     sc = cfg.simulate
     n_demos = len(demos.data["demo_names"])
     idx = np.arange(n_demos if sc.max_starts is None else min(n_demos, int(sc.max_starts)))
-    durations = np.asarray(demos.data["duration"])[idx]
-    horizon = sc.horizon_factor * durations
-    n_steps = int(np.ceil(horizon.max() / sc.dt))
+    horizon, n_steps = horizons(cfg, demos, idx)
     gains: dict[str, float] = {}
     data: dict = {"subtasks": {}, "demo_index": idx, "horizon": horizon}
     reasons = np.array(["timeout"] * len(idx), dtype=object)
     t = None
     for s in list(demos.attrs["subtasks"]):
         with progress_bar(f"simulate [{s}]", n_steps) as advance:
-            ro, gains[s] = leaf_rollouts(cfg, demos, s, load_potential(pot_art, s), load_metric(met_art, s), idx,
-                                         progress=advance)
-        gain = gains[s]
+            ro, gain = leaf_rollouts(cfg, demos, s, load_potential(pot_art, s), load_metric(met_art, s), idx,
+                                     progress=advance)
+        gains[s] = gain
         t = ro.t
         data["subtasks"][s] = {"x": ro.x.transpose(1, 0, 2), "xd": ro.xd.transpose(1, 0, 2),
                                "energy": ro.energy.T}

@@ -32,7 +32,7 @@ from rmpcli.errors import FitError
 from rmpcli.learn.certificate import convergence_check, energy_rate_check
 from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
 from rmpcli.learn.training import train_subtask
-from rmpcli.sim.rollouts import leaf_rollouts
+from rmpcli.sim.rollouts import horizons, leaf_rollouts
 
 log = logging.getLogger("rmpcli")
 
@@ -69,10 +69,9 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
         score = (passed, conv["n_converged"] if conv else 0, -conv["value"] if conv else 0.0)
         if best is None or score > best[0]:
             best = (score, arch, fit, cert, arrays, histories, conv, attempt, seed)
-        if passed or attempt == refits:
-            _log(s, conv, passed, seed, attempt, refits, str(demos.attrs["units"]))
-            break
         _log(s, conv, passed, seed, attempt, refits, str(demos.attrs["units"]))
+        if passed:
+            break
     assert best is not None
     _, arch, fit, cert, arrays, histories, conv, attempt, seed = best
     if conv is not None:
@@ -104,8 +103,7 @@ def _log(s: str, conv: dict | None, passed: bool, seed: int, attempt: int, refit
 def _convergence(cfg: Any, demos: Any, s: str, pot: Any, metric: Any) -> dict:
     idx = np.arange(len(demos.data["demo_names"]))
     ro, _ = leaf_rollouts(cfg, demos, s, pot, metric, idx)
-    horizon = float(cfg.simulate.horizon_factor) * np.asarray(demos.data["duration"])[idx]
-    return convergence_check(ro, horizon, float(cfg.evaluate.converge_tolerance))
+    return convergence_check(ro, horizons(cfg, demos, idx)[0], float(cfg.evaluate.converge_tolerance))
 
 
 def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: np.ndarray) -> dict:
