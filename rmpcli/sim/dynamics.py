@@ -1,35 +1,15 @@
 """Torque-controlled rollouts of a compiled policy in PyBullet physics (``simulate.mode=dynamics``).
 
-The controller (``docs/control.md``), every control tick of ``dt`` (s, default 1 ms = 1 kHz):
+Every control tick of ``dt`` (s, default 1 ms = 1 kHz): read the arm's joint state (q, q̇) from
+the simulator (with ``encoder_noise`` σ rad the controller sees q + N(0, σ²), seeded per rollout);
+the controller of :mod:`rmpcli.control.torque` (the one ``rmp deploy`` runs on a Franka) turns the
+policy into a torque through PyBullet's inverse dynamics of the same model; external pushes on the
+hand (``simulate.pushes``) and the articulations' joint damping are applied; the physics steps once
+(gravity on, the robot's identified masses, contacts, joint limits of the drawer).
 
-1. read the arm's joint state (q, q̇) from the simulator; with ``encoder_noise`` σ (rad) the
-   controller sees q + N(0, σ²) (seeded per rollout);
-2. evaluate the policy — the learned leaves every ``learned_every`` ticks (their root RMP held in
-   between), the hand-designed ones every ``hand_every`` ticks; q̈_p = resolve(f, M) — at the
-   state that ``reference`` names, and integrate q̈_p (semi-implicit Euler) into the desired
-   state (q_d, q̇_d) for the next tick:
-
-   - ``desired`` (default): at the desired state itself, q̇_d += q̈_p·dt, q_d += q̇_d·dt — the
-     policy runs open loop, as on the real arm, and the arm tracks it. The desired state is a
-     rollout of a stable policy, so it converges whatever the arm meets, and a blocked arm presses
-     with a bounded force;
-   - ``integrated``: at the measured state, with the desired state integrated open loop — it runs
-     on while the arm is blocked and the PD force grows with it (windup);
-   - ``anchored``: at the measured state, the desired state one tick ahead of it, q̇_d = q̇ +
-     q̈_p·dt, q_d = q + q̇_d·dt — the policy is the feedback law, with no integral action.
-
-   Measured on the drawer (6 demo starts, December 2026): desired 6/6 closed and converged, peak
-   contact force 31-113 N; integrated 6/6 closed, 314 N peak, one timeout; anchored: the hands
-   stalled 4-9 mm short of their goals against the drawer's friction (4 timeouts, one slid into
-   the cabinet);
-3. computed torque with joint PD on the reference set for this tick: τ = ID(q, q̇, q̈_p +
-   kp·(q_d − q) + kd·(q̇_d − q̇)), with ID PyBullet's inverse dynamics of the same model
-   (M(q)·a + C(q, q̇)·q̇ + g(q));
-4. clip τ to the datasheet limits (87 N·m joints 1-4, 12 N·m joints 5-7) and count the clipped
-   ticks; with ``delay_ticks`` = 1 the joints get the previous tick's torque;
-5. apply external pushes on the hand (``simulate.pushes``), the articulations' joint damping, and
-   step the physics once (gravity on, the robot's identified masses, contacts, joint limits of
-   the drawer).
+Measured on the drawer (6 demo starts, December 2026) for ``simulate.reference``: desired 6/6
+closed and converged, peak contact force 31-113 N; integrated 6/6 closed, 314 N peak, one timeout;
+anchored: the hands stalled 4-9 mm short of their goals against the drawer's friction.
 
 Everything else is as in the kinematic mode (:mod:`rmpcli.sim.robot`): scene checks, guards,
 convergence, events, recording. Rollouts run one after another, each in its own physics world.
@@ -39,14 +19,28 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
 
+from rmpcli.control import TorqueController
 from rmpcli.errors import ConfigError
 from rmpcli.inputs import mapping_with, number
 from rmpcli.robots.panda_dynamics import TORQUE_LIMIT
 from rmpcli.sim.robot import RobotRollout, RolloutSettings, _event_step
+
+
+def _inverse_dynamics(c: Any, robot: int, arm_pos: list[int], n_movable: int, full_q: list[float],
+                      full_qd: list[float], a_cmd: np.ndarray) -> np.ndarray:
+    """PyBullet's M(q)a + C(q, q̇)q̇ + g(q) (7,) N·m of the arm at the measured state, the fingers held
+    (inverse dynamics takes every movable joint)."""
+    full_a = [0.0] * n_movable
+    for m, j in enumerate(arm_pos):
+        full_a[j] = float(a_cmd[m])
+    tau_full = c.calculateInverseDynamics(robot, full_q, full_qd, full_a)
+    return np.array([tau_full[j] for j in arm_pos])
+
 
 PUSH_FIELDS = ("at", "at_fraction", "force", "duration", "direction")
 
@@ -171,16 +165,12 @@ def rollout_dynamics(
     gets the cumulative number of control ticks over all rollouts. A rollout that converges runs on
     for ``settle_time`` s under control (a pushed drawer comes to rest) and then stops as
     ``converged``; its stop time is the end of the settling."""
-    from rmpcli.engine.linalg import resolve
-    from rmpcli.engine.tree import root_batch
-
     model, prog = policy.model, policy.program
     R = q0.shape[0]
     poses = np.array(poses, dtype=np.float64, copy=True)
     st, dt, record_every, check_every = settings, settings.dt, settings.record_every, settings.check_every
     names, idx_pts, stop_cols, shifts, learned, pending, hand_mask = settings.plan(policy)
     events, obstacle_names = list(st.events), list(st.obstacle_names)
-    arrays, rcond = prog.arrays, policy.rcond
     lower, upper, vmax = model.lower, model.upper, model.velocity_limit
     limit = np.asarray(torque_limit, dtype=np.float64)
 
@@ -227,17 +217,12 @@ def rollout_dynamics(
         active: set[str] = set()
         for name in pending:  # an obstacle that appears later is out of the world until then
             sc.client.resetBasePositionAndOrientation(sc.bodies[name], [0.0, 0.0, -50.0], [0, 0, 0, 1])
-        en_l, en_h = prog.mask(learned), hand_mask(active)
         for j, v in zip(arm, q0[r], strict=True):
             c.resetJointState(robot, j, float(v), 0.0)
-        q_des = np.array(q0[r], dtype=np.float64)
-        qd_des = np.zeros(7)
-        ref_q, ref_qd = q_des.copy(), qd_des.copy()  # the reference for the current tick
-        FL, ML = np.zeros((1, 7)), np.zeros((1, 7, 7))
-        FH, MH = np.zeros((1, 7)), np.zeros((1, 7, 7))
-        tau_prev = np.zeros(7)  # the torque that reached the joints over the last tick (N·m)
-        cmd_prev = np.zeros(7)  # ... and the computed one before clipping
-        pending_tau = np.zeros(7)  # delay_ticks = 1: the torque computed last tick, applied now
+        ctl = TorqueController(policy, q0[r], dt=dt, learned_every=st.learned_every, hand_every=st.hand_every,
+                               learned=learned, hand=[], kp=kp, kd=kd, reference=reference,
+                               delay_ticks=delay_ticks, torque_limit=limit)
+        ctl.set_hand_leaves(hand_mask(active))
         ev_steps = [_event_step(float(np.broadcast_to(ev.at, (R,))[r]), dt) for ev in events]
         fired = [False] * len(events)
         my_pushes = [(int(round(t0 / dt)), int(round((t0 + d) / dt)), f) for t0, d, f in (pushes[r] if pushes else [])]
@@ -260,7 +245,7 @@ def rollout_dynamics(
                     policy.set_object_pose(pose[None])
                 else:
                     active.add(str(ev.obstacle))
-                    en_h = hand_mask(active)
+                    ctl.set_hand_leaves(hand_mask(active))
                     sc.place_objects(pose)  # puts the obstacle back where it belongs
             states = c.getJointStates(robot, movable)  # arm and fingers: inverse dynamics needs them all
             full_q, full_qd = [s_[0] for s_ in states], [s_[1] for s_ in states]
@@ -297,9 +282,9 @@ def rollout_dynamics(
                     why = "converged"
             if recording or why is not None:
                 i = k // record_every if recording else min(k // record_every + 1, n_rec - 1)
-                rec_q[r, i], rec_qd[r, i], rec_qdes[r, i] = q, qd, ref_q
-                rec_tc[r, i], rec_ta[r, i] = cmd_prev, tau_prev
-                rec_track[r, i] = float(np.abs(q - ref_q).max())
+                rec_q[r, i], rec_qd[r, i], rec_qdes[r, i] = q, qd, ctl.ref_q
+                rec_tc[r, i], rec_ta[r, i] = ctl.tau_cmd, ctl.tau_out
+                rec_track[r, i] = float(np.abs(q - ctl.ref_q).max())
                 rec_pts[r, i] = pts
                 rec_e[r, i] = float(policy.energy(q, qd)[0])
                 rec_clear[r, i] = last_clear
@@ -316,34 +301,12 @@ def rollout_dynamics(
                 break
             # -- control ---------------------------------------------------------------------
             qm = q + (rng.normal(0.0, encoder_noise, 7) if encoder_noise > 0 else 0.0)
-            # the state the policy sees: measured, or (reference = desired) the desired state
-            Qm, QDm = (q_des[None], qd_des[None]) if reference == "desired" else (qm[None], qd[None])
-            if k % st.learned_every == 0:
-                FL, ML = root_batch(Qm, QDm, policy._R, policy._t, en_l, arrays)
-            if k % st.hand_every == 0:
-                FH, MH = root_batch(Qm, QDm, policy._R, policy._t, en_h, arrays)
-            qdd = resolve(FL + FH, ML + MH, rcond)[0]
-            if reference == "anchored":  # one tick ahead of the measured state
-                qd_des = qd + qdd * dt
-                q_des = qm + qd_des * dt
-            else:  # integrated / desired: open loop from the start
-                qd_des = qd_des + qdd * dt
-                q_des = q_des + qd_des * dt
-            # the PD acts on the error of the reference the previous tick set for this one
-            a_cmd = qdd + kp * (ref_q - qm) + kd * (ref_qd - qd)
-            errs.append(float(np.abs(q - ref_q).max()))
-            ref_q, ref_qd = q_des, qd_des
-            full_a = [0.0] * len(movable)
-            for m, j in enumerate(arm_pos):
-                full_a[j] = float(a_cmd[m])
-            tau_full = c.calculateInverseDynamics(robot, full_q, full_qd, full_a)
-            tau = np.array([tau_full[j] for j in arm_pos])
-            clipped = np.clip(tau, -limit, limit)
-            n_clipped[r] += int(bool((clipped != tau).any()))
-            out_tau = pending_tau if delay_ticks else clipped
-            pending_tau = clipped
+
+            out_tau = ctl.command(k, q, qd, qm, partial(_inverse_dynamics, c, robot, arm_pos, len(movable), full_q,
+                                                          full_qd))
+            errs.append(ctl.tracking)
+            n_clipped[r] += int(ctl.clipped)
             c.setJointMotorControlArray(robot, arm, pb.TORQUE_CONTROL, forces=out_tau.tolist())
-            tau_prev, cmd_prev = out_tau, tau
             for k0, k1, f in my_pushes:
                 if k0 <= k < k1:
                     at = c.getLinkState(robot, hand_link)[0]

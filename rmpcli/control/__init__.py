@@ -1,0 +1,5 @@
+"""The torque controller of a compiled policy, shared by ``simulate.mode=dynamics`` and ``rmp deploy``."""
+
+from rmpcli.control.torque import REFERENCES, TorqueController
+
+__all__ = ["REFERENCES", "TorqueController"]
