@@ -159,11 +159,13 @@ class Policy:
 
     Also :meth:`root_rmp` (f (B, 7), M (B, 7, 7) of a subset of leaves), :meth:`energy` (the
     tree's Lyapunov function (B,)), ``leaf_names``, ``learned_leaves``, ``model`` (the
-    :class:`~rmpcli.robots.panda.PandaModel`), ``spec`` (the validated tree spec).
+    :class:`~rmpcli.robots.panda.PandaModel`), ``robot`` (the arm it was built for: panda or fr3),
+    ``spec`` (the validated tree spec).
     """
 
     def __init__(self, model, program, default_pose: np.ndarray, spec: dict) -> None:
         self.model = model
+        self.robot: str = model.name  # robot.name it was built for (panda, fr3): its limits are in the tree
         self.program = program
         self.spec = spec
         self.rcond = program.rcond

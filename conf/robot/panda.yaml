@@ -8,6 +8,7 @@ joint_names: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_join
 lower: [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]   # rad, datasheet (the demos respect these)
 upper: [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]         # rad, datasheet
 velocity_limit: [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]           # rad/s, datasheet
+torque_limit: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]                  # N·m, datasheet
 control_points:       # name -> link + fixed offset (m, in the link frame); the authors' points (data/franka/README.md)
   gripper: {link: panda_hand, offset: [0.0, 0.0, 0.100]}
   finger_left: {link: panda_hand, offset: [0.0, 0.03999, 0.1034]}

@@ -12,6 +12,7 @@ from typing import Any
 
 from rmpcli.errors import ConfigError
 from rmpcli.inputs import has_display
+from rmpcli.robots.panda import is_arm
 
 
 @dataclass
@@ -80,13 +81,14 @@ class MetricCfg:
 
 @dataclass
 class RobotCfg:
-    name: str = "point"  # point (the learned leaves alone) | panda
+    name: str = "point"  # point (the learned leaves alone) | panda | fr3 (the Panda's chain, the FR3's limits)
     urdf: str | None = None  # the robot's URDF (null = pybullet_data's Panda)
     finger_opening: float = 0.04  # m, each finger's opening
     joint_names: list[str] = field(default_factory=list)  # the arm's joints, in order
     lower: list[float] = field(default_factory=list)  # rad, joint lower limits
     upper: list[float] = field(default_factory=list)  # rad, joint upper limits
     velocity_limit: list[float] = field(default_factory=list)  # rad/s per joint
+    torque_limit: list[float] = field(default_factory=list)  # N·m per joint (the drives' limits)
     control_points: dict[str, Any] = field(default_factory=dict)  # name -> {link, offset (m)}
     collision_spheres: list[Any] = field(default_factory=list)  # (link, offset m, radius m) for obstacles
 
@@ -177,6 +179,37 @@ class EvaluateCfg:
 
 
 @dataclass
+class DeploySafetyCfg:
+    joint_margin: float = 0.02  # rad: stop when a joint comes this close to the policy's limit
+    velocity_fraction: float = 0.9  # stop when a joint moves faster than this x its velocity limit
+    torque_rate: float = 1000.0  # N·m/s: the commanded torque's change is limited to this (libfranka's limit)
+    max_clipped_ticks: int = 50  # stop when the torque is clipped to the drives' limits this many ticks in a row
+    workspace_lower: list[float] = field(default_factory=lambda: [-0.9, -0.9, 0.0])  # m, base frame: the box ...
+    workspace_upper: list[float] = field(default_factory=lambda: [0.9, 0.9, 1.2])  # m ... every control point stays in
+    max_late_ticks: int = 20  # stop after this many control ticks in a row arrive late (a period over 1 ms)
+    max_external_force: float = 30.0  # N: stop when the robot's estimate of the force on the hand exceeds this
+
+
+@dataclass
+class DeployCfg:
+    robot_ip: str = "127.0.0.1"  # the robot's (or the libfranka-protocol simulator's) address
+    start: Any = "demo:0"  # demo:K (demonstration K's start) | current | 7 joint angles (rad)
+    object_pose: Any = "start"  # start: demo K's with start=demo:K, else the default; default; or 4x4 (m, base)
+    start_speed: float = 0.3  # rad/s: the largest joint speed of the smooth move to the start
+    max_duration: float = 20.0  # s: the torque loop stops after this long
+    settle_time: float = 0.5  # s: run on this long under control once every control point has arrived
+    stop_tolerance: float = 0.002  # m: arrived when every control point is this close to its goal ...
+    stop_speed: float = 0.01  # rad/s: ... and every joint this slow
+    learned_rate: float = 50.0  # Hz: rate of the learned leaves (held between updates)
+    kp: float = 900.0  # 1/s²: joint PD stiffness per unit inertia (as simulate.kp)
+    kd: float = 60.0  # 1/s: joint PD damping (as simulate.kd)
+    # the drives' reflected inertia, which libfranka's rigid-body model leaves out (franky-sim's MuJoCo FR3)
+    armature: list[float] = field(default_factory=lambda: [0.195] * 4 + [0.074] * 3)  # kg·m², added to M's diagonal
+    realtime: str = "ignore"  # ignore | enforce: libfranka's real-time check (enforce needs a real-time kernel)
+    safety: DeploySafetyCfg = field(default_factory=lambda: DeploySafetyCfg())  # checked every tick (docs/deploy.md)
+
+
+@dataclass
 class RootCfg:
     task: TaskCfg = field(default_factory=TaskCfg)
     potential: PotentialCfg = field(default_factory=PotentialCfg)
@@ -190,6 +223,7 @@ class RootCfg:
     simulate: SimulateCfg = field(default_factory=SimulateCfg)
     tree: Any = field(default_factory=dict)
     evaluate: EvaluateCfg = field(default_factory=EvaluateCfg)
+    deploy: DeployCfg = field(default_factory=DeployCfg)
     run_dir: str = "outputs/run"  # this run's folder (default outputs/<task>[/<variant>])
     seed: int = 0  # seeds every random draw (torch, numpy)
     threads: int = 1  # torch and BLAS/OpenMP pools (rmpcli.threads); small problems: 1
@@ -310,12 +344,12 @@ def validate(cfg: Any) -> None:
     _need(s.damping > 0, "simulate.damping", s.damping, "must be > 0 (1/s)")
     _need(s.speed == "auto" or (isinstance(s.speed, (int, float)) and s.speed > 0), "simulate.speed",
           s.speed, "use auto or a speed > 0 (task unit/s)")
-    _need(s.speed == "auto" or cfg.robot.name != "panda", "simulate.speed", s.speed,
+    _need(s.speed == "auto" or not is_arm(cfg.robot.name), "simulate.speed", s.speed,
           "it sets the point tasks' leaf speed; on a robot task each learned leaf has its own: "
           "+tree.leaves.<leaf>.speed=V (m/s) or auto")
     _need(s.starts in ("demos", "perturbed", "explicit"), "simulate.starts", s.starts,
           "use demos, perturbed or explicit")
-    _need(s.starts == "demos" or cfg.robot.name == "panda", "simulate.starts", s.starts,
+    _need(s.starts == "demos" or is_arm(cfg.robot.name), "simulate.starts", s.starts,
           "only demos for robot=point (perturbed and explicit starts are joint-space, robot=panda)")
     _need(s.n_perturbed >= 1, "simulate.n_perturbed", s.n_perturbed, "must be >= 1")
     _need(s.perturbation >= 0, "simulate.perturbation", s.perturbation, "must be >= 0 (rad)")
@@ -325,7 +359,7 @@ def validate(cfg: Any) -> None:
     _need(s.max_starts is None or s.max_starts >= 1, "simulate.max_starts", s.max_starts, "null or >= 1")
     _need(s.record_every >= 1, "simulate.record_every", s.record_every, "must be >= 1")
     _need(s.mode in ("kinematic", "dynamics"), "simulate.mode", s.mode, "use kinematic or dynamics")
-    _need(s.mode == "kinematic" or cfg.robot.name == "panda", "simulate.mode", s.mode,
+    _need(s.mode == "kinematic" or is_arm(cfg.robot.name), "simulate.mode", s.mode,
           "dynamics needs a robot task (robot=panda)")
     _need(s.kp > 0, "simulate.kp", s.kp, "must be > 0 (1/s²)")
     _need(s.kd > 0, "simulate.kd", s.kd, "must be > 0 (1/s)")
@@ -352,6 +386,6 @@ def validate(cfg: Any) -> None:
     _need(e.n_resample >= 2, "evaluate.n_resample", e.n_resample, "must be >= 2")
     _need(e.converge_tolerance > 0, "evaluate.converge_tolerance", e.converge_tolerance, "must be > 0")
     _need(e.success_tolerance > 0, "evaluate.success_tolerance", e.success_tolerance, "must be > 0 (m)")
-    _need(cfg.robot.name in ("point", "panda"), "robot", cfg.robot.name, "use point or panda")
+    _need(cfg.robot.name == "point" or is_arm(cfg.robot.name), "robot", cfg.robot.name, "use point, panda or fr3")
     _need(t.source != "franka" or t.object_frame in ("virtual", "measured"), "task.object_frame", t.object_frame,
           "use virtual or measured for a robot task")

@@ -35,6 +35,7 @@ from rmpcli.demos.preprocess import (
 )
 from rmpcli.errors import ConfigError, DemoError
 from rmpcli.io.ragged import concat
+from rmpcli.robots.panda import is_arm
 
 log = logging.getLogger("rmpcli")
 
@@ -195,8 +196,9 @@ def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, d
     from rmpcli.robots.panda import PandaModel
 
     p, task = cfg.preprocess, cfg.task
-    if cfg.robot.name != "panda":
-        raise ConfigError(f"task {task.name} has joint-space demos: it needs robot=panda (got robot={cfg.robot.name})")
+    if not is_arm(cfg.robot.name):
+        raise ConfigError(f"task {task.name} has joint-space demos: it needs robot=panda or fr3 "
+                          f"(got robot={cfg.robot.name})")
     model = PandaModel.from_config(cfg.robot)
     lower, upper = np.asarray(cfg.robot.lower), np.asarray(cfg.robot.upper)
     names = list(task.control_points) if task.control_points else list(cfg.robot.control_points)

@@ -14,7 +14,7 @@ from __future__ import annotations
 from rmpcli.io.kinds import Condition, Entry, Kind
 
 _S = "subtasks/<s>/"
-_ROBOT = {"robot": Condition("robot", "panda", "robot tasks")}
+_ROBOT = {"robot": Condition("robot", "panda|fr3", "robot tasks")}
 
 DEMOS = Kind(
     "demos", "rmp preprocess", 1, 1,
@@ -140,9 +140,10 @@ POLICY = Kind(
      "warp": Condition("learned/<s>/warp", "residual", "`metric.warp.type=residual`", "<leaf>")},
 )
 
-_DYN = {"robot": Condition("robot", "panda", "robot rollouts"),
+_DYN = {"robot": Condition("robot", "panda|fr3", "robot rollouts"),
         "point": Condition("robot", "point", "point rollouts"),
-        "dynamics": Condition("mode", "dynamics", "`simulate.mode=dynamics`")}
+        "dynamics": Condition("mode", "dynamics|deploy", "`simulate.mode=dynamics` and `rmp deploy`"),
+        "deploy": Condition("mode", "deploy", "`rmp deploy` (08_deploy/rollouts.h5)")}
 
 ROLLOUTS = Kind(
     "rollouts", "rmp simulate", 2, 2,
@@ -197,6 +198,13 @@ ROLLOUTS = Kind(
         Entry("pushes/start", ("P",), "float", "s", "optional"),
         Entry("pushes/duration", ("P",), "float", "s", "optional"),
         Entry("pushes/force", ("P", 3), "float", "N, base frame", "optional"),
+        Entry("deploy/tau_measured", ("R", "S", 7), "float", "N·m, the robot's measured joint torque (`tau_J`)",
+              "deploy"),
+        Entry("deploy/period", ("R", "S"), "float", "s, since the previous tick (1 ms on time)", "deploy"),
+        Entry("deploy/work", ("R", "S"), "float", "s, from reading the state to writing the torque", "deploy"),
+        Entry("deploy/f_ext", ("R", "S"), "float", "N, ∣O_F_ext_hat_K[:3]∣: the robot's estimate of the force on "
+              "the hand", "deploy"),
+        Entry("deploy/success_rate", ("R", "S"), "float", "libfranka's `control_command_success_rate`", "deploy"),
     ),
     _DYN,
 )

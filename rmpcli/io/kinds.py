@@ -53,7 +53,8 @@ class Entry:
 class Condition:
     """Rows required only in some artifacts: those whose root attribute ``attr`` (``a/b``; a
     ``<s>`` segment is read per key of that group, and the rows are then required for the keys whose
-    value matches, ``<s>`` filled in) equals ``value`` (``"*"``: has the attribute at all).
+    value matches, ``<s>`` filled in) equals ``value`` (``"a|b"``: one of them; ``"*"``: has the
+    attribute at all).
     ``label`` is how the doc names them."""
 
     attr: str
@@ -158,7 +159,7 @@ def _holds(attrs: Any, parts: list[str], value: str) -> list[str | None]:
     if head == "<s>":
         return [k for k, sub in attrs.items() if _holds(sub, rest, value)]
     if not rest:
-        return [None] if (head in attrs if value == "*" else attrs.get(head) == value) else []
+        return [None] if (head in attrs if value == "*" else attrs.get(head) in value.split("|")) else []
     return _holds(attrs.get(head), rest, value)
 
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from rmpcli.io import read_artifact
+from rmpcli.robots.panda import is_arm
 from rmpcli.stages.common import STAGE_FILES, STAGE_KIND, split
 
 
@@ -156,7 +157,7 @@ def time_figures(figs: Figures, ro: Any, policy: Any) -> None:
     t = np.asarray(ro.data["t"])
     subs = list(ro.attrs["subtasks"])
     energy = np.asarray(ro.data["subtasks"][subs[0]]["energy"])  # (R, S)
-    robot = ro.attrs.get("robot") == "panda"
+    robot = is_arm(ro.attrs.get("robot"))
     n = 3 if robot else 1
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False)
     ax = axes[0, 0]

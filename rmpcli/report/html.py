@@ -29,6 +29,7 @@ from rmpcli.report.figures import (  # noqa: F401  (snapshot_camera: part of the
     snapshots_figure,
     time_figures,
 )
+from rmpcli.robots.panda import is_arm
 from rmpcli.stages.common import STAGE_FILES, STAGE_KIND
 
 
@@ -123,7 +124,7 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
     pot, met, policy = load_stage(run, "fit_potential"), load_stage(run, "fit_metric"), load_stage(run, "build_tree")
     unit = str(demos.attrs.get("units", ""))
     figs = Figures()
-    robot = ro.attrs.get("robot") == "panda"
+    robot = is_arm(ro.attrs.get("robot"))
     subs = list(ro.attrs["subtasks"])
     shifts = {s: np.asarray(ro.attrs["goal_shift"][s]) for s in subs} if robot else {s: None for s in subs}
     triangles = None

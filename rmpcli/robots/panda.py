@@ -37,6 +37,13 @@ from rmpcli.errors import ConfigError
 from rmpcli.inputs import config_dir
 
 N_JOINTS = 7
+#: the arms of ``conf/robot/``: one kinematic chain (the Panda's), each with its own limits
+ARMS = ("panda", "fr3")
+
+
+def is_arm(name: Any) -> bool:
+    """Whether ``robot.name`` is an arm (a robot task), not the point robot."""
+    return str(name) in ARMS
 
 @functools.cache
 def defaults() -> dict[str, Any]:
@@ -156,6 +163,9 @@ class PandaModel:
     """
 
     n_joints = N_JOINTS
+    name = "panda"  # robot.name: which arm's limits (ARMS); from_config sets it
+    #: (7,) N·m, the drives' torque limits (Franka datasheet, the same for the Panda and the FR3)
+    torque_limit = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 
     def __init__(
         self,
@@ -306,8 +316,8 @@ class PandaModel:
         module, read from conf/robot/panda.yaml. Raises ConfigError naming the bad value.
         """
         name = _field(robot_cfg, "name", "panda")
-        if name != "panda":
-            raise ConfigError(f"robot.name = {name!r}: PandaModel only builds robot=panda")
+        if not is_arm(name):
+            raise ConfigError(f"robot.name = {name!r}: PandaModel builds an arm: robot={' or robot='.join(ARMS)}")
         cps_cfg = _field(robot_cfg, "control_points", None)
         control_points = dict(defaults()["DEFAULT_CONTROL_POINTS"]) if cps_cfg is None else cps_cfg
         sph_cfg = _field(robot_cfg, "collision_spheres", None)
@@ -325,6 +335,12 @@ class PandaModel:
             velocity_limit=_field(robot_cfg, "velocity_limit", None),
             urdf_text=urdf_text,
         )
+        model.name = str(name)
+        tl = _field(robot_cfg, "torque_limit", None)
+        if tl:
+            model.torque_limit = np.asarray(_vec7(tl, "robot.torque_limit", "N·m"), dtype=np.float64)
+            if not (model.torque_limit > 0).all():
+                raise ConfigError(f"robot.torque_limit = {list(tl)} must be > 0 (N·m) for every joint")
         jn = _field(robot_cfg, "joint_names", None)
         if jn is not None and [str(n) for n in jn] != model.joint_names:
             raise ConfigError(

@@ -99,7 +99,6 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
     attrs ``goal_shift`` {subtask: (3,) m}, ``learned`` (subtasks with a learned leaf), rates.
     """
     from rmpcli.policy import load_policy
-    from rmpcli.robots.panda_dynamics import TORQUE_LIMIT
     from rmpcli.sim.obstacles import obstacle_objects
     from rmpcli.sim.robot import RolloutSettings, rollout_robot
     from rmpcli.sim.scene import Scene, parse_task_objects, scene_urdf
@@ -166,6 +165,7 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
             with progress_bar("simulate [panda, dynamics]", total) as advance:
                 ro, dyn = rollout_dynamics(
                     policy, q0, poses, horizon, scenes or [], common, kp=sc.kp, kd=sc.kd,
+                    torque_limit=model.torque_limit,
                     delay_ticks=int(sc.delay_ticks), encoder_noise=float(sc.encoder_noise), pushes=sched,
                     openings=openings, seed=int(cfg.seed), settle_time=float(sc.settle_time),
                     reference=str(sc.reference), progress=advance)
@@ -199,7 +199,7 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
                           "start": np.asarray([p[1] for p in pushes], dtype=np.float64),
                           "duration": np.asarray([p[2] for p in pushes], dtype=np.float64),
                           "force": np.asarray([p[3] for p in pushes], dtype=np.float64).reshape(-1, 3)}
-    attrs = {"task": pol_art.attrs["task"], "subtasks": cps, "learned": learned, "robot": "panda", "space": "joint",
+    attrs = {"task": pol_art.attrs["task"], "subtasks": cps, "learned": learned, "robot": model.name, "space": "joint",
              "dt": sc.dt, "units": "m", "goal_shift": {s: v.tolist() for s, v in goal_shift.items()},
              "obstacles": recorded, "objects": {o.name: o.role for o in objects}, "starts": sc.starts,
              "rates_hz": {"integration": 1.0 / sc.dt, "learned": sc.learned_rate, "hand_designed": sc.hand_rate,
@@ -211,7 +211,7 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
              **({"controller": {"kp": float(sc.kp), "kd": float(sc.kd), "delay_ticks": int(sc.delay_ticks),
                                 "reference": str(sc.reference), "settle_time": float(sc.settle_time),
                                 "encoder_noise": float(sc.encoder_noise),
-                                "torque_limit": [float(v) for v in TORQUE_LIMIT]},
+                                "torque_limit": [float(v) for v in model.torque_limit]},
                  "articulated": {a.name: {"fixed": a.fixed, "moving": a.moving, "axis": a.axis.tolist(),
                                           "mass": a.mass, "friction": a.friction, "damping": a.damping,
                                           "opening": openings[a.name], "max_opening": a.max_opening,

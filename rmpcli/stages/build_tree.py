@@ -26,12 +26,12 @@ from rmpcli.stages.common import demo_facts, log, new_artifact, read_input, spli
 
 
 def run(cfg: Any, force: bool = False) -> Path:
-    from rmpcli.robots.panda import PandaModel
+    from rmpcli.robots.panda import PandaModel, is_arm
 
     out = stage_path(cfg, "build_tree")
     ensure_outputs_free([out], force)
-    if cfg.robot.name != "panda":
-        raise ConfigError(f"rmp build-tree compiles a robot policy: robot={cfg.robot.name} has none (use robot=panda)")
+    if not is_arm(cfg.robot.name):
+        raise ConfigError(f"rmp build-tree compiles a robot policy: robot={cfg.robot.name} has none (robot=panda, fr3)")
     model = PandaModel.from_config(cfg.robot)
     spec_in = resolve_scene_obstacles(plain(cfg.tree), cfg.task.scene)  # {scene: NAME} -> its geometry
     cps = model.point_names[: model.n_control_points]

@@ -11,6 +11,7 @@ import numpy as np
 from rmpcli.config.compose import to_yaml
 from rmpcli.io import SCHEMA_VERSION, Artifact, make_provenance
 from rmpcli.io.ragged import concat, split  # noqa: F401  (the stages' ragged arrays)
+from rmpcli.robots.panda import is_arm
 from rmpcli.stages.table import STAGE_FILES, STAGE_KIND, stage_path  # noqa: F401  (views of the stage table)
 
 log = logging.getLogger("rmpcli")
@@ -32,9 +33,15 @@ def read_input(cfg: Any, stage: str) -> Artifact:
     if task is not None and task != cfg.task.name:
         raise ArtifactError(f"{path} was made for task {task!r}, but this run is task={cfg.task.name}; use a "
                             f"separate --run-dir per task, or rerun `rmp {stage.replace('_', '-')}` with --force")
-    if stage == "preprocess" and cfg.robot.name == "panda" and art.attrs.get("robot") != "panda":
-        raise ArtifactError(f"{path} holds {art.attrs.get('robot')!r} demonstrations, but this run is robot=panda; "
+    if stage == "preprocess" and is_arm(cfg.robot.name) and not is_arm(art.attrs.get("robot")):
+        raise ArtifactError(f"{path} holds {art.attrs.get('robot')!r} demonstrations, but this run is "
+                            f"robot={cfg.robot.name}; "
                             "rerun `rmp preprocess` with --force for a robot task")
+    built = (art.attrs.get("robot") or {}).get("name", "panda") if stage == "build_tree" else None
+    if built is not None and built != cfg.robot.name:
+        raise ArtifactError(f"{path} was built for robot={built}, but this run is robot={cfg.robot.name}: a policy "
+                            f"runs on the robot it was built for; pass robot={built}, or rebuild it with "
+                            f"`rmp build-tree robot={cfg.robot.name} --force`")
     return art
 
 

@@ -17,6 +17,7 @@ from typing import Any
 from rmpcli.config.compose import to_yaml
 from rmpcli.eval.rollouts import aggregate, evaluate_robot, evaluate_rollouts
 from rmpcli.io import ensure_outputs_free, make_provenance, write_json_atomic, write_text_atomic
+from rmpcli.robots.panda import is_arm
 from rmpcli.stages.common import log, read_input, stage_path
 
 
@@ -28,7 +29,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     ensure_outputs_free([out, csv], force)
     demos = read_input(cfg, "preprocess")
     ro = read_input(cfg, "simulate")
-    robot = ro.attrs.get("robot") == "panda"
+    robot = is_arm(ro.attrs.get("robot"))
     if robot:
         rows, per_rollout = evaluate_robot(demos, ro, cfg)
     else:

@@ -16,6 +16,7 @@ from typing import Any
 
 from rmpcli.errors import OutputExistsError
 from rmpcli.io import ensure_outputs_free
+from rmpcli.robots.panda import is_arm
 from rmpcli.stages.common import STAGE_FILES, log, stage_path
 from rmpcli.stages.preflight import preflight
 from rmpcli.stages.staleness import recorded_task, rerun_reason
@@ -154,7 +155,7 @@ def _derived_lines(cfg: Any) -> list[str]:
     if cfg.preprocess.static_threshold == "auto":
         th = np.asarray(demos.data["static_threshold"])
         rows.append(("static threshold at the start / end (`preprocess.static_threshold=auto`), range over the demos",
-                     f"{_span(th[:, 0])} / {_span(th[:, 1], 'rad' if cfg.robot.name == 'panda' else u)}"))
+                     f"{_span(th[:, 0])} / {_span(th[:, 1], 'rad' if is_arm(cfg.robot.name) else u)}"))
     fits = read_artifact(stage_path(cfg, "fit_potential"), "potential").attrs["fit"]
     if cfg.potential.sigma == "auto":
         rows.append((f"σ of each potential (`potential.sigma=auto`: {cfg.potential.sigma_per_length:g} × its demos' "
@@ -164,7 +165,7 @@ def _derived_lines(cfg: Any) -> list[str]:
     if cfg.potential.eta == "auto":
         rows.append(("η of each potential (`potential.eta=auto`: 1/σ before any widening)",
                      ", ".join(f"{k} {f['eta']:.3g}" for k, f in fits.items()) + f" per {u}"))
-    if cfg.robot.name == "panda":
+    if is_arm(cfg.robot.name):
         pol = read_artifact(stage_path(cfg, "build_tree"), "policy").attrs
         auto = [n for n, m in pol["learned"].items() if pol["spec"]["leaves"][n].get("speed") == "auto"]
         if auto:
@@ -196,7 +197,7 @@ def _summary(cfg: Any, metrics: dict, times: dict, kept: list[str] | None = None
     variant = f" — variant {cfg.variant}" if cfg.variant else ""
     head = [f"# rmp run: {metrics['task']}{variant} ({cfg.profile_name} profile)", "",
             f"Run folder: `{cfg.run_dir}`", ""]
-    if cfg.robot.name == "panda":
+    if is_arm(cfg.robot.name):
         lines = head + _robot_lines(cfg, metrics)
     else:
         lines = head + [

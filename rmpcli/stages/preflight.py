@@ -15,12 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.robots.panda import is_arm
+
 
 def preflight(cfg: Any) -> None:
     """Raise ConfigError (one line) on the first rule broken; robot runs of joint-space tasks only
     (point tasks have no tree, scene or robot rates; point demonstrations with robot=panda are
     refused by the stages themselves, naming the mismatch)."""
-    if cfg.robot.name != "panda" or cfg.task.source != "franka":
+    if not is_arm(cfg.robot.name) or cfg.task.source != "franka":
         return
     from rmpcli.inputs import plain
     from rmpcli.policy import validate_tree_spec

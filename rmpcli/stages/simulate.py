@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rmpcli.io import ensure_outputs_free, write_artifact
+from rmpcli.robots.panda import is_arm
 from rmpcli.sim.rollouts import point_rollouts, robot_rollouts
 from rmpcli.stages.common import demo_facts, new_artifact, read_input, stage_path
 
@@ -23,7 +24,7 @@ from rmpcli.stages.common import demo_facts, new_artifact, read_input, stage_pat
 def run(cfg: Any, force: bool = False) -> Path:
     out = stage_path(cfg, "simulate")
     ensure_outputs_free([out], force)
-    if cfg.robot.name == "panda":
+    if is_arm(cfg.robot.name):
         tsrc = stage_path(cfg, "build_tree")
         pol_art = read_input(cfg, "build_tree")
         facts = _demo_facts(cfg, pol_art)  # from policy.h5 (self-contained) or, for a hand-designed tree, demos.h5
