@@ -14,7 +14,7 @@ import typer
 from typer.core import TyperCommand, TyperGroup
 
 from rmpcli.errors import RmpError
-from rmpcli.stages.table import STAGES
+from rmpcli.stages.table import DEPLOY, STAGES
 
 
 def _flags_take_no_value(params) -> None:
@@ -156,7 +156,7 @@ def _build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
     _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale)
 
 
-for _s in STAGES:  # one command per stage of the stage table, in its order; build-tree has one more option
+for _s in (*STAGES, DEPLOY):  # one command per stage of the stage table, in its order; build-tree has one more option
     if _s.name == "build_tree":
         _build_tree.__doc__ = _s.doc
         app.command(_s.command, cls=StageCommand)(_build_tree)

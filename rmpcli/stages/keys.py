@@ -13,10 +13,10 @@ import inspect
 import re
 from typing import Any
 
-from rmpcli.stages.table import STAGES
+from rmpcli.stages.table import DEPLOY, STAGES
 
 #: the config sections each command reads (``run`` reads every section)
-STAGE_SECTIONS = {**{s.name: s.sections for s in STAGES}, "run": ("",)}  # from the stage table
+STAGE_SECTIONS = {**{s.name: s.sections for s in (*STAGES, DEPLOY)}, "run": ("",)}  # from the stage table
 
 _COMMENT = re.compile(r"^\s+(\w+)\s*:[^#]*?#\s*(.+?)\s*$")
 

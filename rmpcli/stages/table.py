@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rmpcli.robots.panda import is_arm
+
 
 @dataclass(frozen=True)
 class Stage:
@@ -25,7 +27,7 @@ class Stage:
     sections: tuple[str, ...]  # its own config sections (rmp <stage> --help lists their keys)
     also: tuple[str, ...]  # further config keys its output depends on (staleness)
     doc: str  # one line: what it does (the command's help)
-    robot_only: bool = False  # runs only for robot=panda
+    robot_only: bool = False  # runs only for an arm (robot=panda, robot=fr3)
 
     @property
     def command(self) -> str:
@@ -60,15 +62,20 @@ STAGES: tuple[Stage, ...] = (
           ("metric", "fit_metric"), CONVERGENCE_KEYS, "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all "
           "demonstrations."),
     Stage("build_tree", "05_build_tree", "policy.h5", "policy", ("preprocess", "fit_potential", "fit_metric"),
-          ("build_tree",), ("tree",), "Compile the tree YAML and the learned leaves into one self-contained "
+          ("build_tree",), ("tree", "robot"), "Compile the tree YAML and the learned leaves into one self-contained "
           "policy.h5.", robot_only=True),
     Stage("simulate", "06_simulate", "rollouts.h5", "rollouts", ("build_tree",), ("simulate",), (),
-          "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene (robot=panda)."),
+          "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene (robot=panda, fr3)."),
     Stage("evaluate", "07_evaluate", "metrics.json", None, ("preprocess", "simulate"), ("evaluate",), (),
           "Compare reproductions with demonstrations: DTW, Fréchet, swept area, convergence."),
 )
 
-BY_NAME: dict[str, Stage] = {s.name: s for s in STAGES}
+#: ``rmp deploy``: a stage of its own (its artifact, provenance and --help keys), never run by ``rmp run``
+DEPLOY = Stage("deploy", "08_deploy", "rollouts.h5", "rollouts", ("build_tree",), ("deploy",), ("robot",),
+               "Run the policy on a Franka (FR3) through libfranka at 1 kHz; record every tick (docs/deploy.md).",
+               robot_only=True)
+
+BY_NAME: dict[str, Stage] = {s.name: s for s in (*STAGES, DEPLOY)}
 ORDER: tuple[str, ...] = tuple(s.name for s in STAGES)
 #: stage -> (subfolder, file) of a run folder
 STAGE_FILES: dict[str, tuple[str, str]] = {s.name: (s.folder, s.file) for s in STAGES}
@@ -83,8 +90,8 @@ def stage_path(cfg: Any, stage: str) -> Path:
 
 
 def stages_for(robot: str) -> tuple[Stage, ...]:
-    """The stages ``rmp run`` runs for a robot (build-tree only for robot=panda)."""
-    return tuple(s for s in STAGES if robot == "panda" or not s.robot_only)
+    """The stages ``rmp run`` runs for a robot (build-tree only for an arm)."""
+    return tuple(s for s in STAGES if is_arm(robot) or not s.robot_only)
 
 
 def run_stage(name: str, cfg: Any, force: bool = False) -> Path:

@@ -1,0 +1,177 @@
+"""The 1 kHz torque loop of ``rmp deploy``: the controller of :mod:`rmpcli.control.torque` (the one
+``simulate.mode=dynamics`` runs) with libfranka's model in place of PyBullet's, inside the safety
+envelope of :mod:`rmpcli.deploy.safety`, recording every tick.
+
+Per tick: read the state (blocks until the robot's next 1 ms tick); forward kinematics of the
+control points; the envelope's checks; the stop rule (every stopping point within
+``stop_tolerance`` of its goal and every joint slower than ``stop_speed``, then ``settle_time``
+more); the torque τ = (M(q) + diag(armature))·a + c(q, q̇) of the controller's acceleration a
+(the robot adds gravity); the envelope's rate limit; write. Every way out — arrival,
+``max_duration``, Ctrl-C, a tripped check — ends the motion with ``motion_finished`` on a damping
+torque; a libfranka exception (a reflex, a lost connection) means the robot has stopped itself.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from rmpcli.control import TorqueController
+from rmpcli.deploy.franka import FrankaLink, fault_message
+from rmpcli.deploy.safety import Envelope, Trip
+
+
+@dataclass
+class DeployRecord:
+    """One deployment, tick by tick (N ticks run, C control points).
+
+    t (N,) s since the torque loop started; q, dq (N, 7) rad, rad/s as the robot reported them;
+    q_ref (N, 7) rad the controller's reference for the tick; tau_cmd (N, 7) N·m the controller's
+    torque before the envelope, tau_sent (N, 7) N·m what was written (rate-limited, clipped);
+    tau_measured (N, 7) N·m the robot's measured joint torque (``tau_J``); tracking (N,) rad
+    max_j |q_j − q_ref,j|; period (N,) s between this tick and the last (1 ms on time); work (N,) s
+    from reading the state to writing the torque; f_ext (N,) N |O_F_ext_hat_K[:3]|; success (N,)
+    libfranka's ``control_command_success_rate``; x (N, C, 3) m the control points in the object
+    frame minus their goals; energy (N,) the tree's Lyapunov function; n_clipped ticks with a
+    clipped torque. stop_reason: converged | timeout | interrupted | safety | fault; message: the
+    one line that says why (empty on arrival)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    q_ref: np.ndarray
+    tau_cmd: np.ndarray
+    tau_sent: np.ndarray
+    tau_measured: np.ndarray
+    tracking: np.ndarray
+    period: np.ndarray
+    work: np.ndarray
+    f_ext: np.ndarray
+    success: np.ndarray
+    x: np.ndarray
+    energy: np.ndarray
+    n_clipped: int = 0
+    stop_reason: str = "timeout"
+    message: str = ""
+    trip: Trip | None = None
+    start_move_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    dt: float  # s, the robot's tick (1 ms)
+    max_ticks: int
+    settle_ticks: int
+    learned_every: int
+    kp: float  # 1/s²
+    kd: float  # 1/s
+    armature: np.ndarray  # (7,) kg·m²
+    stop_tolerance: float  # m
+    stop_speed: float  # rad/s
+
+
+def _model_torque(M: np.ndarray, c: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """τ = M a + c (7,) N·m: libfranka's rigid-body model plus the armature (the robot adds gravity)."""
+    return M @ a + c
+
+
+def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[int], shifts: np.ndarray,
+                stop_cols: list[int], st: LoopSettings, env: Envelope,
+                interrupted: Callable[[], bool]) -> DeployRecord:
+    """Run the policy on the robot from where it stands (see the module doc). ``pose`` T_base_object
+    (4, 4) m; ``points`` the control points' indices in the policy's chain, ``shifts`` (C, 3) m their
+    goals in the object frame, ``stop_cols`` the columns that must arrive."""
+    n, C = st.max_ticks, len(points)
+    nan = np.nan
+    rec: dict[str, np.ndarray] = {key: np.full((n, 7), nan) for key in ("q", "dq", "q_ref", "tau_cmd", "tau_sent",
+                                                                         "tau_measured")}
+    for key in ("t", "tracking", "period", "work", "f_ext", "success", "energy"):
+        rec[key] = np.full(n, nan)
+    rec["x"] = np.full((n, C, 3), nan)
+    policy.set_object_pose(pose)
+    R, tr = pose[:3, :3], pose[:3, 3]
+    hand = [m for m in policy.leaf_names if m not in policy.learned_leaves]
+    chain = policy.program.chain
+    out = DeployRecord(**rec)  # type: ignore[arg-type]
+    q_now = link.read().q  # warm up: the first call of each compiled kernel loads it (0.1-0.5 s), not in a tick
+    chain.forward(q_now[None])
+    warm = TorqueController(policy, q_now, dt=st.dt, learned_every=1, hand_every=1, learned=policy.learned_leaves,
+                            hand=hand)
+    warm.command(0, q_now, np.zeros(7), q_now, lambda a: a)
+    ctl = TorqueController(policy, q_now, dt=st.dt, learned_every=st.learned_every, hand_every=1,
+                           learned=policy.learned_leaves, hand=hand, kp=st.kp, kd=st.kd, torque_limit=env.tau_max)
+    loop = link.torque_control()
+    tau_prev = np.zeros(7)
+    k, settle_until, filled = 0, None, 0
+
+    def finish(dq: np.ndarray) -> None:  # the last command: a damping torque within the rate limit
+        target = -st.kd * (st.armature + 0.05) * dq
+        step = env.rate * st.dt
+        loop.write(np.clip(target, tau_prev - step, tau_prev + step), last=True)
+
+    try:
+        while True:
+            s = loop.read()
+            w0 = time.perf_counter()
+            q, dq = s.q, s.dq
+            if k == 0:
+                ctl.reset(q)  # the desired state starts where the robot is
+            xb = chain.forward(q[None])[0][0, points]  # (C, 3) base frame
+            x = (xb - tr) @ R - shifts  # object frame, about each goal
+            i = min(k, n - 1)
+            rec["t"][i], rec["q"][i], rec["dq"][i], rec["x"][i] = k * st.dt, q, dq, x
+            filled = i + 1
+            rec["period"][i], rec["f_ext"][i] = s.period, float(np.linalg.norm(s.f_ext[:3]))
+            rec["success"][i], rec["tau_measured"][i] = s.success_rate, np.asarray(s.raw.tau_J)
+            trip = env.state(k, q, dq, xb, s.f_ext, s.period)
+            arrived = bool(stop_cols) and float(np.linalg.norm(x[stop_cols], axis=-1).max()) < st.stop_tolerance \
+                and float(np.abs(dq).max()) < st.stop_speed
+            if arrived and settle_until is None:
+                settle_until = k + st.settle_ticks
+            reason = ("safety" if trip is not None else "interrupted" if interrupted() else
+                      "converged" if settle_until is not None and k >= settle_until else
+                      "timeout" if k >= n - 1 else None)
+            if reason is not None:
+                out.stop_reason, out.trip = reason, trip
+                out.message = trip.message() if trip is not None else {
+                    "interrupted": f"interrupted (Ctrl-C) at {k * st.dt:.3f} s",
+                    "timeout": f"deploy.max_duration = {n * st.dt:g} s reached before every control point arrived",
+                }.get(reason, "")
+                finish(dq)
+                break
+            M = link.mass(s) + np.diag(st.armature)
+            c = link.coriolis(s)
+            ref = ctl.ref_q
+            tau = ctl.command(k, q, dq, q, partial(_model_torque, M, c))
+            sent, trip = env.torque(k, tau, tau_prev, ctl.clipped)
+            out.n_clipped += int(ctl.clipped)
+            rec["q_ref"][i], rec["tau_cmd"][i], rec["tau_sent"][i] = ref, tau, sent
+            rec["tracking"][i] = ctl.tracking
+            rec["work"][i] = time.perf_counter() - w0
+            loop.write(sent, last=trip is not None)
+            tau_prev = sent
+            if trip is not None:
+                out.stop_reason, out.trip, out.message = "safety", trip, trip.message()
+                break
+            k += 1
+    except Exception as exc:  # noqa: BLE001
+        if not type(exc).__module__.startswith("pylibfranka"):  # a bug here: stop the robot, then raise it
+            try:
+                finish(np.zeros(7))
+            finally:
+                raise
+        # libfranka's ControlException (a reflex), NetworkException (the connection): the robot has stopped
+        out.stop_reason = "fault"
+        out.message = f"robot {link.ip} stopped the motion at {k * st.dt:.3f} s: {fault_message(exc)}"
+    for key, arr in rec.items():
+        setattr(out, key, arr[:filled])
+    ok = np.isfinite(out.q).all(axis=1) & np.isfinite(out.dq).all(axis=1)
+    if ok.any():  # the tree's energy along the recording, in one batch after the loop (not in the tick)
+        out.energy[ok] = policy.energy(out.q[ok], out.dq[ok])
+    return out
