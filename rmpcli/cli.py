@@ -254,7 +254,7 @@ def bench(
                                 "franka: the drawer and door experiments and ablations on the simulated Panda; "
                                 "smoke: the CI batch (smoke runs + reports + thresholds); perf: policy latency/"
                                 "throughput (idle and busy), pipeline and rollout timings; loop: the policy in a "
-                                "Python loop paced to 1 kHz"),
+                                "Python loop paced to 1 kHz; deploy: rmp deploy of both tasks against franky-sim"),
     out: Path | None = typer.Option(None, "--out", help="Markdown report to write (default "
                                     "docs/benchmarks/<suite>.md)"),
     shapes_: str | None = typer.Option(None, "--shapes", help="lasa: comma-separated subset of shapes"),
@@ -273,8 +273,8 @@ def bench(
 ) -> None:
     """Benchmarks (writes JSON next to the Markdown report)."""
     _setup_logging(False, True)
-    if suite not in ("lasa", "franka", "smoke", "perf", "loop"):
-        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka, smoke, perf, loop")
+    if suite not in ("lasa", "franka", "smoke", "perf", "loop", "deploy"):
+        raise RmpError(f"unknown benchmark suite {suite!r}; available: lasa, franka, smoke, perf, loop, deploy")
     if suite in ("perf", "loop"):
         from rmpcli.bench.perf import pipeline_timings, run_perf_bench, write_performance
 
@@ -288,6 +288,13 @@ def bench(
             from rmpcli.bench.loop import run_loop_bench
 
             write_performance(out, loop=run_loop_bench(policy, duration_s=duration))
+        typer.echo(out.read_text())
+        return
+    if suite == "deploy":
+        from rmpcli.bench.deploy import run_deploy_bench
+
+        out = out or Path("docs/benchmarks/deploy.md")
+        run_deploy_bench(out, [x.strip() for x in tasks.split(",")] if tasks else None)
         typer.echo(out.read_text())
         return
     if suite == "smoke":  # the CI batch: a folder of runs and reports, thresholds enforced

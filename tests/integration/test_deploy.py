@@ -136,3 +136,13 @@ def test_a_panda_policy_is_refused_by_the_fr3_in_one_line(run: Path, tmp_path: P
         res = rmp("build-tree", "task=drawer_closing", "robot=fr3", "profile=smoke", "--run-dir", str(run),
                   "--force", "-q")
         assert res.returncode == 0, res.stderr[-2000:]
+
+
+def test_a_tripped_check_stops_the_robot_in_one_line_and_keeps_the_recording(run: Path):
+    with franky_sim() as (ip, _):  # a workspace box below the hand: the first tick of the torque loop trips it
+        res = _deploy(run, ip, "deploy.start=demo:0", "deploy.safety.workspace_upper=[0.9,0.9,0.05]")
+    line = _user_error(res)
+    assert "safety stop at" in line and "workspace box" in line and "z =" in line and "recording kept" in line
+    ro = read_artifact(run / "08_deploy/rollouts.h5", "rollouts")
+    assert ro.data["stop_reason"].tolist() == ["safety"]
+    assert ro.attrs["deploy"]["trip"]["check"] == "workspace box"
