@@ -176,6 +176,7 @@ class EvaluateCfg:
     n_resample: int = 250  # points per path (even in arc length) for DTW and Frechet
     converge_tolerance: float = 1.0  # task units: point tasks converge this close to the goal
     success_tolerance: float = 0.01  # m, robot tasks: every control point this close to its goal
+    source: str = "simulate"  # simulate | deploy: the recording evaluated (deploy: 08_deploy/metrics.json)
 
 
 @dataclass
@@ -386,6 +387,7 @@ def validate(cfg: Any) -> None:
     _need(e.n_resample >= 2, "evaluate.n_resample", e.n_resample, "must be >= 2")
     _need(e.converge_tolerance > 0, "evaluate.converge_tolerance", e.converge_tolerance, "must be > 0")
     _need(e.success_tolerance > 0, "evaluate.success_tolerance", e.success_tolerance, "must be > 0 (m)")
+    _need(e.source in ("simulate", "deploy"), "evaluate.source", e.source, "use simulate or deploy (rmp deploy's)")
     _need(cfg.robot.name == "point" or is_arm(cfg.robot.name), "robot", cfg.robot.name, "use point, panda or fr3")
     _need(t.source != "franka" or t.object_frame in ("virtual", "measured"), "task.object_frame", t.object_frame,
           "use virtual or measured for a robot task")

@@ -109,6 +109,7 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
     loop = link.torque_control()
     tau_prev = np.zeros(7)
     k, settle_until, filled = 0, None, 0
+    arm = np.diag(st.armature)  # (7, 7) kg·m²
 
     def finish(dq: np.ndarray) -> None:  # the last command: a damping torque within the rate limit
         target = -st.kd * (st.armature + 0.05) * dq
@@ -145,7 +146,7 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
                 }.get(reason, "")
                 finish(dq)
                 break
-            M = link.mass(s) + np.diag(st.armature)
+            M = link.mass(s) + arm
             c = link.coriolis(s)
             ref = ctl.ref_q
             tau = ctl.command(k, q, dq, q, partial(_model_torque, M, c))

@@ -142,7 +142,7 @@ def _dynamics_row(ro: Any, r: int) -> dict:
     ``closed_tolerance``), ``tracking_p50`` / ``tracking_p99`` (rad, max over joints of
     |q − q_desired|, over every control tick), ``clipped_fraction`` (of the control ticks with a
     clipped torque), ``peak_force_<body>`` (N)."""
-    if ro.attrs.get("mode") != "dynamics":
+    if ro.attrs.get("mode") not in ("dynamics", "deploy"):
         return {}
     dyn = ro.data["dynamics"]
     row: dict[str, Any] = {}

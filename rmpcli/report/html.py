@@ -17,6 +17,7 @@ import numpy as np
 
 from rmpcli.errors import ArtifactError
 from rmpcli.io import write_text_atomic
+from rmpcli.report.deploy import deploy_section
 from rmpcli.report.figures import (  # noqa: F401  (snapshot_camera: part of the report's API)
     Figures,
     demo_paths,
@@ -145,6 +146,7 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
         snapshots_figure(figs, run, ro, policy, ro.provenance.get("config_yaml", ""))
     if robot and ro.attrs.get("mode") == "dynamics":
         dynamics_figure(figs, ro)
+    deployed = deploy_section(figs, run, demos, ro) if robot else []  # rmp deploy's recording, if any
 
     out_dir = Path(out_dir) if out_dir is not None else run / "report"
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -184,10 +186,13 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
              f"<p>Run folder: <code>{html.escape(str(run))}</code>. Units: {html.escape(unit)}.</p>",
              *[f"<p style='color:#a00'><b>Stale:</b> {html.escape(t)}</p>" for t in stale],
              "<h2>Metrics</h2>", _table(agg), "<h3>Per control point</h3>", _table(per_sub),
-             "<h3>Per rollout</h3>", _table(per_roll), "<h2>Figures</h2>"]
+             "<h3>Per rollout</h3>", _table(per_roll),
+             *(["<h2>Deployment (rmp deploy, 08_deploy/rollouts.h5)</h2>", _table(deployed)] if deployed else []),
+             "<h2>Figures</h2>"]
     md = [f"# rmp report: {name}", "", f"Run folder: `{run}`.", "", *[f"**Stale:** {t}\n" for t in stale],
           "## Metrics", "", *_md_table(agg), "",
-          "### Per control point", "", *_md_table(per_sub), "", "## Figures", ""]
+          "### Per control point", "", *_md_table(per_sub), "",
+          *(["## Deployment (rmp deploy)", "", *_md_table(deployed), ""] if deployed else []), "## Figures", ""]
     for title, png, name in figs.items:
         uri = "data:image/png;base64," + base64.b64encode(png).decode()
         parts.append(f"<h3>{html.escape(title)}</h3><img alt='{html.escape(title)}' src='{uri}'>")

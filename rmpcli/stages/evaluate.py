@@ -24,11 +24,12 @@ from rmpcli.stages.common import log, read_input, stage_path
 def run(cfg: Any, force: bool = False) -> Path:
     import pandas as pd
 
-    out = stage_path(cfg, "evaluate")
+    source = str(cfg.evaluate.source)  # simulate, or deploy: the robot's recording, evaluated beside it
+    out = stage_path(cfg, "evaluate") if source == "simulate" else stage_path(cfg, "deploy").with_name("metrics.json")
     csv = out.with_name("metrics.csv")
     ensure_outputs_free([out, csv], force)
     demos = read_input(cfg, "preprocess")
-    ro = read_input(cfg, "simulate")
+    ro = read_input(cfg, source)
     robot = is_arm(ro.attrs.get("robot"))
     if robot:
         rows, per_rollout = evaluate_robot(demos, ro, cfg)
@@ -42,7 +43,7 @@ def run(cfg: Any, force: bool = False) -> Path:
               "converge_tolerance": float(cfg.evaluate.success_tolerance if robot else cfg.evaluate.converge_tolerance),
               "n_resample": int(cfg.evaluate.n_resample),
               # what this file was made from (rmpcli.stages.staleness: rmp run reruns a stale evaluate)
-              "provenance": make_provenance(to_yaml(cfg), [stage_path(cfg, "preprocess"), stage_path(cfg, "simulate")],
+              "provenance": make_provenance(to_yaml(cfg), [stage_path(cfg, "preprocess"), stage_path(cfg, source)],
                                             int(cfg.seed))}
     if robot:  # one CSV row per rollout × control point, with that rollout's outcome
         extra = pd.DataFrame(per_rollout).drop(columns=["demo", "stop_reason", "contact_bodies"])

@@ -77,10 +77,10 @@ DEPLOY = Stage("deploy", "08_deploy", "rollouts.h5", "rollouts", ("build_tree",)
 
 BY_NAME: dict[str, Stage] = {s.name: s for s in (*STAGES, DEPLOY)}
 ORDER: tuple[str, ...] = tuple(s.name for s in STAGES)
-#: stage -> (subfolder, file) of a run folder
-STAGE_FILES: dict[str, tuple[str, str]] = {s.name: (s.folder, s.file) for s in STAGES}
+#: stage -> (subfolder, file) of a run folder (deploy's too: its recording is read by evaluate and report)
+STAGE_FILES: dict[str, tuple[str, str]] = {s.name: (s.folder, s.file) for s in (*STAGES, DEPLOY)}
 #: stage -> artifact kind written
-STAGE_KIND: dict[str, str] = {s.name: s.kind for s in STAGES if s.kind is not None}
+STAGE_KIND: dict[str, str] = {s.name: s.kind for s in (*STAGES, DEPLOY) if s.kind is not None}
 
 
 def stage_path(cfg: Any, stage: str) -> Path:

@@ -66,6 +66,17 @@ def test_the_drawer_policy_reaches_its_goal_on_the_simulated_fr3(run: Path):
     assert (np.abs(np.diff(sent[ok], axis=0)) <= 1000.0 * 0.001 + 1e-9).all()  # the torque-rate limit held
     energy = d["subtasks"]["gripper"]["energy"][0]
     assert energy[-1] < 0.05 * energy[0]
+    # rmp evaluate and rmp report take the robot's recording beside the simulation's
+    res = rmp("evaluate", "task=drawer_closing", "robot=fr3", "evaluate.source=deploy", "--run-dir", str(run), "-q")
+    assert res.returncode == 0, res.stderr[-2000:]
+    m = json.loads((run / "08_deploy/metrics.json").read_text())
+    assert m["per_rollout"][0]["success"] and m["per_rollout"][0]["stop_reason"] == "converged"
+    assert m["per_rollout"][0]["tracking_p99"] == pytest.approx(float(d["dynamics"]["tracking_p99"][0]))
+    res = rmp("report", str(run), "--no-snapshots", "-q")
+    assert res.returncode == 0, res.stderr[-2000:]
+    md = (run / "report/report.md").read_text()
+    assert "## Deployment (rmp deploy)" in md and "| gripper | converged |" in md
+    assert (run / "report/deploy_paths.png").is_file() and (run / "report/deploy_timing.png").is_file()
 
 
 def test_ctrl_c_mid_run_finishes_the_motion_and_keeps_the_recording(run: Path):
