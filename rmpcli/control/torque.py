@@ -77,10 +77,11 @@ class TorqueController:
         """Change the fast-rate leaves (e.g. an obstacle that appears): a mask of ``program.mask``."""
         self.en_h = mask
 
-    def command(self, k: int, q: np.ndarray, qd: np.ndarray, qm: np.ndarray,
-                inverse_dynamics: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
-        """The torque (7,) N·m for tick ``k`` at the measured joints ``q`` (true, for the tracking
-        error), ``qm`` (what the controller sees) and velocities ``qd``."""
+    def prepare(self, k: int, q: np.ndarray | None = None, qd: np.ndarray | None = None) -> None:
+        """Step 1 for tick ``k``: the policy's q̈ and the desired state it leads to. With
+        ``reference=desired`` it reads only the desired state, so it can run before tick ``k``'s
+        state arrives (``rmp deploy`` runs it after writing tick k − 1's torque); the other
+        references need the measured ``q`` (as the controller sees it) and ``qd``."""
         from rmpcli.engine.linalg import resolve
         from rmpcli.engine.tree import root_batch
 
@@ -88,21 +89,30 @@ class TorqueController:
         if self.reference == "desired":
             Q, QD = self.q_des[None], self.qd_des[None]
         else:
-            Q, QD = qm[None], qd[None]
+            assert q is not None and qd is not None, "reference integrated/anchored: prepare needs q and qd"
+            Q, QD = q[None], qd[None]
         if k % self.learned_every == 0:
             self._FL, self._ML = root_batch(Q, QD, pol._R, pol._t, self.en_l, pol.program.arrays)
         if k % self.hand_every == 0:
             self._FH, self._MH = root_batch(Q, QD, pol._R, pol._t, self.en_h, pol.program.arrays)
         qdd = resolve(self._FL + self._FH, self._ML + self._MH, pol.rcond)[0]
         if self.reference == "anchored":
-            self.qd_des = qd + qdd * self.dt
-            self.q_des = qm + self.qd_des * self.dt
+            assert q is not None and qd is not None
+            self._next_qd = qd + qdd * self.dt
+            self._next_q = q + self._next_qd * self.dt
         else:
-            self.qd_des = self.qd_des + qdd * self.dt
-            self.q_des = self.q_des + self.qd_des * self.dt
-        a = qdd + self.kp * (self.ref_q - qm) + self.kd * (self.ref_qd - qd)
+            self._next_qd = self.qd_des + qdd * self.dt
+            self._next_q = self.q_des + self._next_qd * self.dt
+        self.qdd = qdd
+
+    def torque(self, q: np.ndarray, qd: np.ndarray, qm: np.ndarray,
+               inverse_dynamics: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """Steps 2-4 for the tick :meth:`prepare` prepared: the torque (7,) N·m at the measured
+        joints ``q`` (true, for the tracking error), ``qm`` (what the controller sees), ``qd``."""
+        self.q_des, self.qd_des = self._next_q, self._next_qd
+        a = self.qdd + self.kp * (self.ref_q - qm) + self.kd * (self.ref_qd - qd)
         self.tracking = float(np.abs(q - self.ref_q).max())
-        self.ref_q, self.ref_qd, self.qdd = self.q_des, self.qd_des, qdd
+        self.ref_q, self.ref_qd = self.q_des, self.qd_des
         tau = np.asarray(inverse_dynamics(a), dtype=np.float64)
         clipped = np.clip(tau, -self.limit, self.limit)
         self.clipped = bool((clipped != tau).any())
@@ -110,3 +120,9 @@ class TorqueController:
         self._pending = clipped
         self.tau_cmd, self.tau_out = tau, out
         return out
+
+    def command(self, k: int, q: np.ndarray, qd: np.ndarray, qm: np.ndarray,
+                inverse_dynamics: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """Both steps for tick ``k`` (:meth:`prepare` at the measured state, then :meth:`torque`)."""
+        self.prepare(k, qm, qd)
+        return self.torque(q, qd, qm, inverse_dynamics)

@@ -6,7 +6,9 @@ Per tick: read the state (blocks until the robot's next 1 ms tick); forward kine
 control points; the envelope's checks; the stop rule (every stopping point within
 ``stop_tolerance`` of its goal and every joint slower than ``stop_speed``, then ``settle_time``
 more); the torque τ = (M(q) + diag(armature))·a + c(q, q̇) of the controller's acceleration a
-(the robot adds gravity); the envelope's rate limit; write. Every way out — arrival,
+(the robot adds gravity); the envelope's rate limit; write; then, while the robot applies it, the
+policy for the next tick (the controller's ``prepare``: with ``reference=desired`` it reads only
+the desired state, known one tick ahead), so that the policy is off the read-to-write path. Every way out — arrival,
 ``max_duration``, Ctrl-C, a tripped check — ends the motion with ``motion_finished`` on a damping
 torque; a libfranka exception (a reflex, a lost connection) means the robot has stopped itself.
 """
@@ -24,6 +26,7 @@ import numpy as np
 from rmpcli.control import TorqueController
 from rmpcli.deploy.franka import FrankaLink, fault_message
 from rmpcli.deploy.safety import Envelope, Trip
+from rmpcli.engine.kinematics import fk_batch
 
 
 @dataclass
@@ -32,14 +35,15 @@ class DeployRecord:
 
     t (N,) s since the torque loop started; q, dq (N, 7) rad, rad/s as the robot reported them;
     q_ref (N, 7) rad the controller's reference for the tick; tau_cmd (N, 7) N·m the controller's
-    torque before the envelope, tau_sent (N, 7) N·m what was written (rate-limited, clipped);
+    torque before the envelope; tau_sent (N, 7) N·m what was written (rate-limited, clipped);
     tau_measured (N, 7) N·m the robot's measured joint torque (``tau_J``); tracking (N,) rad
-    max_j |q_j − q_ref,j|; period (N,) s between this tick and the last (1 ms on time); work (N,) s
-    from reading the state to writing the torque; f_ext (N,) N |O_F_ext_hat_K[:3]|; success (N,)
-    libfranka's ``control_command_success_rate``; x (N, C, 3) m the control points in the object
-    frame minus their goals; energy (N,) the tree's Lyapunov function; n_clipped ticks with a
-    clipped torque. stop_reason: converged | timeout | interrupted | safety | fault; message: the
-    one line that says why (empty on arrival)."""
+    max_j |q_j − q_ref,j|; period (N,) s since the last tick (1 ms on time); work (N,) s from
+    reading the state to writing the torque; work_next (N,) s after the write: the policy for the
+    next tick; f_ext (N,) N |O_F_ext_hat_K[:3]|; success (N,) libfranka's
+    ``control_command_success_rate``; x (N, C, 3) m the control points in the object frame minus
+    their goals; energy (N,) the tree's Lyapunov function; n_clipped: ticks with a clipped torque.
+    stop_reason: converged | timeout | interrupted | safety | fault; message: the one line that
+    says why (empty on arrival)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -51,6 +55,7 @@ class DeployRecord:
     tracking: np.ndarray
     period: np.ndarray
     work: np.ndarray
+    work_next: np.ndarray
     f_ext: np.ndarray
     success: np.ndarray
     x: np.ndarray
@@ -91,7 +96,7 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
     nan = np.nan
     rec: dict[str, np.ndarray] = {key: np.full((n, 7), nan) for key in ("q", "dq", "q_ref", "tau_cmd", "tau_sent",
                                                                          "tau_measured")}
-    for key in ("t", "tracking", "period", "work", "f_ext", "success", "energy"):
+    for key in ("t", "tracking", "period", "work", "work_next", "f_ext", "success", "energy"):
         rec[key] = np.full(n, nan)
     rec["x"] = np.full((n, C, 3), nan)
     policy.set_object_pose(pose)
@@ -104,17 +109,29 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
     warm = TorqueController(policy, q_now, dt=st.dt, learned_every=1, hand_every=1, learned=policy.learned_leaves,
                             hand=hand)
     warm.command(0, q_now, np.zeros(7), q_now, lambda a: a)
+    env.state(0, q_now, np.zeros(7), chain.forward(q_now[None])[0][0, points], np.zeros(6), 0.0)
+    env.torque(0, np.zeros(7), np.zeros(7), clipped=False)
     ctl = TorqueController(policy, q_now, dt=st.dt, learned_every=st.learned_every, hand_every=1,
                            learned=policy.learned_leaves, hand=hand, kp=st.kp, kd=st.kd, torque_limit=env.tau_max)
     loop = link.torque_control()
     tau_prev = np.zeros(7)
     k, settle_until, filled = 0, None, 0
     arm = np.diag(st.armature)  # (7, 7) kg·m²
+    frames, local = chain.point_frame[points], np.ascontiguousarray(chain.point_local[points])
+    zero = np.zeros((1, 7))
 
     def finish(dq: np.ndarray) -> None:  # the last command: a damping torque within the rate limit
         target = -st.kd * (st.armature + 0.05) * dq
         step = env.rate * st.dt
         loop.write(np.clip(target, tau_prev - step, tau_prev + step), last=True)
+
+    def keep(i: int, s: Any, x: np.ndarray, sent: tuple | None) -> None:  # one tick's row of the recording
+        rec["t"][i], rec["q"][i], rec["dq"][i], rec["x"][i] = i * st.dt, s.q, s.dq, x
+        rec["period"][i], rec["f_ext"][i] = s.period, float(np.linalg.norm(s.f_ext[:3]))
+        rec["success"][i], rec["tau_measured"][i] = s.success_rate, np.asarray(s.raw.tau_J)
+        if sent is not None:
+            rec["q_ref"][i], rec["tau_cmd"][i], rec["tau_sent"][i], rec["work"][i] = sent
+            rec["tracking"][i] = ctl.tracking
 
     try:
         while True:
@@ -123,13 +140,10 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
             q, dq = s.q, s.dq
             if k == 0:
                 ctl.reset(q)  # the desired state starts where the robot is
-            xb = chain.forward(q[None])[0][0, points]  # (C, 3) base frame
+                ctl.prepare(0)
+            xb = fk_batch(q[None], zero, chain.S, frames, local)[0][0]  # (C, 3) base frame: the control points only
             x = (xb - tr) @ R - shifts  # object frame, about each goal
             i = min(k, n - 1)
-            rec["t"][i], rec["q"][i], rec["dq"][i], rec["x"][i] = k * st.dt, q, dq, x
-            filled = i + 1
-            rec["period"][i], rec["f_ext"][i] = s.period, float(np.linalg.norm(s.f_ext[:3]))
-            rec["success"][i], rec["tau_measured"][i] = s.success_rate, np.asarray(s.raw.tau_J)
             trip = env.state(k, q, dq, xb, s.f_ext, s.period)
             arrived = bool(stop_cols) and float(np.linalg.norm(x[stop_cols], axis=-1).max()) < st.stop_tolerance \
                 and float(np.abs(dq).max()) < st.stop_speed
@@ -145,21 +159,26 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
                     "timeout": f"deploy.max_duration = {n * st.dt:g} s reached before every control point arrived",
                 }.get(reason, "")
                 finish(dq)
+                keep(i, s, x, None)
+                filled = i + 1
                 break
             M = link.mass(s) + arm
             c = link.coriolis(s)
             ref = ctl.ref_q
-            tau = ctl.command(k, q, dq, q, partial(_model_torque, M, c))
+            tau = ctl.torque(q, dq, q, partial(_model_torque, M, c))
             sent, trip = env.torque(k, tau, tau_prev, ctl.clipped)
-            out.n_clipped += int(ctl.clipped)
-            rec["q_ref"][i], rec["tau_cmd"][i], rec["tau_sent"][i] = ref, tau, sent
-            rec["tracking"][i] = ctl.tracking
-            rec["work"][i] = time.perf_counter() - w0
+            work = time.perf_counter() - w0
             loop.write(sent, last=trip is not None)
+            keep(i, s, x, (ref, tau, sent, work))  # recorded after the write: off the read-to-write path
+            filled = i + 1
+            out.n_clipped += int(ctl.clipped)
             tau_prev = sent
             if trip is not None:
                 out.stop_reason, out.trip, out.message = "safety", trip, trip.message()
                 break
+            w1 = time.perf_counter()  # the policy for the next tick, while the robot applies this one's torque
+            ctl.prepare(k + 1)
+            rec["work_next"][i] = time.perf_counter() - w1
             k += 1
     except Exception as exc:  # noqa: BLE001
         if not type(exc).__module__.startswith("pylibfranka"):  # a bug here: stop the robot, then raise it

@@ -38,6 +38,7 @@ def recording(rec: Any, cfg: Any, art: Any, cps: list[str], learned: list[str], 
                      "n_clipped": np.array([rec.n_clipped], dtype=np.int64),
                      "n_ticks": np.array([n], dtype=np.int64), "peak_force": {}},
         "deploy": {"tau_measured": one(rec.tau_measured), "period": one(rec.period), "work": one(rec.work),
+                   "work_next": one(rec.work_next),
                    "f_ext": one(rec.f_ext), "success_rate": one(rec.success)},
     }
     attrs = {

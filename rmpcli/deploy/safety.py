@@ -11,7 +11,53 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.engine._jit import njit
 from rmpcli.errors import ConfigError
+
+#: the codes of :func:`_check_state`
+_CODES = ("", "state", "joint position margin", "joint velocity", "workspace box", "external force on the hand")
+
+
+@njit
+def _check_state(q, dq, x, f_ext, lower, upper, margin, vmax, vfrac, lo, hi, max_force):  # pragma: no cover
+    """One tick's checks in one compiled pass (a few µs, no temporaries): (code, index, axis,
+    value, limit) of the first that trips, code 0 when none does (see ``_CODES``)."""
+    n = q.shape[0]
+    for j in range(n):
+        if not (np.isfinite(q[j]) and np.isfinite(dq[j])):
+            return 1, j, 0, np.nan, 0.0
+    for j in range(n):
+        if q[j] < lower[j] + margin:
+            return 2, j, 0, q[j], lower[j] + margin
+        if q[j] > upper[j] - margin:
+            return 2, j, 0, q[j], upper[j] - margin
+    for j in range(n):
+        if abs(dq[j]) > vfrac * vmax[j]:
+            return 3, j, 0, dq[j], vfrac * vmax[j]
+    for c in range(x.shape[0]):
+        for a in range(3):
+            if x[c, a] < lo[a]:
+                return 4, c, a, x[c, a], lo[a]
+            if x[c, a] > hi[a]:
+                return 4, c, a, x[c, a], hi[a]
+    force = np.sqrt(f_ext[0] * f_ext[0] + f_ext[1] * f_ext[1] + f_ext[2] * f_ext[2])
+    if force > max_force:
+        return 5, 0, 0, force, max_force
+    return 0, 0, 0, 0.0, 0.0
+
+
+@njit
+def _rate_limit(tau, tau_prev, step, tau_max, out):  # pragma: no cover
+    """out = clip(clip(tau, tau_prev ± step), ±tau_max); whether tau was finite."""
+    ok = True
+    for j in range(tau.shape[0]):
+        v = tau[j]
+        if not np.isfinite(v):
+            ok = False
+            v = 0.0
+        v = min(max(v, tau_prev[j] - step), tau_prev[j] + step)
+        out[j] = min(max(v, -tau_max[j]), tau_max[j])
+    return ok
 
 
 @dataclass(frozen=True)
@@ -55,7 +101,8 @@ class Envelope:
         if self.box_lo.shape != (3,) or self.box_hi.shape != (3,) or not (self.box_lo < self.box_hi).all():
             raise ConfigError(f"deploy.safety.workspace_lower/upper = {self.box_lo.tolist()} / {self.box_hi.tolist()} "
                               "must be 3 numbers each (m, base frame), lower < upper")
-        self.lower, self.upper, self.vmax, self.tau_max = lower, upper, vmax, tau_max
+        f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+        self.lower, self.upper, self.vmax, self.tau_max = f64(lower), f64(upper), f64(vmax), f64(tau_max)
         self.points = points
         self.clipped_run = 0
         self.late_run = 0
@@ -69,25 +116,12 @@ class Envelope:
               period: float) -> Trip | None:
         """The checks on what the robot reports at tick ``k``: joints, speeds, the control points'
         positions ``x`` (C, 3) m base frame, the external force, the tick's period (s)."""
-        if not (np.isfinite(q).all() and np.isfinite(dq).all()):
-            return Trip("state", "q, dq", float("nan"), 0.0, "", k)
-        near = self.inside_limits(q)
-        if near is not None:
-            j, v = near
-            lim = self.lower[j] + self.margin if v < self.lower[j] + self.margin else self.upper[j] - self.margin
-            return Trip("joint position margin", f"q{j + 1}", v, float(lim), "rad", k)
-        ratio = np.abs(dq) / self.vmax
-        j = int(np.argmax(ratio))
-        if ratio[j] > self.vfrac:
-            return Trip("joint velocity", f"dq{j + 1}", float(dq[j]), float(self.vfrac * self.vmax[j]), "rad/s", k)
-        out = (x < self.box_lo) | (x > self.box_hi)
-        if out.any():
-            c, a = (int(v) for v in np.argwhere(out)[0])
-            lim = self.box_lo[a] if x[c, a] < self.box_lo[a] else self.box_hi[a]
-            return Trip("workspace box", f"{self.points[c]} {'xyz'[a]}", float(x[c, a]), float(lim), "m", k)
-        force = float(np.linalg.norm(f_ext[:3]))
-        if force > self.max_force:
-            return Trip("external force on the hand", "|O_F_ext_hat_K[:3]|", force, self.max_force, "N", k)
+        code, i, a, value, limit = _check_state(q, dq, x, f_ext, self.lower, self.upper, self.margin, self.vmax,
+                                                self.vfrac, self.box_lo, self.box_hi, self.max_force)
+        if code:
+            what = ("q, dq" if code == 1 else f"q{i + 1}" if code == 2 else f"dq{i + 1}" if code == 3 else
+                    f"{self.points[i]} {'xyz'[a]}" if code == 4 else "|O_F_ext_hat_K[:3]|")
+            return Trip(_CODES[code], what, float(value), float(limit), ("", "", "rad", "rad/s", "m", "N")[code], k)
         self.late_run = self.late_run + 1 if period > 0.0015 else 0
         if self.late_run >= self.max_late:
             return Trip("deadline watchdog", "late ticks in a row", float(self.late_run), float(self.max_late), "", k)
@@ -97,10 +131,9 @@ class Envelope:
         """The torque to send: ``tau`` with its change from ``tau_prev`` limited to ``torque_rate``
         (N·m/s over the 1 ms tick), within the drives' limits; a trip after ``max_clipped_ticks``
         clipped ticks in a row, or on a non-finite torque."""
-        if not np.isfinite(tau).all():
-            return np.zeros(7), Trip("torque", "tau", float("nan"), 0.0, "N·m", k)
-        step = self.rate * 0.001
-        out = np.clip(np.clip(tau, tau_prev - step, tau_prev + step), -self.tau_max, self.tau_max)
+        out = np.empty(7)
+        if not _rate_limit(np.asarray(tau, dtype=np.float64), tau_prev, self.rate * 0.001, self.tau_max, out):
+            return out, Trip("torque", "tau", float("nan"), 0.0, "N·m", k)
         self.clipped_run = self.clipped_run + 1 if clipped else 0
         if self.clipped_run >= self.max_clipped:
             j = int(np.argmax(np.abs(tau) / self.tau_max))

@@ -202,6 +202,8 @@ ROLLOUTS = Kind(
               "deploy"),
         Entry("deploy/period", ("R", "S"), "float", "s, since the previous tick (1 ms on time)", "deploy"),
         Entry("deploy/work", ("R", "S"), "float", "s, from reading the state to writing the torque", "deploy"),
+        Entry("deploy/work_next", ("R", "S"), "float", "s, after the write: the policy evaluated for the next tick",
+              "deploy"),
         Entry("deploy/f_ext", ("R", "S"), "float", "N, ∣O_F_ext_hat_K[:3]∣: the robot's estimate of the force on "
               "the hand", "deploy"),
         Entry("deploy/success_rate", ("R", "S"), "float", "libfranka's `control_command_success_rate`", "deploy"),
