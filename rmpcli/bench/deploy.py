@@ -58,9 +58,15 @@ def _row(path: Path) -> dict:
     work = d["deploy"]["work"][0]
     work = work[np.isfinite(work)] * 1e6
     final = {s: float(np.linalg.norm(d["subtasks"][s]["x"][0, -1]) * 1e3) for s in a["subtasks"]}
+    nxt = d["deploy"]["work_next"][0]
+    nxt = nxt[np.isfinite(nxt)] * 1e6
+    total = (d["deploy"]["work"][0] + np.nan_to_num(d["deploy"]["work_next"][0]))
+    total = total[np.isfinite(total)] * 1e6
     return {"stop": str(d["stop_reason"][0]), "t_s": float(d["t"][-1]), "final_mm": final,
             "work_p50_us": float(np.percentile(work, 50)), "work_p99_us": float(np.percentile(work, 99)),
-            "work_max_us": float(work.max()), "late_ticks": int(np.sum(d["deploy"]["period"][0] > 0.0015)),
+            "work_max_us": float(work.max()), "next_p50_us": float(np.percentile(nxt, 50)),
+            "next_p99_us": float(np.percentile(nxt, 99)), "total_p99_us": float(np.percentile(total, 99)),
+            "total_max_us": float(total.max()), "late_ticks": int(np.sum(d["deploy"]["period"][0] > 0.0015)),
             "ticks": int(d["dynamics"]["n_ticks"][0]),
             "success_min": float(np.nanmin(d["deploy"]["success_rate"][0])),
             "tracking_p50_rad": float(d["dynamics"]["tracking_p50"][0]),
@@ -105,19 +111,24 @@ def _markdown(res: dict) -> str:
              "0.21 to franky-sim 1.0.4 (MuJoCo FR3) on loopback, from each demo start (the drawer and the door are not "
              "in that simulator: the hand reaches the learned goal in free space). Final error: each control point's "
              "distance to its goal at the stop, from the robot's reported joints by forward kinematics. Work: from "
-             "reading the tick's state to writing its torque. "
+             "reading the tick's state to writing its torque; after: the policy evaluated for the next tick once the "
+             "torque is written (controller `prepare`, reference desired); total: both, which must fit in the 1 ms "
+             "tick. "
              + ("The simulator ran on core 0 and rmp deploy on core 1 (taskset)." if res["pinned"] else
                 "Simulator and client shared the cores."), ""]
     for task, rows in res["tasks"].items():
-        lines += [f"## {task}", "", "| start | stop | t (s) | final error per point (mm) | work p50 / p99 / max (µs) | "
-                  "late ticks | success min | tracking p50 / p99 (mrad) |", "|---|---|---|---|---|---|---|---|"]
+        lines += [f"## {task}", "", "| start | stop | t (s) | final error per point (mm) | read-to-write work p50 / "
+                  "p99 / max (µs) | after p50 / p99 (µs) | total p99 / max (µs) | late ticks | success min | tracking "
+                  "p50 / p99 (mrad) |", "|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             if "stop" not in r:
-                lines.append(f"| demo {r['start']} | no recording (exit {r['exit']}: {r['error']}) |||||||")
+                lines.append(f"| demo {r['start']} | no recording (exit {r['exit']}: {r['error']}) |||||||||")
                 continue
             fin = ", ".join(f"{s} {v:.1f}" for s, v in r["final_mm"].items())
             lines.append(f"| demo {r['start']} | {r['stop']} | {r['t_s']:.1f} | {fin} | {r['work_p50_us']:.0f} / "
-                         f"{r['work_p99_us']:.0f} / {r['work_max_us']:.0f} | {r['late_ticks']} of {r['ticks']} | "
+                         f"{r['work_p99_us']:.0f} / {r['work_max_us']:.0f} | {r['next_p50_us']:.0f} / "
+                         f"{r['next_p99_us']:.0f} | {r['total_p99_us']:.0f} / {r['total_max_us']:.0f} | "
+                         f"{r['late_ticks']} of {r['ticks']} | "
                          f"{r['success_min']:.3f} | {r['tracking_p50_rad'] * 1e3:.1f} / "
                          f"{r['tracking_p99_rad'] * 1e3:.1f} |")
         lines.append("")
