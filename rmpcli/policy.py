@@ -183,11 +183,22 @@ class Policy:
 
     def set_object_pose(self, T_base_object) -> None:
         """Move the object: ``T_base_object`` (4, 4) or (B, 4, 4) (m); every learned leaf and
-        object-frame goal follows."""
+        object-frame goal follows. ValueError (naming the row) for a pose that is not a finite
+        rigid transform (‖RᵀR − I‖ > 1e-6, det R < 0, last row not [0, 0, 0, 1])."""
+        from rmpcli.engine.guards import check_poses
+
+        if type(T_base_object).__module__.startswith("torch"):
+            T_base_object = T_base_object.detach().cpu().numpy()
         T = np.asarray(T_base_object, dtype=np.float64)
         if T.shape[-2:] != (4, 4) or T.ndim not in (2, 3):
             raise ValueError(f"object_pose must be (4, 4) or (B, 4, 4), got {T.shape}")
-        T = T.reshape(-1, 4, 4)
+        T = np.ascontiguousarray(T.reshape(-1, 4, 4))
+        code, r = check_poses(T, 1e-6)
+        if code:
+            where = f"object_pose[{r}]" if T.shape[0] > 1 or np.ndim(T_base_object) == 3 else "object_pose"
+            why = ("holds NaN or inf", "has a last row other than [0, 0, 0, 1]",
+                   "is not a rigid transform (R is not a rotation: |RᵀR − I| > 1e-6 or det R < 0)")[code - 1]
+            raise ValueError(f"{where} {why}")
         self._R = np.ascontiguousarray(T[:, :3, :3])
         self._t = np.ascontiguousarray(T[:, :3, 3])
 
@@ -207,13 +218,36 @@ class Policy:
             m = self._masks[key] = self.program.mask(key)
         return m
 
+    #: rad: ``policy(q, qd)`` refuses q further than this outside the joint limits (a reading that is wrong)
+    limit_margin = 0.1
+
+    def _check_states(self, Q: np.ndarray, QD: np.ndarray, one: bool) -> None:
+        """ValueError naming the argument, row and joint of a NaN/inf or an out-of-limits q, before
+        any arithmetic (one compiled pass: :mod:`rmpcli.engine.guards`)."""
+        from rmpcli.engine.guards import check_states
+
+        code, r, j = check_states(Q, QD, self.model.lower, self.model.upper, self.limit_margin)
+        if not code:
+            return
+        at = f"[{j}]" if one else f"[{r}, {j}]"
+        if code == 1:
+            raise ValueError(f"q{at} = {Q[r, j]} is not finite (joint {j + 1}, rad)")
+        if code == 2:
+            raise ValueError(f"qd{at} = {QD[r, j]} is not finite (joint {j + 1}, rad/s)")
+        lo, hi = self.model.lower[j], self.model.upper[j]
+        raise ValueError(f"q{at} = {Q[r, j]:.4f} rad is outside joint {j + 1}'s limits [{lo:.4f}, {hi:.4f}] by more "
+                         f"than {self.limit_margin} rad (robot={self.robot})")
+
     def _check_rows(self, b: int) -> None:
         if self._R.shape[0] not in (1, b):
             raise ValueError(f"the object pose has {self._R.shape[0]} rows for a batch of {b}; give one pose "
                              "or one per row")
 
     def __call__(self, q, qd, object_pose=None, leaves=None):
-        """q̈ rad/s² for q, q̇ (see the class doc)."""
+        """q̈ rad/s² for q, q̇ (see the class doc). ValueError, before any arithmetic, for NaN or
+        inf in q or q̇, q more than :attr:`limit_margin` outside the joint limits, or an object pose
+        that is not a rigid transform; and for a q̈ that is not finite."""
+        from rmpcli.engine.guards import first_not_finite
         from rmpcli.engine.tree import qdd_batch
 
         if object_pose is not None:
@@ -223,8 +257,13 @@ class Policy:
         if QD.shape != Q.shape:
             raise ValueError(f"qd must have the shape of q {Q.shape}, got {QD.shape}")
         self._check_rows(Q.shape[0])
+        self._check_states(Q, QD, one)
         out = np.empty_like(Q)
         qdd_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays, self.rcond, out)
+        r, j = first_not_finite(out)
+        if r >= 0:
+            raise ValueError(f"the policy's q̈ is not finite at {'' if one else f'row {r}, '}joint {j + 1} (finite "
+                             "inputs): a damaged policy.h5 or a bug; nothing was returned")
         res = out[0] if one else out
         if tdt is not None:
             import torch
@@ -321,10 +360,14 @@ def load_policy(path: str | Path) -> Policy:
     """Rebuild the policy from a ``policy.h5`` written by ``rmp build-tree`` (needs no other file).
 
     The returned :class:`Policy` is called as ``policy(q, qd, object_pose=None)`` (see its doc)."""
-    from rmpcli.io import read_artifact
+    from rmpcli.io import non_finite_path, read_artifact
     from rmpcli.robots.panda import PandaModel
 
     art = read_artifact(Path(path), "policy")  # layout checked (rmpcli.io.kinds)
+    bad = non_finite_path(art.data)
+    if bad is not None:
+        raise ArtifactError(f"{path}: data/{bad} holds NaN or inf; a policy's numbers must be finite (a damaged or "
+                            "crafted file): rebuild it with rmp build-tree")
     try:
         model = PandaModel.from_config(art.attrs["robot"], urdf_text=str(art.data["urdf"]))
         learned = {}

@@ -134,11 +134,32 @@ def run_perf_bench(out_md: Path, policy_path: str | Path | None = None, *, n_cal
         with Busy(busy):
             runs.update({f"busy ({busy} other processes), {k} states": _measure(policy, *v, n_calls)
                          for k, v in sets.items()})
-    meta = {"machine": platform.processor() or platform.machine(), "cpu": cpu_model(), "platform": platform.platform(),
+    meta = {"input_checks": _guard_cost(policy, q1[0], qd1[0]),
+            "machine": platform.processor() or platform.machine(), "cpu": cpu_model(), "platform": platform.platform(),
             "python": platform.python_version(), "numpy": np.__version__, "numba": _version("numba"),
             "policy": str(policy_path) if policy_path else "synthetic", "leaves": policy.leaf_names,
             "seed": seed, "load_and_first_call_s": load_s, "busy_processes": busy, "n_calls": n_calls}
     return {"meta": meta, "runs": runs}
+
+
+def _guard_cost(policy, q: np.ndarray, qd: np.ndarray, n: int = 20000) -> dict:
+    """µs (p50, p99) of the policy call's own checks on one state (rmpcli.engine.guards): the input
+    states (NaN, inf, limits), the output q̈, and an object pose (rigid transform)."""
+    from rmpcli.engine.guards import check_poses, check_states, first_not_finite
+
+    Q, QD, T = q[None].copy(), qd[None].copy(), np.eye(4)[None].copy()
+    lo, hi, margin = policy.model.lower, policy.model.upper, policy.limit_margin
+    out = {}
+    for name, f in (("states", lambda: check_states(Q, QD, lo, hi, margin)), ("output", lambda: first_not_finite(Q)),
+                    ("pose", lambda: check_poses(T, 1e-6))):
+        f()
+        ts = np.empty(n)
+        for i in range(n):
+            t0 = time.perf_counter()
+            f()
+            ts[i] = time.perf_counter() - t0
+        out[name] = {"p50_us": float(np.percentile(ts, 50) * 1e6), "p99_us": float(np.percentile(ts, 99) * 1e6)}
+    return out
 
 
 _MARKER = "<!-- hand-written notes below this line are kept when the bench reruns -->"
@@ -224,6 +245,11 @@ def markdown(result: dict) -> str:
             t = f"{thr[k]['evals_per_s']:,.0f}" if k in thr else "—"
             lines.append(f"| {run} | {label} | {lat[k]['p50_us']:.1f} | {lat[k]['p99_us']:.1f} | "
                          f"{lat[k]['max_us']:.0f} | {t} |")
+    g = m.get("input_checks")
+    if g:
+        lines += ["", "The call's own checks (NaN, inf, q within the limits ± 0.1 rad on the way in, q̈ finite on the "
+                  "way out; a pose given with the call: a rigid transform), included in the times above: "
+                  + ", ".join(f"{k} p50 {v['p50_us']:.2f} µs, p99 {v['p99_us']:.2f} µs" for k, v in g.items()) + "."]
     lines.append("")
     return "\n".join(lines)
 

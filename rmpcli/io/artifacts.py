@@ -49,6 +49,7 @@ __all__ = [
     "Artifact",
     "array_digest",
     "ensure_outputs_free",
+    "non_finite_path",
     "read_artifact",
     "write_json_atomic",
     "write_text_atomic",
@@ -131,10 +132,37 @@ def _attr_str(value: Any) -> str | None:
     return None
 
 
+class _Untrusted(ArtifactError):
+    """What rmp never writes, found in a file: the message names the object; the reader adds the file."""
+
+
+#: bytes: the largest dataset read from a file (every artifact of this project is far smaller; a crafted
+#: file whose dataset claims more is refused before anything is allocated)
+MAX_DATASET_BYTES = 1 << 30
+
+
+def _check_dataset(ds: h5py.Dataset) -> None:
+    """Refuse what rmp never writes, before reading: a virtual dataset (its data lives in other
+    files), any filter (compression or a user-defined one: rmp writes contiguous, unfiltered data),
+    a dataset claiming more than :data:`MAX_DATASET_BYTES`."""
+    if ds.is_virtual:
+        raise _Untrusted(f"dataset {ds.name} is a virtual dataset (its data is in other files); rmp writes "
+                            "none: refused")
+    filters = list(ds._filters) if hasattr(ds, "_filters") else []
+    if filters or ds.compression is not None:
+        raise _Untrusted(f"dataset {ds.name} is filtered ({', '.join(map(str, filters)) or ds.compression}); rmp "
+                            "writes unfiltered data: refused")
+    size = int(np.prod(ds.shape, dtype=np.float64)) * max(int(ds.dtype.itemsize), 1) if ds.shape else 0
+    if size > MAX_DATASET_BYTES:
+        raise _Untrusted(f"dataset {ds.name} claims {size / 2**30:.1f} GiB (shape {ds.shape}); over the "
+                            f"{MAX_DATASET_BYTES / 2**30:.0f} GiB an artifact may hold: refused")
+
+
 def _read_dataset(ds: h5py.Dataset) -> np.ndarray | str:
     h5py = _h5py()
     if ds.shape is None:
         raise ArtifactError(f"dataset {ds.name} has an empty (null) dataspace")
+    _check_dataset(ds)
     info = h5py.check_string_dtype(ds.dtype)
     if info is not None and info.length is None:  # variable-length strings
         values = ds.asstr()[()]
@@ -147,9 +175,24 @@ def _read_dataset(ds: h5py.Dataset) -> np.ndarray | str:
     return np.asarray(ds[...])  # `[...]` keeps 0-d arrays 0-d (`[()]` gives numpy scalars)
 
 
+def _refuse_links(group: h5py.Group) -> None:
+    """rmp writes no links: an external link (a door to another file on the machine) or a soft link
+    in a file from someone else is refused, never followed."""
+    h5py = _h5py()
+    for key in group:
+        link = group.get(key, getlink=True)
+        if isinstance(link, h5py.ExternalLink):
+            raise _Untrusted(f"{group.name.rstrip('/')}/{key} is an external link to {link.filename}:"
+                                f"{link.path}; rmp writes none and follows none: refused")
+        if isinstance(link, h5py.SoftLink):
+            raise _Untrusted(f"{group.name.rstrip('/')}/{key} is a soft link to {link.path}; rmp writes none "
+                                "and follows none: refused")
+
+
 def _read_tree(group: h5py.Group) -> dict[str, Any]:
     h5py = _h5py()
     out: dict[str, Any] = {}
+    _refuse_links(group)
     for key, obj in group.items():
         if isinstance(obj, h5py.Group):
             out[key] = _read_tree(obj)
@@ -162,6 +205,7 @@ def _read_tree(group: h5py.Group) -> dict[str, Any]:
 
 def _read_provenance(group: h5py.Group) -> dict[str, Any]:
     out: dict[str, Any] = {}
+    _refuse_links(group)
     for key, ds in group.items():
         text = _read_dataset(ds)
         if not isinstance(text, str):
@@ -242,8 +286,11 @@ def read_artifact(path: Path, kind: str | tuple[str, ...], *, layout: bool = Tru
                 )
             attrs_text = _attr_str(f.attrs.get("attrs_json"))
             attrs = json.loads(attrs_text) if attrs_text else {}
+            _refuse_links(f)
             provenance = _read_provenance(f["provenance"]) if "provenance" in f else {}
             data = _read_tree(f["data"]) if "data" in f else {}
+    except _Untrusted as exc:
+        raise ArtifactError(f"{path}: {exc}") from None
     except RmpError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:  # incl. JSON/Unicode errors
@@ -292,6 +339,19 @@ def array_digest(art: Artifact) -> str:
     return h.hexdigest()
 
 
+def non_finite_path(tree: Mapping[str, Any], prefix: str = "") -> str | None:
+    """The path of the first float array of ``tree`` (an artifact's data) holding NaN or inf, or None."""
+    for key, v in tree.items():
+        p = f"{prefix}{key}"
+        if isinstance(v, Mapping):
+            found = non_finite_path(v, p + "/")
+            if found is not None:
+                return found
+        elif isinstance(v, np.ndarray) and v.dtype.kind == "f" and not np.isfinite(v).all():
+            return p
+    return None
+
+
 def read_provenance(path: Path) -> dict[str, Any]:
     """The provenance record of an artifact alone (no data read): the ``/provenance`` group of an
     HDF5 artifact, or the ``provenance`` key of a JSON output (``metrics.json``); ``{}`` if it
@@ -309,4 +369,8 @@ def read_provenance(path: Path) -> dict[str, Any]:
     except OSError as exc:
         raise ArtifactError(f"cannot read {path}: {exc}") from None
     with fh as f:
-        return _read_provenance(f["provenance"]) if "provenance" in f else {}
+        try:
+            _refuse_links(f)
+            return _read_provenance(f["provenance"]) if "provenance" in f else {}
+        except _Untrusted as exc:
+            raise ArtifactError(f"{path}: {exc}") from None

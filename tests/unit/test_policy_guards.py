@@ -1,0 +1,84 @@
+"""Inputs a robot must never act on: ``policy(q, qd, object_pose)`` refuses NaN, inf, q far outside
+the joint limits and poses that are not rigid transforms, naming the argument and the index, before
+any arithmetic; a q̈ that is not finite is refused on the way out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from rmpcli.config.compose import compose
+from rmpcli.policy import build_policy, validate_tree_spec
+from rmpcli.robots.panda import PandaModel
+
+
+@pytest.fixture(scope="module")
+def policy():
+    cfg = compose(["robot=panda", "tree=hand_designed"])
+    model = PandaModel.from_config(cfg.robot)
+    spec = validate_tree_spec(OmegaConf.to_container(cfg.tree, resolve=True), control_points=model.point_names[:3],
+                              n_spheres=model.n_spheres, subtasks=[])
+    return build_policy(spec, model, {}, np.eye(4))
+
+
+Q = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+
+
+def test_a_good_state_passes(policy):
+    assert np.isfinite(policy(Q, np.zeros(7))).all()
+
+
+@pytest.mark.parametrize(("arg", "j", "value", "needle"), [
+    ("q", 3, np.nan, "q[3] = nan is not finite (joint 4, rad)"),
+    ("qd", 6, np.inf, "qd[6] = inf is not finite (joint 7, rad/s)"),
+    ("q", 5, 4.0, "q[5] = 4.0000 rad is outside joint 6's limits [-0.0175, 3.7525] by more than 0.1 rad"),
+    ("q", 0, -3.2, "q[0] = -3.2000 rad is outside joint 1's limits"),
+])
+def test_a_bad_state_names_the_argument_and_index(policy, arg, j, value, needle):
+    q, qd = Q.copy(), np.zeros(7)
+    (q if arg == "q" else qd)[j] = value
+    with pytest.raises(ValueError) as err:
+        policy(q, qd)
+    assert needle in str(err.value)
+
+
+def test_in_a_batch_the_row_is_named(policy):
+    q = np.stack([Q, Q, Q])
+    q[2, 1] = np.nan
+    with pytest.raises(ValueError, match=r"q\[2, 1\] = nan is not finite"):
+        policy(q, np.zeros_like(q))
+
+
+def test_within_the_margin_outside_a_limit_still_evaluates(policy):
+    q = Q.copy()
+    q[5] = policy.model.upper[5] + 0.05  # a slightly overshooting reading: the joint-limit leaf pushes it back
+    assert np.isfinite(policy(q, np.zeros(7))).all()
+
+
+@pytest.mark.parametrize(("change", "needle"), [
+    ((0, 3, np.nan), "object_pose holds NaN or inf"),
+    ((3, 0, 0.1), "object_pose has a last row other than [0, 0, 0, 1]"),
+    ((0, 0, 1.001), "object_pose is not a rigid transform"),
+    ((2, 2, -1.0), "object_pose is not a rigid transform"),  # a reflection: det R = -1
+])
+def test_a_pose_that_is_not_rigid_is_refused(policy, change, needle):
+    T = np.eye(4)
+    i, j, v = change
+    T[i, j] = v
+    before = policy.object_pose.copy()
+    with pytest.raises(ValueError) as err:
+        policy(Q, np.zeros(7), object_pose=T)
+    assert needle in str(err.value)
+    assert np.array_equal(policy.object_pose, before)  # the pose in effect is unchanged
+
+
+def test_a_non_finite_output_is_refused():
+    """A damping leaf of gain 1e308 (finite, accepted by the spec) overflows q̈ = -gain·q̇ to -inf."""
+    model = PandaModel.from_config(compose(["robot=panda"]).robot)
+    spec = validate_tree_spec({"leaves": {"d": {"type": "damping", "gain": 1e308, "weight": 1.0}}},
+                              control_points=model.point_names[:3], n_spheres=model.n_spheres, subtasks=[])
+    pol = build_policy(spec, model, {}, np.eye(4))
+    assert np.isfinite(pol(Q, np.full(7, 1e-300))).all()
+    with pytest.raises(ValueError, match="the policy's q̈ is not finite at joint 1"):
+        pol(Q, np.full(7, 10.0))
