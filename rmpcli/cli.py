@@ -57,6 +57,8 @@ CONFIG_DIR = typer.Option(None, "--config-dir", metavar="DIR", help="a folder of
                           "NAME.yaml from rmp new-task), searched before the project's conf/")
 ALLOW_STALE = typer.Option(False, "--allow-stale", metavar="", help="use inputs made from files that changed since "
                            "they were written (= allow_stale=true); refused otherwise")
+WAIT = typer.Option(False, "--wait", metavar="", help="if another rmp is writing the run folder, wait for it (without "
+                    "it: refused at once, naming that process)")
 CFG = typer.Option(None, "--cfg", metavar="job", help="print the composed config (as Hydra's --cfg job) and exit "
                    "without doing any work")
 
@@ -121,7 +123,8 @@ def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None 
 
 
 def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool, cfg_: str | None,
-           config_dir: Path | None = None, allow_stale: bool = False) -> None:
+           config_dir: Path | None = None, allow_stale: bool = False, wait: bool = False) -> None:
+    from rmpcli.io.lock import run_folder_lock
     from rmpcli.stages.table import run_stage
 
     _setup_logging(verbose, quiet)
@@ -129,7 +132,8 @@ def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: boo
     from rmpcli.stages.preflight import preflight
 
     preflight(cfg)  # the rules across sections, before the stage runs (rmp run: run_all checks them)
-    out = run_stage(name, cfg, force=force)
+    with run_folder_lock(Path(cfg.run_dir), wait=wait):  # one writer per run folder
+        out = run_stage(name, cfg, force=force)
     typer.echo(str(out))
 
 
@@ -138,8 +142,8 @@ def _stage_command(name: str, doc: str) -> None:
 
     def command(overrides: list[str] | None = OVERRIDES, force: bool = FORCE, run_dir: Path | None = RUN_DIR,
                 verbose: bool = VERBOSE, quiet: bool = QUIET, cfg_: str | None = CFG,
-                config_dir: Path | None = CONFIG_DIR, allow_stale: bool = ALLOW_STALE) -> None:
-        _stage(name, overrides, force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale)
+                config_dir: Path | None = CONFIG_DIR, allow_stale: bool = ALLOW_STALE, wait: bool = WAIT) -> None:
+        _stage(name, overrides, force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale, wait)
 
     command.__doc__ = doc
     app.command(name.replace("_", "-"), cls=StageCommand)(command)
@@ -151,9 +155,10 @@ def _build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                                                       help="accept learned leaves whose stability certificate "
                                                       "failed (= build_tree.allow_uncertified=true)"),
                cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR,
-               allow_stale: bool = ALLOW_STALE) -> None:
+               allow_stale: bool = ALLOW_STALE, wait: bool = WAIT) -> None:
     extra = ["build_tree.allow_uncertified=true"] if allow_uncertified else []
-    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale)
+    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale,
+           wait)
 
 
 for _s in (*STAGES, DEPLOY):  # one command per stage of the stage table, in its order; build-tree has one more option
@@ -176,7 +181,8 @@ def run(overrides: list[str] | None = OVERRIDES,
                                               "(default multirun/<date>/<time>)"),
         report: bool = typer.Option(True, "--report/--no-report", help="build RUN_DIR/report/index.html at the end "
                                     "(rmp report)"),
-        cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR, allow_stale: bool = ALLOW_STALE) -> None:
+        cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR, allow_stale: bool = ALLOW_STALE,
+        wait: bool = WAIT) -> None:
     """Run every stage into one run folder (where a run exists: only what is stale); print a summary; -m sweeps."""
     from rmpcli.stages.pipeline import run_all
 
@@ -190,12 +196,15 @@ def run(overrides: list[str] | None = OVERRIDES,
         typer.echo(str(launch([*_searchpath(config_dir), *(overrides or [])], sweep_dir, console_level=level)))
         return
     cfg = _config([*(overrides or []), *(["allow_stale=true"] if allow_stale else [])], run_dir, cfg_, config_dir)
-    run_all(cfg, force=force, quiet=quiet)
-    if report:
-        from rmpcli.report import build_report
+    from rmpcli.io.lock import run_folder_lock
 
-        index = build_report(Path(cfg.run_dir))
-        typer.echo(f"report: {index}")
+    with run_folder_lock(Path(cfg.run_dir), wait=wait):  # one writer per run folder, the report included
+        run_all(cfg, force=force, quiet=quiet)
+        if report:
+            from rmpcli.report import build_report
+
+            index = build_report(Path(cfg.run_dir))
+            typer.echo(f"report: {index}")
 
 
 @app.command(cls=Command)
@@ -323,17 +332,42 @@ def bench(
                          seeds=seed_list)
 
 
+class Terminated(BaseException):
+    """SIGTERM (a cluster scheduler's preemption) or SIGINT (Ctrl-C): unwinds the stack, so that the file
+    being written is not renamed into place, its temporary file is removed and the run folder's lock is
+    released. Not a KeyboardInterrupt: the CLI library would swallow that with a silent exit 130."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum, frame) -> None:  # noqa: ARG001
+    raise Terminated(signum)
+
+
+_KEPT = ("every finished artifact is kept and the one being written was not replaced; `rmp run` resumes from "
+         "what is up to date")
+
+
 def main() -> None:
+    import signal
+
     from rmpcli.threads import set_env_defaults
 
     set_env_defaults()  # one thread per pool unless RMP_THREADS says otherwise (before numpy/torch load)
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
     try:
         app()
     except RmpError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)
-    except KeyboardInterrupt:
-        typer.echo("interrupted", err=True)
+    except (KeyboardInterrupt, Terminated) as exc:
+        if getattr(exc, "signum", signal.SIGINT) == signal.SIGTERM:
+            typer.echo(f"terminated (SIGTERM): {_KEPT}", err=True)
+            sys.exit(143)
+        typer.echo(f"interrupted (Ctrl-C): {_KEPT}", err=True)
         sys.exit(130)
 
 

@@ -49,6 +49,7 @@ def _job(raw: Any) -> dict:
 
     from rmpcli.config.compose import DELETED_KEY, typed
     from rmpcli.errors import RmpError
+    from rmpcli.io.lock import run_folder_lock
     from rmpcli.stages.pipeline import run_all
 
     out = Path(HydraConfig.get().runtime.output_dir)
@@ -59,7 +60,8 @@ def _job(raw: Any) -> dict:
         overrides += [f"~{k.strip()}" for k in keys] if keys is not None else [ov]
     try:
         cfg = typed(raw, run_dir=str(out), variant=" ".join(overrides))
-        metrics = run_all(cfg, force=True, quiet=True)
+        with run_folder_lock(out):  # two jobs in one folder: the second is refused, not mixed in
+            metrics = run_all(cfg, force=True, quiet=True)
         status = {"ok": True, "overrides": overrides}
     except RmpError as exc:
         status = {"ok": False, "overrides": overrides, "error": str(exc)}
@@ -83,6 +85,10 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
     from rmpcli.errors import RmpError
 
     deleted, args = split_deletions(list(overrides))
+    for a in args:  # every job writes its own folder: a sub-folder that does not vary would put them in one
+        if a.startswith("hydra.sweep.subdir=") and "hydra.job" not in a and "$" not in a:
+            raise RmpError(f"{a}: every job of a sweep needs its own folder; keep ${{hydra.job.num}} (or another "
+                           "per-job value) in hydra.sweep.subdir")
     if deleted:
         deletion_defaults(deleted)  # a key the schema lacks fails here, before any job
     # the first job's config, composed once (the first value of every sweep): a misspelt key, a value of the

@@ -199,6 +199,12 @@ class Policy:
             why = ("holds NaN or inf", "has a last row other than [0, 0, 0, 1]",
                    "is not a rigid transform (R is not a rotation: |RᵀR − I| > 1e-6 or det R < 0)")[code - 1]
             raise ValueError(f"{where} {why}")
+        self._place(T)
+
+    def _place(self, T: np.ndarray) -> None:
+        """Set the pose (Bp, 4, 4) unchecked: the simulators' own poses (from a checked policy.h5 and the
+        config's events), whose guards then see what the numbers do."""
+        T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
         self._R = np.ascontiguousarray(T[:, :3, :3])
         self._t = np.ascontiguousarray(T[:, :3, 3])
 

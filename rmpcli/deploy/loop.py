@@ -155,7 +155,7 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
             if reason is not None:
                 out.stop_reason, out.trip = reason, trip
                 out.message = trip.message() if trip is not None else {
-                    "interrupted": f"interrupted (Ctrl-C) at {k * st.dt:.3f} s",
+                    "interrupted": f"interrupted (Ctrl-C or SIGTERM) at {k * st.dt:.3f} s",
                     "timeout": f"deploy.max_duration = {n * st.dt:g} s reached before every control point arrived",
                 }.get(reason, "")
                 finish(dq)

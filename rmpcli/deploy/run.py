@@ -108,12 +108,13 @@ def deploy(cfg: Any, art: Any, tsrc: Any) -> tuple[dict, dict, str | None]:
         stop["flag"] = True
 
     previous = signal.signal(signal.SIGINT, on_sigint)
+    previous_term = signal.signal(signal.SIGTERM, on_sigint)  # a scheduler's stop: the same clean stop
     try:
         log.info("deploy: %s, moving to the start (%s) at up to %.2f rad/s", link.ip, d.start, float(d.start_speed))
         moved = link.move_to(q_goal, float(d.start_speed), lambda: stop["flag"])
         if stop["flag"]:
-            raise RmpError("deploy: interrupted (Ctrl-C) during the move to the start; the robot stopped there, "
-                           "nothing recorded")
+            raise RmpError("deploy: interrupted (Ctrl-C or SIGTERM) during the move to the start; the robot stopped "
+                           "there, nothing recorded")
         st = LoopSettings(dt=0.001, max_ticks=int(round(float(d.max_duration) / 0.001)),
                           settle_ticks=int(round(float(d.settle_time) / 0.001)),
                           learned_every=max(1, int(round(1000.0 / float(d.learned_rate)))), kp=float(d.kp),
@@ -127,5 +128,6 @@ def deploy(cfg: Any, art: Any, tsrc: Any) -> tuple[dict, dict, str | None]:
         rec.start_move_s = moved
     finally:
         signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous_term)
     data, attrs = recording(rec, cfg, art, cps, learned, q_goal, demo, pose, link.ip)
     return data, attrs, None if rec.stop_reason == "converged" else rec.message

@@ -9,6 +9,7 @@ the next write of the same file (never one a live process is writing).
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -101,6 +102,35 @@ def _exists_error(path: Path) -> OutputExistsError:
     return OutputExistsError(f"output {path} already exists; use --force to overwrite it")
 
 
+#: errno -> the cause in words (the write errors a user can meet and act on)
+_CAUSES = {errno.ENOSPC: "no space left on the device", errno.EFBIG: "file too large (a file-size limit)",
+           errno.EDQUOT: "disk quota exceeded", errno.EROFS: "read-only file system",
+           errno.EACCES: "permission denied", errno.EPERM: "operation not permitted"}
+
+
+def write_error(path: Path, exc: OSError) -> ArtifactError:
+    """One line for a failed write of ``path``: the cause in words and what was kept."""
+    cause = _CAUSES.get(exc.errno or -1) or exc.strerror or str(exc)
+    kept = f"the previous {path.name} is kept" if path.exists() else "nothing was written"
+    return ArtifactError(f"cannot write {path}: {cause}; {kept}")
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to a fresh file ``path`` with plain file I/O (OSError with its errno on failure)."""
+    fd = os.open(path, os.O_WRONLY | os.O_TRUNC)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+    finally:
+        os.close(fd)
+
+
+def write_bytes_atomic(path: Path, data: bytes, force: bool = False) -> Path:
+    """Write ``data`` (a PNG, an image) atomically; see :func:`atomic_write`."""
+    return atomic_write(Path(path), force, lambda tmp: write_bytes(tmp, data))
+
+
 def refuse_existing(path: Path, force: bool) -> None:
     if path.is_dir():
         raise ArtifactError(f"output {path} is a directory; give a file path")
@@ -119,7 +149,8 @@ def atomic_write(path: Path, force: bool, write_tmp: Callable[[Path], None]) -> 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ArtifactError(f"cannot create output folder {path.parent}: {exc.strerror or exc}") from None
+        cause = _CAUSES.get(exc.errno or -1) or exc.strerror or str(exc)
+        raise ArtifactError(f"cannot create output folder {path.parent}: {cause}; nothing was written") from None
 
     tmp: Path | None = None
     try:
@@ -162,7 +193,7 @@ def atomic_write(path: Path, force: bool, write_tmp: Callable[[Path], None]) -> 
     except RmpError:
         raise
     except OSError as exc:
-        raise ArtifactError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise write_error(path, exc) from None
     finally:
         if tmp is not None:
             with contextlib.suppress(OSError):

@@ -5,6 +5,7 @@ so a bad value names its path in the tree and nothing is written."""
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,9 +21,8 @@ from rmpcli.io.artifacts import (
     SCHEMA_VERSION,
     Artifact,
     _h5py,
-    _open_h5,
 )
-from rmpcli.io.atomic import atomic_write, refuse_existing
+from rmpcli.io.atomic import atomic_write, refuse_existing, write_bytes
 from rmpcli.io.kind_tables import KINDS
 from rmpcli.io.kinds import layout_error
 
@@ -180,8 +180,12 @@ def write_artifact(path: Path, art: Artifact, *, force: bool = False, layout: bo
         raise ValueError(f"{path}: the {art.kind!r} artifact being written breaks its layout: {wrong}")
 
     def write(tmp: Path) -> None:
+        # The file is built in memory (HDF5's core driver, no backing store) and its image written with
+        # plain file I/O: a full disk or a file-size limit then fails in one os.write with its errno,
+        # never inside HDF5 (whose failed flushes left half-closed handles that crashed the process).
         h5py = _h5py()
-        with _open_h5(tmp, "w") as f:
+        with h5py.File(f"rmp-{os.getpid()}-{id(art)}.h5", "w", driver="core", backing_store=False,
+                       track_order=True) as f:
             f.attrs["kind"] = art.kind
             f.attrs["schema_version"] = np.int64(art.schema_version)
             f.attrs["rmpcli_version"] = __version__
@@ -192,6 +196,8 @@ def write_artifact(path: Path, art: Artifact, *, force: bool = False, layout: bo
                 ds.attrs["encoding"] = encoding
             _write_tree(f.create_group("data", track_order=True), data, "data")
             f.flush()
+            image = f.id.get_file_image()
+        write_bytes(tmp, image)
 
     return atomic_write(path, force, write)
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from rmpcli.errors import ArtifactError
 from rmpcli.io import write_text_atomic
+from rmpcli.io.atomic import write_bytes_atomic, write_error
 from rmpcli.report.deploy import deploy_section
 from rmpcli.report.figures import (  # noqa: F401  (snapshot_camera: part of the report's API)
     Figures,
@@ -149,7 +150,10 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
     deployed = deploy_section(figs, run, demos, ro) if robot else []  # rmp deploy's recording, if any
 
     out_dir = Path(out_dir) if out_dir is not None else run / "report"
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise write_error(out_dir / "index.html", exc) from None
     agg = [{"metric": k, "value": ", ".join(f"{a} {b}" for a, b in v.items()) if isinstance(v, dict) else v,
             "unit": metric_unit(k, unit)} for k, v in metrics["aggregate"].items()]
     def with_units(row: dict) -> dict:  # column headers carry their unit
@@ -196,7 +200,7 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
     for title, png, name in figs.items:
         uri = "data:image/png;base64," + base64.b64encode(png).decode()
         parts.append(f"<h3>{html.escape(title)}</h3><img alt='{html.escape(title)}' src='{uri}'>")
-        (out_dir / name).write_bytes(png)
+        write_bytes_atomic(out_dir / name, png, force=True)
         md += [f"### {title}", "", f"![{title}]({name})", ""]
     parts += ["<h2>Provenance</h2>", _table(prov_rows)]
     parts += [f"<details><summary>{html.escape(st)}: resolved config</summary><pre>{html.escape(y)}</pre></details>"

@@ -18,6 +18,7 @@ from typing import Any
 
 from rmpcli.errors import ArtifactError
 from rmpcli.io import write_text_atomic
+from rmpcli.io.atomic import write_bytes_atomic
 
 METRICS = ("success_rate", "n_converged", "mean_dtw", "mean_dtw_per_point", "mean_frechet", "max_final_distance",
            "mean_final_distance", "min_joint_margin", "min_clearance", "mean_orientation_error_deg")
@@ -100,7 +101,7 @@ def build_sweep_report(sweep: Path) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
     plt.close(fig)
-    (sweep / "sweep.png").write_bytes(buf.getvalue())
+    write_bytes_atomic(sweep / "sweep.png", buf.getvalue(), force=True)
     md += ["", f"![{key} per variant](sweep.png)", "", "Per job: `sweep.csv`; per variant: `sweep_summary.csv`.", ""]
     write_text_atomic(sweep / "sweep.md", "\n".join(md), force=True)
     uri = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()

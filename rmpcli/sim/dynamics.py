@@ -210,7 +210,7 @@ def rollout_dynamics(
         hand_link = next(j for j in all_joints if c.getJointInfo(robot, j)[12].decode() == "panda_hand")
         rng = np.random.default_rng([seed, r])
         pose = poses[r]
-        policy.set_object_pose(pose[None])
+        policy._place(pose[None])
         sc.place_objects(pose)
         for name, value in (openings or {}).items():
             sc.set_joint_position(name, value)
@@ -242,7 +242,7 @@ def rollout_dynamics(
                     pose = (ev.T[r] if ev.T.ndim == 3 else ev.T) @ pose
                     poses[r] = pose
                     sc.place_objects(pose)
-                    policy.set_object_pose(pose[None])
+                    policy._place(pose[None])
                 else:
                     active.add(str(ev.obstacle))
                     ctl.set_hand_leaves(hand_mask(active))

@@ -206,7 +206,7 @@ def rollout_robot(
         rot, trans = poses[:, :3, :3], poses[:, :3, 3]
         return np.einsum("rji,rcj->rci", rot, x - trans[:, None]) - shifts[None]
 
-    policy.set_object_pose(poses)
+    policy._place(poses)
     k = 0
     while True:
         t = k * dt
@@ -224,7 +224,7 @@ def rollout_robot(
                 else:
                     active_obst[r].add(str(ev.obstacle))
                     en_hand[r] = hand_mask(active_obst[r])
-            policy.set_object_pose(poses)
+            policy._place(poses)
         # -- record / check ----------------------------------------------------------------
         checking = k % check_every == 0
         recording = k % record_every == 0

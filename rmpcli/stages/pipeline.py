@@ -15,12 +15,22 @@ from pathlib import Path
 from typing import Any
 
 from rmpcli.errors import OutputExistsError
-from rmpcli.io import ensure_outputs_free
+from rmpcli.io import ensure_outputs_free, write_text_atomic
+from rmpcli.io.atomic import write_error
 from rmpcli.robots.panda import is_arm
 from rmpcli.stages.common import STAGE_FILES, log, stage_path
 from rmpcli.stages.preflight import preflight
 from rmpcli.stages.staleness import recorded_task, rerun_reason
 from rmpcli.stages.table import ORDER, run_stage, stages_for
+
+
+class _RunLog(logging.FileHandler):
+    """``rmp.log``: a write that fails (a full disk) stops the file's log quietly, once; the stage's
+    own write then fails with its one line (logging's default prints a traceback per message)."""
+
+    def handleError(self, record: logging.LogRecord) -> None:  # noqa: N802  (logging's name)
+        self.close()
+        self.emit = lambda record: None  # type: ignore[method-assign]
 
 
 def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
@@ -40,7 +50,10 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     log_path = run_dir / "rmp.log"
     had_log = log_path.exists()
-    handler = logging.FileHandler(log_path, mode="a" if had_log and not force else "w", encoding="utf-8")
+    try:
+        handler: logging.Handler = _RunLog(log_path, mode="a" if had_log and not force else "w", encoding="utf-8")
+    except OSError as exc:  # a read-only or full run folder: refused before any work
+        raise write_error(log_path, exc) from None
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     handler.setLevel(logging.DEBUG)
     level = log.level
@@ -74,7 +87,7 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
         _close(handler, level)
     metrics = json.loads(stage_path(cfg, "evaluate").read_text())
     summary = _summary(cfg, metrics, times, kept)
-    (stage_path(cfg, "evaluate").parent / "summary.md").write_text(summary)
+    write_text_atomic(stage_path(cfg, "evaluate").parent / "summary.md", summary, force=True)
     if not quiet:
         from rich.console import Console
         from rich.markdown import Markdown

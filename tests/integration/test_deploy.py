@@ -92,7 +92,7 @@ def test_ctrl_c_mid_run_finishes_the_motion_and_keeps_the_recording(run: Path):
         _, err = proc.communicate(timeout=60)
     assert proc.returncode == 2, err
     lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
-    assert len(lines) == 1 and "interrupted (Ctrl-C)" in lines[0] and "recording kept" in lines[0], err
+    assert len(lines) == 1 and "interrupted (Ctrl-C or SIGTERM)" in lines[0] and "recording kept" in lines[0], err
     assert "Traceback" not in err
     ro = read_artifact(run / "08_deploy/rollouts.h5", "rollouts")
     assert ro.data["stop_reason"].tolist() == ["interrupted"]

@@ -365,7 +365,7 @@ def test_failure_at_rename_leaves_old_file(tmp_path: Path, monkeypatch: pytest.M
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(atomic_mod.os, "replace", no_replace)  # the module that renames into place
-    with pytest.raises(ArtifactError, match="No space left"):
+    with pytest.raises(ArtifactError, match="no space left on the device; the previous a.h5 is kept"):
         write_artifact(p, _artifact(data={"v": np.ones(3)}), force=True)
     assert p.read_bytes() == before
     assert _tmp_files(tmp_path) == []
