@@ -90,6 +90,8 @@ def test_a_crafted_policy_is_refused_in_one_line(case: str, run: Path, tmp_path:
     with pytest.raises(ArtifactError) as err:
         rmpcli.load_policy(bad)
     assert str(err.value).startswith(f"{bad}: ") and needle in str(err.value) and "\n" not in str(err.value)
+    if case not in ("external link", "NaN in the numbers"):  # the command's path is the same for every case
+        return
     # through the command: the run's policy replaced by the crafted one, the previous rollouts kept
     other_run = tmp_path / "run"
     shutil.copytree(run, other_run)

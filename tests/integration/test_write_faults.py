@@ -172,9 +172,13 @@ def test_a_killed_writers_lock_is_not_in_the_way(lasa: Path, tmp_path: Path):
     assert res.returncode == 0, res.stderr[-2000:]
 
 
-@pytest.mark.parametrize(("sig", "code", "word"), [(signal.SIGTERM, 143, "terminated (SIGTERM)"),
-                                                   (signal.SIGINT, 130, "interrupted (Ctrl-C)")])
-@pytest.mark.parametrize("during", ["fit-metric", "simulate"])
+_TERM, _INT = (signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted (Ctrl-C)")
+
+
+@pytest.mark.parametrize(("sig", "code", "word", "during"), [
+    (*_TERM, "fit-metric"), (*_INT, "simulate"),
+    pytest.param(*_INT, "fit-metric", marks=pytest.mark.slow), pytest.param(*_TERM, "simulate", marks=pytest.mark.slow),
+])
 def test_a_signal_mid_stage_keeps_the_previous_artifact_and_run_resumes(sig, code: int, word: str, during: str,
                                                                          lasa: Path, tmp_path: Path):
     run = _copy(lasa, tmp_path)
