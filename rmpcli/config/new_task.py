@@ -89,8 +89,6 @@ def write_task(name: str, demos: Path, config_dir: Path, units: str = "m", force
                 "potential:", f"  sigma: {0.01 * scale:g}", f"  eta: {200 / scale:g}",
                 "preprocess:", f"  static_threshold: {0.001 * scale:g}", "evaluate:",
                 f"  converge_tolerance: {0.001 * scale:g}"]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".yaml.tmp")
-    tmp.write_text("\n".join(head + body) + "\n")
-    tmp.replace(out)
-    return out
+    from rmpcli.io import write_text_atomic
+
+    return write_text_atomic(out, "\n".join(head + body) + "\n", force=True)  # a full disk: one line, nothing half

@@ -208,3 +208,17 @@ def test_a_sweep_whose_jobs_share_one_folder_is_refused_before_any_job(tmp_path:
     line = _one_line(res)
     assert "hydra.sweep.subdir=same: every job of a sweep needs its own folder" in line, line
     assert not sweep.exists()
+
+
+def test_a_file_size_limit_on_the_policy_and_robot_rollouts(tmp_path: Path):
+    run = tmp_path / "drawer"
+    res = rmp("run", "task=drawer_closing", *SMOKE, "simulate.max_starts=1", "--run-dir", str(run), "--no-report",
+              "-q")
+    assert res.returncode == 0, res.stderr[-2000:]
+    before = _digests(run)
+    for stage, file in (("build-tree", "05_build_tree/policy.h5"), ("simulate", "06_simulate/rollouts.h5")):
+        line = _one_line(_limited(stage, "task=drawer_closing", *SMOKE, "simulate.max_starts=1", "--run-dir",
+                                  str(run), "--force", "-q", fsize=256))
+        assert line == (f"error: cannot write {run / file}: file too large (a file-size limit); the previous "
+                        f"{Path(file).name} is kept"), line
+    assert _digests(run) == before and not _temps(run)
