@@ -13,14 +13,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from rmpcli.deploy.simulator import franky_sim
 from rmpcli.errors import RmpError
 
 TASKS = ("drawer_closing", "door_reaching")
@@ -33,21 +32,6 @@ def _rmp() -> list[str]:
 
 def _pin(core: int) -> list[str]:
     return ["taskset", "-c", str(core)] if shutil.which("taskset") and (os.cpu_count() or 1) >= 2 else []
-
-
-def _server(ip: str) -> subprocess.Popen:
-    if shutil.which("franky-sim") is None:
-        raise RmpError("rmp bench deploy needs franky-sim: pip install -e '.[robot]'")
-    proc = subprocess.Popen([*_pin(0), "franky-sim", "-s", "mujoco", "--hostname", ip], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    t0 = time.monotonic()
-    while True:
-        with socket.socket() as s:
-            if s.connect_ex((ip, 1337)) == 0:
-                return proc
-        if proc.poll() is not None or time.monotonic() - t0 > 60:
-            raise RmpError(f"franky-sim did not start on {ip}")
-        time.sleep(0.2)
 
 
 def _row(path: Path) -> dict:
@@ -77,16 +61,14 @@ def _row(path: Path) -> dict:
 def run_deploy_bench(out: Path, tasks: list[str] | None = None, n_starts: int = 6, root: Path | None = None) -> dict:
     root = root or Path("outputs/bench/deploy")
     res: dict = {"pinned": bool(_pin(0)), "cores": os.cpu_count(), "tasks": {}}
-    for i, task in enumerate(tasks or TASKS):
+    for task in tasks or TASKS:
         run = root / task
         p = subprocess.run([*_rmp(), "run", f"task={task}", "robot=fr3", "--run-dir", str(run), "--no-report", "-q"],
                            capture_output=True, text=True)
         if p.returncode != 0:
             raise RmpError(f"rmp run task={task} robot=fr3 failed: {p.stderr.strip()[-500:]}")
-        ip = f"127.0.{40 + i}.{10 + os.getpid() % 200}"
-        server = _server(ip)
         rows = []
-        try:
+        with franky_sim(core=0) as (ip, _):
             for k in range(n_starts):
                 p = subprocess.run([*_pin(1), *_rmp(), "deploy", f"task={task}", "robot=fr3", f"deploy.robot_ip={ip}",
                                     f"deploy.start=demo:{k}", "--run-dir", str(run), "--force", "-q"],
@@ -95,9 +77,6 @@ def run_deploy_bench(out: Path, tasks: list[str] | None = None, n_starts: int = 
                 row.update({"start": k, "exit": p.returncode, "error": p.stderr.strip()[-300:] if p.returncode else ""})
                 rows.append(row)
                 (run / "08_deploy/rollouts.h5").rename(run / f"08_deploy/rollouts_demo{k}.h5")
-        finally:
-            server.terminate()
-            server.wait(10)
         res["tasks"][task] = rows
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(res, indent=1))

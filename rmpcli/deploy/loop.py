@@ -86,44 +86,61 @@ def _model_torque(M: np.ndarray, c: np.ndarray, a: np.ndarray) -> np.ndarray:
     return M @ a + c
 
 
+def _buffers(n: int, C: int) -> dict[str, np.ndarray]:
+    """The recording's arrays for ``n`` ticks and ``C`` control points (NaN until filled)."""
+    rec: dict[str, np.ndarray] = {key: np.full((n, 7), np.nan) for key in ("q", "dq", "q_ref", "tau_cmd", "tau_sent",
+                                                                            "tau_measured")}
+    for key in ("t", "tracking", "period", "work", "work_next", "f_ext", "success", "energy"):
+        rec[key] = np.full(n, np.nan)
+    rec["x"] = np.full((n, C, 3), np.nan)
+    return rec
+
+
+def _stop_message(reason: str, trip: Trip | None, k: int, n: int, dt: float) -> str:
+    if trip is not None:
+        return trip.message()
+    if reason == "interrupted":
+        return f"interrupted (Ctrl-C or SIGTERM) at {k * dt:.3f} s"
+    if reason == "timeout":
+        return f"deploy.max_duration = {n * dt:g} s reached before every control point arrived"
+    return ""
+
+
+def _warm_controller(policy: Any, link: FrankaLink, st: LoopSettings, env: Envelope, frames: np.ndarray,
+                     local: np.ndarray) -> TorqueController:
+    """The loop's controller, with every compiled kernel of a tick loaded (0.1-0.5 s the first time) before
+    torque control starts, so that no tick pays for it: the controller at k = 0 (every leaf), the
+    control points' kinematics, the envelope's checks. The loop resets the controller at its first tick."""
+    ctl = TorqueController(policy, np.zeros(7), dt=st.dt, learned_every=st.learned_every, hand_every=1,
+                           learned=policy.learned_leaves,
+                           hand=[m for m in policy.leaf_names if m not in policy.learned_leaves], kp=st.kp, kd=st.kd,
+                           torque_limit=env.tau_max)
+    q = link.read().q
+    ctl.command(0, q, np.zeros(7), q, lambda a: a)
+    x = fk_batch(q[None], np.zeros((1, 7)), policy.program.chain.S, frames, local)[0][0]
+    env.state(0, q, np.zeros(7), x, np.zeros(6), 0.0)
+    env.torque(0, np.zeros(7), np.zeros(7), clipped=False)
+    return ctl
+
+
 def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[int], shifts: np.ndarray,
                 stop_cols: list[int], st: LoopSettings, env: Envelope,
                 interrupted: Callable[[], bool]) -> DeployRecord:
     """Run the policy on the robot from where it stands (see the module doc). ``pose`` T_base_object
     (4, 4) m; ``points`` the control points' indices in the policy's chain, ``shifts`` (C, 3) m their
     goals in the object frame, ``stop_cols`` the columns that must arrive."""
-    n, C = st.max_ticks, len(points)
-    nan = np.nan
-    rec: dict[str, np.ndarray] = {key: np.full((n, 7), nan) for key in ("q", "dq", "q_ref", "tau_cmd", "tau_sent",
-                                                                         "tau_measured")}
-    for key in ("t", "tracking", "period", "work", "work_next", "f_ext", "success", "energy"):
-        rec[key] = np.full(n, nan)
-    rec["x"] = np.full((n, C, 3), nan)
+    n, rec, chain = st.max_ticks, _buffers(st.max_ticks, len(points)), policy.program.chain
+    out = DeployRecord(**rec)  # type: ignore[arg-type]
     policy.set_object_pose(pose)
     R, tr = pose[:3, :3], pose[:3, 3]
-    hand = [m for m in policy.leaf_names if m not in policy.learned_leaves]
-    chain = policy.program.chain
-    out = DeployRecord(**rec)  # type: ignore[arg-type]
-    q_now = link.read().q  # warm up: the first call of each compiled kernel loads it (0.1-0.5 s), not in a tick
-    chain.forward(q_now[None])
-    warm = TorqueController(policy, q_now, dt=st.dt, learned_every=1, hand_every=1, learned=policy.learned_leaves,
-                            hand=hand)
-    warm.command(0, q_now, np.zeros(7), q_now, lambda a: a)
-    env.state(0, q_now, np.zeros(7), chain.forward(q_now[None])[0][0, points], np.zeros(6), 0.0)
-    env.torque(0, np.zeros(7), np.zeros(7), clipped=False)
-    ctl = TorqueController(policy, q_now, dt=st.dt, learned_every=st.learned_every, hand_every=1,
-                           learned=policy.learned_leaves, hand=hand, kp=st.kp, kd=st.kd, torque_limit=env.tau_max)
-    loop = link.torque_control()
-    tau_prev = np.zeros(7)
-    k, settle_until, filled = 0, None, 0
-    arm = np.diag(st.armature)  # (7, 7) kg·m²
     frames, local = chain.point_frame[points], np.ascontiguousarray(chain.point_local[points])
-    zero = np.zeros((1, 7))
+    zero, arm = np.zeros((1, 7)), np.diag(st.armature)  # arm: (7, 7) kg·m²
+    ctl = _warm_controller(policy, link, st, env, frames, local)
+    loop, tau_prev = link.torque_control(), np.zeros(7)
+    k, settle_until, filled = 0, None, 0
 
-    def finish(dq: np.ndarray) -> None:  # the last command: a damping torque within the rate limit
-        target = -st.kd * (st.armature + 0.05) * dq
-        step = env.rate * st.dt
-        loop.write(np.clip(target, tau_prev - step, tau_prev + step), last=True)
+    def finish(dq: np.ndarray) -> None:  # the last command: a damping torque, within the envelope's rate limit
+        loop.write(env.torque(k, -st.kd * (st.armature + 0.05) * dq, tau_prev, clipped=False)[0], last=True)
 
     def keep(i: int, s: Any, x: np.ndarray, sent: tuple | None) -> None:  # one tick's row of the recording
         rec["t"][i], rec["q"][i], rec["dq"][i], rec["x"][i] = i * st.dt, s.q, s.dq, x
@@ -136,8 +153,7 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
     try:
         while True:
             s = loop.read()
-            w0 = time.perf_counter()
-            q, dq = s.q, s.dq
+            w0, q, dq = time.perf_counter(), s.q, s.dq
             if k == 0:
                 ctl.reset(q)  # the desired state starts where the robot is
                 ctl.prepare(0)
@@ -145,34 +161,26 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
             x = (xb - tr) @ R - shifts  # object frame, about each goal
             i = min(k, n - 1)
             trip = env.state(k, q, dq, xb, s.f_ext, s.period)
-            arrived = bool(stop_cols) and float(np.linalg.norm(x[stop_cols], axis=-1).max()) < st.stop_tolerance \
-                and float(np.abs(dq).max()) < st.stop_speed
-            if arrived and settle_until is None:
+            if settle_until is None and bool(stop_cols) and float(np.abs(dq).max()) < st.stop_speed and \
+                    float(np.linalg.norm(x[stop_cols], axis=-1).max()) < st.stop_tolerance:
                 settle_until = k + st.settle_ticks
             reason = ("safety" if trip is not None else "interrupted" if interrupted() else
                       "converged" if settle_until is not None and k >= settle_until else
                       "timeout" if k >= n - 1 else None)
             if reason is not None:
-                out.stop_reason, out.trip = reason, trip
-                out.message = trip.message() if trip is not None else {
-                    "interrupted": f"interrupted (Ctrl-C or SIGTERM) at {k * st.dt:.3f} s",
-                    "timeout": f"deploy.max_duration = {n * st.dt:g} s reached before every control point arrived",
-                }.get(reason, "")
+                out.stop_reason, out.trip, out.message = reason, trip, _stop_message(reason, trip, k, n, st.dt)
                 finish(dq)
                 keep(i, s, x, None)
                 filled = i + 1
                 break
-            M = link.mass(s) + arm
-            c = link.coriolis(s)
             ref = ctl.ref_q
-            tau = ctl.torque(q, dq, q, partial(_model_torque, M, c))
+            tau = ctl.torque(q, dq, q, partial(_model_torque, link.mass(s) + arm, link.coriolis(s)))
             sent, trip = env.torque(k, tau, tau_prev, ctl.clipped)
             work = time.perf_counter() - w0
             loop.write(sent, last=trip is not None)
             keep(i, s, x, (ref, tau, sent, work))  # recorded after the write: off the read-to-write path
-            filled = i + 1
+            filled, tau_prev = i + 1, sent
             out.n_clipped += int(ctl.clipped)
-            tau_prev = sent
             if trip is not None:
                 out.stop_reason, out.trip, out.message = "safety", trip, trip.message()
                 break
@@ -189,9 +197,15 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
         # libfranka's ControlException (a reflex), NetworkException (the connection): the robot has stopped
         out.stop_reason = "fault"
         out.message = f"robot {link.ip} stopped the motion at {k * st.dt:.3f} s: {fault_message(exc)}"
+    return _trimmed(out, rec, filled, policy)
+
+
+def _trimmed(out: DeployRecord, rec: dict[str, np.ndarray], filled: int, policy: Any) -> DeployRecord:
+    """``out`` with the recording's first ``filled`` rows, and the tree's energy along them (one batch
+    after the loop, not in the tick)."""
     for key, arr in rec.items():
         setattr(out, key, arr[:filled])
     ok = np.isfinite(out.q).all(axis=1) & np.isfinite(out.dq).all(axis=1)
-    if ok.any():  # the tree's energy along the recording, in one batch after the loop (not in the tick)
+    if ok.any():
         out.energy[ok] = policy.energy(out.q[ok], out.dq[ok])
     return out

@@ -17,11 +17,10 @@ log = logging.getLogger("rmpcli")
 SERVED = "fr3"
 
 
-def _start(cfg: Any, start_q: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, int]:
-    """deploy.start as joints (7,) rad and the demo it names (-1: none)."""
+def _start(cfg: Any, start_q: np.ndarray) -> tuple[np.ndarray, int]:
+    """deploy.start (demo:K or 7 joints; ``current`` is the caller's) as joints (7,) rad and the demo
+    it names (-1: none)."""
     s = cfg.deploy.start
-    if isinstance(s, str) and s == "current":
-        return current.copy(), -1
     if isinstance(s, str) and s.startswith("demo:"):
         try:
             k = int(s[5:])
@@ -93,14 +92,15 @@ def deploy(cfg: Any, art: Any, tsrc: Any) -> tuple[dict, dict, str | None]:
     learned = [m["subtask"] for m in art.attrs["learned"].values()]
     env = Envelope(d.safety, model.lower, model.upper, model.velocity_limit, model.torque_limit, cps)
     start_q = np.asarray(art.data["start_q"])
-    if not (isinstance(d.start, str) and d.start == "current"):
-        q_goal, demo = _start(cfg, start_q, np.zeros(7))
-        check_start(env, q_goal, f"deploy.start = {d.start}")  # before connecting: nothing can move
+    current = isinstance(d.start, str) and d.start == "current"
+    if not current:  # before connecting: nothing can move
+        q_goal, demo = _start(cfg, start_q)
+        check_start(env, q_goal, f"deploy.start = {d.start}")
     link = FrankaLink(str(d.robot_ip), str(d.realtime))
     now = link.read()
     check_start(env, now.q, f"the robot's joints now ({link.ip})")
-    q_goal, demo = _start(cfg, start_q, now.q)
-    check_start(env, q_goal, f"deploy.start = {d.start}")
+    if current:
+        q_goal, demo = now.q.copy(), -1
     pose = _pose(cfg, art, demo)
     stop = {"flag": False}
 

@@ -38,6 +38,17 @@ def _deploy(run: Path, ip: str, *extra: str) -> subprocess.CompletedProcess:
                str(run), "--force", "-q")
 
 
+def _in_the_torque_loop(run: Path, ip: str, start: str) -> subprocess.Popen:
+    """``rmp deploy`` started in the background, returned once it says its torque loop starts."""
+    proc = subprocess.Popen([*RMP, "deploy", "task=drawer_closing", "robot=fr3", f"deploy.robot_ip={ip}", *FAST,
+                             f"deploy.start={start}", "--run-dir", str(run), "--force"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while "torque control" not in (line := proc.stderr.readline()) and time.monotonic() - t0 < 120:
+        assert line or proc.poll() is None, "rmp deploy ended before its torque loop"
+    return proc
+
+
 def test_the_drawer_policy_reaches_its_goal_on_the_simulated_fr3(run: Path):
     with franky_sim() as (ip, _):
         res = _deploy(run, ip, "deploy.start=demo:0", "deploy.max_duration=25")
@@ -81,12 +92,7 @@ def test_the_drawer_policy_reaches_its_goal_on_the_simulated_fr3(run: Path):
 
 def test_ctrl_c_mid_run_finishes_the_motion_and_keeps_the_recording(run: Path):
     with franky_sim() as (ip, _):
-        proc = subprocess.Popen([*RMP, "deploy", "task=drawer_closing", "robot=fr3", f"deploy.robot_ip={ip}", *FAST,
-                                 "deploy.start=demo:1", "--run-dir", str(run), "--force"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        t0 = time.monotonic()
-        while "torque control" not in (line := proc.stderr.readline()) and time.monotonic() - t0 < 120:
-            assert line or proc.poll() is None, "rmp deploy ended before its torque loop"
+        proc = _in_the_torque_loop(run, ip, "demo:1")
         time.sleep(2.0)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
@@ -102,12 +108,7 @@ def test_ctrl_c_mid_run_finishes_the_motion_and_keeps_the_recording(run: Path):
 
 def test_a_server_killed_mid_run_is_one_line_exit_2_and_a_partial_recording(run: Path):
     with franky_sim() as (ip, server):
-        proc = subprocess.Popen([*RMP, "deploy", "task=drawer_closing", "robot=fr3", f"deploy.robot_ip={ip}", *FAST,
-                                 "deploy.start=demo:2", "--run-dir", str(run), "--force"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        t0 = time.monotonic()
-        while "torque control" not in (line := proc.stderr.readline()) and time.monotonic() - t0 < 120:
-            assert line or proc.poll() is None, "rmp deploy ended before its torque loop"
+        proc = _in_the_torque_loop(run, ip, "demo:2")
         time.sleep(1.5)
         os.killpg(server.pid, signal.SIGKILL)
         _, err = proc.communicate(timeout=60)
