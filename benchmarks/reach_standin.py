@@ -20,9 +20,12 @@ settings of ``task=franka_reach`` can be checked on something other than the two
 Usage::
 
     python benchmarks/reach_standin.py OUT_FOLDER [--n 10] [--seed 0] [--rate 250] [--tremor 3e-4] [--noise 2e-5]
-                                       [--scale 1.0]
+                                       [--scale 1.0] [--turn 0]
 
-writes ``OUT_FOLDER/demo_00.csv ...`` (columns ``t,q1..q7,finger1,finger2``; no ``record_on``).
+writes ``OUT_FOLDER/demo_00.csv ...`` (columns ``t,q1..q7,finger1,finger2``; no ``record_on``). ``--turn DEG``:
+the first half of the demos turn the hand DEG/2 one way about its approach axis while they move, the second half
+(``demo_05`` ... of 10) DEG/2 the other way, so the set ends in two grasps DEG apart (a lab's demos that end in two good grasps of one object; 180: the
+same grasp with the fingers swapped).
 """
 
 from __future__ import annotations
@@ -56,9 +59,10 @@ def lowpass_noise(rng: np.random.Generator, n: int, dim: int, std: float, alpha:
 
 
 def one_demo(p, robot: int, rng: np.random.Generator, group: str, rate: float, tremor_std: float = 3e-4,
-             noise_std: float = 2e-5, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+             noise_std: float = 2e-5, scale: float = 1.0, turn: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Stamps (T,) s and joints (T, 7) rad of one demonstration; ``scale`` shrinks the reach about the
-    goal (start region, bow and via point; durations unchanged)."""
+    goal (start region, bow and via point; durations unchanged); ``turn`` (rad) turns the hand about its
+    approach axis by that much more over the motion, so the demo ends in another grasp of the same goal."""
     start = START + rng.uniform(-0.06, 0.06, 3)
     if scale != 1.0:  # (scale 1 leaves the sets of earlier measurements bit for bit as they were)
         start = GOAL + scale * (start - GOAL)
@@ -87,7 +91,7 @@ def one_demo(p, robot: int, rng: np.random.Generator, group: str, rate: float, t
     # quadratic Bezier through ``via`` at s = 0.5
     ctrl = 2 * via - 0.5 * (start + goal)
     path = ((1 - s) ** 2)[:, None] * start + (2 * s * (1 - s))[:, None] * ctrl + (s**2)[:, None] * goal
-    yaw0, yaw1 = rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3)
+    yaw0, yaw1 = rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3) + turn
     q = np.empty((t.size, 7))
     cur = REST.copy()
     for j in range(7):
@@ -118,6 +122,8 @@ def main() -> None:
     ap.add_argument("--tremor", type=float, default=3e-4, help="rad, std of the hand tremor (0.3x of it when static)")
     ap.add_argument("--noise", type=float, default=2e-5, help="rad, std of the white encoder noise")
     ap.add_argument("--scale", type=float, default=1.0, help="shrink the reach about the goal (0.4: ~0.4 m reaches)")
+    ap.add_argument("--turn", type=float, default=0.0, help="deg: the two halves of the demos end this far "
+                    "apart about the approach axis (two grasps)")
     a = ap.parse_args()
     if not 0 < a.scale <= 1:
         ap.error(f"--scale {a.scale}: give a number in (0, 1] (longer reaches leave the Panda's workspace)")
@@ -131,12 +137,15 @@ def main() -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     for i in range(a.n):
         group = "direct" if i % 2 == 0 else "over"
-        t, q = one_demo(p, robot, rng, group, a.rate, a.tremor, a.noise, a.scale)
+        # the two halves turn half the angle each way: 180° from one grasp alone would take joint 7 past its limit
+        turn = math.radians(a.turn) / 2 * (1.0 if i >= a.n - a.n // 2 else -1.0) if a.turn else 0.0
+        t, q = one_demo(p, robot, rng, group, a.rate, a.tremor, a.noise, a.scale, turn)
         fingers = np.full((t.size, 2), 0.04)
         table = np.column_stack([t, q, fingers])
         header = "t,q1,q2,q3,q4,q5,q6,q7,finger1,finger2"
         np.savetxt(a.out / f"demo_{i:02d}.csv", table, delimiter=",", header=header, comments="", fmt="%.9f")
-        print(f"{a.out / f'demo_{i:02d}.csv'}: {group}, {t.size} samples, {t[-1]:.1f} s")
+        print(f"{a.out / f'demo_{i:02d}.csv'}: {group}, turned {math.degrees(turn):+.0f} deg, {t.size} samples, "
+              f"{t[-1]:.1f} s, q7 ends at {q[-1, 6]:.2f} rad")
     p.disconnect(cid)
 
 

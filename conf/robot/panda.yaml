@@ -13,6 +13,10 @@ control_points:       # name -> link + fixed offset (m, in the link frame); the 
   gripper: {link: panda_hand, offset: [0.0, 0.0, 0.100]}
   finger_left: {link: panda_hand, offset: [0.0, 0.03999, 0.1034]}
   finger_right: {link: panda_hand, offset: [0.0, -0.03999, 0.1034]}
+hand:                 # the gripper, for the demos' grasp groups (rmpcli/demos/grasps.py)
+  link: panda_hand
+  approach_axis: [0.0, 0.0, 1.0]  # link frame: the direction the fingers point
+  turn_symmetric: true  # turned 180° about the approach axis it is the same grasp with the fingers swapped
 collision_spheres:    # {link, offset (m, link frame), radius (m)}: the arm from link3 to the hand, fitted to
                       # pybullet's collision meshes (85-100 % of each link's surface inside, 95 % within 6 mm)
   - {link: panda_link3, offset: [0.0, 0.0, -0.09], radius: 0.08}

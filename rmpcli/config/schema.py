@@ -30,6 +30,7 @@ class TaskCfg:
     object_frame: str = "none"  # robot tasks: virtual | measured (none: point tasks, no object frame)
     frame_point: str = "gripper"  # control point whose mean end point places a virtual frame
     control_points: list[str] | None = None  # subtasks of a robot task (null = all of the robot's)
+    grasp: Any = "auto"  # robot tasks: the grasp group whose hand pose sets the goals: auto (the largest) or its number
     # PyBullet scene objects (rmpcli/sim/scene.py); task.scene=null (or ~task.scene) clears a task's scene
     scene: dict[str, Any] | None = field(default_factory=dict)  # name -> object
     articulated: dict[str, Any] | None = field(default_factory=dict)  # jointed bodies, dynamics (sim/articulated.py)
@@ -91,6 +92,7 @@ class RobotCfg:
     torque_limit: list[float] = field(default_factory=list)  # N·m per joint (the drives' limits)
     control_points: dict[str, Any] = field(default_factory=dict)  # name -> {link, offset (m)}
     collision_spheres: list[Any] = field(default_factory=list)  # (link, offset m, radius m) for obstacles
+    hand: dict[str, Any] = field(default_factory=dict)  # {link, approach_axis (link frame), turn_symmetric}: grasps
 
 
 @dataclass
@@ -102,6 +104,7 @@ class PreprocessCfg:
     goal_shift: str = "per_demo"  # per_demo | mean: subtract each demo's own end point, or their mean
     min_demos: int = 2  # fewer usable demos is an error
     endpoint_tolerance: float | None = None  # task units: demos ending further from the goal are refused
+    grasp_tolerance: float = 0.02  # m: demos whose hand points end this close (hand centred) share one grasp
 
 
 @dataclass
@@ -279,6 +282,9 @@ def validate(cfg: Any) -> None:
           "give a number >= 0 (task units) or auto")
     _need(p.goal_shift in ("per_demo", "mean"), "preprocess.goal_shift", p.goal_shift, "use per_demo or mean")
     _need(p.min_demos >= 1, "preprocess.min_demos", p.min_demos, "must be >= 1")
+    _need(p.grasp_tolerance > 0, "preprocess.grasp_tolerance", p.grasp_tolerance, "must be > 0 (m)")
+    _need(t.grasp == "auto" or (isinstance(t.grasp, int) and not isinstance(t.grasp, bool) and t.grasp >= 0),
+          "task.grasp", t.grasp, "use auto (the largest grasp group) or a group number >= 0")
     nom = cfg.select_nominal.nominal
     _need(nom in ("auto", "per_subtask") or (isinstance(nom, int) and not isinstance(nom, bool) and nom >= 0),
           "select_nominal.nominal", nom, "use auto, per_subtask or a demo index >= 0")

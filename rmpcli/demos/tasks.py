@@ -84,8 +84,9 @@ def quality_report(data: dict, subs: list[str], units: str) -> Any:
     """Per demo: samples recorded, duration (s) after static-segment removal, path length (task
     unit), static samples removed at start/end, mean DTW per point to the nominal (the demo with
     the least mean DTW) per subtask, and flags: ``dtw_outlier:<subtask>`` (mean DTW to the others
-    above median + 3 robust standard deviations, the select-nominal rule) and ``duration``
-    (outside 0.5–2 × the median)."""
+    above median + 3 robust standard deviations, the select-nominal rule, over the demos the leaf learns
+    from), ``duration`` (outside 0.5–2 × the median) and ``other_grasp:<subtask>`` (a demo that leaf does
+    not learn from: it ends in another grasp)."""
     import pandas as pd
 
     from rmpcli.eval.curves import dtw_stats
@@ -99,14 +100,19 @@ def quality_report(data: dict, subs: list[str], units: str) -> Any:
     flags: list[list[str]] = [[] for _ in names]
     for s in subs:
         sub = data["subtasks"][s]
+        used = np.flatnonzero(np.asarray(sub.get("used", np.ones(len(names), dtype=bool)), dtype=bool))
         paths = [sub["x"][a:b] for a, b in zip(sub["offsets"][:-1], sub["offsets"][1:], strict=True)]
         if not rows["samples"]:
             rows["samples"] = np.diff(sub["raw_offsets"]).tolist()
-        dmat, mean, outlier = dtw_stats(paths)
+        dmat, mean, outlier = dtw_stats([paths[i] for i in used])  # over the demos the leaf learns from
         nom = int(np.argmin(mean))
-        rows[f"dtw_to_nominal_per_point_{s}"] = (dmat[nom] / np.array([len(p) for p in paths])).round(6).tolist()
+        col = np.full(len(names), np.nan)
+        col[used] = (dmat[nom] / np.array([len(paths[i]) for i in used])).round(6)
+        rows[f"dtw_to_nominal_per_point_{s}"] = col.tolist()
         for k in np.flatnonzero(outlier):
-            flags[int(k)].append(f"dtw_outlier:{s}")
+            flags[int(used[k])].append(f"dtw_outlier:{s}")
+        for k in sorted(set(range(len(names))) - set(used.tolist())):
+            flags[k].append(f"other_grasp:{s}")
     med = float(np.median(dur))
     for j, d in enumerate(dur):
         if not 0.5 * med <= d <= 2.0 * med:
@@ -120,7 +126,8 @@ def quality_markdown(df: Any, units: str) -> str:
     lines = ["# Demonstration quality", "",
              f"Lengths in {units or 'the task unit'}; DTW per point = accumulated DTW to the nominal / samples "
              "(the nominal has the least mean DTW to the others); flags: `dtw_outlier` (mean DTW to the others above "
-             "median + 3·1.4826·MAD), `duration` (outside 0.5–2 × the median).", "", head,
+             "median + 3·1.4826·MAD), `duration` (outside 0.5–2 × the median), `other_grasp` (the demo ends in another grasp than the goals' and "
+             "this leaf does not learn from it; no DTW).", "", head,
              "|" + "---|" * len(df.columns)]
     lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in df.itertuples(index=False)]
     return "\n".join(lines) + "\n"
@@ -166,6 +173,7 @@ def point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
     _log_derived(p.static_threshold, ths, [d.name for d in raw], str(cfg.task.units))
     shifts = shift_to_origin(procs, p.goal_shift)
     sub = _subtask_arrays(procs, [d.x for d in raw], raw, shifts)
+    sub["used"], sub["goal"] = np.ones(len(raw), dtype=bool), shifts.mean(axis=0)
     length = sub["path_length"]
     duration = np.array([q.duration for q in procs])
     data = {
@@ -181,6 +189,60 @@ def point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
     attrs = {"task": cfg.task.name, "units": cfg.task.units, "subtasks": [SUBTASK], "dim": int(sub["x"].shape[1]),
              "robot": cfg.robot.name, "sources": [d.source for d in raw]}
     return data, attrs
+
+
+#: How a robot task's goals are set (recorded in demos.h5 and policy.h5; docs/method.md).
+GOAL_RULE = ("points on one link: the rigid placement of the link's points nearest (least squares) to the chosen "
+             "grasp group's mean end points; a point alone on its link: that group's mean end point")
+
+
+def _swap_order(cfg: Any, names: list[str]) -> list[int]:
+    """The column order that swaps the hand's turn-symmetric points (finger_left <-> finger_right)."""
+    from rmpcli.demos.grasps import symmetric_permutation
+
+    hand = _hand(cfg)
+    h = [c for c, n in enumerate(names) if cfg.robot.control_points[n]["link"] == hand["link"]]
+    offs = np.array([list(cfg.robot.control_points[names[c]]["offset"]) for c in h], dtype=np.float64)
+    perm = symmetric_permutation(offs, np.asarray(hand["approach_axis"], dtype=np.float64))
+    order = list(range(len(names)))
+    for i, c in enumerate(h):
+        order[c] = h[int(perm[i])] if perm is not None else c
+    return order
+
+
+def _hand(cfg: Any) -> dict:
+    hand = dict(getattr(cfg.robot, "hand", None) or {})
+    return {"link": hand.get("link"), "approach_axis": list(hand.get("approach_axis") or [0.0, 0.0, 1.0]),
+            "turn_symmetric": bool(hand.get("turn_symmetric", False))}
+
+
+def _grasps(cfg: Any, names: list[str], raw: list[RawDemo], x_proc: list[np.ndarray], frames: np.ndarray) -> Any:
+    """The demos' grasp groups and each control point's goal and demos (rmpcli/demos/grasps.py), logged."""
+    from rmpcli.demos.frames import to_object_frame
+    from rmpcli.demos.grasps import check_reconcilable, group_grasps, summary
+    from rmpcli.eval.curves import dtw_stats
+
+    cps = cfg.robot.control_points
+    ends = np.stack([[to_object_frame(x[-1:, c], frames[k])[0] for c in range(len(names))]
+                     for k, x in enumerate(x_proc)])  # (K, C, 3) m, object frame
+    hand = _hand(cfg)
+
+    def prefer() -> int:  # the demo of least mean DTW (the first control point, object frame)
+        return int(np.argmin(dtw_stats([to_object_frame(x[:, 0], frames[k]) for k, x in enumerate(x_proc)])[1]))
+
+    tol = float(cfg.preprocess.grasp_tolerance)
+    g = group_grasps(names, ends, [str(cps[n]["link"]) for n in names],
+                     np.array([list(cps[n]["offset"]) for n in names], dtype=np.float64), hand_link=hand["link"],
+                     approach_axis=np.asarray(hand["approach_axis"], dtype=np.float64),
+                     turn_symmetric=hand["turn_symmetric"], tolerance=tol, choice=cfg.task.grasp, prefer=prefer)
+    demo_names = [d.name for d in raw]
+    check_reconcilable(g, demo_names, cfg.task.grasp, tol)
+    order = _swap_order(cfg, names) if hand["link"] else list(range(len(names)))
+    pair = next(((names[a], names[b]) for a, b in enumerate(order) if a < b), None)
+    g.summary = summary(g, names, demo_names, pair)
+    for line in g.summary:
+        log.info("preprocess: %s", line)
+    return g
 
 
 def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, dict, list[Path]]:
@@ -242,6 +304,10 @@ def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, d
         frames = np.stack(measured)
     else:
         raise ConfigError(f"task.object_frame={task.object_frame!r}; use virtual or measured")
+    grasps = _grasps(cfg, names, raw, x_proc, frames)
+    for k in np.flatnonzero(grasps.swapped):  # the same grasp turned 180°: swap the symmetric points' labels
+        perm = _swap_order(cfg, names)
+        x_proc[k], x_raw[k] = x_proc[k][:, perm], x_raw[k][:, perm]
     subs: dict = {}
     spread: dict = {}
     for c, name in enumerate(names):
@@ -252,17 +318,18 @@ def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, d
             v = velocities(t_proc[k], y)
             procs.append(Processed(d.name, t_proc[k], y, v, unit_directions(v), n0s[k], n1s[k], durations[k]))
             raws.append(to_object_frame(x_raw[k][:, c], frames[k]))
-        ends = np.stack([q.x[-1] for q in procs])
+        used = grasps.used[name]
+        ends = np.stack([q.x[-1] for q in procs])[used]
         dist = np.linalg.norm(ends - ends.mean(0), axis=1)
         spread[name] = float(dist.max())
         if p.endpoint_tolerance is not None and spread[name] > p.endpoint_tolerance:
             raise DemoError(
                 f"{name}: demonstrated end points in the object frame spread {spread[name]:.4g} m from their mean "
-                f"(per demo: {', '.join(f'{v:.3g}' for v in dist)}), more than preprocess.endpoint_tolerance="
-                f"{p.endpoint_tolerance:g}"
+                f"(per demo it learns from: {', '.join(f'{v:.3g}' for v in dist)}), more than "
+                f"preprocess.endpoint_tolerance={p.endpoint_tolerance:g}"
             )
         shifts = shift_to_origin(procs, p.goal_shift)
-        subs[name] = _subtask_arrays(procs, raws, raw, shifts)
+        subs[name] = {**_subtask_arrays(procs, raws, raw, shifts), "used": used, "goal": grasps.goals[name]}
     lengths = subs[names[0]]["path_length"]  # the first control point's (the gripper by default)
     qc, qoff = concat(q_proc)
     rq, rqoff = concat(q_raw)
@@ -277,10 +344,13 @@ def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, d
         "static_threshold": np.array(ths),  # (K, 2) start/end thresholds used, rad
         "joints": {"q": qc, "offsets": qoff, "raw_q": rq, "raw_offsets": rqoff},
         "T_base_object": frames,
+        "grasp": {"group": grasps.group, "swapped": grasps.swapped},
     }
     _log_derived(p.static_threshold, ths, [d.name for d in raw], "rad")
     attrs = {"task": task.name, "units": task.units, "subtasks": names, "dim": 3, "robot": cfg.robot.name,
              "sources": [d.source for d in raw], "object_frame": task.object_frame,
-             "end_spread_m": spread}
+             "end_spread_m": spread, "grasp": {"chosen": grasps.chosen, "n_groups": int(grasps.group.max()) + 1,
+                                               "tolerance_m": float(p.grasp_tolerance), "choice": str(task.grasp),
+                                               "goal_rule": GOAL_RULE, "summary": grasps.summary}}
     return data, attrs, files + sorted(Path(d.source).with_name(Path(d.source).stem + "_poses_world.csv")
                                       for d in raw if task.object_frame == "measured")

@@ -17,7 +17,7 @@ _S = "subtasks/<s>/"
 _ROBOT = {"robot": Condition("robot", "panda|fr3", "robot tasks")}
 
 DEMOS = Kind(
-    "demos", "rmp preprocess", 1, 1,
+    "demos", "rmp preprocess", 2, 2,
     ("task", "units", "subtasks", "dim", "robot", "sources"),
     (
         Entry("demo_names", ("K",), "str", "file stem or `<shape>_<i>`"),
@@ -42,6 +42,14 @@ DEMOS = Kind(
         Entry(_S + "raw_t", ("R",), "float", "s, the loaded samples' times"),
         Entry(_S + "raw_offsets", ("K+1",), "int", "demo k is raw rows `raw_offsets[k]:raw_offsets[k+1]`"),
         Entry(_S + "path_length", ("K",), "float", "unit, per demo in this subtask"),
+        Entry(_S + "used", ("K",), "bool", "the demos this subtask's leaf learns from (robots: its grasp group's, and "
+              "any other that ends within `preprocess.grasp_tolerance` of its goal; point tasks: all)"),
+        Entry(_S + "goal", ("m",), "float", "unit, subtask frame before the shift: the leaf's goal (robots: on the "
+              "chosen grasp's rigid hand pose, attrs `grasp/goal_rule`; point tasks: the mean end point)"),
+        Entry("grasp/group", ("K",), "int", "each demo's grasp group by its end hand pose, 0 = the largest "
+              "(rmpcli/demos/grasps.py)", "robot"),
+        Entry("grasp/swapped", ("K",), "bool", "the demo ends turned 180° about the approach axis (the same grasp): "
+              "its turn-symmetric points' labels are swapped for the whole demo", "robot"),
         Entry("joints/q", ("N", 7), "float", "rad, resampled joint trajectories (static removal, smoothing in joint "
               "space)", "robot"),
         Entry("joints/offsets", ("K+1",), "int", "demo k is rows `offsets[k]:offsets[k+1]` of `joints/q`", "robot"),
@@ -114,7 +122,7 @@ POLICY = Kind(
         Entry(_L + "centers", ("T", 3), "float", "m, subtask frame: the potential's centres", "learned"),
         Entry(_L + "biases", ("T",), "float", "m: the potential's biases", "learned"),
         Entry(_L + "tilt", (3,), "float", "the potential's goal correction, dimensionless", "learned"),
-        Entry(_L + "goal_shift", (3,), "float", "m, object frame: the leaf's goal = the demos' mean end point",
+        Entry(_L + "goal_shift", (3,), "float", "m, object frame: the leaf's goal (the demos' `subtasks/<s>/goal`)",
               "learned"),
         Entry(_L + "metric/layers/NN/weight", ("*", "*"), "float32", "the metric network, as in the metric artifact",
               "cholesky"),
@@ -127,8 +135,8 @@ POLICY = Kind(
         Entry(_L + "warp/length", (), "float", "m, the warp's ℓ", "warp"),
         Entry("demos/duration", ("K",), "float", "s, each demonstration's duration after static removal (simulate's "
               "horizons and event times)", "learned"),
-        Entry("demos/goal_shift/<subtask>", (3,), "float", "m, object frame: each control point's mean demonstrated "
-              "end point", "learned"),
+        Entry("demos/goal_shift/<subtask>", (3,), "float", "m, object frame: each control point's goal (the demos' "
+              "`subtasks/<s>/goal`: on one rigid hand pose)", "learned"),
         Entry("demos/frame_point/x", ("N", 3), "float", "m, object frame, shifted: `task.frame_point`'s demonstrated "
               "paths (the dynamics mode's demonstrated push)", "learned"),
         Entry("demos/frame_point/offsets", ("K+1",), "int", "demo k is rows `offsets[k]:offsets[k+1]` of `x`",

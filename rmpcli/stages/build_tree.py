@@ -17,12 +17,13 @@ from typing import Any
 import numpy as np
 
 from rmpcli.demos.tasks import mean_speed
+from rmpcli.demos.views import learning_view, mean_final_q
 from rmpcli.errors import ConfigError, FitError
 from rmpcli.inputs import plain
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
 from rmpcli.sim.obstacles import resolve_scene_obstacles
-from rmpcli.stages.common import demo_facts, log, new_artifact, read_input, split, stage_path, subtasks
+from rmpcli.stages.common import demo_facts, demo_goal, log, new_artifact, read_input, split, stage_path, subtasks
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -52,9 +53,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     if postures and demos is None:
         demos, inputs = read_input(cfg, "preprocess"), [src]
     spec = validate_tree_spec(spec_in, control_points=cps, n_spheres=model.n_spheres, subtasks=subs)
-    if postures:  # the demonstrations' mean final configuration (rad), written into the spec
-        ends = [q[-1] for q in split(demos.data["joints"]["q"], demos.data["joints"]["offsets"])]
-        end_q = [float(v) for v in np.mean(ends, axis=0)]
+    if postures:  # the mean final configuration (rad) of the demos every learned leaf uses, written into the spec
+        end_q = mean_final_q(demos.data, subs or subtasks(demos))
     for name in postures:
         spec["leaves"][name]["target"] = list(end_q)
         log.info("build-tree[%s]: posture target = the demos' mean final configuration [%s] rad", name,
@@ -76,8 +76,8 @@ def run(cfg: Any, force: bool = False) -> Path:
                            "(build_tree.allow_uncertified=true) to use it anyway")
         certs[name] = cert
         sub = demos.data["subtasks"][s]
-        goal_shift = np.asarray(sub["shift"]).mean(axis=0)  # mean demonstrated end point, object frame
-        speed = mean_speed(demos.data, s) if leaf["speed"] == "auto" else float(leaf["speed"])
+        goal_shift = demo_goal(sub)  # (3,) m, object frame
+        speed = mean_speed(learning_view(demos, s).demos.data, s) if leaf["speed"] == "auto" else float(leaf["speed"])
         log.info("build-tree[%s]: speed %.3g m/s (%s), gain %.3g m/s² at damping %g 1/s", name, speed,
                  "auto: the demos' mean path length / duration" if leaf["speed"] == "auto" else "set",
                  float(leaf["damping"]) * speed, float(leaf["damping"]))

@@ -59,15 +59,19 @@ def subtasks(art: Artifact) -> list[str]:
     return list(art.attrs["subtasks"])
 
 
+def demo_goal(sub: dict) -> np.ndarray:
+    """A subtask's goal (m,), subtask unit and frame: ``subtasks/<s>/goal`` of a demos artifact."""
+    return np.asarray(sub["goal"], dtype=np.float64)
+
+
 def demo_facts(demos: Any, frame_point: str) -> dict:
     """What ``rmp simulate`` needs of the demonstrations, so that policy.h5 is self-contained:
-    ``duration`` (K,) s; ``goal_shift/<subtask>`` (3,) m, the mean demonstrated end point of each
-    control point with demonstrations (object frame); ``frame_point/{x (N, 3) m, offsets (K+1,)}``
+    ``duration`` (K,) s; ``goal_shift/<subtask>`` (3,) m, each control point's goal (object frame,
+    :func:`demo_goal`); ``frame_point/{x (N, 3) m, offsets (K+1,)}``
     the frame point's demonstrated paths (object frame, shifted to end at the origin: the
     dynamics mode's demonstrated push)."""
     out: dict = {"duration": np.asarray(demos.data["duration"], dtype=np.float64),
-                 "goal_shift": {s: np.asarray(demos.data["subtasks"][s]["shift"]).mean(axis=0)
-                                for s in subtasks(demos)}}
+                 "goal_shift": {s: demo_goal(demos.data["subtasks"][s]) for s in subtasks(demos)}}
     if frame_point in demos.data["subtasks"]:
         fp = demos.data["subtasks"][frame_point]
         out["frame_point"] = {"x": np.asarray(fp["x"]), "offsets": np.asarray(fp["offsets"])}

@@ -24,11 +24,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from rmpcli.demos.views import learning_view
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.stored import load_potential
 from rmpcli.learn.warp import fit_warp
 from rmpcli.stages.certified_fit import fit_certified
-from rmpcli.stages.common import log, new_artifact, read_input, split, stage_path, subtasks
+from rmpcli.stages.common import demo_goal, log, new_artifact, read_input, split, stage_path, subtasks
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -46,7 +47,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     certs: dict = {}
     warps: dict = {}
     for s in subtasks(demos):
-        sub = demos.data["subtasks"][s]
+        view = learning_view(demos, s).demos  # the demos this subtask learns from (its grasp group's)
+        sub = view.data["subtasks"][s]
         x = sub["x"]
         if mc.warp.type == "residual":
             warps[s], data["subtasks"][s] = _warp(s, sub, mc.warp, str(demos.attrs["units"]))
@@ -57,7 +59,7 @@ def run(cfg: Any, force: bool = False) -> Path:
             certs[s] = {**certs.get(s, {}), "min_eigenvalue": {"value": 1.0, "limit": 0.0, "passed": True}}
             data["subtasks"][s] = {**data["subtasks"].get(s, {}), "loss_history": np.zeros(0)}
             continue
-        arch[s], fits[s], certs[s], arrays, histories = fit_certified(cfg, demos, s, load_potential(pot_art, s),
+        arch[s], fits[s], certs[s], arrays, histories = fit_certified(cfg, view, s, load_potential(pot_art, s),
                                                                       certs.get(s, {}))
         data["subtasks"][s] = {**data["subtasks"].get(s, {}), **arrays, **histories}
     attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "architecture": arch, "fit": fits,
@@ -70,7 +72,7 @@ def _warp(s: str, sub: dict, wc: Any, units: str) -> tuple[dict, dict]:
     """The residual warp of subtask ``s`` (rmpcli.learn.warp): its record and its arrays."""
     paths = split(np.asarray(sub["x"]), np.asarray(sub["offsets"]))
     shift = np.asarray(sub["shift"])
-    w = fit_warp(paths, shift - shift.mean(axis=0), length=float(wc.length), ramp=float(wc.ramp),
+    w = fit_warp(paths, shift - demo_goal(sub), length=float(wc.length), ramp=float(wc.ramp),
                  slope=float(wc.slope), centres_per_demo=int(wc.centres_per_demo))
     i, c = w.info, w.info["certificate"]
     log.info("fit-metric[%s]: residual warp, %d centres, l=%.3g %s: fit residual mean %.3g / start max %.3g %s "

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.demos.views import learning_view
 from rmpcli.errors import FitError
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.potential import Potential, fit_biases, resolve_sigma, spurious_minima
@@ -46,8 +47,9 @@ def run(cfg: Any, force: bool = False) -> Path:
     fits: dict = {}
     certs: dict = {}
     for s in subtasks(demos):
-        sub = demos.data["subtasks"][s]
-        idx = int(nominal.attrs["nominal"][s])
+        view = learning_view(demos, s)  # the demos this subtask learns from (its grasp group's)
+        sub = view.demos.data["subtasks"][s]
+        idx = view.local(int(nominal.attrs["nominal"][s]))
         x = split(sub["x"], sub["offsets"])[idx]
         u = split(sub["u"], sub["offsets"])[idx]
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) or 1.0

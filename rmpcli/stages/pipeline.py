@@ -169,6 +169,8 @@ def _derived_lines(cfg: Any) -> list[str]:
         th = np.asarray(demos.data["static_threshold"])
         rows.append(("static threshold at the start / end (`preprocess.static_threshold=auto`), range over the demos",
                      f"{_span(th[:, 0])} / {_span(th[:, 1], 'rad' if is_arm(cfg.robot.name) else u)}"))
+    for line in (demos.attrs.get("grasp") or {}).get("summary") or []:  # demos that end in other grasps
+        rows.append(("the demos' grasps (`task.grasp`, `preprocess.grasp_tolerance`)", line))
     fits = read_artifact(stage_path(cfg, "fit_potential"), "potential").attrs["fit"]
     if cfg.potential.sigma == "auto":
         rows.append((f"σ of each potential (`potential.sigma=auto`: {cfg.potential.sigma_per_length:g} × its demos' "

@@ -104,7 +104,7 @@ def _demos_error(kind, names, duration=None, offsets=None) -> str | None:
     sub = {"x": np.zeros((K * n, 2)), "v": np.zeros((K * n, 2)), "u": np.zeros((K * n, 2)), "t": np.zeros(K * n),
            "offsets": np.arange(0, K * n + 1, n) if offsets is None else offsets, "shift": np.zeros((K, 2)),
            "raw_x": np.zeros((9, 2)), "raw_t": np.zeros(9), "raw_offsets": np.array([0, 3, 6, 9]),
-           "path_length": np.ones(K)}
+           "path_length": np.ones(K), "used": np.ones(K, dtype=bool), "goal": np.zeros(2)}
     data = {"demo_names": names, "duration": np.ones(K) if duration is None else duration, "speed": np.ones(K),
             "path_length": np.ones(K), "n_static_start": np.zeros(K, dtype=np.int64),
             "n_static_end": np.zeros(K, dtype=np.int64), "static_threshold": np.zeros((K, 2)), "subtasks": {"x": sub}}
@@ -222,12 +222,14 @@ def test_a_symbol_of_a_row_without_placeholder_holds_under_every_key():
     K, n = 3, 2
     sub = {"x": np.zeros((K * n, 3)), "v": np.zeros((K * n, 3)), "u": np.zeros((K * n, 3)), "t": np.zeros(K * n),
            "offsets": np.arange(0, K * n + 1, n), "shift": np.zeros((K, 3)), "raw_x": np.zeros((9, 3)),
-           "raw_t": np.zeros(9), "raw_offsets": np.array([0, 3, 6, 9]), "path_length": np.ones(K)}
+           "raw_t": np.zeros(9), "raw_offsets": np.array([0, 3, 6, 9]), "path_length": np.ones(K),
+           "used": np.ones(K, dtype=bool), "goal": np.zeros(3)}
     data = {"demo_names": names, "duration": np.ones(K), "speed": np.ones(K), "path_length": np.ones(K),
             "n_static_start": np.zeros(K, dtype=np.int64), "n_static_end": np.zeros(K, dtype=np.int64),
             "static_threshold": np.zeros((K, 2)), "subtasks": {"g": sub},
             "joints": {"q": np.zeros((K * n, 7)), "offsets": np.arange(0, K * n + 1, n), "raw_q": np.zeros((9, 7)),
-                       "raw_offsets": np.array([0, 3, 6, 9])}, "T_base_object": np.zeros((K, 4, 4))}
+                       "raw_offsets": np.array([0, 3, 6, 9])}, "T_base_object": np.zeros((K, 4, 4)),
+            "grasp": {"group": np.zeros(K, dtype=np.int64), "swapped": np.zeros(K, dtype=bool)}}
     attrs = {"task": "t", "units": "m", "subtasks": ["g"], "dim": 3, "robot": "panda", "sources": []}
     assert layout_error(demos, data, attrs, strict=True) is None
     data["joints"]["q"] = np.zeros((4, 7))
