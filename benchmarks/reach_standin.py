@@ -22,10 +22,11 @@ Usage::
     python benchmarks/reach_standin.py OUT_FOLDER [--n 10] [--seed 0] [--rate 250] [--tremor 3e-4] [--noise 2e-5]
                                        [--scale 1.0] [--turn 0]
 
-writes ``OUT_FOLDER/demo_00.csv ...`` (columns ``t,q1..q7,finger1,finger2``; no ``record_on``). ``--turn DEG``:
-the first half of the demos turn the hand DEG/2 one way about its approach axis while they move, the second half
-(``demo_05`` ... of 10) DEG/2 the other way, so the set ends in two grasps DEG apart (a lab's demos that end in two good grasps of one object; 180: the
-same grasp with the fingers swapped).
+writes ``OUT_FOLDER/demo_00.csv ...`` (columns ``t,q1..q7,finger1,finger2``; no ``record_on``).
+
+``--turn DEG``: the first half of the demos turn the hand DEG/2 one way about its approach axis while they
+move, the second half (``demo_05`` ... of 10) DEG/2 the other way, so the set ends in two grasps DEG apart
+(a lab's demos that end in two good grasps of one object; 180: the same grasp with the fingers swapped).
 """
 
 from __future__ import annotations

@@ -104,7 +104,7 @@ class PreprocessCfg:
     goal_shift: str = "per_demo"  # per_demo | mean: subtract each demo's own end point, or their mean
     min_demos: int = 2  # fewer usable demos is an error
     endpoint_tolerance: float | None = None  # task units: demos ending further from the goal are refused
-    grasp_tolerance: float = 0.02  # m: demos whose hand points end this close (hand centred) share one grasp
+    grasp_tolerance: float = 0.025  # m: hand points ending this close (hand centred) share a grasp (36° for the Panda)
 
 
 @dataclass

@@ -10,7 +10,7 @@ Here (pure numpy, positions in m in the object frame):
   hand's rotation sets, with the translation removed;
 - a turn-symmetric hand (a parallel gripper, ``robot.hand.turn_symmetric``) turned 180° about its
   approach axis is the same grasp with the finger labels swapped: such a demo has its labels swapped
-  for the whole demo (:attr:`Grasps.swapped`);
+  for the whole demo (:attr:`Grasps.swapped`), the minority side's (ties: the side whose joints travel more);
 - demos whose end shapes lie within ``tolerance`` (largest point distance, m) of each other, chained
   (single linkage), form one group; groups are numbered largest first (ties: the group holding
   ``prefer``, the demo of least mean DTW);
@@ -84,16 +84,53 @@ def _angles(R_ref: np.ndarray, R_other: np.ndarray, axis_link: np.ndarray) -> tu
     return float(np.degrees(rel.magnitude())), float(abs(twist))
 
 
+def _clusters(dmat: np.ndarray, tolerance: float) -> np.ndarray:
+    """(K,) cluster labels from 0: single linkage of the (K, K) distances, cut at ``tolerance``."""
+    if len(dmat) < 2:
+        return np.zeros(len(dmat), dtype=int)
+    return fcluster(linkage(dmat[np.triu_indices(len(dmat), 1)], method="single"), t=tolerance,
+                    criterion="distance") - 1
+
+
+def _labels_within(labels: np.ndarray, dmat: np.ndarray, flipped: np.ndarray, tolerance: float,
+                   travel: np.ndarray) -> np.ndarray:
+    """(K,) bool: the demos whose symmetric labels to swap so that each group agrees. Walks each group from
+    its best-connected demo along links within ``tolerance`` (a child takes its parent's labels, swapped
+    where the flipped shape is the nearer); then the side most of the group is on keeps its labels (ties:
+    the side whose demos' joints travel less, ``travel`` (K,) rad: its hand pose is the nearer to reach)."""
+    K = len(labels)
+    swap = np.zeros(K, dtype=bool)
+    near = np.minimum(dmat, flipped) <= tolerance
+    for g in np.unique(labels):
+        members = [int(k) for k in np.flatnonzero(labels == g)]
+        root = max(members, key=lambda k: (int(near[k, members].sum()), -k))
+        seen, todo = {root}, [root]
+        while todo:
+            p = todo.pop(0)
+            for j in members:
+                if j not in seen and near[p, j]:
+                    swap[j] = swap[p] ^ bool(flipped[p, j] < dmat[p, j])
+                    seen.add(j)
+                    todo.append(j)
+        n_swapped = int(swap[members].sum())
+        on = np.array(members)
+        tie_flip = 2 * n_swapped == len(members) and travel[on[swap[on]]].mean() < travel[on[~swap[on]]].mean()
+        if 2 * n_swapped > len(members) or tie_flip:
+            swap[members] = ~swap[members]
+    return swap
+
+
 def group_grasps(names: list[str], ends: np.ndarray, links: list[str], offsets: np.ndarray, *, hand_link: str | None,
                  approach_axis: np.ndarray, turn_symmetric: bool, tolerance: float, choice: str | int,
-                 prefer: Callable[[], int]) -> Grasps:
+                 prefer: Callable[[], int], travel: np.ndarray | None = None) -> Grasps:
     """Group K demos by their end hand pose and give every control point its goal (module doc).
 
     ``ends`` (K, C, 3) m, object frame: each demo's end point of each control point ``names`` (C), after
     any label swap is *not* applied (this function decides it); ``links`` (C,) each point's link;
     ``offsets`` (C, 3) m, each point in its link's frame; ``hand_link``/``approach_axis``/``turn_symmetric``
     the robot's hand (``robot.hand``); ``tolerance`` m; ``choice`` ``auto`` or a group number (``task.grasp``);
-    ``prefer`` gives the demo whose group wins a tie of sizes (called only on a tie).
+    ``prefer`` gives the demo whose group wins a tie of sizes (called only on a tie); ``travel`` (K,) rad each
+    demo's joint travel (‖q_end − q_start‖), which breaks a tie between the two sides of a symmetric grasp.
     """
     K, C = ends.shape[0], ends.shape[1]
     ends = np.array(ends, dtype=np.float64)
@@ -117,19 +154,16 @@ def group_grasps(names: list[str], ends: np.ndarray, links: list[str], offsets: 
             out = max(out, shape_distance(shapes[ln][k], b))
         return out
 
-    if perm is not None and K > 1:
-        best = np.array([[min(dist(k, j), dist(k, j, True)) for j in range(K)] for k in range(K)])
-        ref = int(np.lexsort((best.mean(axis=1), -(best <= tolerance).sum(axis=1)))[0])
-        swapped = np.array([dist(ref, j, True) < dist(ref, j) for j in range(K)])
+    dmat = np.array([[dist(k, j) for j in range(K)] for k in range(K)])
+    if perm is not None:  # group up to the symmetry, then make the labels agree inside each group
+        flipped = np.array([[dist(k, j, True) for j in range(K)] for k in range(K)])
+        labels = _clusters(np.minimum(dmat, flipped), tolerance) if rigid and K > 1 else np.zeros(K, dtype=int)
+        swapped = _labels_within(labels, dmat, flipped, tolerance, np.zeros(K) if travel is None else travel)
         for j in np.flatnonzero(swapped):
             ends[j, perm[0]] = ends[j, perm[1]].copy()
         shapes = {ln: ends[:, idx] - ends[:, idx].mean(axis=1, keepdims=True) for ln, idx in rigid.items()}
-    if rigid and K > 1:
-        dmat = np.array([[dist(k, j) for j in range(K)] for k in range(K)])
-        condensed = dmat[np.triu_indices(K, 1)]
-        labels = fcluster(linkage(condensed, method="single"), t=tolerance, criterion="distance") - 1
     else:
-        labels = np.zeros(K, dtype=int)
+        labels = _clusters(dmat, tolerance) if rigid and K > 1 else np.zeros(K, dtype=int)
     sizes = np.bincount(labels)
     tie = len(sizes) > 1 and int(np.sort(sizes)[-1]) == int(np.sort(sizes)[-2])
     first = int(labels[prefer()]) if tie else -1
@@ -185,7 +219,7 @@ def _span(idx: np.ndarray, names: list[str]) -> str:
     if not nums:
         return "no demos"
     runs, start = [], nums[0]
-    for a, b in zip(nums, nums[1:] + [None], strict=True):
+    for a, b in zip(nums, nums[1:] + [-1], strict=True):
         if b != a + 1:
             runs.append(f"{start}" if start == a else f"{start}–{a}")
             start = b

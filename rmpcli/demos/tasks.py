@@ -111,8 +111,8 @@ def quality_report(data: dict, subs: list[str], units: str) -> Any:
         rows[f"dtw_to_nominal_per_point_{s}"] = col.tolist()
         for k in np.flatnonzero(outlier):
             flags[int(used[k])].append(f"dtw_outlier:{s}")
-        for k in sorted(set(range(len(names))) - set(used.tolist())):
-            flags[k].append(f"other_grasp:{s}")
+        for j in sorted(set(range(len(names))) - set(used.tolist())):
+            flags[j].append(f"other_grasp:{s}")
     med = float(np.median(dur))
     for j, d in enumerate(dur):
         if not 0.5 * med <= d <= 2.0 * med:
@@ -126,8 +126,8 @@ def quality_markdown(df: Any, units: str) -> str:
     lines = ["# Demonstration quality", "",
              f"Lengths in {units or 'the task unit'}; DTW per point = accumulated DTW to the nominal / samples "
              "(the nominal has the least mean DTW to the others); flags: `dtw_outlier` (mean DTW to the others above "
-             "median + 3·1.4826·MAD), `duration` (outside 0.5–2 × the median), `other_grasp` (the demo ends in another grasp than the goals' and "
-             "this leaf does not learn from it; no DTW).", "", head,
+             "median + 3·1.4826·MAD), `duration` (outside 0.5–2 × the median), `other_grasp` (the demo ends in "
+             "another grasp than the goals' and this leaf does not learn from it; no DTW).", "", head,
              "|" + "---|" * len(df.columns)]
     lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in df.itertuples(index=False)]
     return "\n".join(lines) + "\n"
@@ -216,7 +216,8 @@ def _hand(cfg: Any) -> dict:
             "turn_symmetric": bool(hand.get("turn_symmetric", False))}
 
 
-def _grasps(cfg: Any, names: list[str], raw: list[RawDemo], x_proc: list[np.ndarray], frames: np.ndarray) -> Any:
+def _grasps(cfg: Any, names: list[str], raw: list[RawDemo], x_proc: list[np.ndarray], frames: np.ndarray,
+            q_proc: list[np.ndarray]) -> Any:
     """The demos' grasp groups and each control point's goal and demos (rmpcli/demos/grasps.py), logged."""
     from rmpcli.demos.frames import to_object_frame
     from rmpcli.demos.grasps import check_reconcilable, group_grasps, summary
@@ -234,7 +235,8 @@ def _grasps(cfg: Any, names: list[str], raw: list[RawDemo], x_proc: list[np.ndar
     g = group_grasps(names, ends, [str(cps[n]["link"]) for n in names],
                      np.array([list(cps[n]["offset"]) for n in names], dtype=np.float64), hand_link=hand["link"],
                      approach_axis=np.asarray(hand["approach_axis"], dtype=np.float64),
-                     turn_symmetric=hand["turn_symmetric"], tolerance=tol, choice=cfg.task.grasp, prefer=prefer)
+                     turn_symmetric=hand["turn_symmetric"], tolerance=tol, choice=cfg.task.grasp, prefer=prefer,
+                     travel=np.array([np.linalg.norm(q[-1] - q[0]) for q in q_proc]))
     demo_names = [d.name for d in raw]
     check_reconcilable(g, demo_names, cfg.task.grasp, tol)
     order = _swap_order(cfg, names) if hand["link"] else list(range(len(names)))
@@ -304,10 +306,10 @@ def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, d
         frames = np.stack(measured)
     else:
         raise ConfigError(f"task.object_frame={task.object_frame!r}; use virtual or measured")
-    grasps = _grasps(cfg, names, raw, x_proc, frames)
-    for k in np.flatnonzero(grasps.swapped):  # the same grasp turned 180°: swap the symmetric points' labels
+    grasps = _grasps(cfg, names, raw, x_proc, frames, q_proc)
+    for i in np.flatnonzero(grasps.swapped):  # the same grasp turned 180°: swap the symmetric points' labels
         perm = _swap_order(cfg, names)
-        x_proc[k], x_raw[k] = x_proc[k][:, perm], x_raw[k][:, perm]
+        x_proc[i], x_raw[i] = x_proc[i][:, perm], x_raw[i][:, perm]
     subs: dict = {}
     spread: dict = {}
     for c, name in enumerate(names):

@@ -99,7 +99,12 @@ def learning_view(demos: Any, s: str) -> LearningView:
 
 
 def mean_final_q(data: dict, subtasks: list[str]) -> list[float]:
-    """(7,) rad: the mean final joint configuration of the demos every one of ``subtasks`` learns from."""
+    """(7,) rad: the mean final joint configuration of the demos every one of ``subtasks`` learns from and
+    whose labels were not swapped (a demo turned 180° ends in the other joint configuration of its grasp)."""
+    keep = used_by_all(data, subtasks)
+    swapped = np.asarray(data.get("grasp", {}).get("swapped", np.zeros(len(keep), dtype=bool)), dtype=bool)
+    if (keep & ~swapped).any():
+        keep = keep & ~swapped
     ends = [q[-1] for q, k in zip(split(np.asarray(data["joints"]["q"]), np.asarray(data["joints"]["offsets"])),
-                                  used_by_all(data, subtasks), strict=True) if k]
+                                  keep, strict=True) if k]
     return [float(v) for v in np.mean(ends, axis=0)]
