@@ -127,7 +127,8 @@ class FitMetricCfg:
     cert_starts: int = 32  # energy certificate: sampled starts of its rollouts
     cert_dt: float = 0.01  # s, energy certificate: integration step of its rollouts
     cert_steps: int = 300  # energy certificate: steps of each rollout
-    convergence_refits: int = 2  # point tasks: refits (seed + 1000 k) of a leaf whose demo-start rollouts stall
+    convergence_refits: int = 2  # refits (seed + 1000 k) of a leaf failing a certificate (point tasks: or stalling)
+    min_flow_gain: float = 0.5  # dimensionless: least median |M^-1 grad Phi|/|grad Phi| on the demos (0: no check)
 
 
 @dataclass
@@ -342,6 +343,8 @@ def validate(cfg: Any) -> None:
     _need(cfg.fit_metric.cert_dt > 0, "fit_metric.cert_dt", cfg.fit_metric.cert_dt, "must be > 0 (s)")
     _need(cfg.fit_metric.convergence_refits >= 0, "fit_metric.convergence_refits", cfg.fit_metric.convergence_refits,
           "must be >= 0")
+    _need(cfg.fit_metric.min_flow_gain >= 0, "fit_metric.min_flow_gain", cfg.fit_metric.min_flow_gain,
+          "must be >= 0 (dimensionless; 0 turns the check off)")
     _need(cfg.fit_metric.cert_steps >= 1, "fit_metric.cert_steps", cfg.fit_metric.cert_steps, "must be >= 1")
     s = cfg.simulate
     _need(s.dt > 0, "simulate.dt", s.dt, "must be > 0 (s)")

@@ -328,7 +328,7 @@ def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, d
             raise DemoError(
                 f"{name}: demonstrated end points in the object frame spread {spread[name]:.4g} m from their mean "
                 f"(per demo it learns from: {', '.join(f'{v:.3g}' for v in dist)}), more than "
-                f"preprocess.endpoint_tolerance={p.endpoint_tolerance:g}"
+                f"preprocess.endpoint_tolerance={p.endpoint_tolerance:g}; raise it, drop those demos or split the task"
             )
         shifts = shift_to_origin(procs, p.goal_shift)
         subs[name] = {**_subtask_arrays(procs, raws, raw, shifts), "used": used, "goal": grasps.goals[name]}

@@ -85,3 +85,25 @@ def convergence_check(ro, horizon: np.ndarray, tolerance: float) -> dict:
     value = max(finals) if finals else 0.0
     return {"value": value, "limit": float(tolerance), "passed": bool(value < tolerance),
             "n_rollouts": len(finals), "n_converged": int(sum(f < tolerance for f in finals))}
+
+
+#: ``flow_gain``: below this median of ‖M⁻¹∇Φ‖ / ‖∇Φ‖ over the demos' points a metric has collapsed (grown
+#: large along the demos): its leaf is stable and crawls (``fit_metric.min_flow_gain``). The shipped drawer's
+#: leaves give 0.74-0.85, the stand-ins' 0.67-0.75; the collapsed leaf of a user's task, 0.27.
+FLOW_GAIN_LIMIT = 0.5
+
+
+def flow_gain_check(potential, metric, x: np.ndarray, limit: float = FLOW_GAIN_LIMIT) -> dict:
+    """{value, limit, passed, n_points}: the median over the points ``x`` (N, m) (the demos) of
+    ‖M(x)⁻¹ ∇Φ(x)‖ / ‖∇Φ(x)‖, dimensionless: how much the metric slows the potential's pull where the
+    leaf was taught (1 for the identity metric). ``metric``: a MetricPack, or None (identity)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    g = potential.grad(x)
+    norm = np.linalg.norm(g, axis=1)
+    keep = norm > 1e-9 * max(float(norm.max(initial=0.0)), 1e-300)
+    if metric is None or not keep.any():
+        return {"value": 1.0, "limit": limit, "passed": bool(1.0 >= limit), "n_points": int(keep.sum())}
+    a = np.linalg.solve(metric.M(x[keep]), g[keep][..., None])[..., 0]
+    value = float(np.median(np.linalg.norm(a, axis=1) / norm[keep]))
+    return {"value": value, "limit": limit, "passed": bool(value >= limit),
+            "n_points": int(keep.sum())}

@@ -1,22 +1,16 @@
-"""One subtask's metric fit as ``rmp fit-metric`` makes it: trained, certified, and refitted while it
-does not arrive.
+"""One subtask's metric fit as ``rmp fit-metric`` makes it: trained, certified, refitted while it fails.
 
-The certificates (the artifact's ``certificate`` {s: {check: {value, limit, passed}}}):
-
-- ``min_eigenvalue`` of M over samples of the demos' box and a 10x larger one (> 0);
-- ``energy_rate``: the largest dE/dt of system (1) along rollouts from sampled starts, relative to the
-  dissipation (rmpcli/learn/certificate.py);
-- point tasks: ``convergence``. A stable leaf can still crawl where its metric grows large (the energy
-  falls, so ``energy_rate`` passes). This check runs simulate's own rollouts of the leaf from every
-  demo's start (:func:`rmpcli.sim.rollouts.leaf_rollouts`) and needs each to end within
-  ``evaluate.converge_tolerance`` of the goal at its horizon. Robot tasks are not checked here: there,
-  arrival is the whole tree's, and ``rmp evaluate`` measures it.
-
-A point task's fit that fails a certificate is refitted with seed + 1000 k, k = 1 ..
-``fit_metric.convergence_refits``. The first fit that passes every check is kept; if none does, the
-best one (every check passed, then the most rollouts that arrive, then the nearest) is kept, with its
-certificate failed. Each attempt is recorded in ``fit`` {s: {convergence: {..., attempt, seed,
-attempts, discarded_train_time_s}}}. Here, not in rmpcli.learn, because it runs simulate's rollouts.
+Certificates (the artifact's ``certificate`` {s: {check: {value, limit, passed}}}): ``min_eigenvalue`` of M
+over the demos' box and a 10x larger one (> 0); ``energy_rate``, the largest dE/dt of system (1) along
+rollouts from sampled starts relative to the dissipation; ``flow_gain``, the median ‖M⁻¹∇Φ‖/‖∇Φ‖ on the
+demos (a collapsed metric passes the energy check and crawls); point tasks also ``convergence``: simulate's
+own rollouts of the leaf from every demo start (:func:`rmpcli.sim.rollouts.leaf_rollouts`) must end within
+``evaluate.converge_tolerance`` of the goal at their horizon (robot tasks: arrival is the whole tree's,
+``rmp evaluate`` measures it). A failing fit is refitted with seed + 1000 k, k = 1 ..
+``fit_metric.convergence_refits``; the first that passes is kept, else the best (passed, then the most
+rollouts that arrive, then the nearest), its certificate failed. A point task's attempts are recorded in
+``fit`` {s: {convergence: {..., attempt, seed, attempts, discarded_train_time_s}}}. Here, not in
+rmpcli.learn, because it runs simulate's rollouts.
 """
 
 from __future__ import annotations
@@ -29,7 +23,7 @@ import numpy as np
 from rmpcli.demos.tasks import mean_speed
 from rmpcli.engine.metric import MetricPack
 from rmpcli.errors import FitError
-from rmpcli.learn.certificate import convergence_check, energy_rate_check
+from rmpcli.learn.certificate import convergence_check, energy_rate_check, flow_gain_check
 from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
 from rmpcli.learn.training import train_subtask
 from rmpcli.sim.rollouts import horizons, leaf_rollouts
@@ -42,7 +36,7 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
     fitted potential, ``warp_cert`` the warp's certificate (empty without a warp)."""
     sub = demos.data["subtasks"][s]
     x, u = sub["x"], sub["u"]
-    refits = int(cfg.fit_metric.convergence_refits) if cfg.robot.name == "point" else 0
+    refits = int(cfg.fit_metric.convergence_refits)
     best: tuple | None = None
     tried: list[dict] = []
     for attempt in range(refits + 1):
@@ -57,7 +51,8 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
         if not lam > 0:
             raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
         cert = {**warp_cert, "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": True},
-                "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x)}
+                "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x),
+                "flow_gain": flow_gain_check(pot, model, x, float(cfg.fit_metric.min_flow_gain))}
         conv = _convergence(cfg, demos, s, pot, model) if cfg.robot.name == "point" else None
         if conv is not None:
             cert["convergence"] = {k: conv[k] for k in ("value", "limit", "passed")}
@@ -69,7 +64,7 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
         score = (passed, conv["n_converged"] if conv else 0, -conv["value"] if conv else 0.0)
         if best is None or score > best[0]:
             best = (score, arch, fit, cert, arrays, histories, conv, attempt, seed)
-        _log(s, conv, passed, seed, attempt, refits, str(demos.attrs["units"]))
+        _log(s, conv, passed, seed, attempt, refits, str(demos.attrs["units"]), cert)
         if passed:
             break
     assert best is not None
@@ -81,15 +76,20 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
     return arch, fit, cert, arrays, histories
 
 
-def _log(s: str, conv: dict | None, passed: bool, seed: int, attempt: int, refits: int, units: str) -> None:
-    if conv is None:  # robot tasks: not refitted here; build-tree refuses a failed certificate
+def _log(s: str, conv: dict | None, passed: bool, seed: int, attempt: int, refits: int, units: str,
+         cert: dict) -> None:
+    if conv is None and passed:  # robot tasks: arrival is the tree's (rmp evaluate); build-tree refuses a failure
         return
     if passed:
         if attempt:
             log.info("fit-metric[%s]: refit with seed %d: every certificate passes, and every rollout from the "
                      "demo starts arrives", s, seed)
         return
-    if conv["passed"]:
+    if not cert["flow_gain"]["passed"]:
+        fg = cert["flow_gain"]
+        why = (f"its metric collapsed: median |M^-1 grad Phi| / |grad Phi| on the demos {fg['value']:.2f} "
+               f"(limit {fg['limit']:g}), the leaf would crawl")
+    elif conv is None or conv["passed"]:
         why = "its energy certificate failed"
     else:
         why = (f"{conv['n_rollouts'] - conv['n_converged']} of {conv['n_rollouts']} rollouts from the demo starts "

@@ -363,6 +363,14 @@ def test_fit_metric_certifies_that_the_leaf_arrives_and_refits_one_that_does_not
     ref = read_artifact(other / STAGE_FILES[3], "metric").data["subtasks"]["x"]["layers"]
     for name, layer in art.data["subtasks"]["x"]["layers"].items():
         np.testing.assert_array_equal(layer["weight"], ref[name]["weight"])
+    # a collapsed metric (a flow gain no fit reaches): refitted, reported, kept with its certificate failed
+    res = rmp("fit-metric", "profile=smoke", "fit_metric.min_flow_gain=50", "fit_metric.convergence_refits=1",
+              "--run-dir", str(run), "--force")
+    assert res.returncode == 0, res.stderr
+    assert "its metric collapsed: median |M^-1 grad Phi| / |grad Phi| on the demos" in res.stderr
+    assert "(seed 0); refitting with seed 1000" in res.stderr
+    flow = read_artifact(run / STAGE_FILES[3], "metric").attrs["certificate"]["x"]["flow_gain"]
+    assert not flow["passed"] and flow["limit"] == 50 and 0 < flow["value"] < 50
 
 
 def test_a_change_to_what_the_convergence_check_reads_remakes_the_metric(smoke_run: Path):

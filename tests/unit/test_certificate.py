@@ -133,3 +133,22 @@ def test_convergence_is_read_at_each_rollouts_own_horizon():
     res = convergence_check(ro, np.array([1.0, 0.7]), tolerance=0.05)
     assert res["value"] == pytest.approx(0.3) and res["n_converged"] == 1 and not res["passed"]
     assert convergence_check(ro, np.array([1.0, 1.0]), tolerance=0.05)["passed"]
+
+
+def test_a_collapsed_metric_fails_the_flow_gain_check_that_the_energy_check_passes():
+    """M = 4 I gives ‖M⁻¹∇Φ‖ / ‖∇Φ‖ = 1/4 at every point (the exact answer), below the limit; the identity
+    gives 1; a varying metric gives the median of the per-point ratios, computed here by a direct solve."""
+    from rmpcli.learn.certificate import FLOW_GAIN_LIMIT, flow_gain_check
+
+    pot = _potential()
+    x = pot.centers[:-1] + 0.01
+    collapsed = flow_gain_check(pot, _scaled_metric(2.0), x)
+    assert collapsed["value"] == pytest.approx(0.25, rel=1e-6) and not collapsed["passed"]
+    assert collapsed["limit"] == FLOW_GAIN_LIMIT and collapsed["n_points"] == len(x)
+    assert energy_rate_check(LearnedLeaf(pot, _scaled_metric(2.0), gain=1.0, damping=3.0), STARTS)["passed"]
+    assert flow_gain_check(pot, None, x)["value"] == 1.0
+    assert flow_gain_check(pot, _scaled_metric(1.0), x)["value"] == pytest.approx(1.0, rel=1e-5)
+    met = _metric(1)
+    g = pot.grad(x)
+    ratios = [np.linalg.norm(np.linalg.solve(met.M(xi[None])[0], gi)) / np.linalg.norm(gi) for xi, gi in zip(x, g)]
+    assert flow_gain_check(pot, met, x)["value"] == pytest.approx(float(np.median(ratios)), rel=1e-9)
