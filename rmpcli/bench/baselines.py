@@ -49,9 +49,10 @@ def _require(module: str) -> ModuleType:
 
 
 def _check_demos(
-    demos_pos: Sequence[np.ndarray], demos_t: Sequence[np.ndarray]
+    demos_pos: Sequence[np.ndarray], demos_t: Sequence[np.ndarray], dims: tuple[int, ...] = (2,)
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Validate K demos: positions (T_k, 2) mm and times (T_k,) s; returns float64 copies.
+    """Validate K demos: positions (T_k, d) with d in ``dims`` (one d for all), times (T_k,) s; returns
+    float64 copies.
 
     Raises :class:`RmpError` for an empty or mismatched list, a bad shape, non-finite values,
     fewer than 3 samples, or times that are not strictly increasing.
@@ -61,12 +62,16 @@ def _check_demos(
             f"demos: got {len(demos_pos)} position arrays and {len(demos_t)} time arrays; "
             "expected the same number K >= 1 of each"
         )
-    pos_out, t_out = [], []
+    pos_out: list[np.ndarray] = []
+    t_out: list[np.ndarray] = []
     for k, (pos, t) in enumerate(zip(demos_pos, demos_t, strict=True)):
         pos = np.asarray(pos, dtype=np.float64)
         t = np.asarray(t, dtype=np.float64).reshape(-1)
-        if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] < 3:
-            raise RmpError(f"demos_pos[{k}]: shape {pos.shape} is not valid; expected (T, 2) with T >= 3")
+        d = pos.shape[1] if pos.ndim == 2 else -1
+        if pos.ndim != 2 or d not in dims or pos.shape[0] < 3 or (pos_out and d != pos_out[0].shape[1]):
+            want = " or ".join(f"(T, {n})" for n in dims)
+            raise RmpError(f"demos_pos[{k}]: shape {pos.shape} is not valid; expected {want} with T >= 3, "
+                           "one dimension for every demo")
         if t.shape[0] != pos.shape[0]:
             raise RmpError(f"demos_t[{k}]: has {t.shape[0]} samples but demos_pos[{k}] has {pos.shape[0]}")
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(t))):
@@ -192,7 +197,7 @@ def _conditional_mean(priors: np.ndarray, means: np.ndarray, covs: np.ndarray):
 
 
 def _resample_by_index(pos: np.ndarray, length: int) -> np.ndarray:
-    """Resample (T, 2) positions to (length, 2) by linear interpolation on normalised index."""
+    """Resample (T, d) positions to (length, d) by linear interpolation on normalised index."""
     if pos.shape[0] == length:
         return pos
     u_old = np.linspace(0.0, 1.0, pos.shape[0])
@@ -209,10 +214,11 @@ def dmp_rollouts(
 ) -> list[np.ndarray]:
     """Roll out one DMP, imitating the mean demonstration, from each demo's start.
 
-    All demos are resampled by time index to the longest demo's length L (if lengths differ)
-    and averaged index-wise into a mean demo (L, 2) mm. A ``movement_primitives.dmp.DMP``
-    (2-D, ``n_weights_per_dim`` basis functions per dimension, library defaults otherwise:
-    alpha_y = 25, beta_y = 6.25, no smooth scaling) with ``execution_time`` = the mean demo
+    All demos (2-D or 3-D, any one length unit: mm for LASA, m for a robot's hand) are resampled by
+    time index to the longest demo's length L (if lengths differ) and averaged index-wise into a mean
+    demo (L, d). A ``movement_primitives.dmp.DMP`` (d-D, ``n_weights_per_dim`` basis functions per
+    dimension, library defaults otherwise: alpha_y = 25, beta_y = 6.25, no smooth scaling) with
+    ``execution_time`` = the mean demo
     duration tau (s) and ``dt = tau / (L - 1)`` imitates it on times ``linspace(0, tau, L)``.
     Each rollout is ``open_loop`` with ``start_y`` = the demo's start and ``goal_y`` = the
     origin, run past the execution time (the phase keeps decaying, ``z = exp(-4.6 t / tau)``,
@@ -238,7 +244,7 @@ def dmp_rollouts(
     # movement_primitives.dmp also imports pytransform3d (for its Cartesian DMPs)
     DMP = _require("movement_primitives.dmp").DMP
 
-    pos, ts = _check_demos(demos_pos, demos_t)
+    pos, ts = _check_demos(demos_pos, demos_t, dims=(2, 3))
     horizon_factor = _check_horizon(horizon_factor)
     if not (np.isfinite(regularization_coefficient) and regularization_coefficient >= 0.0):
         raise RmpError(
@@ -248,18 +254,19 @@ def dmp_rollouts(
         raise RmpError(f"n_weights_per_dim = {n_weights_per_dim!r} is not valid; expected an integer >= 2")
 
     length = max(p.shape[0] for p in pos)
-    mean_demo = np.mean([_resample_by_index(p, length) for p in pos], axis=0)  # (L, 2) mm
+    mean_demo = np.mean([_resample_by_index(p, length) for p in pos], axis=0)  # (L, d)
     tau = float(np.mean([t[-1] - t[0] for t in ts]))  # s
     dt = tau / (length - 1)
     times = np.linspace(0.0, tau, length)
 
-    dmp = DMP(n_dims=2, execution_time=tau, dt=dt, n_weights_per_dim=int(n_weights_per_dim))
+    n_dims = pos[0].shape[1]
+    dmp = DMP(n_dims=n_dims, execution_time=tau, dt=dt, n_weights_per_dim=int(n_weights_per_dim))
     dmp.imitate(times, mean_demo, regularization_coefficient=float(regularization_coefficient))
 
     out = []
     for p, t in zip(pos, ts, strict=True):
         steps = max(1, int(round(horizon_factor * (t[-1] - t[0]) / dt)))
-        dmp.configure(start_y=p[0].copy(), goal_y=np.zeros(2))
+        dmp.configure(start_y=p[0].copy(), goal_y=np.zeros(n_dims))
         _, y = dmp.open_loop(run_t=steps * dt)
         y = np.asarray(y, dtype=np.float64)[: steps + 1]
         if y.shape[0] < steps + 1:  # np.arange rounding in open_loop: hold the last point

@@ -3,14 +3,14 @@
 Certificates (the artifact's ``certificate`` {s: {check: {value, limit, passed}}}): ``min_eigenvalue`` of M
 over the demos' box and a 10x larger one (> 0); ``energy_rate``, the largest dE/dt of system (1) along
 rollouts from sampled starts relative to the dissipation; ``flow_gain``, the median ‖M⁻¹∇Φ‖/‖∇Φ‖ on the
-demos (a collapsed metric passes the energy check and crawls); point tasks also ``convergence``: simulate's
-own rollouts of the leaf from every demo start (:func:`rmpcli.sim.rollouts.leaf_rollouts`) must end within
-``evaluate.converge_tolerance`` of the goal at their horizon (robot tasks: arrival is the whole tree's,
-``rmp evaluate`` measures it). A failing fit is refitted with seed + 1000 k, k = 1 ..
-``fit_metric.convergence_refits``; the first that passes is kept, else the best (passed, then the most
-rollouts that arrive, then the nearest), its certificate failed. A point task's attempts are recorded in
-``fit`` {s: {convergence: {..., attempt, seed, attempts, discarded_train_time_s}}}. Here, not in
-rmpcli.learn, because it runs simulate's rollouts.
+demos (a collapsed metric passes the energy check and crawls); ``convergence``: the leaf alone, rolled out
+as a point task's simulate does it (:func:`rmpcli.sim.rollouts.leaf_rollouts`) from the start of every demo
+it learns from, ends within ``evaluate.converge_tolerance`` of its goal at their horizon (robot tasks:
+``evaluate.success_tolerance``; the whole tree's arrival is ``rmp evaluate``'s). A failing fit is refitted
+with seed + 1000 k, k = 1 .. ``fit_metric.convergence_refits``; the first that passes is kept, else the
+best (passed, then the most rollouts that arrive, then the nearest), its certificate failed. The attempts
+are recorded in ``fit`` {s: {convergence: {..., attempt, seed, attempts, discarded_train_time_s}}}. Here,
+not in rmpcli.learn, because it runs simulate's rollouts.
 """
 
 from __future__ import annotations
@@ -53,15 +53,13 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
         cert = {**warp_cert, "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": True},
                 "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x),
                 "flow_gain": flow_gain_check(pot, model, x, float(cfg.fit_metric.min_flow_gain))}
-        conv = _convergence(cfg, demos, s, pot, model) if cfg.robot.name == "point" else None
-        if conv is not None:
-            cert["convergence"] = {k: conv[k] for k in ("value", "limit", "passed")}
+        conv = _convergence(cfg, demos, s, pot, model)
+        cert["convergence"] = {k: conv[k] for k in ("value", "limit", "passed")}
         passed = all(c["passed"] for c in cert.values())
         spent = fit["train_time_s"] + fit.get("path", {}).get("train_time_s", 0.0)
-        if conv is not None:
-            tried.append({"seed": seed, "passed": passed, "value": conv["value"], "n_converged": conv["n_converged"],
-                          "train_time_s": spent})
-        score = (passed, conv["n_converged"] if conv else 0, -conv["value"] if conv else 0.0)
+        tried.append({"seed": seed, "passed": passed, "value": conv["value"], "n_converged": conv["n_converged"],
+                      "train_time_s": spent})
+        score = (passed, conv["n_converged"], -conv["value"])
         if best is None or score > best[0]:
             best = (score, arch, fit, cert, arrays, histories, conv, attempt, seed)
         _log(s, conv, passed, seed, attempt, refits, str(demos.attrs["units"]), cert)
@@ -69,41 +67,39 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
             break
     assert best is not None
     _, arch, fit, cert, arrays, histories, conv, attempt, seed = best
-    if conv is not None:
-        fit["convergence"] = {**conv, "attempt": attempt, "seed": seed, "attempts": tried,
-                              "discarded_train_time_s": float(sum(t["train_time_s"] for i, t in enumerate(tried)
-                                                                  if i != attempt))}
+    fit["convergence"] = {**conv, "attempt": attempt, "seed": seed, "attempts": tried,
+                          "discarded_train_time_s": float(sum(t["train_time_s"] for i, t in enumerate(tried)
+                                                              if i != attempt))}
     return arch, fit, cert, arrays, histories
 
 
-def _log(s: str, conv: dict | None, passed: bool, seed: int, attempt: int, refits: int, units: str,
-         cert: dict) -> None:
-    if conv is None and passed:  # robot tasks: arrival is the tree's (rmp evaluate); build-tree refuses a failure
-        return
+def _log(s: str, conv: dict, passed: bool, seed: int, attempt: int, refits: int, units: str, cert: dict) -> None:
     if passed:
         if attempt:
             log.info("fit-metric[%s]: refit with seed %d: every certificate passes, and every rollout from the "
                      "demo starts arrives", s, seed)
         return
+    why = []
+    if not cert["energy_rate"]["passed"]:
+        why.append("its energy certificate failed")
     if not cert["flow_gain"]["passed"]:
         fg = cert["flow_gain"]
-        why = (f"its metric collapsed: median |M^-1 grad Phi| / |grad Phi| on the demos {fg['value']:.2f} "
-               f"(limit {fg['limit']:g}), the leaf would crawl")
-    elif conv is None or conv["passed"]:
-        why = "its energy certificate failed"
-    else:
-        why = (f"{conv['n_rollouts'] - conv['n_converged']} of {conv['n_rollouts']} rollouts from the demo starts "
-               f"end farther than evaluate.converge_tolerance={conv['limit']:g} {units} from the goal (up to "
-               f"{conv['value']:.3g}) after simulate.horizon_factor x their duration")
+        why.append(f"its metric collapsed: median |M^-1 grad Phi| / |grad Phi| on the demos {fg['value']:.2f} "
+                   f"(limit {fg['limit']:g}), the leaf would crawl")
+    if not conv["passed"]:
+        why.append(f"{conv['n_rollouts'] - conv['n_converged']} of {conv['n_rollouts']} rollouts from the demo "
+                   f"starts end farther than {conv['key']}={conv['limit']:g} {units} from the goal (up to "
+                   f"{conv['value']:.3g}) after simulate.horizon_factor x their duration")
     then = (f"refitting with seed {seed + 1000}" if attempt < refits else
             "no refit left (fit_metric.convergence_refits): the best fit is kept, its certificate failed")
-    log.warning("fit-metric[%s]: %s (seed %d); %s", s, why, seed, then)
+    log.warning("fit-metric[%s]: %s (seed %d); %s", s, "; ".join(why) or "a certificate failed", seed, then)
 
 
 def _convergence(cfg: Any, demos: Any, s: str, pot: Any, metric: Any) -> dict:
     idx = np.arange(len(demos.data["demo_names"]))
     ro, _ = leaf_rollouts(cfg, demos, s, pot, metric, idx)
-    return convergence_check(ro, horizons(cfg, demos, idx)[0], float(cfg.evaluate.converge_tolerance))
+    key = "converge_tolerance" if cfg.robot.name == "point" else "success_tolerance"
+    return {**convergence_check(ro, horizons(cfg, demos, idx)[0], float(cfg.evaluate[key])), "key": f"evaluate.{key}"}
 
 
 def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: np.ndarray) -> dict:

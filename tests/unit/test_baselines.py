@@ -83,3 +83,21 @@ def test_fast_gmr_conditional_mean_equals_gmr_predict():
     q = rng.normal(size=(50, 2))
     fast = _conditional_mean(gmm.priors, gmm.means, gmm.covariances)(q)
     assert np.allclose(fast, gmm.predict(np.array([0, 1]), q), atol=1e-8)
+
+
+def test_a_3d_dmp_imitates_the_mean_of_hand_paths_and_ends_at_the_goal() -> None:
+    """Robot hand paths (m, 3-D): the DMP of the mean demo, rolled out from a demo's start past its duration,
+    ends at the goal (the origin) and, from the mean's own start, stays near the mean path (an independent
+    answer: the paths themselves)."""
+    pytest.importorskip("movement_primitives.dmp")
+    mod = _load()
+    s = np.linspace(0.0, 1.0, 120)
+    base = np.stack([1.0 - s, 0.3 * np.sin(np.pi * s), 0.2 * (1.0 - s) ** 2], axis=1)  # ends at the origin
+    pos = [base * 0.98, base * 1.02]
+    t = [np.linspace(0.0, 3.0, 120), np.linspace(0.0, 3.0, 120)]
+    ro = mod.dmp_rollouts(pos, t, horizon_factor=3.0, regularization_coefficient=1e-4)
+    assert all(r.shape[1] == 3 and np.linalg.norm(r[-1]) < 1e-3 for r in ro)
+    mean = mod.dmp_rollouts([base, base], t, horizon_factor=1.0, regularization_coefficient=1e-4)[0]
+    assert np.abs(mean[:: max(1, len(mean) // 20)][:20] - base[::6][:20]).max() < 0.05
+    with pytest.raises(RmpError, match="one dimension for every demo"):
+        mod.dmp_rollouts([base, base[:, :2]], t)
