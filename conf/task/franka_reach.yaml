@@ -8,6 +8,9 @@
 # demonstrated final posture (conf/tree/reach.yaml), the horizon is 5x the demo's duration, and σ scales with
 # each leaf's demonstrated path length (potential.sigma: auto); η and the tolerances are the drawer task's
 # (tuned to 0.6-0.75 m motions recorded at ~30 Hz) — check the summary (docs/own-demos.md).
+# Demos that end in different grasps are grouped by their end hand pose: the goals come from the largest
+# group's hand pose (task.grasp=K picks another), a 180° turn of the gripper is the same grasp with the fingers
+# swapped (rmpcli/demos/grasps.py, docs/method.md §3).
 defaults:
   - override /robot: panda
   - override /tree: reach   # the drawer tree + a joint velocity cap (conf/tree/reach.yaml)

@@ -21,6 +21,11 @@ _SUB_PER_DEMO = ("shift", "path_length", "used")
 _SUB_RAGGED = (("offsets", ("x", "v", "u", "t")), ("raw_offsets", ("raw_x", "raw_t")))
 
 
+def goal_rule(demos: Any) -> str:
+    """How a demos artifact's goals were set (attrs ``grasp/goal_rule``; point tasks: the mean end point)."""
+    return str((demos.attrs.get("grasp") or {}).get("goal_rule", "the demos' mean end point"))
+
+
 def used_mask(data: dict, s: str) -> np.ndarray:
     """(K,) bool: the demos subtask ``s`` learns from (all of them in artifacts without the mask)."""
     sub = data["subtasks"][s]

@@ -184,16 +184,19 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
            "pre{background:#f6f6f6;padding:0.5em;font-size:11px;overflow:auto;max-height:300px}")
     name = str(metrics["task"]) + (f" — variant {metrics['variant']}" if metrics.get("variant") else "")
     stale = _stale_lines(run)
+    grasp = [str(t) for t in (demos.attrs.get("grasp") or {}).get("summary") or []]  # demos in other grasps
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rmp report: {html.escape(name)}"
              f"</title><style>{css}</style></head><body>",
              f"<h1>rmp report: {html.escape(name)}</h1>",
              f"<p>Run folder: <code>{html.escape(str(run))}</code>. Units: {html.escape(unit)}.</p>",
              *[f"<p style='color:#a00'><b>Stale:</b> {html.escape(t)}</p>" for t in stale],
+             *(["<h2>Demonstrations</h2>", *[f"<p>{html.escape(t)}</p>" for t in grasp]] if grasp else []),
              "<h2>Metrics</h2>", _table(agg), "<h3>Per control point</h3>", _table(per_sub),
              "<h3>Per rollout</h3>", _table(per_roll),
              *(["<h2>Deployment (rmp deploy, 08_deploy/rollouts.h5)</h2>", _table(deployed)] if deployed else []),
              "<h2>Figures</h2>"]
     md = [f"# rmp report: {name}", "", f"Run folder: `{run}`.", "", *[f"**Stale:** {t}\n" for t in stale],
+          *(["## Demonstrations", "", *[f"{t}\n" for t in grasp]] if grasp else []),
           "## Metrics", "", *_md_table(agg), "",
           "### Per control point", "", *_md_table(per_sub), "",
           *(["## Deployment (rmp deploy)", "", *_md_table(deployed), ""] if deployed else []), "## Figures", ""]

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from rmpcli.demos.tasks import mean_speed
-from rmpcli.demos.views import learning_view, mean_final_q
+from rmpcli.demos.views import goal_rule, learning_view, mean_final_q
 from rmpcli.errors import ConfigError, FitError
 from rmpcli.inputs import plain
 from rmpcli.io import ensure_outputs_free, write_artifact
@@ -114,7 +114,7 @@ def run(cfg: Any, force: bool = False) -> Path:
             raise FitError("build-tree: the compiled policy gives a non-finite acceleration at the first demo start")
     robot = plain(cfg.robot)
     attrs = {"task": cfg.task.name, "spec": spec, "robot": robot, "learned": meta, "certificates": certs,
-             "leaves": policy.leaf_names}
+             "leaves": policy.leaf_names, **({"goal_rule": goal_rule(demos)} if learned else {})}
     write_artifact(out, new_artifact("policy", cfg, inputs, attrs, data), force=force)
     log.info("build-tree: %d leaves (%d learned) -> %s", len(policy.leaf_names), len(learned), out)
     return out

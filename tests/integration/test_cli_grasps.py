@@ -61,6 +61,10 @@ def test_demos_ending_in_two_grasps_still_give_a_skill_that_arrives(tmp_path: Pa
         assert data["subtasks"]["finger_left"]["used"].sum() == 3
         assert "used by gripper only" in log and "goals from demos" in log
         assert "the demos' grasps" in res.stdout  # the run summary names it too
+        from rmpcli.report.html import build_report
+
+        page = build_report(tmp_path / "run", snapshots=False).read_text()  # ... and the report
+        assert "<h2>Demonstrations</h2>" in page and "used by gripper only" in page
 
 
 def test_another_grasp_is_picked_with_task_grasp_and_a_missing_one_is_refused(tmp_path: Path):
