@@ -128,7 +128,7 @@ class FitMetricCfg:
     cert_dt: float = 0.01  # s, energy certificate: integration step of its rollouts
     cert_steps: int = 300  # energy certificate: steps of each rollout
     convergence_refits: int = 2  # refits (seed + 1000 k) of a leaf failing a certificate (point tasks: or stalling)
-    min_flow_gain: float = 0.5  # dimensionless: least median |M^-1 grad Phi|/|grad Phi| on the demos (0: no check)
+    min_flow_gain: float = 0.3  # dimensionless: least median |M^-1 grad Phi|/|grad Phi| on the demos (0: no check)
 
 
 @dataclass

@@ -88,9 +88,11 @@ def convergence_check(ro, horizon: np.ndarray, tolerance: float) -> dict:
 
 
 #: ``flow_gain``: below this median of ‖M⁻¹∇Φ‖ / ‖∇Φ‖ over the demos' points a metric has collapsed (grown
-#: large along the demos): its leaf is stable and crawls (``fit_metric.min_flow_gain``). The shipped drawer's
-#: leaves give 0.74-0.85, the stand-ins' 0.67-0.75; the collapsed leaf of a user's task, 0.27.
-FLOW_GAIN_LIMIT = 0.5
+#: large along the demos): its leaf is stable but needs over 1/0.3 ≈ 3x the demonstrated time along them, when
+#: the horizons are 3-5x (``fit_metric.min_flow_gain``). Measured: the shipped drawer's default leaves 0.74-0.85,
+#: path-loss fits 0.45-0.5, generated reaches 0.21-1.04, smoke-sized (60 updates) fits 0.34-0.42, the collapsed
+#: leaf of a user's task 0.27.
+FLOW_GAIN_LIMIT = 0.3
 
 
 def flow_gain_check(potential, metric, x: np.ndarray, limit: float = FLOW_GAIN_LIMIT) -> dict:

@@ -21,6 +21,7 @@ from rmpcli.demos.views import goal_rule, learning_view, mean_final_q
 from rmpcli.errors import ConfigError, FitError
 from rmpcli.inputs import plain
 from rmpcli.io import ensure_outputs_free, write_artifact
+from rmpcli.learn.stored import leaf_certificate
 from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
 from rmpcli.sim.obstacles import resolve_scene_obstacles
 from rmpcli.stages.common import demo_facts, demo_goal, log, new_artifact, read_input, split, stage_path, subtasks
@@ -67,14 +68,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         if leaf["type"] != "learned":
             continue
         s = leaf["subtask"]
-        cert = {**pot.attrs["certificate"][s], **{f"metric_{k}": v for k, v in met.attrs["certificate"][s].items()}}
-        failed = [k for k, v in cert.items() if not v["passed"]]
-        if failed and not cfg.build_tree.allow_uncertified:
-            k = failed[0]
-            raise FitError(f"tree.leaves.{name}: learned leaf {s!r} failed its stability certificate ({k}="
-                           f"{cert[k]['value']:.3g}, limit {cert[k]['limit']}); refit it, or pass --allow-uncertified "
-                           "(build_tree.allow_uncertified=true) to use it anyway")
-        certs[name] = cert
+        certs[name] = leaf_certificate(pot, met, s, f"tree.leaves.{name}", bool(cfg.build_tree.allow_uncertified))
         sub = demos.data["subtasks"][s]
         goal_shift = demo_goal(sub)  # (3,) m, object frame
         speed = mean_speed(learning_view(demos, s).demos.data, s) if leaf["speed"] == "auto" else float(leaf["speed"])

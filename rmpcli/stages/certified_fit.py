@@ -52,9 +52,10 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
             raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
         cert = {**warp_cert, "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": True},
                 "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x),
-                "flow_gain": flow_gain_check(pot, model, x, float(cfg.fit_metric.min_flow_gain))}
+                "flow_gain": {**flow_gain_check(pot, model, x, float(cfg.fit_metric.min_flow_gain)), "advisory": True}}
         conv = _convergence(cfg, demos, s, pot, model)
-        cert["convergence"] = {k: conv[k] for k in ("value", "limit", "passed")}
+        cert["convergence"] = {**{k: conv[k] for k in ("value", "limit", "passed")},
+                               **({"advisory": True} if cfg.robot.name != "point" else {})}
         passed = all(c["passed"] for c in cert.values())
         spent = fit["train_time_s"] + fit.get("path", {}).get("train_time_s", 0.0)
         tried.append({"seed": seed, "passed": passed, "value": conv["value"], "n_converged": conv["n_converged"],

@@ -136,19 +136,39 @@ def test_convergence_is_read_at_each_rollouts_own_horizon():
 
 
 def test_a_collapsed_metric_fails_the_flow_gain_check_that_the_energy_check_passes():
-    """M = 4 I gives ‖M⁻¹∇Φ‖ / ‖∇Φ‖ = 1/4 at every point (the exact answer), below the limit; the identity
+    """M = 16 I gives ‖M⁻¹∇Φ‖ / ‖∇Φ‖ = 1/16 at every point (the exact answer), below the limit; the identity
     gives 1; a varying metric gives the median of the per-point ratios, computed here by a direct solve."""
     from rmpcli.learn.certificate import FLOW_GAIN_LIMIT, flow_gain_check
 
     pot = _potential()
     x = pot.centers[:-1] + 0.01
-    collapsed = flow_gain_check(pot, _scaled_metric(2.0), x)
-    assert collapsed["value"] == pytest.approx(0.25, rel=1e-6) and not collapsed["passed"]
+    collapsed = flow_gain_check(pot, _scaled_metric(4.0), x)
+    assert collapsed["value"] == pytest.approx(1 / 16, rel=1e-6) and not collapsed["passed"]
+    assert flow_gain_check(pot, _scaled_metric(1.5), x)["passed"]  # 1/2.25 = 0.44 > 0.3
     assert collapsed["limit"] == FLOW_GAIN_LIMIT and collapsed["n_points"] == len(x)
-    assert energy_rate_check(LearnedLeaf(pot, _scaled_metric(2.0), gain=1.0, damping=3.0), STARTS)["passed"]
+    assert energy_rate_check(LearnedLeaf(pot, _scaled_metric(4.0), gain=1.0, damping=3.0), STARTS)["passed"]
     assert flow_gain_check(pot, None, x)["value"] == 1.0
     assert flow_gain_check(pot, _scaled_metric(1.0), x)["value"] == pytest.approx(1.0, rel=1e-5)
     met = _metric(1)
     g = pot.grad(x)
-    ratios = [np.linalg.norm(np.linalg.solve(met.M(xi[None])[0], gi)) / np.linalg.norm(gi) for xi, gi in zip(x, g)]
+    ratios = [np.linalg.norm(np.linalg.solve(met.M(xi[None])[0], gi)) / np.linalg.norm(gi)
+              for xi, gi in zip(x, g, strict=True)]
     assert flow_gain_check(pot, met, x)["value"] == pytest.approx(float(np.median(ratios)), rel=1e-9)
+
+
+def test_build_tree_refuses_a_failed_stability_certificate_and_keeps_a_failed_advisory_check(caplog):
+    from rmpcli.errors import FitError
+    from rmpcli.io import Artifact
+    from rmpcli.learn.stored import leaf_certificate
+
+    ok = {"value": 0.0, "limit": 1e-6, "passed": True}
+    pot = Artifact("potential", 1, {"certificate": {"g": {"spurious_minima": ok}}})
+    slow = {"value": 0.2, "limit": 0.3, "passed": False, "advisory": True}
+    met = Artifact("metric", 1, {"certificate": {"g": {"energy_rate": ok, "flow_gain": slow}}})
+    cert = leaf_certificate(pot, met, "g", "tree.leaves.g")
+    assert cert["metric_flow_gain"] == slow and "did not pass metric_flow_gain" in caplog.text
+    met.attrs["certificate"]["g"]["energy_rate"] = {"value": 0.1, "limit": 1e-6, "passed": False}
+    with pytest.raises(FitError, match=r"tree\.leaves\.g: .*metric_energy_rate=0\.1"):
+        leaf_certificate(pot, met, "g", "tree.leaves.g")
+    kept = leaf_certificate(pot, met, "g", "tree.leaves.g", allow_uncertified=True)
+    assert kept["metric_energy_rate"]["value"] == 0.1
