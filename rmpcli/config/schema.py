@@ -284,8 +284,7 @@ def validate(cfg: Any) -> None:
     _need(p.goal_shift in ("per_demo", "mean"), "preprocess.goal_shift", p.goal_shift, "use per_demo or mean")
     _need(p.min_demos >= 1, "preprocess.min_demos", p.min_demos, "must be >= 1")
     _need(p.grasp_tolerance > 0, "preprocess.grasp_tolerance", p.grasp_tolerance, "must be > 0 (m)")
-    _need(t.grasp == "auto" or (isinstance(t.grasp, int) and not isinstance(t.grasp, bool) and t.grasp >= 0),
-          "task.grasp", t.grasp, "use auto (the largest grasp group) or a group number >= 0")
+    _need(t.grasp == "auto" or (type(t.grasp) is int and t.grasp >= 0), "task.grasp", t.grasp, "use auto or K >= 0")
     nom = cfg.select_nominal.nominal
     _need(nom in ("auto", "per_subtask") or (isinstance(nom, int) and not isinstance(nom, bool) and nom >= 0),
           "select_nominal.nominal", nom, "use auto, per_subtask or a demo index >= 0")
@@ -341,10 +340,9 @@ def validate(cfg: Any) -> None:
     _need(cfg.fit_metric.threads >= 1, "fit_metric.threads", cfg.fit_metric.threads, "must be >= 1")
     _need(cfg.fit_metric.cert_starts >= 1, "fit_metric.cert_starts", cfg.fit_metric.cert_starts, "must be >= 1")
     _need(cfg.fit_metric.cert_dt > 0, "fit_metric.cert_dt", cfg.fit_metric.cert_dt, "must be > 0 (s)")
-    _need(cfg.fit_metric.convergence_refits >= 0, "fit_metric.convergence_refits", cfg.fit_metric.convergence_refits,
-          "must be >= 0")
-    _need(cfg.fit_metric.min_flow_gain >= 0, "fit_metric.min_flow_gain", cfg.fit_metric.min_flow_gain,
-          "must be >= 0 (dimensionless; 0 turns the check off)")
+    fm = cfg.fit_metric
+    _need(fm.convergence_refits >= 0, "fit_metric.convergence_refits", fm.convergence_refits, "must be >= 0")
+    _need(fm.min_flow_gain >= 0, "fit_metric.min_flow_gain", fm.min_flow_gain, "must be >= 0 (0 turns the check off)")
     _need(cfg.fit_metric.cert_steps >= 1, "fit_metric.cert_steps", cfg.fit_metric.cert_steps, "must be >= 1")
     s = cfg.simulate
     _need(s.dt > 0, "simulate.dt", s.dt, "must be > 0 (s)")
