@@ -109,3 +109,54 @@ def flow_gain_check(potential, metric, x: np.ndarray, limit: float = FLOW_GAIN_L
     value = float(np.median(np.linalg.norm(a, axis=1) / norm[keep]))
     return {"value": value, "limit": limit, "passed": bool(value >= limit),
             "n_points": int(keep.sum())}
+
+
+#: ``tracking``: a robot leaf whose metric makes it follow its demos this much worse than its potential alone (the
+#: identity metric) is a failed fit. Measured (mean own-demo DTW, learned / identity): the shipped drawer and door
+#: leaves 0.3-0.55, generated 1 m and 0.4 m reaches 0.8-1.1 (their demos differ more than any field follows), the
+#: drawer leaf one training seed left 1.6x worse than its potential (DTW 43 against 27 mm; the tree's 33 mm against
+#: 15-17 mm at the neighbouring sigmas: docs/benchmarks/sigma_sensitivity.md).
+TRACKING_LIMIT = 1.25
+
+
+def tracking_check(learned, identity, demos: list[np.ndarray], n: int = 250) -> dict:
+    """{value, limit, passed, advisory, learned, identity}: rollouts of a leaf alone from each demo's start,
+    ``learned`` (with its metric) and ``identity`` (its potential alone) (:class:`PointRollout`, K rollouts),
+    against ``demos`` (K paths, (T_k, m)): the mean over k of the DTW per point (``n`` arc-length points) of
+    rollout k to demo k, learned / identity (dimensionless)."""
+    from rmpcli.eval.curves import dtw_distance, resample_arclength
+
+    def mean_dtw(ro) -> float:
+        out = []
+        for k, demo in enumerate(demos):
+            x = ro.x[:, k]
+            x = x[np.isfinite(x).all(1)]
+            out.append(dtw_distance(resample_arclength(x, n), resample_arclength(demo, n)) / n)
+        return float(np.mean(out))
+
+    a, b = mean_dtw(learned), mean_dtw(identity)
+    value = a / max(b, 1e-300)
+    return {"value": value, "limit": TRACKING_LIMIT, "passed": bool(value <= TRACKING_LIMIT), "advisory": True,
+            "learned": a, "identity": b}
+
+
+def failures(cert: dict, conv: dict, units: str) -> list[str]:
+    """One phrase per failed check of a leaf's certificates ``cert`` (``conv``: its convergence check with the
+    tolerance's config key, ``key``), for fit-metric's log."""
+    why = []
+    if not cert["energy_rate"]["passed"]:
+        why.append("its energy certificate failed")
+    if not cert["flow_gain"]["passed"]:
+        fg = cert["flow_gain"]
+        why.append(f"its metric collapsed: median |M^-1 grad Phi| / |grad Phi| on the demos {fg['value']:.2f} "
+                   f"(limit {fg['limit']:g}), the leaf would crawl")
+    if not conv["passed"]:
+        why.append(f"{conv['n_rollouts'] - conv['n_converged']} of {conv['n_rollouts']} rollouts from the demo "
+                   f"starts end farther than {conv['key']}={conv['limit']:g} {units} from the goal (up to "
+                   f"{conv['value']:.3g}) after simulate.horizon_factor x their duration")
+    tr = cert.get("tracking")
+    if tr and not tr["passed"]:
+        why.append(f"with its metric the leaf alone follows its demos {tr['value']:.2f}x worse than its potential "
+                   f"alone (DTW per point {tr['learned']:.3g} against {tr['identity']:.3g} {units}; limit "
+                   f"{tr['limit']:g}x)")
+    return why

@@ -1,16 +1,13 @@
 """One subtask's metric fit as ``rmp fit-metric`` makes it: trained, certified, refitted while it fails.
 
-Certificates (the artifact's ``certificate`` {s: {check: {value, limit, passed}}}): ``min_eigenvalue`` of M
-over the demos' box and a 10x larger one (> 0); ``energy_rate``, the largest dE/dt of system (1) along
-rollouts from sampled starts relative to the dissipation; ``flow_gain``, the median ‖M⁻¹∇Φ‖/‖∇Φ‖ on the
-demos (a collapsed metric passes the energy check and crawls); ``convergence``: the leaf alone, rolled out
-as a point task's simulate does it (:func:`rmpcli.sim.rollouts.leaf_rollouts`) from the start of every demo
-it learns from, ends within ``evaluate.converge_tolerance`` of its goal at their horizon (robot tasks:
-``evaluate.success_tolerance``; the whole tree's arrival is ``rmp evaluate``'s). A failing fit is refitted
-with seed + 1000 k, k = 1 .. ``fit_metric.convergence_refits``; the first that passes is kept, else the
-best (passed, then the most rollouts that arrive, then the nearest), its certificate failed. The attempts
-are recorded in ``fit`` {s: {convergence: {..., attempt, seed, attempts, discarded_train_time_s}}}. Here,
-not in rmpcli.learn, because it runs simulate's rollouts.
+Certificates (``certificate`` {s: {check: {value, limit, passed}}}; rmpcli/learn/certificate.py): ``min_eigenvalue``
+of M (> 0); ``energy_rate`` along rollouts from sampled starts; ``flow_gain`` (a collapsed metric); ``convergence``:
+the leaf alone (:func:`rmpcli.sim.rollouts.leaf_rollouts`) from the start of every demo it learns from ends within
+``evaluate.converge_tolerance`` (robot tasks: ``success_tolerance``) of its goal; robot tasks: ``tracking`` (the
+leaf alone follows its demos not much worse than its potential alone). ``advisory`` checks drive refits and are
+reported; build-tree refuses only the others. A failing fit is refitted with seed + 1000 k, k = 1 ..
+``fit_metric.convergence_refits``; the first that passes is kept, else the best (passed, then the most rollouts
+that arrive, then the nearest). Attempts: ``fit`` {s: {convergence: {..., attempt, seed, attempts}}}.
 """
 
 from __future__ import annotations
@@ -23,7 +20,14 @@ import numpy as np
 from rmpcli.demos.tasks import mean_speed
 from rmpcli.engine.metric import MetricPack
 from rmpcli.errors import FitError
-from rmpcli.learn.certificate import convergence_check, energy_rate_check, flow_gain_check
+from rmpcli.io.ragged import split
+from rmpcli.learn.certificate import (
+    convergence_check,
+    energy_rate_check,
+    failures,
+    flow_gain_check,
+    tracking_check,
+)
 from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
 from rmpcli.learn.training import train_subtask
 from rmpcli.sim.rollouts import horizons, leaf_rollouts
@@ -53,9 +57,10 @@ def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tu
         cert = {**warp_cert, "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": True},
                 "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x),
                 "flow_gain": {**flow_gain_check(pot, model, x, float(cfg.fit_metric.min_flow_gain)), "advisory": True}}
-        conv = _convergence(cfg, demos, s, pot, model)
+        conv, tracking = _alone(cfg, demos, s, pot, model)
         cert["convergence"] = {**{k: conv[k] for k in ("value", "limit", "passed")},
-                               **({"advisory": True} if cfg.robot.name != "point" else {})}
+                               **({"advisory": True} if tracking else {})}
+        cert.update({"tracking": tracking} if tracking else {})
         passed = all(c["passed"] for c in cert.values())
         spent = fit["train_time_s"] + fit.get("path", {}).get("train_time_s", 0.0)
         tried.append({"seed": seed, "passed": passed, "value": conv["value"], "n_converged": conv["n_converged"],
@@ -80,27 +85,24 @@ def _log(s: str, conv: dict, passed: bool, seed: int, attempt: int, refits: int,
             log.info("fit-metric[%s]: refit with seed %d: every certificate passes, and every rollout from the "
                      "demo starts arrives", s, seed)
         return
-    why = []
-    if not cert["energy_rate"]["passed"]:
-        why.append("its energy certificate failed")
-    if not cert["flow_gain"]["passed"]:
-        fg = cert["flow_gain"]
-        why.append(f"its metric collapsed: median |M^-1 grad Phi| / |grad Phi| on the demos {fg['value']:.2f} "
-                   f"(limit {fg['limit']:g}), the leaf would crawl")
-    if not conv["passed"]:
-        why.append(f"{conv['n_rollouts'] - conv['n_converged']} of {conv['n_rollouts']} rollouts from the demo "
-                   f"starts end farther than {conv['key']}={conv['limit']:g} {units} from the goal (up to "
-                   f"{conv['value']:.3g}) after simulate.horizon_factor x their duration")
+    why = failures(cert, conv, units)
     then = (f"refitting with seed {seed + 1000}" if attempt < refits else
             "no refit left (fit_metric.convergence_refits): the best fit is kept, its certificate failed")
     log.warning("fit-metric[%s]: %s (seed %d); %s", s, "; ".join(why) or "a certificate failed", seed, then)
 
 
-def _convergence(cfg: Any, demos: Any, s: str, pot: Any, metric: Any) -> dict:
+def _alone(cfg: Any, demos: Any, s: str, pot: Any, metric: Any) -> tuple[dict, dict | None]:
+    """The leaf alone from its demos' starts: the convergence check, and (robot tasks) the tracking check."""
     idx = np.arange(len(demos.data["demo_names"]))
     ro, _ = leaf_rollouts(cfg, demos, s, pot, metric, idx)
+    tracking = None
+    if cfg.robot.name != "point":
+        sub = demos.data["subtasks"][s]
+        tracking = tracking_check(ro, leaf_rollouts(cfg, demos, s, pot, None, idx)[0],
+                                  split(sub["raw_x"], sub["raw_offsets"]), int(cfg.evaluate.n_resample))
     key = "converge_tolerance" if cfg.robot.name == "point" else "success_tolerance"
-    return {**convergence_check(ro, horizons(cfg, demos, idx)[0], float(cfg.evaluate[key])), "key": f"evaluate.{key}"}
+    conv = convergence_check(ro, horizons(cfg, demos, idx)[0], float(cfg.evaluate[key]))
+    return {**conv, "key": f"evaluate.{key}"}, tracking
 
 
 def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: np.ndarray) -> dict:

@@ -172,3 +172,23 @@ def test_build_tree_refuses_a_failed_stability_certificate_and_keeps_a_failed_ad
         leaf_certificate(pot, met, "g", "tree.leaves.g")
     kept = leaf_certificate(pot, met, "g", "tree.leaves.g", allow_uncertified=True)
     assert kept["metric_energy_rate"]["value"] == 0.1
+
+
+def test_tracking_compares_the_leaf_alone_with_its_potential_alone_on_each_demo():
+    """Rollouts equal to their demos score 0; ones shifted off the demos' plane by a constant score that distance
+    per point (the exact DTW of two equally resampled paths a constant normal offset apart)."""
+    from rmpcli.learn.certificate import TRACKING_LIMIT, tracking_check
+
+    s = np.linspace(0.0, 1.0, 300)
+    demos = [np.stack([1.0 - s, 0.2 * np.sin(np.pi * s) * k, 0 * s], 1) for k in (1, 2)]
+
+    def ro(shift):
+        x = np.stack(demos, 1) + np.asarray(shift)
+        return PointRollout(t=np.arange(300) * 0.01, x=x, xd=np.zeros_like(x), energy=np.full((300, 2), np.nan),
+                            stop_reason=["timeout", "timeout"])
+
+    good = tracking_check(ro([0.0, 0.0, 0.0]), ro([0.0, 0.0, 0.02]), demos)
+    assert good["learned"] == pytest.approx(0.0, abs=1e-12) and good["identity"] == pytest.approx(0.02, rel=1e-6)
+    assert good["passed"] and good["advisory"] and good["limit"] == TRACKING_LIMIT
+    bad = tracking_check(ro([0.0, 0.0, 0.02]), ro([0.0, 0.0, 0.01]), demos)
+    assert bad["value"] == pytest.approx(2.0, rel=1e-6) and not bad["passed"]
