@@ -32,6 +32,10 @@ from scipy.spatial.transform import Rotation
 
 from rmpcli.errors import ConfigError, DemoError
 
+#: How a robot task's goals are set (recorded in demos.h5 and policy.h5; docs/method.md).
+GOAL_RULE = ("points on one link: the rigid placement of the link's points nearest (least squares) to the chosen "
+             "grasp group's mean end points; a point alone on its link: that group's mean end point")
+
 
 @dataclass
 class Grasps:

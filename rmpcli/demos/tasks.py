@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from rmpcli.demos.grasps import GOAL_RULE
 from rmpcli.demos.loaders import (
     RawDemo,
     check_within_limits,
@@ -191,11 +192,6 @@ def point_task(cfg: Any, raw: list[RawDemo]) -> tuple[dict, dict]:
     return data, attrs
 
 
-#: How a robot task's goals are set (recorded in demos.h5 and policy.h5; docs/method.md).
-GOAL_RULE = ("points on one link: the rigid placement of the link's points nearest (least squares) to the chosen "
-             "grasp group's mean end points; a point alone on its link: that group's mean end point")
-
-
 def _swap_order(cfg: Any, names: list[str]) -> list[int]:
     """The column order that swaps the hand's turn-symmetric points (finger_left <-> finger_right)."""
     from rmpcli.demos.grasps import symmetric_permutation
@@ -307,8 +303,8 @@ def robot_task(cfg: Any, raw: list[RawDemo], files: list[Path]) -> tuple[dict, d
     else:
         raise ConfigError(f"task.object_frame={task.object_frame!r}; use virtual or measured")
     grasps = _grasps(cfg, names, raw, x_proc, frames, q_proc)
+    perm = _swap_order(cfg, names) if grasps.swapped.any() else None
     for i in np.flatnonzero(grasps.swapped):  # the same grasp turned 180°: swap the symmetric points' labels
-        perm = _swap_order(cfg, names)
         x_proc[i], x_raw[i] = x_proc[i][:, perm], x_raw[i][:, perm]
     subs: dict = {}
     spread: dict = {}
