@@ -78,7 +78,7 @@ def collect(task: str, option: str, seed: int, root: Path) -> dict:
     df = pd.read_csv(out / "07_evaluate/metrics.csv")
     agg = met["aggregate"]
     row = {"task": task, "option": option, "seed": seed, "n_success": agg["n_success"], "n": agg["n_rollouts"],
-           "n_converged": agg["n_converged"], "fit_metric_s_per_subtask": _fit_metric_seconds(out)}
+           "n_converged": agg["n_arrived"], "fit_metric_s_per_subtask": _fit_metric_seconds(out)}
     for p in POINTS:
         d = df[df.subtask == p]
         row[f"{p}_dtw_mean_mm"] = 1e3 * float(d.dtw_per_point.mean())

@@ -108,7 +108,7 @@ def _rmp_row(shape: str, run_dir: str, overrides: list[str]) -> tuple[dict, Any]
     agg = metrics["aggregate"]
     return {
         "dtw": agg["mean_dtw"], "frechet": agg["mean_frechet"], "swept_area": agg["mean_swept_area"],
-        "n_converged": agg["n_converged"], "n_rollouts": agg["n_rollouts"],
+        "n_converged": agg["n_arrived"], "n_rollouts": agg["n_rollouts"],
         "max_final": agg["max_final_distance"], "wall_s": wall,
         "fit_potential_s": pot["fit"]["x"]["solve_time_s"],
         # the direction fit, plus the path fine-tune with metric.loss=path

@@ -19,9 +19,9 @@ from rmpcli.stages.pipeline import run_all
 
 #: name -> (overrides, {aggregate metric: (comparison, threshold)})
 THRESHOLDS: dict[str, tuple[list[str], dict[str, tuple[str, float]]]] = {
-    "lasa_Sshape": (["task=lasa", "task.shape=Sshape"], {"n_converged": (">=", 2), "mean_dtw_per_point": ("<", 5.0)}),
-    "lasa_Angle": (["task=lasa", "task.shape=Angle"], {"n_converged": (">=", 2), "mean_dtw_per_point": ("<", 5.0)}),
-    "lasa_CShape": (["task=lasa", "task.shape=CShape"], {"n_converged": (">=", 2), "mean_dtw_per_point": ("<", 5.0)}),
+    "lasa_Sshape": (["task=lasa", "task.shape=Sshape"], {"n_arrived": (">=", 2), "mean_dtw_per_point": ("<", 5.0)}),
+    "lasa_Angle": (["task=lasa", "task.shape=Angle"], {"n_arrived": (">=", 2), "mean_dtw_per_point": ("<", 5.0)}),
+    "lasa_CShape": (["task=lasa", "task.shape=CShape"], {"n_arrived": (">=", 2), "mean_dtw_per_point": ("<", 5.0)}),
     "drawer_closing": (["task=drawer_closing"], {"n_success": (">=", 2), "max_final_distance": ("<", 0.01),
                                                  "n_limit_violations": ("<=", 0), "mean_dtw_per_point": ("<", 0.05)}),
     "door_reaching": (["task=door_reaching"], {"n_success": (">=", 2), "max_final_distance": ("<", 0.01),

@@ -42,7 +42,7 @@ class DeployRecord:
     next tick; f_ext (N,) N |O_F_ext_hat_K[:3]|; success (N,) libfranka's
     ``control_command_success_rate``; x (N, C, 3) m the control points in the object frame minus
     their goals; energy (N,) the tree's Lyapunov function; n_clipped: ticks with a clipped torque.
-    stop_reason: converged | timeout | interrupted | safety | fault; message: the one line that
+    stop_reason: settled | timeout | interrupted | safety | fault; message: the one line that
     says why (empty on arrival)."""
 
     t: np.ndarray
@@ -165,7 +165,7 @@ def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[in
                     float(np.linalg.norm(x[stop_cols], axis=-1).max()) < st.stop_tolerance:
                 settle_until = k + st.settle_ticks
             reason = ("safety" if trip is not None else "interrupted" if interrupted() else
-                      "converged" if settle_until is not None and k >= settle_until else
+                      "settled" if settle_until is not None and k >= settle_until else
                       "timeout" if k >= n - 1 else None)
             if reason is not None:
                 out.stop_reason, out.trip, out.message = reason, trip, _stop_message(reason, trip, k, n, st.dt)

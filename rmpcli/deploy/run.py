@@ -130,4 +130,4 @@ def deploy(cfg: Any, art: Any, tsrc: Any) -> tuple[dict, dict, str | None]:
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)
     data, attrs = recording(rec, cfg, art, cps, learned, q_goal, demo, pose, link.ip)
-    return data, attrs, None if rec.stop_reason == "converged" else rec.message
+    return data, attrs, None if rec.stop_reason == "settled" else rec.message

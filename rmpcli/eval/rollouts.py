@@ -35,8 +35,8 @@ def evaluate_rollouts(demos: Any, ro: Any, cfg: Any) -> list[dict]:
             rows.append({
                 "rollout": r, "demo": int(di), "subtask": s, "dtw": cmp["dtw"],
                 "dtw_per_point": cmp["dtw"] / int(cfg.evaluate.n_resample), "frechet": cmp["frechet"],
-                "swept_area": cmp["swept_area"], "final_distance": final, "converged": bool(final < tol),
-                "time_to_converge": t_conv, "horizon": float(hz), "stop_reason": str(ro.data["stop_reason"][r]),
+                "swept_area": cmp["swept_area"], "final_distance": final, "arrived": bool(final < tol),
+                "time_to_arrive": t_conv, "horizon": float(hz), "stop_reason": str(ro.data["stop_reason"][r]),
             })
     return rows
 
@@ -50,7 +50,7 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
     goal (the shape alone, without the demos' end-point spread). Per rollout: ``success`` (every
     control point within ``evaluate.success_tolerance`` at the stop, no collision, no joint-limit
     or velocity violation, not diverged),
-    ``time_to_converge`` (s, first time after which every point stays within the tolerance),
+    ``time_to_arrive`` (s, first time after which every point stays within the tolerance),
     ``min_clearance`` (m, over the obstacles), ``min_joint_margin`` (rad), ``orientation_error_deg``
     (angle between the final and the demonstrated fingertip axis, when both fingertips are
     recorded), ``target_contact_s`` (s touching a target body: intended contact, not a collision),
@@ -93,7 +93,7 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
                          "dtw_own": cmps[int(di)]["dtw"] / n if di >= 0 else None,
                          "frechet": cmps[best]["frechet"], "swept_area": cmps[best]["swept_area"],
                          "final_distance": float(np.linalg.norm(path[-1])),
-                         "converged": bool(np.linalg.norm(path[-1]) < tol),
+                         "arrived": bool(np.linalg.norm(path[-1]) < tol),
                          "horizon": float(ro.data["horizon"][r]), "stop_reason": str(ro.data["stop_reason"][r])})
         d_all = np.fmax.reduce(np.stack(dist_t), axis=0)  # (S,) worst point per sample (NaN after the stop)
         valid = np.isfinite(d_all)
@@ -122,8 +122,8 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
         closed = all(dyn_row.get(f"{a}_closed", True) for a in (ro.data.get("objects") or {}))
         per_rollout.append({
             "rollout": r, "demo": int(di),
-            "success": bool(within and why in ("converged", "timeout") and margin >= 0 and closed),
-            "stop_reason": why, "stop_time": float(ro.data["stop_time"][r]), "time_to_converge": t_conv,
+            "success": bool(within and why in ("settled", "timeout") and margin >= 0 and closed),
+            "stop_reason": why, "stop_time": float(ro.data["stop_time"][r]), "time_to_arrive": t_conv,
             "max_final_distance": float(max(np.linalg.norm(v) for v in finals.values())),
             "min_clearance": clear, "min_joint_margin": margin,
             "max_speed_ratio": float(np.asarray(ro.data["max_speed_ratio"])[r]),
@@ -168,7 +168,7 @@ def aggregate(df: Any, per_rollout: list[dict], robot: bool, ro: Any) -> tuple[d
 
     agg: dict[str, Any] = {
         "n_rollouts": int(df["rollout"].nunique()),
-        "n_converged": int(df.groupby("rollout")["converged"].all().sum()),
+        "n_arrived": int(df.groupby("rollout")["arrived"].all().sum()),
         "mean_dtw": float(df["dtw"].mean()),
         "mean_dtw_per_point": float(df["dtw_per_point"].mean()),
         "mean_frechet": float(df["frechet"].mean()),
@@ -188,8 +188,8 @@ def aggregate(df: Any, per_rollout: list[dict], robot: bool, ro: Any) -> tuple[d
             "min_clearance": float(clear.min()) if len(clear) else None,
             "mean_orientation_error_deg": float(orient.mean()) if len(orient) else None,
             "max_orientation_error_deg": float(orient.max()) if len(orient) else None,
-            "mean_time_to_converge": float(pr["time_to_converge"].dropna().mean())
-            if pr["time_to_converge"].notna().any() else None,
+            "mean_time_to_arrive": float(pr["time_to_arrive"].dropna().mean())
+            if pr["time_to_arrive"].notna().any() else None,
             "stop_reasons": {str(k): int(v) for k, v in pr["stop_reason"].value_counts().items()},
         })
         if ro.attrs.get("mode") == "dynamics":
@@ -202,7 +202,7 @@ def aggregate(df: Any, per_rollout: list[dict], robot: bool, ro: Any) -> tuple[d
             for col in [c for c in pr.columns if c.startswith("peak_force_")]:
                 agg[f"max_{col}"] = float(pr[col].max())
     per_sub = {
-        s: {"n": int(len(g)), "n_converged": int(g["converged"].sum()), "dtw": float(g["dtw"].mean()),
+        s: {"n": int(len(g)), "n_arrived": int(g["arrived"].sum()), "dtw": float(g["dtw"].mean()),
             "dtw_per_point": float(g["dtw_per_point"].mean()), "frechet": float(g["frechet"].mean()),
             "max_final_distance": float(g["final_distance"].max()),
             "mean_final_distance": float(g["final_distance"].mean()),

@@ -4,7 +4,7 @@ and the reader check and that ``docs/artifacts.md``'s tables are generated from.
 Symbols used in the shapes: K demonstrations; n resampled points per demo, N = K·n; R raw samples
 (every loaded sample of every demo); m a subtask's dimension (3 for a robot's control points); T
 the potential's centres; W a warp's centres; the rollouts' R rollouts (``R`` again there: a
-rollouts artifact has no raw samples), S recorded samples, O obstacles, C checked contacts, P
+rollouts artifact has no raw samples), S recorded samples, O obstacles, C checked contacts, V fired events, P
 pushes, U the updates of a training history. "unit" is the task's length unit (``task.units``:
 mm for LASA, m for robots).
 """
@@ -162,7 +162,7 @@ ROLLOUTS = Kind(
               "start"),
         Entry("horizon", ("R",), "float", "s, the simulated time that counts for rollout r (`simulate.horizon_factor`"
               " × its demo's duration)"),
-        Entry("stop_reason", ("R",), "str", "point: `timeout` or `diverged`; robot: `converged`, `timeout`, "
+        Entry("stop_reason", ("R",), "str", "point: `timeout` or `diverged`; robot: `settled`, `timeout`, "
               "`collision`, `limit`, `velocity`, `diverged`"),
         Entry(_S + "x", ("R", "S", "m"), "float", "unit, subtask frame (goal at the origin); robot: the control point "
               "in the object frame current at that sample, minus its goal"),
@@ -202,6 +202,11 @@ ROLLOUTS = Kind(
         Entry("dynamics/n_ticks", ("R",), "int", "control ticks run", "dynamics"),
         Entry("dynamics/peak_force/<body>", ("R",), "float", "N, the largest total normal contact force between the "
               "robot and that body in one tick", "optional"),
+        Entry("events/rollout", ("V",), "int", "every scripted event (`simulate.events`) that fired: its rollout",
+              "optional"),
+        Entry("events/time", ("V",), "float", "s, when it fired", "optional"),
+        Entry("events/kind", ("V",), "str", "`move_object` or `add_obstacle`", "optional"),
+        Entry("events/what", ("V",), "str", "in words: the obstacle added, or the move", "optional"),
         Entry("pushes/rollout", ("P",), "int", "the pushed rollout", "optional"),
         Entry("pushes/start", ("P",), "float", "s", "optional"),
         Entry("pushes/duration", ("P",), "float", "s", "optional"),

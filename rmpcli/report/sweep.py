@@ -20,10 +20,10 @@ from rmpcli.errors import ArtifactError
 from rmpcli.io import write_text_atomic
 from rmpcli.io.atomic import write_bytes_atomic
 
-METRICS = ("success_rate", "n_converged", "mean_dtw", "mean_dtw_per_point", "mean_frechet", "max_final_distance",
+METRICS = ("success_rate", "n_arrived", "mean_dtw", "mean_dtw_per_point", "mean_frechet", "max_final_distance",
            "mean_final_distance", "min_joint_margin", "min_clearance", "mean_orientation_error_deg")
 #: each metric's unit; "length" is the task's length unit (metrics.json's ``units``)
-UNITS = {"success_rate": "fraction", "n_converged": "count", "mean_dtw": "length", "mean_dtw_per_point": "length",
+UNITS = {"success_rate": "fraction", "n_arrived": "count", "mean_dtw": "length", "mean_dtw_per_point": "length",
          "mean_frechet": "length", "max_final_distance": "length", "mean_final_distance": "length",
          "min_joint_margin": "rad", "min_clearance": "m", "mean_orientation_error_deg": "deg"}
 

@@ -164,7 +164,7 @@ def rollout_dynamics(
     is the control tick). ``openings``: each articulation's initial opening (m); ``progress(k)``
     gets the cumulative number of control ticks over all rollouts. A rollout that converges runs on
     for ``settle_time`` s under control (a pushed drawer comes to rest) and then stops as
-    ``converged``; its stop time is the end of the settling."""
+    ``settled``; its stop time is the end of the settling."""
     model, prog = policy.model, policy.program
     R = q0.shape[0]
     poses = np.array(poses, dtype=np.float64, copy=True)
@@ -279,7 +279,7 @@ def rollout_dynamics(
                             why = "collision"
                 if why is None and stop_cols and np.linalg.norm(pts[stop_cols], axis=-1).max() < st.stop_tolerance \
                         and np.abs(qd).max() < st.stop_speed:
-                    why = "converged"
+                    why = "settled"
             if recording or why is not None:
                 i = k // record_every if recording else min(k // record_every + 1, n_rec - 1)
                 rec_q[r, i], rec_qd[r, i], rec_qdes[r, i] = q, qd, ctl.ref_q
@@ -290,11 +290,11 @@ def rollout_dynamics(
                 rec_clear[r, i] = last_clear
                 for a in arts:
                     rec_obj[a][r, i] = sc.joint_position(a)[0]
-            if why == "converged":  # run on under control so that what was pushed comes to rest
+            if why == "settled":  # run on under control so that what was pushed comes to rest
                 settle_until = k + n_settle if settle_until is None else settle_until
                 why = None
             if settle_until is not None and k >= settle_until and why is None:
-                why = "converged"
+                why = "settled"
             if why is not None or (settle_until is None and k >= steps_r):
                 reasons[r] = why or "timeout"
                 stop_time[r] = t

@@ -16,7 +16,7 @@ with a ``fixture``/``obstacle`` body stops the rollout (``collision``); clearanc
 obstacles are recorded. Guards (every step): non-finite state -> ``diverged``; a joint beyond
 its position limit -> ``limit``; a joint velocity above its limit -> ``velocity``. Convergence
 (every check): every learned control point within ``stop_tolerance`` (m) of its goal and
-‖q̇‖∞ < ``stop_speed`` (rad/s) -> ``converged``. Otherwise the rollout runs to its horizon
+‖q̇‖∞ < ``stop_speed`` (rad/s) -> ``settled``. Otherwise the rollout runs to its horizon
 (``timeout``). A stopped rollout is frozen; its recorded samples after the stop are NaN.
 
 Events (per rollout, at ``at`` s after its start): ``move_object`` (the object frame — and the
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-STOP_REASONS = ("converged", "timeout", "collision", "limit", "velocity", "diverged")
+STOP_REASONS = ("settled", "timeout", "collision", "limit", "velocity", "diverged")
 
 
 @dataclass
@@ -248,7 +248,7 @@ def rollout_robot(
                                 alive[r], reasons[r], stop_time[r] = False, "collision", t
                 if alive[r] and stop_cols and np.linalg.norm(pts[r, stop_cols], axis=-1).max() < st.stop_tolerance \
                         and speed[r] < st.stop_speed:
-                    alive[r], reasons[r], stop_time[r] = False, "converged", t
+                    alive[r], reasons[r], stop_time[r] = False, "settled", t
         if recording:
             i = k // record_every
             rows = alive | (stop_time >= t - 1e-12)  # the stopping sample itself is kept

@@ -82,6 +82,25 @@ def point_rollouts(cfg: Any, demos: Any, pot_art: Any, met_art: Any) -> tuple[di
     return data, attrs
 
 
+def event_table(events: list, dt: float, stop_time: np.ndarray) -> dict:
+    """The scripted events that fired, as parallel arrays: ``rollout`` (V,), ``time`` (V,) s (the first
+    integration step at or after the event's time, before the rollout's stop), ``kind`` (V,)
+    (move_object, add_obstacle), ``what`` (V,) in words (the obstacle's name, or the move)."""
+    from rmpcli.sim.robot import _event_step
+
+    rows = []
+    for ev in events:
+        for r, at in enumerate(np.broadcast_to(ev.at, stop_time.shape)):
+            t = _event_step(float(at), dt) * dt
+            if t <= stop_time[r]:
+                what = str(ev.obstacle) if ev.kind == "add_obstacle" else "the object frame moves"
+                rows.append((r, t, ev.kind, what))
+    return {"rollout": np.asarray([r[0] for r in rows], dtype=np.int64),
+            "time": np.asarray([r[1] for r in rows], dtype=np.float64),
+            "kind": np.asarray([r[2] for r in rows], dtype=str) if rows else np.zeros(0, dtype="U1"),
+            "what": np.asarray([r[3] for r in rows], dtype=str) if rows else np.zeros(0, dtype="U1")}
+
+
 def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dict, dict]:
     """Whole-robot rollouts of the compiled policy in PyBullet scenes (rmpcli.sim.robot); ``facts``:
     the demonstrations' durations, goal shifts and frame-point paths (:func:`rmpcli.stages.common.demo_facts`).
@@ -187,6 +206,7 @@ def robot_rollouts(cfg: Any, pol_art: Any, facts: dict, tsrc: Path) -> tuple[dic
                         "time": np.asarray([c[1] for c in cont], dtype=np.float64),
                         "body": np.asarray([c[2] for c in cont], dtype=str) if cont else np.zeros(0, dtype="U1"),
                         "distance": np.asarray([c[3] for c in cont], dtype=np.float64)}
+    data["events"] = event_table(events, sc.dt, np.asarray(ro.stop_time))
     if dyn is not None:
         data["dynamics"] = {"q_des": dyn.q_des, "tau_cmd": dyn.tau_cmd, "tau_applied": dyn.tau_applied,
                             "tracking_error": dyn.tracking_error, "tracking_p50": dyn.tracking_p50,

@@ -3,7 +3,7 @@
 Per rollout and subtask, after resampling both paths to ``evaluate.n_resample`` points
 evenly spaced in arc length (timing is not learned): DTW (accumulated Euclidean cost),
 discrete Fréchet distance, swept error area; final distance to the goal after the rollout's
-horizon; ``converged`` (final distance < ``evaluate.converge_tolerance``); time to converge
+horizon; ``arrived`` (final distance < ``evaluate.converge_tolerance``); time to arrive
 (first time after which the rollout stays within the tolerance); ``dtw_per_point`` = DTW /
 n_resample, the mean distance per resampled point. All lengths in the task's
 unit (mm for LASA), areas in unit², times in s.
@@ -37,9 +37,13 @@ def run(cfg: Any, force: bool = False) -> Path:
         rows, per_rollout = evaluate_rollouts(demos, ro, cfg), []
     df = pd.DataFrame(rows)
     agg, per_sub = aggregate(df, per_rollout, robot, ro)
+    events = _events(cfg, ro) if robot else []
+    pushed = [e["value"] for e in events if e["kind"] == "push" and e["value"] is not None]
+    if pushed:
+        agg["max_push_deviation"] = max(pushed)
     result = {"task": ro.attrs["task"], "variant": str(cfg.variant), "per_subtask": per_sub,
               "units": ro.attrs.get("units"), "aggregate": agg,
-              "rollouts": rows, "per_rollout": per_rollout,
+              "rollouts": rows, "per_rollout": per_rollout, "events": events,
               "converge_tolerance": float(cfg.evaluate.success_tolerance if robot else cfg.evaluate.converge_tolerance),
               "n_resample": int(cfg.evaluate.n_resample),
               # what this file was made from (rmpcli.stages.staleness: rmp run reruns a stale evaluate)
@@ -53,8 +57,24 @@ def run(cfg: Any, force: bool = False) -> Path:
     unit = result["units"] or "units"
     scale, unit = (1e3, "mm") if unit == "m" else (1.0, unit)
     n = agg["n_rollouts"]
-    # "end within": the stop reasons' "converged" (settled within simulate.stop_tolerance) is another test
-    log.info("evaluate: %d/%d rollout%s end within %.3g %s of the goal, mean DTW per point %.3g %s (%d points per "
-             "path)", agg["n_converged"], n, "" if n == 1 else "s", result["converge_tolerance"] * scale, unit,
-             agg["mean_dtw_per_point"] * scale, unit, int(cfg.evaluate.n_resample))
+    log.info("evaluate: %d/%d rollout%s arrived (within %.3g %s of the goal at the stop), mean DTW per point %.3g "
+             "%s (%d points per path)", agg["n_arrived"], n, "" if n == 1 else "s",
+             result["converge_tolerance"] * scale, unit, agg["mean_dtw_per_point"] * scale, unit, int(cfg.evaluate.n_resample))
+    from rmpcli.eval.events import event_lines
+
+    for line in event_lines(events):
+        log.info("evaluate: %s", line)
     return out
+
+
+def _events(cfg: Any, ro: Any) -> list[dict]:
+    """The run's events and their effects (:mod:`rmpcli.eval.events`), the hand's points from the
+    robot model's kinematics."""
+    from rmpcli.eval.events import event_rows
+    from rmpcli.robots.panda import PandaModel
+
+    if not (ro.data.get("pushes") or ro.data.get("events")):
+        return []
+    model = PandaModel.from_config(cfg.robot)
+    hand = model.point_names.index("gripper") if "gripper" in model.point_names else None
+    return event_rows(ro, lambda q: model.forward(q)[0], hand)

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from rmpcli.errors import OutputExistsError
+from rmpcli.eval.events import event_lines
 from rmpcli.io import ensure_outputs_free, write_text_atomic
 from rmpcli.io.atomic import write_error
 from rmpcli.robots.panda import is_arm
@@ -126,11 +127,11 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
         "",
         "| outcome | value |",
         "|---|---|",
-        f"| success (every point < {metrics['converge_tolerance'] * mm:g} mm at the stop, whether converged or "
+        f"| succeeded (arrived: every point < {metrics['converge_tolerance'] * mm:g} mm at the stop, settled or "
         f"timed out; no collision, no limit) | {agg['n_success']}/{agg['n_rollouts']} |",
-        f"| why each rollout stopped (converged: still within {cfg.simulate.stop_tolerance * mm:g} mm and "
-        f"slow; timeout: at the horizon) | {reasons} |",
-        f"| mean time to converge | {opt(agg.get('mean_time_to_converge'), '.2f', unit=' s')} |",
+        f"| why each rollout stopped (settled: at rest within {cfg.simulate.stop_tolerance * mm:g} mm; "
+        f"timeout: at the horizon) | {reasons} |",
+        f"| mean time to arrive | {opt(agg.get('mean_time_to_arrive'), '.2f', unit=' s')} |",
         f"| min clearance to obstacles | {clearance} |",
         f"| collisions | {agg['n_collisions']} |",
         f"| min joint-limit margin | {agg['min_joint_margin']:.3f} rad ({agg['n_limit_violations']} violations) |",
@@ -152,6 +153,10 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
         for key in [k for k in agg if k.startswith("max_peak_force_")]:
             lines.append(f"| peak contact force on {key[len('max_peak_force_'):]} | {agg[key]:.1f} N |")
     lines.append("")
+    events = event_lines(metrics.get("events") or [])
+    if events:
+        lines += ["| event | what it did |", "|---|---|", *[f"| {e.split(': ', 1)[0]} | {e.split(': ', 1)[1]} |"
+                                                        for e in events], ""]
     return lines
 
 
@@ -217,13 +222,13 @@ def _summary(cfg: Any, metrics: dict, times: dict, kept: list[str] | None = None
     else:
         lines = head + [
             "Per subtask: " + ", ".join(
-                f"{s}: {v['n_converged']}/{v['n']} converged, DTW/pt {v['dtw_per_point']:.3g} {u}"
+                f"{s}: {v['n_arrived']}/{v['n']} arrived, DTW/pt {v['dtw_per_point']:.3g} {u}"
                 for s, v in metrics.get("per_subtask", {}).items()),
             "",
             "| metric | value |",
             "|---|---|",
-            f"| rollouts converged (< {metrics['converge_tolerance']:g} {u}) | "
-            f"{agg['n_converged']}/{agg['n_rollouts']} |",
+            f"| rollouts arrived (< {metrics['converge_tolerance']:g} {u} from the goal at the stop) | "
+            f"{agg['n_arrived']}/{agg['n_rollouts']} |",
             f"| mean DTW ({metrics['n_resample']} pts, accumulated) | {agg['mean_dtw']:.4g} {u} |",
             f"| mean DTW per point | {agg['mean_dtw_per_point']:.3g} {u} |",
             f"| mean discrete Fréchet | {agg['mean_frechet']:.4g} {u} |",

@@ -51,7 +51,7 @@ def test_smoke_run_writes_every_stage_and_converges(smoke_run: Path):
     metrics = json.loads((smoke_run / "07_evaluate/metrics.json").read_text())
     agg = metrics["aggregate"]
     assert agg["n_rollouts"] == 2
-    assert agg["n_converged"] == 2
+    assert agg["n_arrived"] == 2
     assert agg["max_final_distance"] < 1.0  # mm
     assert np.isfinite(agg["mean_dtw"]) and agg["mean_dtw"] > 0
     assert (smoke_run / "07_evaluate/summary.md").read_text().startswith("# rmp run: lasa_Sshape")

@@ -55,7 +55,7 @@ def test_the_drawer_policy_reaches_its_goal_on_the_simulated_fr3(run: Path):
     assert res.returncode == 0, res.stderr[-3000:]
     ro = read_artifact(run / "08_deploy/rollouts.h5", "rollouts")
     a, d = ro.attrs, ro.data
-    assert a["mode"] == "deploy" and a["robot"] == "fr3" and d["stop_reason"].tolist() == ["converged"]
+    assert a["mode"] == "deploy" and a["robot"] == "fr3" and d["stop_reason"].tolist() == ["settled"]
     # every control point within 5 mm of its goal, from the robot's reported joints by forward kinematics
     import rmpcli
 
@@ -81,12 +81,12 @@ def test_the_drawer_policy_reaches_its_goal_on_the_simulated_fr3(run: Path):
     res = rmp("evaluate", "task=drawer_closing", "robot=fr3", "evaluate.source=deploy", "--run-dir", str(run), "-q")
     assert res.returncode == 0, res.stderr[-2000:]
     m = json.loads((run / "08_deploy/metrics.json").read_text())
-    assert m["per_rollout"][0]["success"] and m["per_rollout"][0]["stop_reason"] == "converged"
+    assert m["per_rollout"][0]["success"] and m["per_rollout"][0]["stop_reason"] == "settled"
     assert m["per_rollout"][0]["tracking_p99"] == pytest.approx(float(d["dynamics"]["tracking_p99"][0]))
     res = rmp("report", str(run), "--no-snapshots", "-q")
     assert res.returncode == 0, res.stderr[-2000:]
     md = (run / "report/report.md").read_text()
-    assert "## Deployment (rmp deploy)" in md and "| gripper | converged |" in md
+    assert "## Deployment (rmp deploy)" in md and "| gripper | settled |" in md
     assert (run / "report/deploy_paths.png").is_file() and (run / "report/deploy_timing.png").is_file()
 
 

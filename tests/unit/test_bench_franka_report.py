@@ -10,7 +10,7 @@ def _result(dtw_mm: float, n_success: int = 6, overrides=()) -> dict:
                "dtw_aligned_per_point": dtw_mm * 0.8e-3} for i, p in enumerate(POINTS)}
     agg = {"n_success": n_success, "n_rollouts": 6, "success_rate": n_success / 6, "min_joint_margin": 0.15,
            "n_limit_violations": 0, "n_collisions": 0, "min_clearance": None, "mean_orientation_error_deg": 0.3,
-           "max_orientation_error_deg": 0.6, "stop_reasons": {"converged": n_success}}
+           "max_orientation_error_deg": 0.6, "stop_reasons": {"settled": n_success}}
     return {"aggregate": agg, "per_subtask": per, "wall_s": 30.0, "overrides": list(overrides)}
 
 

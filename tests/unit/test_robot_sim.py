@@ -51,7 +51,7 @@ def test_a_moved_object_moves_the_goal_and_the_rollout_follows(model):
     assert np.linalg.norm(last) < 2e-3
     t_move = int(0.5 / (10 * 2e-3))
     assert np.linalg.norm(pts[t_move + 1] - pts[t_move - 1]) > 0.1  # the frame jumped under the arm
-    assert ro.stop_reason == ["converged"] and ro.min_margin[0] > 0
+    assert ro.stop_reason == ["settled"] and ro.min_margin[0] > 0
 
 
 def _guard_case(reason: str):
