@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import base64
+import os
 import re
 import shutil
-import subprocess
 from pathlib import Path
+
+import pytest
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -21,8 +23,9 @@ def check_report(index: Path, min_images: int) -> list[str]:
         assert src.startswith("data:image/png;base64,")
         data = base64.b64decode(src.split(",", 1)[1], validate=True)
         assert data.startswith(PNG) and len(data) > 1000
-    assert not re.search(r"(src|href)=['\"]?(https?:)?//", page)  # no network
-    assert page.count("<script") <= 1  # only the inline broken-image counter
+    markup = re.sub(r"<script>.*?</script>", "", page, flags=re.S)  # plotly's code names URLs it never fetches
+    assert not re.search(r"(src|href)=['\"]?(https?:)?//", markup)  # no network (the browser test checks fetches)
+    assert not re.search(r"<script[^>]*\bsrc=", page)  # every script inline (plotly's bundle included)
     md = (index.parent / "report.md").read_text()
     for name in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
         assert (index.parent / name).read_bytes().startswith(PNG)
@@ -33,18 +36,16 @@ def chromium() -> str | None:
     return next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
 
 
-def render_in_chromium(index: Path, out_png: Path) -> subprocess.CompletedProcess:
+def need_chromium() -> str:
+    """The browser's path; skips where none is installed, except where ``RMP_REQUIRE_CHROMIUM=1``
+    (``.ci/run`` sets it after installing chromium): there a missing browser fails the test."""
     exe = chromium()
-    assert exe is not None
-    return subprocess.run([exe, "--headless", "--disable-gpu", "--no-sandbox", "--enable-logging=stderr", "--v=0",
-                           f"--screenshot={out_png}", "--window-size=1300,3000", index.as_uri()],
-                          capture_output=True, text=True, timeout=120)
-
-
-def dump_dom(index: Path) -> subprocess.CompletedProcess:
-    """The DOM after load (scripts run) and the browser's log on stderr."""
-    exe = chromium()
-    assert exe is not None
-    return subprocess.run([exe, "--headless", "--disable-gpu", "--no-sandbox", "--enable-logging=stderr", "--v=0",
-                           "--virtual-time-budget=10000", "--dump-dom", index.as_uri()],
-                          capture_output=True, text=True, timeout=120)
+    if exe is None:
+        if os.environ.get("RMP_REQUIRE_CHROMIUM") == "1":
+            pytest.fail("RMP_REQUIRE_CHROMIUM=1 and no chromium on this machine (apt-get install chromium)")
+        pytest.skip("no chromium on this machine")
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        pytest.fail("the browser tests drive chromium with playwright: pip install -e '.[dev]'")
+    return exe

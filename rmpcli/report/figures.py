@@ -82,8 +82,10 @@ def paths_figure(figs: Figures, s: str, demos: list[np.ndarray], repro: list[np.
         ax.legend(fontsize=7)
         figs.add(fig, f"{s}: demonstrations vs reproductions", f"paths_{s}.png")
         return
-    fig = plt.figure(figsize=(14, 3.6), layout="constrained")  # constrained: no label runs into a neighbour
-    ax3 = fig.add_subplot(1, 4, 1, projection="3d")
+    fig = plt.figure(figsize=(15, 3.8))
+    grid = fig.add_gridspec(1, 4, width_ratios=[1.3, 1, 1, 1], wspace=0.38, left=0.02, right=0.99)
+    ax3 = fig.add_subplot(grid[0], projection="3d")
+    ax3.set_box_aspect(None, zoom=0.78)  # room inside its own panel for the z label
     for p in demos:
         ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="0.6", lw=0.8)
     for p in repro:
@@ -95,7 +97,7 @@ def paths_figure(figs: Figures, s: str, demos: list[np.ndarray], repro: list[np.
     for axis, name in zip((ax3.set_xlabel, ax3.set_ylabel, ax3.set_zlabel), "xyz", strict=True):
         axis(f"{name} ({unit})", fontsize=8)
     for k, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
-        ax = fig.add_subplot(1, 4, k + 2)
+        ax = fig.add_subplot(grid[k + 1])
         for i, p in enumerate(demos):
             ax.plot(p[:, a], p[:, b], color="0.6", lw=0.8, label="demonstrations" if i == 0 else None)
         for i, p in enumerate(repro):
@@ -152,14 +154,40 @@ def field_figure(figs: Figures, s: str, pot_art: Any, met_art: Any, demos: list[
     figs.add(fig, f"{s}: learned vector field and metric", f"field_{s}.png")
 
 
+def event_times(ro: Any) -> list[tuple[float, str]]:
+    """(time s, kind) of every event of every rollout: pushes, moved objects, added obstacles."""
+    d = ro.data
+    pushes, ev = d.get("pushes") or {}, d.get("events") or {}
+    out = [(float(t), "push") for t in np.asarray(pushes.get("start", []))]
+    out += [(float(t), str(k).replace("_", " ")) for t, k in zip(np.asarray(ev.get("time", [])),
+                                                                 np.asarray(ev.get("kind", [])), strict=True)]
+    return sorted(set(out))
+
+
+def mark_events(axes: Any, marks: list[tuple[float, str]]) -> None:
+    """A dashed vertical line at each event on every time axis (legend: one entry per kind)."""
+    colours = {"push": "C3", "move object": "C4", "add obstacle": "C1"}
+    for ax in np.ravel(axes):
+        seen: set[str] = set()
+        for t, kind in marks:
+            ax.axvline(t, color=colours.get(kind, "k"), ls="--", lw=0.8,
+                       label=None if kind in seen else kind)
+            seen.add(kind)
+        if marks:
+            ax.legend(fontsize=7)
+
+
 def time_figures(figs: Figures, ro: Any, policy: Any) -> None:
     plt = _plt()
     t = np.asarray(ro.data["t"])
     subs = list(ro.attrs["subtasks"])
     energy = np.asarray(ro.data["subtasks"][subs[0]]["energy"])  # (R, S)
     robot = is_arm(ro.attrs.get("robot"))
-    n = 3 if robot else 1
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False)
+    clear = np.asarray(ro.data.get("clearance", np.zeros((0, 0, 0))))
+    names = list(ro.attrs.get("obstacles", []))
+    with_clearance = bool(clear.size and names)
+    n = (2 + with_clearance) if robot else 1
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False, layout="constrained")
     ax = axes[0, 0]
     for e in energy:
         ax.semilogy(t[: len(e)], np.where(e > 0, e, np.nan), lw=0.8)
@@ -173,26 +201,24 @@ def time_figures(figs: Figures, ro: Any, policy: Any) -> None:
         margin = np.minimum(q - lo, hi - q).min(-1)  # (R, S) rad
         ax = axes[0, 1]
         for m in margin:
-            ax.plot(t[: len(m)], m, lw=0.8)
+            ax.plot(t[: len(m)], m * 1e3, lw=0.8)
         ax.axhline(0, color="k", lw=0.8)
         ax.set_xlabel("t (s)")
-        ax.set_ylabel("min joint-limit margin (rad)")
+        ax.set_ylabel("min joint-limit margin (mrad)")
         ax.set_title("joint limits", fontsize=9)
-        ax = axes[0, 2]
-        clear = np.asarray(ro.data.get("clearance", np.zeros((0, 0, 0))))
-        names = list(ro.attrs.get("obstacles", []))
-        if clear.size and names:
+        if with_clearance:  # no panel where there is no obstacle
+            ax = axes[0, 2]
             for r in range(clear.shape[0]):
                 for k, name in enumerate(names):
-                    ax.plot(t[: clear.shape[1]], clear[r, :, k], lw=0.8, label=name if r == 0 else None)
+                    ax.plot(t[: clear.shape[1]], clear[r, :, k] * 1e3, lw=0.8, label=name if r == 0 else None)
             ax.axhline(0, color="k", lw=0.8)
+            ax.set_xlabel("t (s)")
+            ax.set_ylabel("clearance (mm)")
+            ax.set_title("obstacle clearance (PyBullet)", fontsize=9)
             ax.legend(fontsize=7)
-        else:
-            ax.text(0.5, 0.5, "no obstacles in this run", ha="center", va="center", transform=ax.transAxes)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("clearance (m)")
-        ax.set_title("obstacle clearance (PyBullet)", fontsize=9)
-    figs.add(fig, "energy, joint-limit margin and clearance over time", "time.png")
+        mark_events(axes, event_times(ro))
+    title = "energy and joint-limit margin over time" + (", obstacle clearance" if with_clearance else "")
+    figs.add(fig, title + " (dashed: events)" * bool(robot and event_times(ro)), "time.png")
 
 
 _FOV_DEG = 40.0
@@ -259,6 +285,7 @@ def dynamics_figure(figs: Figures, ro: Any) -> None:
     axes[k + 2].set_ylim(0, 1.05)
     for ax in axes:
         ax.set_xlabel("t (s)")
+    mark_events(axes, event_times(ro))
     figs.add(fig, "dynamics: the drawer, the hand, tracking and torques over time", "dynamics.png")
 
 

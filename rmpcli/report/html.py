@@ -12,6 +12,7 @@ import base64
 import html
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,33 +34,6 @@ from rmpcli.report.figures import (  # noqa: F401  (snapshot_camera: part of the
 )
 from rmpcli.robots.panda import is_arm
 from rmpcli.stages.common import STAGE_FILES, STAGE_KIND
-
-
-def metric_unit(key: str, unit: str) -> str:
-    """The unit of an aggregate metric of ``metrics.json`` (``unit``: the task's length unit)."""
-    if key.startswith("n_") or key in ("stop_reasons",):
-        return "count"
-    if key.endswith(("_rate", "_fraction")):
-        return "fraction"
-    if "peak_force" in key:
-        return "N"
-    if "tracking" in key:
-        return "rad"
-    if "opening" in key:
-        return "m"
-    if key.endswith("_ratio"):
-        return "× the limit"
-    if key.endswith("_deg"):
-        return "deg"
-    if "time" in key or key == "horizon":
-        return "s"
-    if "joint_margin" in key:
-        return "rad"
-    if key in ("mean_dtw", "dtw"):
-        return f"{unit} (accumulated over the resampled points)"
-    if "swept_area" in key:
-        return f"{unit}²"
-    return unit
 
 
 def _table(rows: list[dict], cols: list[str] | None = None, limit: int = 60) -> str:
@@ -110,23 +84,62 @@ def _stale_lines(run: Path) -> list[str]:
     return out
 
 
-def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True) -> Path:
-    """Write ``<run>/report/index.html`` and ``report.md``; returns the HTML path.
+def _interactive(run: Path, demos: Any, ro: Any, pot: Any, met: Any, policy: Any, robot: bool, unit: str) -> list[str]:
+    """The interactive views' HTML: the 3-D robot view (with the deploy recording's rollout when one
+    exists) or each 2-D point leaf's field view."""
+    import yaml
 
-    Raises ArtifactError (one line) when the run folder has no evaluated run."""
-    run = Path(run)
-    metrics_path = run.joinpath(*STAGE_FILES["evaluate"])
-    if not metrics_path.is_file():
-        raise ArtifactError(f"{metrics_path} does not exist: `rmp report` needs a run folder with every stage done "
-                            f"(rmp run ... --run-dir {run})")
-    metrics = json.loads(metrics_path.read_text())
-    demos, ro = load_stage(run, "preprocess"), load_stage(run, "simulate")
-    if demos is None or ro is None:
-        raise ArtifactError(f"{run}: demos.h5 or rollouts.h5 is missing; rerun the run's stages")
-    pot, met, policy = load_stage(run, "fit_potential"), load_stage(run, "fit_metric"), load_stage(run, "build_tree")
-    unit = str(demos.attrs.get("units", ""))
+    from rmpcli.report.field2d import point_view
+    from rmpcli.report.interactive import figure_html, player_html
+
+    out: list[str] = []
+    if robot:
+        from rmpcli.report.scene3d import robot_view
+
+        cfg = yaml.safe_load(str(ro.provenance.get("config_yaml", ""))) or {}
+        fig, data, names = robot_view(ro, demos, policy, cfg)
+        dep = load_stage(run, "deploy")
+        if dep is not None and data["rollouts"]:  # the robot's own recording, as one more rollout to pick
+            _, dep_data, dep_names = robot_view(dep, demos, policy, cfg, label="deployed (robot)")
+            data["rollouts"] += dep_data["rollouts"]
+            names += dep_names
+        if data["rollouts"]:
+            out += ["<h2>Motion (drag to turn, scroll to zoom, slider to scrub)</h2>",
+                    figure_html(fig, "view3d", 620), player_html("view3d", data, names)]
+        return out
+    for k, s in enumerate(ro.attrs["subtasks"]):
+        if pot is not None and demos.data["subtasks"][s]["x"].shape[1] == 2:
+            fig = point_view(s, pot, met, demo_paths(demos, s, None), rollout_paths(ro, s), unit)
+            out += [f"<h2>{html.escape(s)}: the learned field (zoom, pan, hover)</h2>", figure_html(fig, f"view2d_{k}")]
+    return out
+
+
+def _provenance(run: Path) -> tuple[list[dict], list[tuple[str, str]]]:
+    rows, cfgs = [], []
+    for stage, kind in STAGE_KIND.items():
+        art = load_stage(run, stage)
+        if art is None:
+            continue
+        p = art.provenance
+        rows.append({"stage": stage, "artifact": "/".join(STAGE_FILES[stage]), "kind": kind,
+                     "rmpcli": p.get("package_version"), "git commit": p.get("git_commit"),
+                     "created (UTC)": p.get("created_utc"), "seed": p.get("seed"),
+                     "inputs (sha256)": "; ".join(f"{Path(k).name}: {str(v)[:12]}" for k, v in
+                                                  (p.get("inputs") or {}).items())})
+        cfgs.append((stage, str(p.get("config_yaml", ""))))
+    return rows, cfgs
+
+
+_CSS = ("body{font-family:sans-serif;max-width:1250px;margin:2em auto;color:#222}"
+        "table{border-collapse:collapse;font-size:12px;margin:0.5em 0}td,th{border:1px solid #ccc;"
+        "padding:2px 6px;text-align:left;vertical-align:top}th{max-width:11em}img{max-width:100%;border:1px solid #eee}"
+        ".wide{max-width:100%;overflow-x:auto}.player{margin:0.3em 0 1em 0;font-size:13px}"
+        "pre{background:#f6f6f6;padding:0.5em;font-size:11px;overflow:auto;max-height:300px}")
+
+
+def _figures(run: Path, demos: Any, ro: Any, pot: Any, met: Any, policy: Any, robot: bool, unit: str,
+             snapshots: bool) -> Figures:
     figs = Figures()
-    robot = is_arm(ro.attrs.get("robot"))
     subs = list(ro.attrs["subtasks"])
     shifts = {s: np.asarray(ro.attrs["goal_shift"][s]) for s in subs} if robot else {s: None for s in subs}
     triangles = None
@@ -138,7 +151,7 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
                      for k in np.linspace(0, n - 1, 5).astype(int)]
     for s in subs:
         paths_figure(figs, s, demo_paths(demos, s, shifts[s]), rollout_paths(ro, s), unit,
-                      triangles if s == "gripper" else None)
+                     triangles if s == "gripper" else None)
     for s in subs:
         if pot is not None and demos.data["subtasks"][s]["x"].shape[1] == 2:
             field_figure(figs, s, pot, met, demo_paths(demos, s, None), unit)
@@ -147,64 +160,69 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
         snapshots_figure(figs, run, ro, policy, ro.provenance.get("config_yaml", ""))
     if robot and ro.attrs.get("mode") == "dynamics":
         dynamics_figure(figs, ro)
+    return figs
+
+
+def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True) -> Path:
+    """Write ``<run>/report/index.html`` and ``report.md``; returns the HTML path.
+
+    Raises ArtifactError (one line) when the run folder has no evaluated run."""
+    from rmpcli.report.interactive import plotly_bundle
+    from rmpcli.report.tables import aggregate_rows, event_rows, html_table, md_table, point_rows, rollout_rows
+
+    run = Path(run)
+    metrics_path = run.joinpath(*STAGE_FILES["evaluate"])
+    if not metrics_path.is_file():
+        raise ArtifactError(f"{metrics_path} does not exist: `rmp report` needs a run folder with every stage done "
+                            f"(rmp run ... --run-dir {run})")
+    metrics = json.loads(metrics_path.read_text())
+    demos, ro = load_stage(run, "preprocess"), load_stage(run, "simulate")
+    if demos is None or ro is None:
+        raise ArtifactError(f"{run}: demos.h5 or rollouts.h5 is missing; rerun the run's stages")
+    pot, met, policy = load_stage(run, "fit_potential"), load_stage(run, "fit_metric"), load_stage(run, "build_tree")
+    unit = str(demos.attrs.get("units", ""))
+    robot = is_arm(ro.attrs.get("robot"))
+    figs = _figures(run, demos, ro, pot, met, policy, robot, unit, snapshots)
     deployed = deploy_section(figs, run, demos, ro) if robot else []  # rmp deploy's recording, if any
+    views = _interactive(run, demos, ro, pot, met, policy, robot, unit)
 
     out_dir = Path(out_dir) if out_dir is not None else run / "report"
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise write_error(out_dir / "index.html", exc) from None
-    agg = [{"metric": k, "value": ", ".join(f"{a} {b}" for a, b in v.items()) if isinstance(v, dict) else v,
-            "unit": metric_unit(k, unit)} for k, v in metrics["aggregate"].items()]
-    def with_units(row: dict) -> dict:  # column headers carry their unit
-        out = {}
-        for k, v in row.items():
-            plain = isinstance(v, (str, bool, list)) or k in ("rollout", "demo", "n", "nearest_demo", "subtask")
-            out[k if plain else f"{k} ({metric_unit(k, unit)})"] = v
-        return out
-
-    per_sub = [with_units({"control point": s, **v}) for s, v in metrics.get("per_subtask", {}).items()]
-    per_roll = [with_units(r) for r in (metrics.get("per_rollout") or metrics.get("rollouts", []))]
-    prov_rows, prov_cfg = [], []
-    for stage, kind in STAGE_KIND.items():
-        art = load_stage(run, stage)
-        if art is None:
-            continue
-        p = art.provenance
-        prov_rows.append({"stage": stage, "artifact": "/".join(STAGE_FILES[stage]), "kind": kind,
-                          "rmpcli": p.get("package_version"), "git commit": p.get("git_commit"),
-                          "created (UTC)": p.get("created_utc"), "seed": p.get("seed"),
-                          "inputs (sha256)": "; ".join(f"{Path(k).name}: {str(v)[:12]}" for k, v in
-                                                       (p.get("inputs") or {}).items())})
-        prov_cfg.append((stage, str(p.get("config_yaml", ""))))
-
-    css = ("body{font-family:sans-serif;max-width:1250px;margin:2em auto;color:#222}"
-           "table{border-collapse:collapse;font-size:12px;margin:0.5em 0}td,th{border:1px solid #ccc;"
-           "padding:2px 6px;text-align:left}img{max-width:100%;border:1px solid #eee}"
-           "pre{background:#f6f6f6;padding:0.5em;font-size:11px;overflow:auto;max-height:300px}")
+    agg, per_point = aggregate_rows(metrics, robot), point_rows(metrics)
+    per_roll, events = rollout_rows(metrics) if robot else [], event_rows(metrics)
+    prov_rows, prov_cfg = _provenance(run)
     name = str(metrics["task"]) + (f" — variant {metrics['variant']}" if metrics.get("variant") else "")
     stale = _stale_lines(run)
     grasp = [str(t) for t in (demos.attrs.get("grasp") or {}).get("summary") or []]  # demos in other grasps
+    more = (f"<p>({len(metrics['per_rollout']) - 40} more rollouts in metrics.csv)</p>"
+            if len(metrics.get("per_rollout") or []) > 40 else "")
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rmp report: {html.escape(name)}"
-             f"</title><style>{css}</style></head><body>",
+             f"</title><style>{_CSS}</style>{plotly_bundle() if views else ''}</head><body>",
              f"<h1>rmp report: {html.escape(name)}</h1>",
-             f"<p>Run folder: <code>{html.escape(str(run))}</code>. Units: {html.escape(unit)}.</p>",
+             f"<p>Run folder: <code>{html.escape(str(run))}</code>. Lengths in "
+             f"{'mm' if unit == 'm' else html.escape(unit)}, joint angles in mrad.</p>",
              *[f"<p style='color:#a00'><b>Stale:</b> {html.escape(t)}</p>" for t in stale],
+             "<h2>Results</h2>", html_table(agg),
+             *(["<h2>Events</h2>", html_table(events)] if events else []),
+             *views,
+             "<h3>Per control point</h3>", html_table(per_point),
+             *(["<h3>Per rollout</h3>", html_table(per_roll, more)] if per_roll else []),
              *(["<h2>Demonstrations</h2>", *[f"<p>{html.escape(t)}</p>" for t in grasp]] if grasp else []),
-             "<h2>Metrics</h2>", _table(agg), "<h3>Per control point</h3>", _table(per_sub),
-             "<h3>Per rollout</h3>", _table(per_roll),
              *(["<h2>Deployment (rmp deploy, 08_deploy/rollouts.h5)</h2>", _table(deployed)] if deployed else []),
              "<h2>Figures</h2>"]
     md = [f"# rmp report: {name}", "", f"Run folder: `{run}`.", "", *[f"**Stale:** {t}\n" for t in stale],
+          "## Results", "", *md_table(agg), "", *(["## Events", "", *md_table(events), ""] if events else []),
+          "### Per control point", "", *md_table(per_point), "",
           *(["## Demonstrations", "", *[f"{t}\n" for t in grasp]] if grasp else []),
-          "## Metrics", "", *_md_table(agg), "",
-          "### Per control point", "", *_md_table(per_sub), "",
           *(["## Deployment (rmp deploy)", "", *_md_table(deployed), ""] if deployed else []), "## Figures", ""]
-    for title, png, name in figs.items:
+    for title, png, fname in figs.items:
         uri = "data:image/png;base64," + base64.b64encode(png).decode()
         parts.append(f"<h3>{html.escape(title)}</h3><img alt='{html.escape(title)}' src='{uri}'>")
-        write_bytes_atomic(out_dir / name, png, force=True)
-        md += [f"### {title}", "", f"![{title}]({name})", ""]
+        write_bytes_atomic(out_dir / fname, png, force=True)
+        md += [f"### {title}", "", f"![{title}]({fname})", ""]
     parts += ["<h2>Provenance</h2>", _table(prov_rows)]
     parts += [f"<details><summary>{html.escape(st)}: resolved config</summary><pre>{html.escape(y)}</pre></details>"
               for st, y in prov_cfg]
