@@ -208,15 +208,27 @@ def run(overrides: list[str] | None = OVERRIDES,
 
 
 @app.command(cls=Command)
-def report(run_dir: Path = typer.Argument(..., help="a run folder (every stage done), or with --sweep a sweep folder"),
+def report(run_dirs: list[Path] = typer.Argument(..., metavar="RUN_DIR [RUN_B]", help="a run folder (every stage "
+                                                 "done); two run folders of one task: compared side by side; with "
+                                                 "--sweep a sweep folder"),
            sweep: bool = typer.Option(False, "--sweep", help="RUN_DIR is a multirun's sweep folder: one comparison "
                                       "table over its jobs (mean ± std over seeds per variant)"),
            out: Path | None = typer.Option(None, "--out", help="folder for index.html + report.md "
                                            "(default RUN_DIR/report)"),
            snapshots: bool = typer.Option(True, "--snapshots/--no-snapshots", help="PyBullet images (robot runs)"),
            verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
-    """Self-contained HTML report (figures embedded) + Markdown summary of a run (or of a sweep)."""
+    """Self-contained HTML report (figures embedded) + Markdown summary of a run (or of a sweep, or
+    two runs side by side)."""
     _setup_logging(verbose, quiet)
+    if len(run_dirs) > 2 or (sweep and len(run_dirs) > 1):
+        raise RmpError(f"rmp report takes one run folder, two to compare, or one sweep folder with --sweep; got "
+                       f"{len(run_dirs)}: {' '.join(map(str, run_dirs))}")
+    run_dir = run_dirs[0]
+    if len(run_dirs) == 2:
+        from rmpcli.report.compare import build_compare
+
+        typer.echo(str(build_compare(run_dirs[0], run_dirs[1], out)))
+        return
     if sweep:
         from rmpcli.report.sweep import build_sweep_report
 

@@ -190,6 +190,12 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
     out_md.with_suffix(".json").write_text(json.dumps({"meta": meta, "tasks": results}, indent=1))
     write_keeping_notes(out_md, markdown(results, meta))
     print(out_md.read_text())
+    from rmpcli.report.charts import bench_page
+
+    page = root / "franka.html"  # the interactive charts beside the runs (the bundle is too big for docs/)
+    page.parent.mkdir(parents=True, exist_ok=True)
+    page.write_text(bench_page(results, "rmp bench franka: every variant, seed and spread"))
+    print(f"interactive charts: {page}")
     return results
 
 

@@ -110,3 +110,12 @@ def shown(key: str, robot: bool) -> bool:
     """Whether the aggregate ``key`` belongs in the report of a robot (or a point) run."""
     w = word(key)
     return w is not None and not (w.robot_only and not robot) and not (w.point_only and robot)
+
+
+#: keys of metrics.json files written before the words above (read as their new names)
+OLD_NAMES = {"n_converged": "n_arrived", "mean_time_to_converge": "mean_time_to_arrive"}
+
+
+def current(agg: dict) -> dict:
+    """An aggregate dict with its keys under their current names (older metrics.json files)."""
+    return {OLD_NAMES.get(k, k): v for k, v in agg.items()}

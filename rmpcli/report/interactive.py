@@ -38,6 +38,8 @@ def _num(x: Any, digits: int = 4) -> Any:
         return None if x != x else round(x, digits)
     if isinstance(x, (list, tuple)):
         return [_num(v, digits) for v in x]
+    if isinstance(x, dict):
+        return {k: _num(v, digits) for k, v in x.items()}
     return x
 
 

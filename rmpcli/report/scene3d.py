@@ -255,7 +255,7 @@ def robot_view(ro: Any, demos: Any, policy: Any, cfg: dict, label: str = "rollou
             if one is None:
                 continue
             rollouts.append(one)
-            names.append(f"{label} {r} (demo {int(d['demo_index'][r])}): {d['stop_reason'][r]} at "
-                         f"{float(d['stop_time'][r]):.1f} s")
+            stop = float(d["stop_time"][r]) if "stop_time" in d else float(one["t"][-1])
+            names.append(f"{label} {r} (demo {int(d['demo_index'][r])}): {d['stop_reason'][r]} at {stop:.1f} s")
     fig, trace = _figure(view.subs, view.objects)
     return fig, {"trace": trace, "rollouts": rollouts}, names

@@ -17,20 +17,21 @@ from pathlib import Path
 from typing import Any
 
 from rmpcli.errors import ArtifactError
+from rmpcli.eval.words import current, unit_and_scale, word
 from rmpcli.io import write_text_atomic
 from rmpcli.io.atomic import write_bytes_atomic
 
 METRICS = ("success_rate", "n_arrived", "mean_dtw", "mean_dtw_per_point", "mean_frechet", "max_final_distance",
            "mean_final_distance", "min_joint_margin", "min_clearance", "mean_orientation_error_deg")
-#: each metric's unit; "length" is the task's length unit (metrics.json's ``units``)
-UNITS = {"success_rate": "fraction", "n_arrived": "count", "mean_dtw": "length", "mean_dtw_per_point": "length",
-         "mean_frechet": "length", "max_final_distance": "length", "mean_final_distance": "length",
-         "min_joint_margin": "rad", "min_clearance": "m", "mean_orientation_error_deg": "deg"}
 
 
-def _label(metric: str, length_unit: str) -> str:
-    unit = UNITS.get(metric, "")
-    return f"{metric} ({length_unit if unit == 'length' else unit})" if unit else metric
+def _label(metric: str, length_unit: str) -> tuple[str, float]:
+    """The column's plain name with its unit (:mod:`rmpcli.eval.words`) and the factor to that unit."""
+    w = word(metric)
+    if w is None:
+        return metric, 1.0
+    unit, scale = unit_and_scale(w.quantity, length_unit)
+    return (f"{w.label} ({unit})" if unit else w.label), scale
 
 
 def collect(sweep: Path) -> Any:
@@ -49,6 +50,7 @@ def collect(sweep: Path) -> Any:
         variant = " ".join(o for o in overrides if not o.startswith("seed=")) or "(defaults)"
         metrics = json.loads(metrics_file.read_text())
         agg = metrics["aggregate"]
+        agg = current(agg)  # a job written before the metric names of rmpcli.eval.words
         rows.append({"job": job.name, "variant": variant, "seed": seed, "units": metrics.get("units"),
                      **{k: agg.get(k) for k in METRICS if k in agg}})
     if not rows:
@@ -71,6 +73,9 @@ def build_sweep_report(sweep: Path) -> Path:
     """Write the sweep table files; returns sweep.html."""
     import matplotlib
 
+    from rmpcli.report.charts import comparison_chart
+    from rmpcli.report.interactive import figure_html, plotly_bundle
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -84,20 +89,22 @@ def build_sweep_report(sweep: Path) -> Path:
     metric_cols = [c[:-5] for c in summ.columns if c.endswith("_mean")]
     units = {u for u in df["units"] if u}
     length_unit = units.pop() if len(units) == 1 else "task unit"
-    head = ["variant", "jobs"] + [_label(c, length_unit) for c in metric_cols]
+    labels = {c: _label(c, length_unit) for c in metric_cols}
+    head = ["variant", "jobs"] + [labels[c][0] for c in metric_cols]
     md = ["# Sweep comparison", "",
           f"Sweep folder: `{sweep}`; mean ± sample std (n − 1) over the jobs (seeds) of each variant.",
           "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for _, r in summ.iterrows():
         cells = [str(r["variant"]), str(int(r["n_jobs"]))]
-        cells += [f"{r[c + '_mean']:.4g} ± {r[c + '_std']:.2g}" for c in metric_cols]
+        cells += [f"{r[c + '_mean'] * labels[c][1]:.4g} ± {r[c + '_std'] * labels[c][1]:.2g}" for c in metric_cols]
         md.append("| " + " | ".join(cells) + " |")
     key = "mean_dtw_per_point" if "mean_dtw_per_point_mean" in summ.columns else metric_cols[0]
     fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(summ)), 3.2))
-    ax.bar(range(len(summ)), summ[f"{key}_mean"], yerr=summ[f"{key}_std"], capsize=4, color="C0")
+    ax.bar(range(len(summ)), summ[f"{key}_mean"] * labels[key][1], yerr=summ[f"{key}_std"] * labels[key][1],
+           capsize=4, color="C0")
     ax.set_xticks(range(len(summ)))
     ax.set_xticklabels(summ["variant"], rotation=20, ha="right", fontsize=7)
-    ax.set_ylabel(_label(key, length_unit))
+    ax.set_ylabel(labels[key][0], fontsize=8)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
     plt.close(fig)
@@ -107,10 +114,16 @@ def build_sweep_report(sweep: Path) -> Path:
     uri = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
     rows = "".join("<tr>" + "".join(f"<td>{html.escape(c.strip())}</td>" for c in line.strip("|").split("|")) + "</tr>"
                    for line in md[4:6 + len(summ)] if not line.startswith("|---"))
+    chart = comparison_chart([{"group": r["variant"], "job": r["job"], "seed": r["seed"], "units": r["units"],
+                               "aggregate": {k: r[k] for k in METRICS if k in r and r[k] == r[k]}}
+                              for r in df.to_dict("records")], "per variant: each job (seed) and mean ± std")
+    interactive = (f"<h2>Per variant and seed (pick the metric)</h2>{figure_html(chart, 'sweep_chart', 480)}"
+                   if chart is not None else "")
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rmp sweep</title><style>body{{font-family:"
-            f"sans-serif;margin:2em}}td{{border:1px solid #ccc;padding:2px 6px;font-size:12px}}</style></head><body>"
+            f"sans-serif;margin:2em}}td{{border:1px solid #ccc;padding:2px 6px;font-size:12px}}</style>"
+            f"{plotly_bundle() if chart is not None else ''}</head><body>"
             f"<h1>Sweep comparison</h1><p>{html.escape(str(sweep))}: mean ± sample std (n − 1) over seeds.</p>"
-            f"<table>{rows}</table>"
+            f"<div style='overflow-x:auto'><table>{rows}</table></div>{interactive}"
             f"<img alt='{html.escape(key)} per variant' src='{uri}'></body></html>")
     out = sweep / "sweep.html"
     write_text_atomic(out, page, force=True)

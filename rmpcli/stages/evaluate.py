@@ -59,7 +59,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     n = agg["n_rollouts"]
     log.info("evaluate: %d/%d rollout%s arrived (within %.3g %s of the goal at the stop), mean DTW per point %.3g "
              "%s (%d points per path)", agg["n_arrived"], n, "" if n == 1 else "s",
-             result["converge_tolerance"] * scale, unit, agg["mean_dtw_per_point"] * scale, unit, int(cfg.evaluate.n_resample))
+             result["converge_tolerance"] * scale, unit, agg["mean_dtw_per_point"] * scale, unit,
+             int(cfg.evaluate.n_resample))
     from rmpcli.eval.events import event_lines
 
     for line in event_lines(events):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers_kinematics import pybullet_gripper
 from test_cli_lasa import _user_error, rmp
 
 from rmpcli.io import read_artifact
@@ -20,26 +21,6 @@ def door_moved(tmp_path_factory) -> Path:
               "--run-dir", str(run), "-q")
     assert res.returncode == 0, res.stderr
     return run
-
-
-def _pybullet_gripper(q: np.ndarray) -> np.ndarray:
-    """The gripper control point (m, base frame) at joint angles q (7,), by pybullet's kinematics."""
-    import pybullet as p
-
-    from rmpcli.robots.panda import DEFAULT_CONTROL_POINTS, panda_urdf_path
-
-    cid = p.connect(p.DIRECT)
-    try:
-        body = p.loadURDF(str(panda_urdf_path()), useFixedBase=True, physicsClientId=cid)
-        links = {p.getJointInfo(body, i, physicsClientId=cid)[12].decode(): i
-                 for i in range(p.getNumJoints(body, physicsClientId=cid))}
-        for i, v in enumerate(q):
-            p.resetJointState(body, i, float(v), physicsClientId=cid)
-        link, offset = DEFAULT_CONTROL_POINTS["gripper"]
-        st = p.getLinkState(body, links[link], computeForwardKinematics=True, physicsClientId=cid)
-        return np.array(st[4]) + np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3) @ np.array(offset)
-    finally:
-        p.disconnect(cid)
 
 
 def test_door_smoke_reaches_the_moved_handle(door_moved: Path):
@@ -56,7 +37,7 @@ def test_door_smoke_reaches_the_moved_handle(door_moved: Path):
     # potential's last centre, both in that frame)
     q = ro.data["q"][0]
     q_final = q[np.isfinite(q).all(1)][-1]
-    x = _pybullet_gripper(q_final)
+    x = pybullet_gripper(q_final)
     y = end[:3, :3].T @ (x - end[:3, 3])
     pol = read_artifact(door_moved / "05_build_tree/policy.h5", "policy").data["learned"]["gripper"]
     goal = pol["goal_shift"] + pol["centers"][-1]
@@ -67,7 +48,7 @@ def test_door_smoke_reaches_the_moved_handle(door_moved: Path):
     metrics = json.loads((door_moved / "07_evaluate/metrics.json").read_text())
     assert metrics["per_rollout"][0]["success"] and metrics["aggregate"]["n_limit_violations"] == 0
     summary = (door_moved / "07_evaluate/summary.md").read_text()
-    assert "success" in summary and "why each rollout stopped" in summary
+    assert "succeeded" in summary and "why each rollout stopped (settled: at rest" in summary
 
 
 def test_drawer_obstacle_smoke_records_clearance_and_no_contact(tmp_path: Path):

@@ -88,6 +88,7 @@ def test_the_drawer_policy_reaches_its_goal_on_the_simulated_fr3(run: Path):
     md = (run / "report/report.md").read_text()
     assert "## Deployment (rmp deploy)" in md and "| gripper | settled |" in md
     assert (run / "report/deploy_paths.png").is_file() and (run / "report/deploy_timing.png").is_file()
+    assert "deployed (robot) 0" in (run / "report/index.html").read_text()  # the recording in the 3-D view
 
 
 def test_ctrl_c_mid_run_finishes_the_motion_and_keeps_the_recording(run: Path):

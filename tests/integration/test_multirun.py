@@ -38,6 +38,8 @@ def test_two_variants_two_seeds_in_parallel_give_one_table(tmp_path: Path):
         ref = float(np.std(g["mean_dtw"].to_numpy(), ddof=1))  # the sample std, by numpy
         assert abs(row["mean_dtw_std"] - ref) < 1e-12
     assert "sweep.png" in (sweep / "sweep.md").read_text() and "sample std" in (sweep / "sweep.md").read_text()
+    page = (sweep / "sweep.html").read_text()
+    assert "id='sweep_chart'" in page and "DTW per point to the demo, mean" in page  # the interactive chart
     # the comparison table is printed in the terminal too, not only a path
     assert "variant" in res.stdout and "metric=identity" in res.stdout and "sweep.html" in res.stdout
 

@@ -137,3 +137,48 @@ def test_the_report_opens_offline_draws_and_scrubs(runs: dict[str, Path], name: 
             assert errors == [] and fetched == [], (errors, fetched)
         finally:
             browser.close()
+
+
+def test_two_runs_of_a_task_side_by_side(runs: dict[str, Path]):
+    from rmpcli.eval.words import display
+
+    res = rmp("report", str(runs["drawer"]), str(runs["push"]))
+    assert res.returncode == 0, res.stderr
+    page = Path(res.stdout.strip().splitlines()[-1])
+    assert page == runs["drawer"] / "report" / "compare_push.html" and "id='compare_paths'" in page.read_text()
+    text = page.read_text()
+    a, b = (json.loads((runs[n] / "07_evaluate/metrics.json").read_text())["aggregate"] for n in ("drawer", "push"))
+    for key in ("mean_dtw_per_point", "max_final_distance"):
+        label = display(key, a[key], "m")[0]
+        row = re.search(rf"<td>{re.escape(label)}</td><td>([^<]*)</td><td>([^<]*)</td><td>([^<]*)</td>", text)
+        assert row is not None, label
+        diff = float(row.group(3).split()[0])
+        assert diff == pytest.approx((b[key] - a[key]) * 1e3, rel=6e-3, abs=6e-3)  # mm, B − A
+    other = rmp("report", str(runs["drawer"]), str(runs["lasa"]))
+    assert other.returncode == 2 and "compares two runs of one task" in other.stderr
+    assert not (runs["drawer"] / "report" / "compare_lasa.html").exists()
+    assert len(other.stderr.strip().splitlines()) == 1
+
+
+def test_the_3d_views_points_are_where_pybullet_puts_the_gripper(runs: dict[str, Path]):
+    """The view draws each control point in the base frame from rollouts.h5 (object frame, minus
+    its goal, through the object pose current at that time, moved handle included); pybullet's
+    forward kinematics of the recorded joints must put the gripper at the same place."""
+    import yaml
+    from helpers_kinematics import pybullet_gripper
+
+    from rmpcli.report.figures import load_stage
+    from rmpcli.report.scene3d import robot_view
+
+    run = runs["door"]
+    demos, ro, pol = (load_stage(run, s) for s in ("preprocess", "simulate", "build_tree"))
+    _, data, names = robot_view(ro, demos, pol, yaml.safe_load(ro.provenance["config_yaml"]))
+    t_all = np.asarray(ro.data["t"])
+    moved = float(np.asarray(ro.data["events"]["time"])[0])  # the handle moves mid-run
+    for r, one in enumerate(data["rollouts"]):
+        k = np.searchsorted(t_all, np.asarray(one["t"]) - 1e-9)
+        drawn = np.asarray([p[0] for p in one["points"]])  # the gripper: the first control point
+        want = pybullet_gripper(np.asarray(ro.data["q"][r])[k])
+        np.testing.assert_allclose(drawn, want, atol=2e-4)  # 0.1 mm rounding of the JSON aside: exact
+        assert np.asarray(one["t"]).max() > moved and "object moved" in one["note"][-1]
+    assert names[0].startswith("rollout 0 (demo ")
