@@ -15,7 +15,7 @@ def _torch_one_thread():
 #: files that take minutes (the README's commands in order; the physics run), scheduled first so that
 #: pytest-xdist's workers (``--dist loadfile``: a file per worker) finish together instead of one
 #: starting the longest file last
-LONG_FILES = ("test_readme_usage.py", "test_cli_dynamics.py")
+LONG_FILES = ("test_readme_usage.py", "test_cli_dynamics.py", "test_report_browser.py")
 
 
 def pytest_collection_modifyitems(items: list) -> None:

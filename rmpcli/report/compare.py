@@ -108,8 +108,8 @@ def build_compare(run_a: Path, run_b: Path, out_dir: Path | None = None) -> Path
 
     ma, mb = _metrics(run_a), _metrics(run_b)
     if ma["task"] != mb["task"]:
-        raise ArtifactError(f"{run_a} is a {ma['task']} run and {run_b} a {mb['task']} run: `rmp report RUN_A "
-                            "RUN_B` compares two runs of one task")
+        raise ArtifactError(f"{run_a} is a {ma['task']} run and {run_b} a {mb['task']} run: rmp report RUN_A "
+                            "RUN_B compares two runs of one task")
     ro = load_stage(run_a, "simulate")
     robot = ro is not None and is_arm(ro.attrs.get("robot"))
     names = [f"A: {run_a.name}" + (f" ({ma['variant']})" if ma.get("variant") else ""),

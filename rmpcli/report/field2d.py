@@ -33,7 +33,8 @@ def point_view(s: str, pot_art: Any, met_art: Any, demos: list[np.ndarray], roll
                                density=1.1, arrow_scale=0.025 * float(np.max(hi - lo)), name="learned field",
                                line={"color": "rgba(31,119,180,0.45)", "width": 1})
     fig.add_trace(go.Contour(x=gx, y=gy, z=np.asarray(phi).reshape(X.shape), name="potential Φ (level sets)",
-                             contours={"coloring": "lines"}, line={"width": 1}, colorscale="Greys",
+                             contours={"coloring": "lines"}, line={"width": 1, "dash": "dot"},
+                             colorscale=[[0, "rgb(148,103,189)"], [1, "rgb(148,103,189)"]],
                              showscale=False, ncontours=14, showlegend=True, hoverinfo="skip"))
     for i, p in enumerate(demos):
         fig.add_trace(go.Scatter(x=p[:, 0], y=p[:, 1], mode="lines", name="demonstrations", legendgroup="d",

@@ -132,7 +132,8 @@ def _provenance(run: Path) -> tuple[list[dict], list[tuple[str, str]]]:
 
 _CSS = ("body{font-family:sans-serif;max-width:1250px;margin:2em auto;color:#222}"
         "table{border-collapse:collapse;font-size:12px;margin:0.5em 0}td,th{border:1px solid #ccc;"
-        "padding:2px 6px;text-align:left;vertical-align:top}th{max-width:11em}img{max-width:100%;border:1px solid #eee}"
+        "padding:2px 6px;text-align:left;vertical-align:top}td{white-space:nowrap}th{max-width:11em}"
+        "img{max-width:100%;border:1px solid #eee}"
         ".wide{max-width:100%;overflow-x:auto}.player{margin:0.3em 0 1em 0;font-size:13px}"
         "pre{background:#f6f6f6;padding:0.5em;font-size:11px;overflow:auto;max-height:300px}")
 
@@ -203,7 +204,7 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
              f"</title><style>{_CSS}</style>{plotly_bundle() if views else ''}</head><body>",
              f"<h1>rmp report: {html.escape(name)}</h1>",
              f"<p>Run folder: <code>{html.escape(str(run))}</code>. Lengths in "
-             f"{'mm' if unit == 'm' else html.escape(unit)}, joint angles in mrad.</p>",
+             f"{'mm' if unit == 'm' else html.escape(unit)}{', joint angles in mrad' if robot else ''}.</p>",
              *[f"<p style='color:#a00'><b>Stale:</b> {html.escape(t)}</p>" for t in stale],
              "<h2>Results</h2>", html_table(agg),
              *(["<h2>Events</h2>", html_table(events)] if events else []),

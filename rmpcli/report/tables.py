@@ -77,7 +77,7 @@ def point_rows(metrics: dict) -> list[dict[str, Cell]]:
 def rollout_rows(metrics: dict, limit: int = 40) -> list[dict[str, Cell]]:
     unit = str(metrics.get("units") or "")
     rows = []
-    present = [c for c in ROLLOUT_COLUMNS if any(c[0] in r for r in metrics.get("per_rollout") or [])]
+    present = [c for c in ROLLOUT_COLUMNS if any(r.get(c[0]) is not None for r in metrics.get("per_rollout") or [])]
     for i, r in enumerate((metrics.get("per_rollout") or [])[:limit]):
         row: dict[str, Cell] = {"rollout": (str(r["rollout"]), None), "from demo": (str(r["demo"]), None),
                                 "succeeded": ("yes" if r.get("success") else "no", None)}

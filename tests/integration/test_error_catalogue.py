@@ -333,3 +333,12 @@ def test_report_on_a_sweep_folder_points_to_sweep(tmp_path: Path, capsys, monkey
     (tmp_path / "multirun.yaml").write_text("hydra: {}\n")
     msg = run_cli(["report", str(tmp_path)], capsys, monkeypatch)
     assert f"rmp report --sweep {tmp_path}" in msg
+
+
+def test_report_takes_one_run_two_to_compare_or_a_sweep(tmp_path: Path, capsys, monkeypatch):
+    msg = run_cli(["report", "a", "b", "c"], capsys, monkeypatch)
+    assert "got 3" in msg and "two to compare" in msg
+    msg = run_cli(["report", "--sweep", "a", "b"], capsys, monkeypatch)
+    assert "got 2" in msg
+    msg = run_cli(["report", str(tmp_path / "a"), str(tmp_path / "b")], capsys, monkeypatch)  # not evaluated
+    assert f"{tmp_path / 'a'}/07_evaluate/metrics.json does not exist" in msg and not (tmp_path / "a").exists()
