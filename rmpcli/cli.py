@@ -198,8 +198,11 @@ def run(overrides: list[str] | None = OVERRIDES,
     cfg = _config([*(overrides or []), *(["allow_stale=true"] if allow_stale else [])], run_dir, cfg_, config_dir)
     from rmpcli.io.lock import run_folder_lock
 
+    chosen = next((o.split("=", 1)[1] for o in overrides or [] if o.split("=", 1)[0].lstrip("+~") == "task"), None)
+    why = f"task={chosen}" if chosen else "the default task of conf/config.yaml: give task=drawer_closing for the " \
+        "README's main job"
     with run_folder_lock(Path(cfg.run_dir), wait=wait):  # one writer per run folder, the report included
-        run_all(cfg, force=force, quiet=quiet)
+        run_all(cfg, force=force, quiet=quiet, why=why)
         if report:
             from rmpcli.report import build_report
 

@@ -252,12 +252,23 @@ class Policy:
     def __call__(self, q, qd, object_pose=None, leaves=None):
         """q̈ rad/s² for q, q̇ (see the class doc). ValueError, before any arithmetic, for NaN or
         inf in q or q̇, q more than :attr:`limit_margin` outside the joint limits, or an object pose
-        that is not a rigid transform; and for a q̈ that is not finite."""
+        that is not a rigid transform; and for a q̈ that is not finite. A (4, 4) ``object_pose`` stays
+        in effect for later calls; a (B, 4, 4) one (a pose per row) holds for this call only."""
+        kept = None
+        if object_pose is not None:
+            if np.ndim(object_pose) == 3:  # one pose per row: for this call only
+                kept = (self._R, self._t)
+            self.set_object_pose(object_pose)
+        try:
+            return self._qdd(q, qd, leaves)
+        finally:
+            if kept is not None:
+                self._R, self._t = kept
+
+    def _qdd(self, q, qd, leaves):
         from rmpcli.engine.guards import first_not_finite
         from rmpcli.engine.tree import qdd_batch
 
-        if object_pose is not None:
-            self.set_object_pose(object_pose)
         Q, one, tdt = _as_rows(q, self.n_joints, "q")
         QD, _, _ = _as_rows(qd, self.n_joints, "qd")
         if QD.shape != Q.shape:
@@ -284,9 +295,7 @@ class Policy:
         """Root natural RMP of ``leaves`` (default all): f (B, 7), M (B, 7, 7), float64 numpy."""
         from rmpcli.engine.tree import root_batch
 
-        Q, _, _ = _as_rows(q, self.n_joints, "q")
-        QD, _, _ = _as_rows(qd, self.n_joints, "qd")
-        self._check_rows(Q.shape[0])
+        Q, QD, _ = self._states(q, qd)
         return root_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays)
 
     def resolve(self, f, M) -> np.ndarray:
@@ -297,14 +306,33 @@ class Policy:
         return resolve(np.asarray(f).reshape(-1, self.n_joints), np.asarray(M).reshape(-1, self.n_joints,
                                                                                       self.n_joints), self.rcond)
 
-    def energy(self, q, qd, leaves=None) -> np.ndarray:
-        """Σ_leaves (½ ẏᵀGẏ + Φ(y)), (B,): the tree's Lyapunov function (float64 numpy)."""
+    def energy(self, q, qd, leaves=None) -> np.ndarray | float:
+        """Σ_leaves (½ ẏᵀGẏ + Φ(y)): the tree's Lyapunov function, (B,) float64 for a batch, a
+        float for one state (q (7,))."""
         from rmpcli.engine.tree import energy_batch
 
-        Q, _, _ = _as_rows(q, self.n_joints, "q")
+        Q, QD, one = self._states(q, qd)
+        e = energy_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays)
+        return float(e[0]) if one else e
+
+    def _energy(self, Q: np.ndarray, QD: np.ndarray) -> np.ndarray:
+        """The energy (B,) of (B, 7) rows, unchecked: the simulators' recording, whose own guards
+        see diverged or out-of-limit states."""
+        from rmpcli.engine.tree import energy_batch
+
+        Q, QD = np.asarray(Q, dtype=np.float64).reshape(-1, self.n_joints), np.asarray(QD, dtype=np.float64)
+        return energy_batch(np.ascontiguousarray(Q), np.ascontiguousarray(QD.reshape(Q.shape)), self._R, self._t,
+                            self._all, self.program.arrays)
+
+    def _states(self, q, qd) -> tuple[np.ndarray, np.ndarray, bool]:
+        """q, q̇ as checked (B, 7) float64 rows (the checks of :meth:`__call__`) and whether one state."""
+        Q, one, _ = _as_rows(q, self.n_joints, "q")
         QD, _, _ = _as_rows(qd, self.n_joints, "qd")
+        if QD.shape != Q.shape:
+            raise ValueError(f"qd must have the shape of q {Q.shape}, got {QD.shape}")
         self._check_rows(Q.shape[0])
-        return energy_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays)
+        self._check_states(Q, QD, one)
+        return Q, QD, one
 
 
 def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_pose: np.ndarray) -> Policy:

@@ -32,11 +32,40 @@ def _one_line(exc: Exception) -> str:
         hint = ""
         if name.startswith(_FREE_FORM):  # mappings the YAML fills: a field it does not set is added with +
             hint = f"; a field the YAML does not set is added with a leading +: +{name}=..."
-        text = text.replace("Could not override", "unknown key").rstrip(".") + f" (check its spelling{hint})"
+        close = _did_you_mean(name)
+        text = text.replace("Could not override", "unknown key").rstrip(".") + (
+            f" (did you mean {close}?{hint})" if close else f" (check its spelling{hint})")
     text = text.replace("Available options:;", "available options:").replace(":;", ":")
     if key and key not in text:
         text += f" (key: {key})"
     return text[:400]
+
+
+def _did_you_mean(name: str) -> str | None:
+    """The schema key closest to a misspelt dotted key, segment by segment (``potental.sigma`` ->
+    ``potential.sigma``), or None when no segment is close to a real one."""
+    import difflib
+    import typing
+    from dataclasses import fields, is_dataclass
+
+    from rmpcli.config.schema import RootCfg
+
+    node: Any = RootCfg
+    out = []
+    for part in name.split("."):
+        if not is_dataclass(node):
+            return None
+        hints = typing.get_type_hints(node)
+        names = [f.name for f in fields(node)]
+        if part not in names:
+            m = difflib.get_close_matches(part, names, n=1, cutoff=0.6)
+            if not m:
+                return None
+            part = m[0]
+        out.append(part)
+        node = hints.get(part)
+    close = ".".join(out)
+    return close if close != name else None
 
 
 SCHEMA_NAME = "rmp_schema"

@@ -207,5 +207,5 @@ def _trimmed(out: DeployRecord, rec: dict[str, np.ndarray], filled: int, policy:
         setattr(out, key, arr[:filled])
     ok = np.isfinite(out.q).all(axis=1) & np.isfinite(out.dq).all(axis=1)
     if ok.any():
-        out.energy[ok] = policy.energy(out.q[ok], out.dq[ok])
+        out.energy[ok] = policy._energy(out.q[ok], out.dq[ok])
     return out

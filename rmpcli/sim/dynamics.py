@@ -286,7 +286,7 @@ def rollout_dynamics(
                 rec_tc[r, i], rec_ta[r, i] = ctl.tau_cmd, ctl.tau_out
                 rec_track[r, i] = float(np.abs(q - ctl.ref_q).max())
                 rec_pts[r, i] = pts
-                rec_e[r, i] = float(policy.energy(q, qd)[0])
+                rec_e[r, i] = float(policy._energy(q, qd)[0])
                 rec_clear[r, i] = last_clear
                 for a in arts:
                     rec_obj[a][r, i] = sc.joint_position(a)[0]

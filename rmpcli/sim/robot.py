@@ -256,7 +256,7 @@ def rollout_robot(
             rec_qd[rows, i] = qd[rows]
             rec_pts[rows, i] = pts[rows]
             rec_clear[rows, i] = last_clear[rows]
-            rec_e[rows, i] = policy.energy(q, qd)[rows]
+            rec_e[rows, i] = policy._energy(q, qd)[rows]
         alive &= ~(t >= horizon - 1e-12)
         if not alive.any() or k == n_steps:
             break

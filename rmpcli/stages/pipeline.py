@@ -21,7 +21,7 @@ from rmpcli.io.atomic import write_error
 from rmpcli.robots.panda import is_arm
 from rmpcli.stages.common import STAGE_FILES, log, stage_path
 from rmpcli.stages.preflight import preflight
-from rmpcli.stages.staleness import recorded_task, rerun_reason
+from rmpcli.stages.staleness import recorded_task_section, rerun_reason
 from rmpcli.stages.table import ORDER, run_stage, stages_for
 
 
@@ -34,16 +34,15 @@ class _RunLog(logging.FileHandler):
         self.emit = lambda record: None  # type: ignore[method-assign]
 
 
-def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
+def run_all(cfg: Any, force: bool = False, quiet: bool = False, why: str | None = None) -> dict:
+    """Run every stale stage of ``cfg``'s run folder, write ``summary.md`` and print it (unless
+    ``quiet``); ``why``: how the task was chosen, for the run's first log line."""
     order = tuple(s.name for s in stages_for(str(cfg.robot.name)))
     outs = [stage_path(cfg, s) for s in order]
     outs.append(stage_path(cfg, "evaluate").with_name("metrics.csv"))
     ensure_outputs_free(outs, True)  # refuse before any work: an output path that is a folder
     preflight(cfg)  # and every config rule across sections (multirun jobs and API callers too)
-    other = recorded_task(stage_path(cfg, "preprocess"))
-    if other is not None and other != cfg.task.name and not force:
-        raise OutputExistsError(f"{cfg.run_dir} holds a run of task {other!r}, not {cfg.task.name!r}; use "
-                                "--run-dir for another folder, or --force to overwrite it")
+    _refuse_another_run(cfg, force)
     times: dict[str, float] = {}
     kept: list[str] = []
     run_dir = Path(cfg.run_dir)
@@ -61,7 +60,7 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
     log.addHandler(handler)
     log.setLevel(logging.DEBUG)  # the file gets everything; the terminal keeps -q/-v (its handler's level)
     try:
-        log.info("rmp run %s -> %s", cfg.task.name, cfg.run_dir)
+        log.info("rmp run: task %s (%s) -> %s", cfg.task.name, why or "as configured", cfg.run_dir)
         for stage in order:
             name = stage.replace("_", "-")
             if not force:
@@ -76,13 +75,15 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
             run_stage(stage, cfg, force=True)
             times[stage] = time.perf_counter() - t0
             log.info("%s: %.2f s", name, times[stage])
-    except BaseException:
+    except BaseException as exc:
         if not times and not had_log:  # refused before any stage wrote: leave nothing behind, not even the log
             _close(handler, level)
             log_path.unlink(missing_ok=True)
             for d in new_dirs:  # innermost first; only folders this run created and left empty
                 if d.is_dir() and not any(d.iterdir()):
                     d.rmdir()
+        else:  # the file gets the line that ended the run, as the terminal shows it (a bug: its traceback)
+            _log_end(handler, exc)
         raise
     finally:
         _close(handler, level)
@@ -95,6 +96,37 @@ def run_all(cfg: Any, force: bool = False, quiet: bool = False) -> dict:
 
         Console(stderr=False).print(Markdown(summary))
     return metrics
+
+
+def _refuse_another_run(cfg: Any, force: bool) -> None:
+    """OutputExistsError where the run folder holds a run of another task or of other demonstrations
+    (``task.demos``): a run replaces another only with --force."""
+    if force:
+        return
+    then = recorded_task_section(stage_path(cfg, "preprocess"))
+    other = then.get("name")
+    if other is not None and other != cfg.task.name:
+        raise OutputExistsError(f"{cfg.run_dir} holds a run of task {other!r}, not {cfg.task.name!r}; use "
+                                "--run-dir for another folder, or --force to overwrite it")
+    old, new = then.get("demos"), getattr(cfg.task, "demos", None)
+    if old and new and Path(str(old)).resolve() != Path(str(new)).resolve():
+        raise OutputExistsError(f"{cfg.run_dir} holds a run of {cfg.task.name} on other demonstrations ({old}), not "
+                                f"{new}; use --run-dir for another folder (e.g. --run-dir {cfg.run_dir}_"
+                                f"{Path(str(new)).name}), or --force to replace it")
+
+
+def _log_end(handler: logging.Handler, exc: BaseException) -> None:
+    """Write the error that ended a run to the run's log file only (the terminal prints it once, in
+    the CLI)."""
+    from rmpcli.errors import RmpError
+
+    if isinstance(exc, KeyboardInterrupt):
+        msg, info = "interrupted (Ctrl-C)", None
+    elif isinstance(exc, RmpError):
+        msg, info = f"error: {exc}", None
+    else:
+        msg, info = f"error: {type(exc).__name__}: {exc}", (type(exc), exc, exc.__traceback__)
+    handler.handle(log.makeRecord(log.name, logging.ERROR, __file__, 0, msg, (), info))
 
 
 def _close(handler: logging.Handler, level: int) -> None:
@@ -134,7 +166,8 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
         f"| mean time to arrive | {opt(agg.get('mean_time_to_arrive'), '.2f', unit=' s')} |",
         f"| min clearance to obstacles | {clearance} |",
         f"| collisions | {agg['n_collisions']} |",
-        f"| min joint-limit margin | {agg['min_joint_margin']:.3f} rad ({agg['n_limit_violations']} violations) |",
+        f"| closest approach to a joint limit | {agg['min_joint_margin'] * 1e3:.0f} mrad "
+        f"({agg['n_limit_violations']} violations) |",
         f"| fingertip-axis (wrist) error at the stop, mean / max | "
         f"{opt(agg.get('mean_orientation_error_deg'), '.2f')} / "
         f"{opt(agg.get('max_orientation_error_deg'), '.2f')} deg |",
@@ -146,8 +179,8 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
             name = key[2:-7]
             lines.append(f"| {name} closed at the end (opening ≤ tolerance), worst final opening | {agg[key]}/"
                          f"{agg['n_rollouts']}, {max(agg[f'max_{name}_opening_final'], 0.0) * mm:.1f} mm |")
-        lines.append(f"| joint tracking error max_j abs(q − q_desired): median p50 / worst p99 | "
-                     f"{agg['tracking_p50']:.2e} / {agg['max_tracking_p99']:.2e} rad |")
+        lines.append(f"| joint tracking error max_j abs(q − q_desired): median / 99th percentile of the worst "
+                     f"rollout | {agg['tracking_p50'] * 1e3:.2f} / {agg['max_tracking_p99'] * 1e3:.2f} mrad |")
         lines.append(f"| control ticks with a clipped torque (worst rollout) | "
                      f"{agg['max_clipped_fraction'] * 100:.2f} % |")
         for key in [k for k in agg if k.startswith("max_peak_force_")]:

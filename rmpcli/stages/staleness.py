@@ -133,13 +133,18 @@ def rerun_reason(cfg: Any, stage: str, memo: dict[Path, str] | None = None) -> s
 
 def recorded_task(path: Path) -> str | None:
     """The task name an existing artifact was made for (None: no such file or no record)."""
+    return recorded_task_section(path).get("name")
+
+
+def recorded_task_section(path: Path) -> dict:
+    """The ``task`` section of the config an existing artifact was made with ({} where none)."""
     from rmpcli.io import read_provenance
 
     if not Path(path).is_file():
-        return None
+        return {}
     try:
         text = read_provenance(path).get("config_yaml")
     except ArtifactError:
-        return None
+        return {}
     task = _sections(text, ("task",)).get("task") if isinstance(text, str) else None
-    return task.get("name") if isinstance(task, dict) else None
+    return task if isinstance(task, dict) else {}

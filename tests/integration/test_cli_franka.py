@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -277,3 +278,28 @@ def test_a_warped_run_stores_a_certified_warp_the_policy_uses(drawer_base: Path,
     assert np.abs(warped(q0, np.zeros(7)) - plain(q0, np.zeros(7))).max() > 1e-3
     agg = json.loads((run / "07_evaluate/metrics.json").read_text())["aggregate"]
     assert agg["n_rollouts"] == 1 and agg["n_collisions"] == 0
+
+
+def test_load_policy_as_a_user_calls_it(drawer_base: Path):
+    """A batched pose given in one call holds for that call only; NaN or inf in q, q̇ or the pose is a
+    ValueError naming the argument, on every entry point; one state's energy is a number."""
+    import rmpcli
+
+    policy = rmpcli.load_policy(drawer_base / "05_build_tree/policy.h5")
+    q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    qd = np.zeros(7)
+    T = policy.object_pose[0]
+    single = policy(q, qd)
+    batched = policy(np.stack([q, q]), np.stack([qd, qd]), object_pose=np.stack([T, T]))
+    np.testing.assert_array_equal(batched[0], single)  # the same pose, row by row: the same q̈
+    np.testing.assert_array_equal(policy(q, qd), single)  # and a later single call still works, unchanged
+    e = policy.energy(q, qd)
+    assert isinstance(e, float) and e == policy.energy(q[None], qd[None])[0]
+    for args, name in (((np.r_[q[:3], np.nan, q[4:]], qd), "q[3]"), ((q, np.r_[qd[:6], np.inf]), "qd[6]")):
+        for call in (policy, policy.energy, policy.root_rmp):
+            with pytest.raises(ValueError, match=re.escape(name) + ".*not finite"):
+                call(*args)
+    bad = T.copy()
+    bad[0, 3] = np.nan
+    with pytest.raises(ValueError, match="object_pose holds NaN or inf"):
+        policy(q, qd, object_pose=bad)

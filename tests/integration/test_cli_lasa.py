@@ -178,6 +178,14 @@ def test_user_demo_folder_runs_and_bad_files_are_named(tmp_path: Path):
               "--run-dir", str(tmp_path / "ok"), "-q")
     assert res.returncode == 0, res.stderr
     assert json.loads((tmp_path / "ok/07_evaluate/metrics.json").read_text())["aggregate"]["n_rollouts"] == 2
+    # other demos into the same folder: refused in one line, the first run kept (no silent replacement)
+    other = tmp_path / "other"
+    shutil.copytree(demos, other)
+    before = (tmp_path / "ok/01_preprocess/demos.h5").read_bytes()
+    msg = _user_error(rmp("run", "profile=smoke", "task.source=point", f"task.demos={other}", "task.name=mine",
+                          "--run-dir", str(tmp_path / "ok"), "-q"))
+    assert "other demonstrations" in msg and str(demos) in msg and str(other) in msg and "--run-dir" in msg
+    assert (tmp_path / "ok/01_preprocess/demos.h5").read_bytes() == before
 
     rows = _good_rows()
     rows[10] = "0.338983,nan,1.0"
@@ -385,3 +393,15 @@ def test_a_change_to_what_the_convergence_check_reads_remakes_the_metric(smoke_r
     assert reason("evaluate.converge_tolerance=0.5") == "config changed: evaluate.converge_tolerance 1.0 -> 0.5"
     assert reason("simulate.damping=10") == "config changed: simulate.damping 30.0 -> 10.0"
     assert reason("evaluate.n_resample=100") is None  # evaluate's other keys do not touch the fit
+
+
+def test_the_run_log_ends_with_the_error_that_ended_the_run(smoke_run: Path, tmp_path: Path):
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    res = rmp("run", "profile=smoke", "task.shape=Sshape", "preprocess.static_threshold=1000", "--run-dir", str(run),
+              "-q")
+    assert res.returncode == 2
+    shown = [ln for ln in res.stderr.splitlines() if ln.startswith("error: ")]
+    assert len(shown) == 1 and "preprocess.static_threshold" in shown[0]
+    last = (run / "rmp.log").read_text().strip().splitlines()[-1]
+    assert last.endswith(shown[0]) and " ERROR " in last  # the terminal's line, once, in the log

@@ -78,7 +78,12 @@ def test_readme_main_job_and_usage_block_in_order(tmp_path: Path):
     main_job = setup.split("&&", 1)[1].strip()
     lines = [main_job, *[ln for ln in _block("## Usage") if not _is_bench(ln)]]
     assert len(lines) >= 15, lines
-    for line in lines:
+    for k, line in enumerate(lines):
+        if k == 1:  # after the main job: the README's Python snippet, pasted as it stands
+            snippet = re.search(r"```python\n(.*?)```", README, flags=re.S).group(1)
+            res = subprocess.run([sys.executable, "-c", snippet + "\nassert qdd.shape == (7,)\n"], cwd=tmp_path,
+                                 capture_output=True, text=True, timeout=300)
+            assert res.returncode == 0, f"the README's Python snippet failed:\n{res.stderr[-2000:]}"
         t0 = time.perf_counter()
         res = _run(_argv(line, tmp_path), tmp_path)
         took = time.perf_counter() - t0

@@ -181,3 +181,13 @@ def test_a_run_folder_with_grammar_characters_is_taken_as_it_is(folder: str):
     res = runner.invoke(app, ["preprocess", "task=lasa", "--run-dir", folder, "--cfg", "job"])
     assert res.exit_code == 0, res.output
     assert yaml.safe_load(res.output)["run_dir"] == folder
+
+
+@pytest.mark.parametrize("bad,close", [("potental.sigma=0.1", "potential.sigma"), ("simulate.dtt=0.1", "simulate.dt"),
+                                       ("metric.warp.typ=residual", "metric.warp.type")])
+def test_a_misspelt_key_gets_the_closest_real_one(bad: str, close: str):
+    with pytest.raises(ConfigError) as exc:
+        compose([bad])
+    assert f"unknown key '{bad.split('=')[0]}'" in str(exc.value) and f"did you mean {close}?" in str(exc.value)
+    with pytest.raises(ConfigError, match="check its spelling"):  # nothing close: no guess
+        compose(["zzz.qqq=1"])

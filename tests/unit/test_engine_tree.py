@@ -180,7 +180,7 @@ def test_a_batch_gives_what_each_row_gives_alone(policy):
             fr, Mr = policy.root_rmp(q[r], qd[r])
             np.testing.assert_allclose(f[r], fr[0], rtol=1e-9, atol=1e-9)
             np.testing.assert_allclose(M[r], Mr[0], rtol=1e-9, atol=1e-9)
-            np.testing.assert_allclose(E[r], policy.energy(q[r], qd[r])[0], rtol=1e-12)
+            np.testing.assert_allclose(E[r], policy.energy(q[r], qd[r]), rtol=1e-12)
             policy.set_object_pose(pose)
     policy.set_object_pose(base)
 
