@@ -107,6 +107,13 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
              # parallel jobs interleave their lines: each console line starts with its job's number
              "+hydra.job_logging.formatters.job.format='[job ${hydra.job.num}][%(levelname)s] %(message)s'",
              "hydra.job_logging.handlers.console.formatter=job"]
+    if "hydra/launcher=submitit_local" in args and not any(a.startswith("hydra.launcher.submitit_folder=")
+                                                            for a in args):
+        # submitit's local controller opens its logs in <folder>/<its pid>/, which the submitting process
+        # creates only after the controller has started: on a busy machine the controller can win that
+        # race, fail to open its log and leave a job with no result. One folder for every job, which the
+        # controller creates itself, has no race.
+        args.append("hydra.launcher.submitit_folder=${hydra.sweep.dir}/.submitit")
     if logging.getLevelName(console_level) > logging.INFO:  # -q: Hydra's "Launching job #i" lines too
         args.append(f"hydra.hydra_logging.root.level={console_level}")
     register_schema()

@@ -276,10 +276,17 @@ def compare_paths(repro: np.ndarray, demo: np.ndarray, n: int = 250) -> dict[str
 
 def dtw_stats(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairwise DTW (K, K) (accumulated cost, path unit), each demo's mean DTW to the others (K,),
-    and the outlier mask (K,): mean DTW above median + 3·1.4826·MAD (3 robust standard deviations)."""
+    and the outlier mask (K,): mean DTW above median + 3·1.4826·MAD (3 robust standard deviations);
+    with fewer than ``MIN_DEMOS_FOR_OUTLIERS`` demos none is flagged (their median and MAD are too
+    few numbers to tell an outlier: with 3 demos the MAD is the smaller of two gaps)."""
     k = len(paths)
     dmat = dtw_matrix(paths)
     mean = dmat.sum(1) / max(k - 1, 1)
+    if k < MIN_DEMOS_FOR_OUTLIERS:
+        return dmat, mean, np.zeros(k, dtype=bool)
     med = float(np.median(mean))
     mad = float(np.median(np.abs(mean - med))) or 1e-12
     return dmat, mean, mean > med + 3 * 1.4826 * mad
+
+
+MIN_DEMOS_FOR_OUTLIERS = 5

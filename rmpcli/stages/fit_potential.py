@@ -67,8 +67,9 @@ def run(cfg: Any, force: bool = False) -> Path:
         tried = []
         t_sub = time.perf_counter()
         t_search = 0.0
-        for factor in fc.sigma_escalation:  # the configured σ first, larger ones only if it fails
-            sigma = sigma0 * float(factor)
+        factors = [float(f) for f in fc.sigma_escalation]
+        for n_try, factor in enumerate(factors):  # the configured σ first, larger ones only if it fails
+            sigma = sigma0 * factor
             fit = fit_biases(x, u, sigma=sigma, eta=eta, ridge=pc.ridge, solver=fc.solver.upper(),
                              goal_constraint=fc.goal_constraint, goal_weight=fc.goal_weight,
                              min_slope=pc.min_slope, max_slope=pc.max_slope)
@@ -81,8 +82,10 @@ def run(cfg: Any, force: bool = False) -> Path:
             tried.append({"sigma": sigma, "n_spurious": int(len(stuck)), "direction_error": fit.direction_error})
             if len(stuck) == 0:
                 break
-            log.warning("fit-potential[%s]: sigma=%g leaves %d of %d sampled starts at a stationary point away "
-                        "from the goal (e.g. %s)", s, sigma, len(stuck), len(starts), np.round(stuck[0], 4))
+            then = (f"widening sigma to {sigma0 * factors[n_try + 1]:.4g} {unit}" if n_try + 1 < len(factors) else
+                    "no wider sigma left (fit_potential.sigma_escalation): kept, its spurious_minima check failed")
+            log.warning("fit-potential[%s]: %d of %d sampled starts stop away from the goal with sigma=%.4g %s (e.g. "
+                        "at %s): %s", s, len(stuck), len(starts), sigma, unit, np.round(stuck[0], 4), then)
         cert = certify_potential(fit, length)
         cert["spurious_minima"] = {"value": float(tried[-1]["n_spurious"]), "limit": 0.0,
                                    "passed": tried[-1]["n_spurious"] == 0, "n_starts": int(len(starts))}

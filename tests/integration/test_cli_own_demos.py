@@ -120,6 +120,9 @@ def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_
             "--no-report", "-q"]
     fixed = rmp(*args, "preprocess.static_threshold=0.001", "--run-dir", str(tmp_path / "fixed"), cwd=ROOT)
     assert fixed.returncode == 2 and "failed its stability certificate (spurious_minima=" in fixed.stderr
+    # each warning says what follows: the next sigma, then that none is left
+    assert "stop away from the goal with sigma=0.01 m" in fixed.stderr and "widening sigma to 0.015 m" in fixed.stderr
+    assert "no wider sigma left (fit_potential.sigma_escalation)" in fixed.stderr
     auto = rmp(*args, "--run-dir", str(tmp_path / "auto"), cwd=ROOT)
     assert auto.returncode == 0, auto.stderr
     pol = json.loads((tmp_path / "auto/07_evaluate/metrics.json").read_text())

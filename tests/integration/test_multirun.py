@@ -67,11 +67,11 @@ def test_a_sweep_through_the_submitit_launcher_runs_locally(tmp_path: Path):
     sweep = tmp_path / "sweep"
     res = rmp("run", "-m", "seed=0,1", "profile=smoke", "simulate.max_starts=1", "hydra/launcher=submitit_local",
               "hydra.launcher.timeout_min=20", "--sweep-dir", str(sweep), "-q", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.returncode == 0, res.stderr[-6000:]
     for job in ("0", "1"):
         assert json.loads((sweep / job / "job_status.json").read_text())["ok"] is True
         assert (sweep / job / "07_evaluate/metrics.json").is_file()
-    logs = sorted((sweep / ".submitit").glob("*/*_log.out"))  # submitit's own per-job logs
+    logs = sorted((sweep / ".submitit").glob("*_log.out"))  # submitit's own per-job logs, one folder
     assert len(logs) == 2, sorted(p.name for p in (sweep / ".submitit").rglob("*"))
     a, b = (json.loads((sweep / j / "07_evaluate/metrics.json").read_text()) for j in ("0", "1"))
     assert a["aggregate"]["mean_dtw"] != b["aggregate"]["mean_dtw"]  # two seeds, two fits

@@ -349,3 +349,17 @@ def test_all_couplings_count() -> None:
     assert len(_all_couplings(3, 3)) == 13
     assert len(_all_couplings(4, 5)) == 129
     assert _all_couplings(1, 1) == [[(0, 0)]]
+
+
+def test_an_outlier_needs_enough_demos_to_be_told():
+    """Six demos, one 4x further from the rest: flagged. Three demos with the same odd one: none
+    flagged (the median and MAD of three numbers cannot tell an outlier)."""
+    from rmpcli.eval.curves import dtw_stats
+
+    s = np.linspace(0, 1, 40)[:, None]
+    base = [np.hstack([s, 0.01 * k * s]) for k in range(5)]
+    odd = np.hstack([s, 0.2 + 0 * s])
+    _, _, flags6 = dtw_stats([*base, odd])
+    assert flags6.tolist() == [False] * 5 + [True]
+    _, mean3, flags3 = dtw_stats([base[0], base[1], odd])
+    assert not flags3.any() and mean3.argmax() == 2  # still the furthest by mean DTW
