@@ -83,8 +83,9 @@ def synthetic_policy(*, n_centers: int = 200, hidden: tuple[int, ...] = (128, 64
     the Panda's ready pose (object frame rotated 30° about z). ``warp``: each learned leaf gets a
     :func:`synthetic_warp`.
     """
-    from rmpcli.policy import build_policy, validate_tree_spec
+    from rmpcli.policy import build_policy
     from rmpcli.robots.panda import PandaModel
+    from rmpcli.tree_spec import validate_tree_spec
 
     model = PandaModel.from_config({})
     obstacles = {"pole": POLE} if obstacles is None else obstacles

@@ -22,9 +22,10 @@ from rmpcli.errors import ConfigError, FitError
 from rmpcli.inputs import plain
 from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.stored import leaf_certificate
-from rmpcli.policy import LearnedParts, build_policy, validate_tree_spec
+from rmpcli.policy import LearnedParts, build_policy
 from rmpcli.sim.obstacles import resolve_scene_obstacles
 from rmpcli.stages.common import demo_facts, demo_goal, log, new_artifact, read_input, split, stage_path, subtasks
+from rmpcli.tree_spec import validate_tree_spec
 
 
 def run(cfg: Any, force: bool = False) -> Path:

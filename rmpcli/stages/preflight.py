@@ -25,12 +25,12 @@ def preflight(cfg: Any) -> None:
     if not is_arm(cfg.robot.name) or cfg.task.source != "franka":
         return
     from rmpcli.inputs import plain
-    from rmpcli.policy import validate_tree_spec
     from rmpcli.robots.panda import PandaModel
     from rmpcli.sim.obstacles import resolve_scene_obstacles
     from rmpcli.sim.scene import parse_task_objects
     from rmpcli.sim.settings import parse_events, steps_per
     from rmpcli.sim.starts import robot_starts
+    from rmpcli.tree_spec import validate_tree_spec
 
     sc = cfg.simulate
     for key in ("learned_rate", "hand_rate", "check_rate"):

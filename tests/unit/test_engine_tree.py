@@ -172,6 +172,7 @@ def test_a_batch_gives_what_each_row_gives_alone(policy):
     poses[:, :3, 3] += rng.normal(0, 0.02, (len(q), 3))
     for pose in (base, poses):
         batch = policy(q, qd, object_pose=pose)
+        policy.set_object_pose(pose)  # a (B, 4, 4) pose given to a call holds for that call only
         f, M = policy.root_rmp(q, qd)
         E = policy.energy(q, qd)
         for r in range(len(q)):

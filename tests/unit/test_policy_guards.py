@@ -9,8 +9,9 @@ import pytest
 from omegaconf import OmegaConf
 
 from rmpcli.config.compose import compose
-from rmpcli.policy import build_policy, validate_tree_spec
+from rmpcli.policy import build_policy
 from rmpcli.robots.panda import PandaModel
+from rmpcli.tree_spec import validate_tree_spec
 
 
 @pytest.fixture(scope="module")

@@ -42,7 +42,8 @@ def test_auto_thresholds_follow_each_demo_s_excursion_and_cut_a_creeping_start()
     x = np.stack([s, np.zeros_like(s)], 1)
     th0, th1 = static_thresholds(x, "auto")
     ex0, ex1 = np.abs(s - s[0]).max(), np.abs(s - s[-1]).max()  # the excursions, by hand
-    assert ex0 > 1.99 and th0 == pytest.approx(AUTO_START * ex0) and th1 == pytest.approx(AUTO_END * ex1)
+    # the documented rule (docs/own-demos.md): 0.4 % of the excursion at the start, 0.04 % at the end
+    assert ex0 > 1.99 and th0 == pytest.approx(0.004 * ex0) and th1 == pytest.approx(0.0004 * ex1)
     assert static_thresholds(x, 0.002) == (0.002, 0.002)
     _, _, n0, n1 = remove_static(t, x, "auto")
     assert n0 >= 29  # the creep (0.006 < 0.4 % of 2 rad) is cut: motion starts after t = 1 s

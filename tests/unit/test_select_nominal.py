@@ -13,27 +13,22 @@ from rmpcli.errors import ConfigError
 from rmpcli.stages.select_nominal import shared_nominal
 
 
-def _brute_force(means: dict[str, np.ndarray]) -> int:
-    """The index with the least sum over subtasks of mean / median, by listing every candidate."""
-    k = len(next(iter(means.values())))
-    best, best_score = -1, float("inf")
-    for i in range(k):
-        score = 0.0
-        for m in means.values():
-            srt = sorted(float(v) for v in m)
-            med = srt[k // 2] if k % 2 else 0.5 * (srt[k // 2 - 1] + srt[k // 2])
-            score += float(m[i]) / med
-        if score < best_score:
-            best, best_score = i, score
-    return best
-
-
-def test_shared_nominal_is_the_least_summed_relative_mean_dtw():
+def test_shared_nominal_follows_its_contract_on_random_tables():
+    """Properties any "least summed relative mean DTW" must have, each checked without the formula:
+    a demo least in every subtask is chosen; rescaling one subtask (its length unit) changes nothing;
+    relabelling the demos relabels the choice."""
     rng = np.random.default_rng(3)
     for k, n_sub in itertools.product((3, 6, 10), (1, 2, 3)):
         for _ in range(20):
             means = {f"s{j}": rng.uniform(0.5, 2.0, k) * 10.0 ** rng.integers(-2, 3) for j in range(n_sub)}
-            assert shared_nominal(means) == _brute_force(means)
+            best = int(rng.integers(k))
+            dominated = {s: np.where(np.arange(k) == best, m.min() * 0.5, m) for s, m in means.items()}
+            assert shared_nominal(dominated) == best
+            pick = shared_nominal(means)
+            scaled = {s: m * (1000.0 if j == 0 else 1.0) for j, (s, m) in enumerate(means.items())}
+            assert shared_nominal(scaled) == pick
+            perm = rng.permutation(k)
+            assert perm[shared_nominal({s: m[perm] for s, m in means.items()})] == pick
 
 
 def test_shared_nominal_weighs_subtasks_alike_whatever_their_length_scale():
