@@ -16,13 +16,8 @@ task:
   # PyBullet scene (rmpcli/sim/scene.py), object frame = the virtual drawer frame. The drawer
   # front faces the demonstrated closing direction (0.633, -0.774, 0) (yaw -50.7°) and is placed
   # so that the drawer is closed exactly when the hand is at its goal (the mean demonstrated end
-  # points of the three control points): on the final configurations of the kinematic demo-start
-  # rollouts, which stop within 2 mm of that goal, the hand-front distance is -0.1..+0.8 mm
-  # (median 0.0); the 6 demonstrated end configurations are -9.3..+6.0 mm from it (their end points
-  # spread about the mean). The closed front sits flush against the cabinet body, which clears
-  # every demonstration by >= 10 mm. (Until December 2026 both were 7.5 mm further along the
-  # closing direction, so the hand at its goal stopped 7.5 mm short of the closed front: harmless
-  # kinematically, but the dynamics mode's drawer then stayed 0-5.5 mm open.)
+  # points of the three control points); the closed front sits flush against the cabinet body,
+  # which clears every demonstration by >= 10 mm (the placement's measurements: docs/control.md).
   scene:
     drawer_front: {shape: box, role: target, frame: object, position: [0.0181, -0.0221, -0.06], rpy_deg: [0, 0, -50.7], half_extents: [0.01, 0.2, 0.08]}
     cabinet: {shape: box, role: fixture, frame: object, position: [0.1510, -0.1846, -0.18], rpy_deg: [0, 0, -50.7], half_extents: [0.2, 0.25, 0.2]}

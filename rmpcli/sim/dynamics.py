@@ -7,9 +7,8 @@ policy into a torque through PyBullet's inverse dynamics of the same model; exte
 hand (``simulate.pushes``) and the articulations' joint damping are applied; the physics steps once
 (gravity on, the robot's identified masses, contacts, joint limits of the drawer).
 
-Measured on the drawer (6 demo starts, December 2026) for ``simulate.reference``: desired 6/6
-closed and converged, peak contact force 31-113 N; integrated 6/6 closed, 314 N peak, one timeout;
-anchored: the hands stalled 4-9 mm short of their goals against the drawer's friction.
+``simulate.reference`` picks what the controller tracks (desired, integrated, anchored; measured
+in docs/control.md).
 
 Everything else is as in the kinematic mode (:mod:`rmpcli.sim.robot`): scene checks, guards,
 convergence, events, recording. Rollouts run one after another, each in its own physics world.
