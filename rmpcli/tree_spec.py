@@ -96,3 +96,14 @@ def validate_tree_spec(spec: Any, *, control_points: list[str], n_spheres: int, 
             raise ConfigError(f"{key}.{exc}") from None
         leaves[name] = full
     return {"name": spec.get("name", "tree"), "leaves": leaves, "obstacles": obstacles}
+
+
+#: a derived config key (rmpcli.stages.staleness): the subtasks of the tree's learned leaves, on which
+#: fit-metric's output depends (not on the hand-designed leaves' parameters)
+LEARNED_SUBTASKS_KEY = "tree.learned_subtasks"
+
+
+def tree_learned_subtasks(tree: Any) -> list[str]:
+    """Sorted subtasks of a tree spec's learned leaves (a config node or a plain dict; [] for none)."""
+    leaves = (tree or {}).get("leaves") or {}
+    return sorted({str(v.get("subtask", k)) for k, v in leaves.items() if (v or {}).get("type") == "learned"})

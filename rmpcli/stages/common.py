@@ -13,6 +13,7 @@ from rmpcli.io import SCHEMA_VERSION, Artifact, make_provenance
 from rmpcli.io.ragged import concat, split  # noqa: F401  (the stages' ragged arrays)
 from rmpcli.robots.panda import is_arm
 from rmpcli.stages.table import STAGE_FILES, STAGE_KIND, stage_path  # noqa: F401  (views of the stage table)
+from rmpcli.tree_spec import tree_learned_subtasks
 
 log = logging.getLogger("rmpcli")
 
@@ -57,6 +58,15 @@ def new_artifact(kind: str, cfg: Any, inputs: list[Path], attrs: dict, data: dic
 
 def subtasks(art: Artifact) -> list[str]:
     return list(art.attrs["subtasks"])
+
+
+def learned_subtasks(cfg: Any, demos: Artifact) -> list[str]:
+    """The subtasks a metric is fitted for: those the tree's learned leaves use (``tree=drawer_gripper``:
+    the gripper alone), in the demos' order; every subtask where the tree has no learned leaf (point
+    tasks)."""
+    used = tree_learned_subtasks(cfg.tree)
+    subs = subtasks(demos)
+    return [s for s in subs if s in used] if used else subs
 
 
 def demo_goal(sub: dict) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""``rmp fit-metric``: the Cholesky-MLP metric of eq. (8) on all demonstrations of each subtask.
+"""``rmp fit-metric``: the Cholesky-MLP metric of eq. (8) on all demonstrations of each subtask the
+tree learns (every subtask of a point task; ``tree=drawer_gripper``: the gripper alone).
 
 Layout (kind ``metric``): ``subtasks/s/layers/NN/{weight, bias}`` float32 (Linear layers in
 order), ``subtasks/s/shift`` (m,) and ``scale`` () input normalisation (subtask unit),
@@ -29,7 +30,7 @@ from rmpcli.io import ensure_outputs_free, write_artifact
 from rmpcli.learn.stored import load_potential
 from rmpcli.learn.warp import fit_warp
 from rmpcli.stages.certified_fit import fit_certified
-from rmpcli.stages.common import demo_goal, log, new_artifact, read_input, split, stage_path, subtasks
+from rmpcli.stages.common import demo_goal, learned_subtasks, log, new_artifact, read_input, split, stage_path
 
 
 def run(cfg: Any, force: bool = False) -> Path:
@@ -46,7 +47,8 @@ def run(cfg: Any, force: bool = False) -> Path:
     fits: dict = {}
     certs: dict = {}
     warps: dict = {}
-    for s in subtasks(demos):
+    fitted = learned_subtasks(cfg, demos)  # those the tree's learned leaves use (every subtask on point tasks)
+    for s in fitted:
         view = learning_view(demos, s).demos  # the demos this subtask learns from (its grasp group's)
         sub = view.data["subtasks"][s]
         x = sub["x"]
@@ -62,7 +64,7 @@ def run(cfg: Any, force: bool = False) -> Path:
         arch[s], fits[s], certs[s], arrays, histories = fit_certified(cfg, view, s, load_potential(pot_art, s),
                                                                       certs.get(s, {}))
         data["subtasks"][s] = {**data["subtasks"].get(s, {}), **arrays, **histories}
-    attrs = {"task": demos.attrs["task"], "subtasks": subtasks(demos), "architecture": arch, "fit": fits,
+    attrs = {"task": demos.attrs["task"], "subtasks": fitted, "architecture": arch, "fit": fits,
              "certificate": certs, **({"warp": warps} if warps else {})}
     write_artifact(out, new_artifact("metric", cfg, [src, psrc], attrs, data), force=force)
     return out

@@ -21,6 +21,7 @@ from typing import Any
 
 from rmpcli.errors import ArtifactError, RmpError
 from rmpcli.stages.table import BY_NAME, STAGE_FILES, stage_path
+from rmpcli.tree_spec import LEARNED_SUBTASKS_KEY, tree_learned_subtasks
 
 _BY_FILE = {f"{sub}/{name}": stage for stage, (sub, name) in STAGE_FILES.items()}
 
@@ -85,6 +86,9 @@ def _sections(yaml_text: str, names: tuple[str, ...]) -> dict:
         return {}
     out = {}
     for n in names:  # a section, or one key inside one (simulate.dt)
+        if n == LEARNED_SUBTASKS_KEY:  # derived: which subtasks the tree learns
+            out[n] = tree_learned_subtasks(recorded.get("tree"))
+            continue
         node: Any = recorded
         for part in n.split("."):
             node = node.get(part) if isinstance(node, dict) else None

@@ -59,8 +59,8 @@ STAGES: tuple[Stage, ...] = (
     Stage("fit_potential", "03_fit_potential", "potential.h5", "potential", ("preprocess", "select_nominal"),
           ("potential", "fit_potential"), (), "Fit the potential's biases on the nominal (QP, eq. 7)."),
     Stage("fit_metric", "04_fit_metric", "metric.h5", "metric", ("preprocess", "fit_potential"),
-          ("metric", "fit_metric"), CONVERGENCE_KEYS, "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all "
-          "demonstrations."),
+          ("metric", "fit_metric"), (*CONVERGENCE_KEYS, "tree.learned_subtasks"),
+          "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations."),
     Stage("build_tree", "05_build_tree", "policy.h5", "policy", ("preprocess", "fit_potential", "fit_metric"),
           ("build_tree",), ("tree", "robot"), "Compile the tree YAML and the learned leaves into one self-contained "
           "policy.h5.", robot_only=True),

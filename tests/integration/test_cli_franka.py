@@ -303,3 +303,22 @@ def test_load_policy_as_a_user_calls_it(drawer_base: Path):
     bad[0, 3] = np.nan
     with pytest.raises(ValueError, match="object_pose holds NaN or inf"):
         policy(q, qd, object_pose=bad)
+
+
+def test_a_tree_learning_the_gripper_alone_fits_its_metric_alone(drawer_base: Path, tmp_path: Path):
+    """tree=drawer_gripper learns the gripper only: fit-metric fits no metric for the fingers. Switching
+    the tree refits the metric (its learned subtasks changed); changing a hand-designed leaf does not."""
+    run = tmp_path / "run"
+    for sub in ("01_preprocess", "02_select_nominal", "03_fit_potential", "04_fit_metric"):
+        shutil.copytree(drawer_base / sub, run / sub)
+    common = ["task=drawer_closing", "profile=smoke", "simulate.max_starts=1", "--run-dir", str(run), "--no-report"]
+    res = rmp("run", *common, "tree=drawer_gripper")
+    assert res.returncode == 0, res.stderr
+    assert "fit-metric: runs again: config changed: tree.learned_subtasks" in (run / "rmp.log").read_text()
+    met = read_artifact(run / "04_fit_metric/metric.h5", "metric")
+    assert list(met.attrs["subtasks"]) == ["gripper"] and list(met.data["subtasks"]) == ["gripper"]
+    before = (run / "04_fit_metric/metric.h5").read_bytes()
+    res = rmp("run", *common, "tree=drawer_gripper", "tree.leaves.damping.gain=2.0")
+    assert res.returncode == 0, res.stderr
+    assert (run / "04_fit_metric/metric.h5").read_bytes() == before  # kept: only build-tree onwards reran
+    assert "fit-metric: up to date" in (run / "rmp.log").read_text()
