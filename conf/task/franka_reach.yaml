@@ -30,7 +30,7 @@ potential:
 metric:
   max_angle_deg: 90.0  # deg: points whose demonstrated direction is 90° or more from -grad Phi are not fitted
                        # (no positive-definite metric can turn -grad Phi that far; fitting them drove the metric
-                       # toward singular and froze whole rollout sets: docs/own-demos.md)
+                       # toward singular and froze whole rollout sets: docs/benchmarks/own_demos_derived.md)
 preprocess:
   static_threshold: auto    # rad, joint space: per demo, from its excursion (rmpcli/demos/preprocess.py)
   endpoint_tolerance: 0.05  # m, in the object frame

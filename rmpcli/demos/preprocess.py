@@ -43,8 +43,8 @@ class Processed:
 
 #: ``static_threshold=auto``: per demonstration, these fractions of its excursion (the largest distance
 #: of a sample from its first / last sample) are the start / end thresholds. Chosen on the two real
-#: Franka tasks (docs/own-demos.md): the door's slow creeping starts (~0.01 rad over ~1 s) must go,
-#: or the nominal's many slow samples there leave a spurious minimum beside its start; a tenth of
+#: Franka tasks (docs/benchmarks/own_demos_derived.md): the door's slow creeping starts (~0.01 rad over
+#: ~1 s) must go, or the nominal's many slow samples there leave a spurious minimum beside its start; a tenth of
 #: that at the end keeps the final approach, which sets the goal.
 AUTO_START, AUTO_END = 4e-3, 4e-4
 #: ... and never below this many times the distance two samples of a still arm lie apart by noise alone

@@ -115,7 +115,8 @@ def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_
     potential fitted on them has spurious minima and build-tree refuses it; the derived threshold
     (auto, franka_reach's default) cuts the creep, and the leaves pass their certificate."""
     # sigma pinned to the 1 cm this was found with: franka_reach's sigma=auto widens to 2.8 cm on the
-    # creeping demos (their path is longer), and the escalation to 5.5 cm then passes (docs/own-demos.md)
+    # creeping demos (their path is longer), and the escalation to 5.5 cm then passes
+    # (docs/benchmarks/own_demos_derived.md)
     args = ["run", "task=franka_reach", "task.demos=data/franka/chewie_door_reaching", "potential.sigma=0.01", *SMOKE,
             "--no-report", "-q"]
     fixed = rmp(*args, "preprocess.static_threshold=0.001", "--run-dir", str(tmp_path / "fixed"), cwd=ROOT)
