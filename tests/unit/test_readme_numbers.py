@@ -1,0 +1,55 @@
+"""The README's measured numbers are those of docs/benchmarks/*.json: a figure that goes stale (a
+benchmark rerun, a changed sentence) fails here. Each is recomputed from the JSON the benchmark wrote
+and looked for, as printed, in the README."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+README = " ".join((ROOT / "README.md").read_text().split())  # line breaks as spaces
+BENCH = ROOT / "docs" / "benchmarks"
+
+
+def _span(values: list[float], fmt: str = ".1f", sep: str = "-") -> str:
+    lo, hi = format(min(values), fmt), format(max(values), fmt)
+    return lo if lo == hi else f"{lo}{sep}{hi}"
+
+
+def test_the_leaf_options_dtw_figures():
+    """DTW per point to the nearest demo, mean over the three control points, seeds 0-2
+    (benchmarks/leaf_options.py -> leaf_options.json)."""
+    rows = json.loads((BENCH / "leaf_options.json").read_text())
+
+    def span(task: str, option: str) -> str:
+        per_seed = [np.mean([r[f"{p}_dtw_mean_mm"] for p in ("gripper", "finger_left", "finger_right")])
+                    for r in rows if r["task"] == task and r["option"] == option and r["seed"] in (0, 1, 2)]
+        assert len(per_seed) == 3, (task, option)
+        return _span(per_seed)
+
+    want = (f"{span('drawer_closing', 'warp_path')} mm on the drawer and {span('door_reaching', 'warp_path')} mm "
+            f"on the door, against {span('drawer_closing', 'direction')} and {span('door_reaching', 'direction')} mm")
+    assert want in README, want
+
+
+def test_the_policy_speed_figures():
+    """rmp bench perf and rmp bench loop (performance.json): idle latency over every input kind and
+    state set, idle throughput, and the 1 kHz loop's missed deadlines (spin wait, full policy)."""
+    perf = json.loads((BENCH / "performance.json").read_text())
+    idle = {k: v for k, v in perf["perf"]["runs"].items() if k.startswith("idle")}
+    lat = [x for run in idle.values() for x in run["latency_batch1"].values()]
+    p50 = _span([x["p50_us"] for x in lat], ".0f")
+    p99 = _span([x["p99_us"] for x in lat], ".0f")
+
+    def rate(states: str) -> str:
+        return _span([round(x["evals_per_s"], -2) for x in idle[f"idle, {states} states"]["throughput"].values()],
+                     ",.0f")
+
+    loop = next(v for v in perf["loop"]["variants"] if v["variant"] == "full" and v["wait"] == "spin")
+    for want in (f"batch 1 p50 {p50} µs per call, p99 {p99} µs", f"a batch of 1000 states {rate('uniform')} "
+                 f"evaluations/s at uniform states, {rate('rollouts')}/s at states along the rollouts",
+                 f"missed {loop['missed']} of {loop['ticks']:,} deadlines"):
+        assert want in README, want
