@@ -179,12 +179,7 @@ class Policy:
         from rmpcli.engine.guards import first_not_finite
         from rmpcli.engine.tree import qdd_batch
 
-        Q, one, tdt = _as_rows(q, self.n_joints, "q")
-        QD, _, _ = _as_rows(qd, self.n_joints, "qd")
-        if QD.shape != Q.shape:
-            raise ValueError(f"qd must have the shape of q {Q.shape}, got {QD.shape}")
-        self._check_rows(Q.shape[0])
-        self._check_states(Q, QD, one)
+        Q, QD, one, tdt = self._states(q, qd)
         out = np.empty_like(Q)
         qdd_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays, self.rcond, out)
         r, j = first_not_finite(out)
@@ -205,7 +200,7 @@ class Policy:
         """Root natural RMP of ``leaves`` (default all): f (B, 7), M (B, 7, 7), float64 numpy."""
         from rmpcli.engine.tree import root_batch
 
-        Q, QD, _ = self._states(q, qd)
+        Q, QD, _, _ = self._states(q, qd)
         return root_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays)
 
     def resolve(self, f, M) -> np.ndarray:
@@ -221,7 +216,7 @@ class Policy:
         float for one state (q (7,))."""
         from rmpcli.engine.tree import energy_batch
 
-        Q, QD, one = self._states(q, qd)
+        Q, QD, one, _ = self._states(q, qd)
         e = energy_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays)
         return float(e[0]) if one else e
 
@@ -234,15 +229,16 @@ class Policy:
         return energy_batch(np.ascontiguousarray(Q), np.ascontiguousarray(QD.reshape(Q.shape)), self._R, self._t,
                             self._all, self.program.arrays)
 
-    def _states(self, q, qd) -> tuple[np.ndarray, np.ndarray, bool]:
-        """q, q̇ as checked (B, 7) float64 rows (the checks of :meth:`__call__`) and whether one state."""
-        Q, one, _ = _as_rows(q, self.n_joints, "q")
+    def _states(self, q, qd) -> tuple[np.ndarray, np.ndarray, bool, Any]:
+        """q, q̇ as checked (B, 7) float64 rows (the checks of :meth:`__call__`), whether one state,
+        and the torch dtype of a tensor input (None otherwise)."""
+        Q, one, tdt = _as_rows(q, self.n_joints, "q")
         QD, _, _ = _as_rows(qd, self.n_joints, "qd")
         if QD.shape != Q.shape:
             raise ValueError(f"qd must have the shape of q {Q.shape}, got {QD.shape}")
         self._check_rows(Q.shape[0])
         self._check_states(Q, QD, one)
-        return Q, QD, one
+        return Q, QD, one, tdt
 
 
 def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_pose: np.ndarray) -> Policy:

@@ -18,7 +18,7 @@ import numpy as np
 AFTER_PUSH_S = 1.0  # s: the window after a push's end in which its peak deviation is taken
 
 
-def event_rows(ro: Any, forward: Any = None, hand_index: int | None = None) -> list[dict]:
+def events_of(ro: Any, forward: Any = None, hand_index: int | None = None) -> list[dict]:
     """The events of rollouts ``ro``; ``forward(q (B, 7)) -> (B, P, 3)`` m base-frame points and
     ``hand_index`` the gripper point's index (needed for pushes; None leaves their value out)."""
     d = ro.data

@@ -94,16 +94,23 @@ def display(key: str, value: Any, length_unit: str) -> tuple[str, str] | None:
     w = word(key)
     if w is None:
         return None
-    if value is None:
-        return w.label, "—"
     if isinstance(value, dict):
         return w.label, ", ".join(f"{k} {v}" for k, v in value.items())
-    unit, scale = unit_and_scale(w.quantity, length_unit)
-    if w.quantity == "count":
-        return w.label, f"{int(value)}"
+    return w.label, value_text(value, w.quantity, length_unit)
+
+
+def value_text(value: Any, quantity: str, length_unit: str) -> str:
+    """One value of ``quantity`` as a person reads it: in its display unit, 3 significant digits
+    ("—" for None; counts as integers; text as it is)."""
+    if value is None:
+        return "—"
+    if quantity == "text" or isinstance(value, (str, bool)):
+        return str(value)
+    unit, scale = unit_and_scale(quantity, length_unit)
+    if quantity == "count":
+        return str(int(value))
     v = float(value) * scale
-    text = f"{v:.3g}" if abs(v) < 1e4 else f"{v:.0f}"
-    return w.label, f"{text} {unit}".strip()
+    return f"{v:.3g} {unit}".strip() if abs(v) < 1e4 else f"{v:.0f} {unit}".strip()
 
 
 def shown(key: str, robot: bool) -> bool:

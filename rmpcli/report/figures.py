@@ -216,9 +216,10 @@ def time_figures(figs: Figures, ro: Any, policy: Any) -> None:
             ax.set_ylabel("clearance (mm)")
             ax.set_title("obstacle clearance (PyBullet)", fontsize=9)
             ax.legend(fontsize=7)
-        mark_events(axes, event_times(ro))
+    marks = event_times(ro) if robot else []
+    mark_events(axes, marks)
     title = "energy and joint-limit margin over time" + (", obstacle clearance" if with_clearance else "")
-    figs.add(fig, title + " (dashed: events)" * bool(robot and event_times(ro)), "time.png")
+    figs.add(fig, title + " (dashed: events)" * bool(marks), "time.png")
 
 
 _FOV_DEG = 40.0

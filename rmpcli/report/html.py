@@ -169,7 +169,7 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
 
     Raises ArtifactError (one line) when the run folder has no evaluated run."""
     from rmpcli.report.interactive import plotly_bundle
-    from rmpcli.report.tables import aggregate_rows, event_rows, html_table, md_table, point_rows, rollout_rows
+    from rmpcli.report.tables import aggregate_rows, events_table, html_table, md_table, point_rows, rollout_rows
 
     run = Path(run)
     metrics_path = run.joinpath(*STAGE_FILES["evaluate"])
@@ -193,7 +193,7 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
     except OSError as exc:
         raise write_error(out_dir / "index.html", exc) from None
     agg, per_point = aggregate_rows(metrics, robot), point_rows(metrics)
-    per_roll, events = rollout_rows(metrics) if robot else [], event_rows(metrics)
+    per_roll, events = rollout_rows(metrics) if robot else [], events_table(metrics)
     prov_rows, prov_cfg = _provenance(run)
     name = str(metrics["task"]) + (f" — variant {metrics['variant']}" if metrics.get("variant") else "")
     stale = _stale_lines(run)

@@ -6,9 +6,8 @@ Rows are dicts {column: (text, key or None)}; :func:`html_table` and :func:`md_t
 from __future__ import annotations
 
 import html
-from typing import Any
 
-from rmpcli.eval.words import WORDS, display, shown, unit_and_scale
+from rmpcli.eval.words import WORDS, display, shown, value_text
 
 Cell = tuple[str, str | None]
 
@@ -28,18 +27,6 @@ ROLLOUT_COLUMNS = (("stop_reason", "stopped", "text"), ("stop_time", "at", "s"),
                    ("drawer_opening_final", "drawer opening at the end", "length"),
                    ("tracking_p99", "joint tracking error p99", "rad"),
                    ("peak_force_drawer_front", "peak force on the drawer", "N"))
-
-
-def value_text(value: Any, quantity: str, length_unit: str) -> str:
-    if value is None:
-        return "—"
-    if quantity == "text" or isinstance(value, (str, bool)):
-        return str(value)
-    unit, scale = unit_and_scale(quantity, length_unit)
-    if quantity == "count":
-        return str(int(value))
-    v = float(value) * scale
-    return f"{v:.3g} {unit}".strip() if abs(v) < 1e4 else f"{v:.0f} {unit}".strip()
 
 
 def aggregate_rows(metrics: dict, robot: bool) -> list[dict[str, Cell]]:
@@ -87,7 +74,7 @@ def rollout_rows(metrics: dict, limit: int = 40) -> list[dict[str, Cell]]:
     return rows
 
 
-def event_rows(metrics: dict, limit: int = 40) -> list[dict[str, Cell]]:
+def events_table(metrics: dict, limit: int = 40) -> list[dict[str, Cell]]:
     unit = str(metrics.get("units") or "")
     rows = []
     for i, e in enumerate((metrics.get("events") or [])[:limit]):

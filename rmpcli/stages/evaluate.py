@@ -71,11 +71,11 @@ def run(cfg: Any, force: bool = False) -> Path:
 def _events(cfg: Any, ro: Any) -> list[dict]:
     """The run's events and their effects (:mod:`rmpcli.eval.events`), the hand's points from the
     robot model's kinematics."""
-    from rmpcli.eval.events import event_rows
+    from rmpcli.eval.events import events_of
     from rmpcli.robots.panda import PandaModel
 
     if not (ro.data.get("pushes") or ro.data.get("events")):
         return []
     model = PandaModel.from_config(cfg.robot)
     hand = model.point_names.index("gripper") if "gripper" in model.point_names else None
-    return event_rows(ro, lambda q: model.forward(q)[0], hand)
+    return events_of(ro, lambda q: model.forward(q)[0], hand)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from helpers_kinematics import pybullet_gripper
 
-from rmpcli.eval.events import event_lines, event_rows
+from rmpcli.eval.events import event_lines, events_of
 from rmpcli.eval.words import current, display, shown, unit_and_scale, word
 
 
@@ -48,7 +48,7 @@ def test_a_push_reads_as_the_hands_peak_distance_from_its_commanded_path():
         "pushes": {"rollout": np.array([0]), "start": np.array([1.0]), "duration": np.array([0.2]),
                    "force": np.array([[0.0, 20.0, 0.0]])}})
     model = PandaModel.from_config(SimpleNamespace(**_panda_cfg()))
-    rows = event_rows(ro, lambda x: model.forward(x)[0], model.point_names.index("gripper"))
+    rows = events_of(ro, lambda x: model.forward(x)[0], model.point_names.index("gripper"))
     win = (t >= 1.0) & (t <= 1.0 + 0.2 + 1.0)
     want = np.linalg.norm(pybullet_gripper(q[win]) - pybullet_gripper(q_des[win]), axis=1).max()
     assert len(rows) == 1 and rows[0]["kind"] == "push" and rows[0]["value"] == pytest.approx(want, abs=1e-6)
@@ -76,6 +76,6 @@ def test_a_moved_object_and_an_added_obstacle():
         "events": {"rollout": np.array([0, 1]), "time": np.array([0.6, 1.0]),
                    "kind": np.array(["move_object", "add_obstacle"]), "what": np.array(["the object frame moves",
                                                                                            "bar"])}})
-    rows = event_rows(ro)
+    rows = events_of(ro)
     assert [r["kind"] for r in rows] == ["move_object", "add_obstacle"]
     assert rows[0]["value"] == pytest.approx(0.05) and rows[1]["value"] == pytest.approx(0.021)
