@@ -93,7 +93,8 @@ def compose(overrides: list[str] | None = None) -> Any:
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    from rmpcli.config.schema import RootCfg, validate
+    from rmpcli.config.rules import validate
+    from rmpcli.config.schema import RootCfg
 
     register_schema()
     overrides = list(overrides or [])
@@ -236,7 +237,8 @@ def typed(raw: Any, run_dir: str | None = None, variant: str | None = None) -> A
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    from rmpcli.config.schema import RootCfg, validate
+    from rmpcli.config.rules import validate
+    from rmpcli.config.schema import RootCfg
 
     try:
         raw = OmegaConf.create(OmegaConf.to_container(raw, resolve=True))

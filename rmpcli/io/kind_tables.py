@@ -141,8 +141,13 @@ POLICY = Kind(
               "paths (the dynamics mode's demonstrated push)", "learned"),
         Entry("demos/frame_point/offsets", ("K+1",), "int", "demo k is rows `offsets[k]:offsets[k+1]` of `x`",
               "learned"),
+        Entry("fine_tune/loss_history", ("U",), "float", "m, the fine-tune's loss per update (the rollouts' distance "
+              "to their demo's path plus the demo's to the rollout's; rmpcli/learn/tree_fit.py)", "fine_tune"),
+        Entry("fine_tune/path_error_history", ("U",), "float", "m, the training rollouts' mean control-point distance "
+              "to their demo's path, per update", "fine_tune"),
     ),
     {"learned": Condition("learned/<s>/metric_arch", "*", "trees with learned leaves", "<leaf>"),
+     "fine_tune": Condition("fine_tune", "*", "`build_tree.fit.updates` > 0"),
      "cholesky": Condition("learned/<s>/metric_arch/type", "cholesky_mlp", "learned leaves with a network metric",
                            "<leaf>"),
      "warp": Condition("learned/<s>/warp", "residual", "`metric.warp.type=residual`", "<leaf>")},

@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from rmpcli.engine.program import _ARRAYS, Program
+from rmpcli.learn import learned_torch as lw
 from rmpcli.learn import leaves_torch as lt
 
 Tensor = torch.Tensor
@@ -36,7 +37,7 @@ def _cross(a: Tensor, b: Tensor) -> Tensor:
 class TorchTree(nn.Module):
     """The tree of ``program`` in torch (see the module doc); float64."""
 
-    def __init__(self, program: Program, train_warp: bool = False) -> None:
+    def __init__(self, program: Program) -> None:
         super().__init__()
         self.program = program
         self.n = program.chain.n_joints
@@ -63,8 +64,9 @@ class TorchTree(nn.Module):
             self.metrics.append(layers)
             self.has_warp.append(nk > 0)
             ww = torch.as_tensor(arr["lrn_ww"][k0:k0 + nk].copy()) if nk else torch.zeros(0, 3, dtype=torch.float64)
-            self.warp_w.append(nn.Parameter(ww, requires_grad=bool(train_warp and nk)))
+            self.warp_w.append(nn.Parameter(ww, requires_grad=False))  # trained only on request (tree_fit)
         self.kinds = list(program.kinds)
+        self.groups = self._groups()
 
     # ----------------------------------------------------------------------------------------- kinematics
 
@@ -104,101 +106,54 @@ class TorchTree(nn.Module):
 
     # ----------------------------------------------------------------------------------------- learned leaves
 
-    def _metric(self, g: int, y: Tensor, yd: Tensor) -> tuple[Tensor, Tensor]:
-        """L (B, 3, 3) and ξ_M (B, 3) of learned leaf g (:mod:`rmpcli.engine.metric`'s two passes)."""
-        f = self.lrn_f[g]
-        shift = torch.as_tensor(self._np["lrn_ms"][g])
-        scale, clamp, eps = f[4], f[5], f[6]
-        z = (y - shift) / scale
-        live = [(torch.abs(z) < clamp).to(y.dtype)]
-        h = torch.clamp(z, -float(clamp), float(clamp))
-        t = live[0] * yd / scale
-        params: list[Tensor] = [p for p in self.metrics[g].parameters()]
-        nl = len(params) // 2
-        for li in range(nl):
-            WT, b = params[2 * li], params[2 * li + 1]
-            h = h @ WT + b
-            t = t @ WT
-            if li < nl - 1:
-                on = (h > 0.0).to(y.dtype)
-                live.append(on)
-                h = h * on
-                t = t * on
-        m = y.shape[1]
-        sg = torch.sign(h[:, :m])
-        rows, cols = torch.tril_indices(m, m, -1)
-        L = torch.diag_embed(torch.abs(h[:, :m]) + eps)
-        Ld = torch.diag_embed(sg * t[:, :m])
-        L = L.index_put((torch.arange(len(y))[:, None], rows[None], cols[None]), h[:, m:])
-        Ld = Ld.index_put((torch.arange(len(y))[:, None], rows[None], cols[None]), t[:, m:])
-        u = (L * yd[..., None]).sum(1)  # Lᵀẏ
-        u2 = (Ld * yd[..., None]).sum(1)
-        xi = (Ld @ u[..., None])[..., 0] + (L @ u2[..., None])[..., 0]
-        G = torch.cat([sg * yd * u, yd[:, rows] * u[:, cols]], -1)  # ½∂|Lᵀẏ|²/∂o per output o
-        for li in range(nl - 1, -1, -1):
-            G = (G @ params[2 * li].T) * live[li]
-        return L, xi - G / scale
+    def _groups(self) -> list[dict]:
+        """The learned leaves grouped by shape (metric layers, potential and warp centres), each group's constants
+        stacked (:mod:`rmpcli.learn.learned_torch` evaluates a group at once)."""
+        a, f = self._np, self.lrn_f
+        by: dict[tuple, list[int]] = {}
+        for g in range(a["lrn_i"].shape[0]):
+            _, _, nc, l0, nl, hm, _, nk = (int(v) for v in a["lrn_i"][g])
+            shapes = tuple(tuple(int(v) for v in row[:2]) for row in a["lrn_layers"][l0:l0 + nl]) if hm else ()
+            by.setdefault((hm, shapes, nc, nk), []).append(g)
+        out = []
+        for (hm, _, nc, nk), gs in by.items():
+            c0 = [int(a["lrn_i"][g, 1]) for g in gs]
+            k0 = [int(a["lrn_i"][g, 6]) for g in gs]
+            out.append({
+                "leaves": gs, "points": [int(a["lrn_i"][g, 0]) for g in gs], "metric": bool(hm), "warp": nk > 0,
+                "C": torch.as_tensor(np.stack([a["lrn_C"][c:c + nc] for c in c0])),
+                "bias": torch.as_tensor(np.stack([a["lrn_b"][c:c + nc] for c in c0])),
+                "tilt": torch.as_tensor(a["lrn_tilt"][gs]), "sigma": f[gs, 2], "eta": f[gs, 3],
+                "shift": torch.as_tensor(a["lrn_ms"][gs]), "scale": f[gs, 4], "clamp": f[gs, 5], "eps": f[gs, 6],
+                "off": f[gs, 7:10], "ell": f[gs, 10], "gain": f[gs, 0], "damp": f[gs, 1],
+                "wc": torch.as_tensor(np.stack([a["lrn_wc"][k:k + nk] for k in k0])) if nk else None})
+        return out
 
-    def _potential_grad(self, g: int, y: Tensor) -> Tensor:
-        """∇Φ (B, 3) of learned leaf g (:func:`rmpcli.engine.potential.value_grad_row`)."""
-        c0, nc = int(self.lrn_i[g, 1]), int(self.lrn_i[g, 2])
-        C = torch.as_tensor(self._np["lrn_C"][c0:c0 + nc])
-        bias = torch.as_tensor(self._np["lrn_b"][c0:c0 + nc])
-        tilt = torch.as_tensor(self._np["lrn_tilt"][g])
-        sigma, eta = float(self.lrn_f[g, 2]), float(self.lrn_f[g, 3])
-        k = 0.5 / (sigma * sigma)
-        d = y[:, None, :] - C[None]
-        r2 = (d * d).sum(-1)
-        w = torch.softmax(-k * r2, dim=1)
-        r = torch.sqrt(r2 + 1e-300)
-        er = eta * r
-        u = torch.exp(-2.0 * er)
-        phi = r + torch.log1p(u) / eta + bias[None]
-        coef = torch.where(er < 1e-4, eta * (1.0 - er * er / 3.0), (1.0 - u) / ((1.0 + u) * r))
-        sd = torch.einsum("bt,btm->bm", w, d)
-        scd = torch.einsum("bt,btm->bm", w * coef, d)
-        spd = torch.einsum("bt,btm->bm", w * phi, d)
-        pbar = (w * phi).sum(1, keepdim=True)
-        return scd + (pbar * sd - spd) * (2.0 * k) - tilt
-
-    def _warp(self, g: int, y: Tensor, yd: Tensor, J: Tensor, hh: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """(ψ(y), J_ψẏ, J_ψJ, J_ψ·hh + ẏᵀ∇²ψẏ) (:func:`rmpcli.engine.warp.warp_into`)."""
-        k0, nk = int(self.lrn_i[g, 6]), int(self.lrn_i[g, 7])
-        C = torch.as_tensor(self._np["lrn_wc"][k0:k0 + nk])
-        W = self.warp_w[g]
-        inv2 = 1.0 / float(self.lrn_f[g, 10]) ** 2
-        d = y[:, None, :] - C[None]  # (B, K, 3)
-        kern = torch.exp(-0.5 * (d * d).sum(-1) * inv2)  # (B, K)
-        dy = (d * yd[:, None, :]).sum(-1)
-        yy = (yd * yd).sum(-1, keepdim=True)
-        delta = kern @ W
-        Jd = -torch.einsum("bk,kj,bki->bji", kern, W, d) * inv2  # [j, i] = ∂δ_j/∂y_i
-        curv = (kern * (dy * dy * inv2 - yy) * inv2) @ W
-        eye = torch.eye(3, dtype=y.dtype)
-        Jp = eye + Jd
-        return y + delta, (Jp @ yd[..., None])[..., 0], Jp @ J, (Jp @ hh[..., None])[..., 0] + curv
-
-    def learned_rmp(self, g: int, X, XD, J, JD, R, t) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
-        """Leaf g's (y, ẏ, J_y, f, M) at the rows' kinematics (its coordinates after its warp)."""
-        p = int(self.lrn_i[g, 0])
-        off = self.lrn_f[g, 7:10]
-        Rt = R.transpose(1, 2)
-        y = (Rt @ (X[:, p] - t)[..., None])[..., 0] - off
-        yd = (Rt @ XD[:, p, :, None])[..., 0]
-        Jy = Rt @ J[:, p]
-        hh = (Rt @ JD[:, p, :, None])[..., 0]
-        if self.has_warp[g]:
-            y, yd, Jy, hh = self._warp(g, y, yd, Jy, hh)
-        gain, damp = self.lrn_f[g, 0], self.lrn_f[g, 1]
-        grad = self._potential_grad(g, y)
-        if self.lrn_i[g, 5]:
-            L, xi = self._metric(g, y, yd)
-            M = L @ L.transpose(1, 2)
+    def learned_rmps(self, grp: dict, X, XD, J, JD, R, t) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """A group's leaf coordinates before any warp y (B, G, 3), and after it its task Jacobian (B, G, 3, n),
+        f − M·J̇q̇ (B, G, 3) and M (B, G, 3, 3): what the pullback takes."""
+        pts = grp["points"]
+        y0 = torch.einsum("bji,bgj->bgi", R, X[:, pts] - t[:, None]) - grp["off"][None]  # Rᵀ(x − t) − shift
+        yd = torch.einsum("bji,bgj->bgi", R, XD[:, pts])
+        Jy = torch.einsum("bji,bgjn->bgin", R, J[:, pts])
+        hh = torch.einsum("bji,bgj->bgi", R, JD[:, pts])
+        y = y0
+        if grp["warp"]:
+            W = torch.stack([self.warp_w[g] for g in grp["leaves"]])
+            y, yd, Jy, hh = lw.warp(y, yd, Jy, hh, grp["wc"], W, grp["ell"])
+        grad = lw.potential_grad(y, grp["C"], grp["bias"], grp["tilt"], grp["sigma"], grp["eta"])
+        gain, damp = grp["gain"][None, :, None], grp["damp"][None, :, None]
+        if grp["metric"]:
+            ps = [list(self.metrics[g].parameters()) for g in grp["leaves"]]
+            layers = [(torch.stack([p[2 * li] for p in ps]), torch.stack([p[2 * li + 1] for p in ps]))
+                      for li in range(len(ps[0]) // 2)]
+            L, xi = lw.metric(y, yd, layers, grp["shift"], grp["scale"], grp["clamp"], grp["eps"])
+            M = L @ L.transpose(-1, -2)
             f = -(gain * grad + xi) - damp * (M @ yd[..., None])[..., 0]
         else:
-            M = torch.eye(3, dtype=y.dtype).expand(len(y), 3, 3)
+            M = torch.eye(3, dtype=y.dtype).expand(*y.shape[:2], 3, 3)
             f = -gain * grad - damp * yd
-        return y, yd, Jy, f - (M @ hh[..., None])[..., 0], M
+        return y0, Jy, f - (M @ hh[..., None])[..., 0], M
 
     # ----------------------------------------------------------------------------------------- the root
 
@@ -217,13 +172,14 @@ class TorchTree(nn.Module):
         f = torch.zeros(B, n, dtype=q.dtype)
         M = torch.zeros(B, n, n, dtype=q.dtype)
         diag = torch.zeros(B, n, dtype=q.dtype)
-        k = 0
-        for g in range(a["lrn_i"].shape[0]):
-            if en[k]:
-                _, _, Jy, fl, Ml = self.learned_rmp(g, X, XD, J, JD, R, t)
-                f = f + (Jy.transpose(1, 2) @ fl[..., None])[..., 0]
-                M = M + Jy.transpose(1, 2) @ Ml @ Jy
-            k += 1
+        for grp in self.groups:
+            on = torch.as_tensor(en[grp["leaves"]], dtype=q.dtype)  # learned leaves come first in the global order
+            if not bool(on.any()):
+                continue
+            _, Jy, fl, Ml = self.learned_rmps(grp, X, XD, J, JD, R, t)
+            f = f + torch.einsum("g,bgin,bgi->bn", on, Jy, fl)
+            M = M + torch.einsum("g,bgin,bgij,bgjm->bnm", on, Jy, Ml, Jy)
+        k = a["lrn_i"].shape[0]
         for g in range(a["goal_i"].shape[0]):
             if en[k]:
                 p, obj = int(a["goal_i"][g, 0]), bool(a["goal_i"][g, 1])

@@ -337,3 +337,23 @@ def snapshots_figure(figs: Figures, run: Path, ro: Any, policy: Any, cfg_yaml: s
             ax.set_title(f"t = {t[k]:.1f} s", fontsize=9)
             ax.axis("off")
     figs.add(fig, "PyBullet snapshots of rollout 0 (TinyRenderer)", "snapshots.png")
+
+
+def fine_tune_figure(figs: Figures, policy: Any) -> None:
+    """``build_tree.fit``: the fine-tune's loss and its windows' path error per update (mm), and its outcome."""
+    hist = (policy.data.get("fine_tune") or {}) if policy is not None else {}
+    rec = policy.attrs.get("fine_tune") if policy is not None else None
+    if not rec or "loss_history" not in hist or not len(hist["loss_history"]):
+        return
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.0, 3.0), layout="constrained")
+    ax.plot(np.asarray(hist["loss_history"]) * 1e3, lw=1.2, label="loss")
+    ax.plot(np.asarray(hist["path_error_history"]) * 1e3, lw=1.2, label="path error of the windows")
+    ax.set_xlabel("update")
+    ax.set_ylabel("mm")
+    ax.legend(fontsize=8)
+    b, a = rec["before"], rec["after"]
+    ax.set_title(f"{'kept' if rec['kept'] else 'not kept'}: DTW per point from the demo starts "
+                 f"{b['dtw_per_point'] * 1e3:.1f} → {a['dtw_per_point'] * 1e3:.1f} mm; "
+                 f"{rec['time_per_update_s']:.2f} s per update", fontsize=8)
+    figs.add(fig, "fine-tune through the tree: loss per update", "fine_tune.png")

@@ -25,6 +25,7 @@ from rmpcli.report.figures import (  # noqa: F401  (snapshot_camera: part of the
     demo_paths,
     dynamics_figure,
     field_figure,
+    fine_tune_figure,
     load_stage,
     paths_figure,
     rollout_paths,
@@ -157,6 +158,7 @@ def _figures(run: Path, demos: Any, ro: Any, pot: Any, met: Any, policy: Any, ro
         if pot is not None and demos.data["subtasks"][s]["x"].shape[1] == 2:
             field_figure(figs, s, pot, met, demo_paths(demos, s, None), unit)
     time_figures(figs, ro, policy)
+    fine_tune_figure(figs, policy)
     if robot and snapshots:
         snapshots_figure(figs, run, ro, policy, ro.provenance.get("config_yaml", ""))
     if robot and ro.attrs.get("mode") == "dynamics":

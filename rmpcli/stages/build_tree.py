@@ -25,6 +25,7 @@ from rmpcli.learn.stored import leaf_certificate
 from rmpcli.policy import LearnedParts, build_policy
 from rmpcli.sim.obstacles import resolve_scene_obstacles
 from rmpcli.stages.common import demo_facts, demo_goal, log, new_artifact, read_input, split, stage_path, subtasks
+from rmpcli.stages.tree_fit import fine_tune_into
 from rmpcli.tree_spec import validate_tree_spec
 
 
@@ -65,6 +66,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     data: dict = {"urdf": model.urdf_text, "learned": {}}
     meta: dict = {}
     certs: dict = {}
+    meta_ft: dict = {}
     for name, leaf in spec["leaves"].items():
         if leaf["type"] != "learned":
             continue
@@ -102,13 +104,16 @@ def run(cfg: Any, force: bool = False) -> Path:
     else:
         poses, q0 = np.eye(4)[None], np.zeros((0, model.n_joints))
     data.update({"default_object_pose": poses[0], "object_poses": poses, "start_q": q0})
+    if learned and int(cfg.build_tree.fit.updates) > 0:  # the learned leaves fine-tuned together, through the tree
+        learned, meta_ft = fine_tune_into(cfg, demos, learned, meta, data,
+                                          lambda parts: build_policy(spec, model, parts, poses[0]), q0, poses)
     policy = build_policy(spec, model, learned, poses[0])  # compile once here: errors surface now
     if len(q0):
         qdd = policy(q0[:1], np.zeros((1, model.n_joints)))
         if not bool(np.isfinite(qdd).all()):
             raise FitError("build-tree: the compiled policy gives a non-finite acceleration at the first demo start")
     robot = plain(cfg.robot)
-    attrs = {"task": cfg.task.name, "spec": spec, "robot": robot, "learned": meta, "certificates": certs,
+    attrs = {"task": cfg.task.name, "spec": spec, "robot": robot, "learned": meta, "certificates": certs, **meta_ft,
              "leaves": policy.leaf_names, **({"goal_rule": goal_rule(demos)} if learned else {})}
     write_artifact(out, new_artifact("policy", cfg, inputs, attrs, data), force=force)
     log.info("build-tree: %d leaves (%d learned) -> %s", len(policy.leaf_names), len(learned), out)

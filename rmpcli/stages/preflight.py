@@ -2,7 +2,7 @@
 stage command): a bad rate, tree spec, scene object, event, articulation, push or explicit start
 is refused in one line before any fitting, not after it.
 
-The per-field rules live in :func:`rmpcli.config.schema.validate` (run when the config is
+The per-field rules live in :func:`rmpcli.config.rules.validate` (run when the config is
 composed); these are the rules across sections and against the robot: the simulate rates against
 ``simulate.dt``, the tree's leaves and obstacles against the robot's points and the registry, the
 scene objects, events against the tree's obstacles, the dynamics mode's articulations and pushes,
