@@ -6,6 +6,7 @@ defaults:
   - metric: default
   - robot: point
   - tree: none
+  - fine_tune: none   # fine_tune=tree: the learned leaves fine-tuned together through the tree
   - preprocess
   - select_nominal
   - fit_potential

@@ -8,6 +8,10 @@ metric:
   n_updates: 60
   path:
     updates: 10   # the path fine-tune (metric.loss=path), shortened like the direction fit
+build_tree:
+  fit:            # the fine-tune through the tree (build_tree.fit.enabled, fine_tune=tree), shortened
+    updates: 2
+    horizon: 0.5
 simulate:
   max_starts: 2
   horizon_factor: 2.0

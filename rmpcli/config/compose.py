@@ -127,7 +127,7 @@ def compose(overrides: list[str] | None = None) -> Any:
 #: config groups whose choice makes a run a variant of its task: a variant gets its own run folder
 #: ``outputs/<task>/<group>-<choice>[+...]`` so that it never collides with (or overwrites) the task's
 #: nominal run. ``task`` itself names the folder; ``robot`` follows the task.
-VARIANT_GROUPS = ("scenario", "tree", "metric", "potential", "profile")
+VARIANT_GROUPS = ("scenario", "tree", "metric", "potential", "fine_tune", "profile")
 
 
 def override_key(override: str) -> str:

@@ -107,7 +107,7 @@ def validate(cfg: Any) -> None:
     _need(mp.starts_per_demo >= 1, "metric.path.starts_per_demo", mp.starts_per_demo, "must be >= 1")
     _need(mp.direction_weight >= 0, "metric.path.direction_weight", mp.direction_weight, "must be >= 0")
     tf = cfg.build_tree.fit
-    _need(tf.updates >= 0, "build_tree.fit.updates", tf.updates, "must be >= 0 (0: no fine-tune)")
+    _need(tf.updates >= 1, "build_tree.fit.updates", tf.updates, "must be >= 1 (build_tree.fit.enabled=false: none)")
     _need(tf.lr > 0, "build_tree.fit.lr", tf.lr, "must be > 0")
     _need(0 < tf.dt <= 0.1, "build_tree.fit.dt", tf.dt, "must be in (0, 0.1] s (an explicit step; "
           "the learned leaves damp over 1/10 s by default)")

@@ -129,7 +129,8 @@ class FitMetricCfg:
 
 @dataclass
 class TreeFitCfg:
-    updates: int = 0  # Adam updates of the learned leaves' fine-tune through the tree (0: none; learn/tree_fit.py)
+    enabled: bool = False  # fine-tune the learned leaves together through the tree (learn/tree_fit.py; fine_tune=tree)
+    updates: int = 40  # its Adam updates
     lr: float = 3e-4  # its Adam learning rate (on the metric networks' weights; the warps' in m)
     dt: float = 0.05  # s, integration step of its training rollouts
     horizon: float = 1.0  # simulated time of its training rollouts / the longest demo's duration

@@ -147,7 +147,7 @@ POLICY = Kind(
               "to their demo's path, per update", "fine_tune"),
     ),
     {"learned": Condition("learned/<s>/metric_arch", "*", "trees with learned leaves", "<leaf>"),
-     "fine_tune": Condition("fine_tune", "*", "`build_tree.fit.updates` > 0"),
+     "fine_tune": Condition("fine_tune", "*", "`build_tree.fit.enabled`"),
      "cholesky": Condition("learned/<s>/metric_arch/type", "cholesky_mlp", "learned leaves with a network metric",
                            "<leaf>"),
      "warp": Condition("learned/<s>/warp", "residual", "`metric.warp.type=residual`", "<leaf>")},

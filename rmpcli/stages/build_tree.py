@@ -104,7 +104,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     else:
         poses, q0 = np.eye(4)[None], np.zeros((0, model.n_joints))
     data.update({"default_object_pose": poses[0], "object_poses": poses, "start_q": q0})
-    if learned and int(cfg.build_tree.fit.updates) > 0:  # the learned leaves fine-tuned together, through the tree
+    if learned and cfg.build_tree.fit.enabled:  # the learned leaves fine-tuned together, through the tree
         learned, meta_ft = fine_tune_into(cfg, demos, learned, meta, data,
                                           lambda parts: build_policy(spec, model, parts, poses[0]), q0, poses)
     policy = build_policy(spec, model, learned, poses[0])  # compile once here: errors surface now

@@ -18,7 +18,7 @@ from test_cli_lasa import rmp
 from rmpcli.io import read_artifact
 
 ARGS = ("task=drawer_closing", "profile=smoke", "simulate.max_starts=1")
-FIT = ("build_tree.fit.updates=2", "build_tree.fit.horizon=0.5")
+FIT = ("build_tree.fit.enabled=true",)  # the smoke profile shortens it: 2 updates, rollouts of half a demo
 
 
 @pytest.fixture(scope="module")
