@@ -6,8 +6,9 @@
 Per task and seed, real ``rmp run`` s (subprocess) into ``outputs/bench/tree_fit/<task>/<option>/seed_<k>``:
 
 - ``direction``: the paper's leaf (the default); ``direction_fit``: the same fits, then ``build_tree.fit``;
-- ``warp_path``: the best leaf option of today (``metric.warp.type=residual metric.loss=path``);
-  ``warp_path_fit``: the same fits, then ``build_tree.fit`` with its warps trained too (``build_tree.fit.warp``).
+- ``warp_path``: the best leaf option before the fine-tune (``metric.warp.type=residual metric.loss=path``);
+  ``warp_path_fit``: the same fits, then ``build_tree.fit`` with its warps trained too (``build_tree.fit.warp``):
+  what ``fine_tune=tree`` runs.
 
 A ``_fit`` run copies its base run's first four stages (the per-leaf fits are the same) and remakes build-tree,
 simulate and evaluate. With ``--scenarios`` each ``warp_path_fit`` run is also simulated from 20 perturbed starts
@@ -63,7 +64,8 @@ def run_seed(task: str, seed: int, root: Path, updates: int, scenarios: bool) ->
         rows.append(collect(task, base, seed, out, wall))
         fit = root / task / f"{base}_fit" / f"seed_{seed}"
         _copy(out, fit, ("01_preprocess", "02_select_nominal", "03_fit_potential", "04_fit_metric"))
-        fargs = [*args, f"build_tree.fit.updates={updates}", *(["build_tree.fit.warp=true"] if extra else [])]
+        fargs = [*args, "build_tree.fit.enabled=true", f"build_tree.fit.updates={updates}",
+                 *(["build_tree.fit.warp=true"] if extra else [])]
         wall = _rmp("run", *fargs, "--run-dir", str(fit))
         rows.append(collect(task, f"{base}_fit", seed, fit, wall))
         if not scenarios or not extra:  # the scenarios for the warp_path fine-tune, the candidate default
@@ -146,7 +148,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", nargs="+", default=["drawer_closing", "door_reaching"])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    ap.add_argument("--updates", type=int, default=40)
+    ap.add_argument("--updates", type=int, default=50)
     ap.add_argument("--scenarios", action="store_true", help="perturbed starts, the task's scenario, dynamics")
     ap.add_argument("--root", type=Path, default=ROOT / "outputs/bench/tree_fit")
     ap.add_argument("--out", type=Path, default=ROOT / "docs/benchmarks/tree_fit.md")

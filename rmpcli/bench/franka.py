@@ -12,6 +12,8 @@ For each task (drawer_closing, door_reaching) and each variant, a run folder und
 - the leaf's options (docs/benchmarks/warp.md; the default is the paper's leaf): ``path_loss`` the metric
   fine-tuned through rollouts (rmpcli/learn/path.py, ``metric.loss=path``), ``warp`` each learned leaf
   under its residual warp (rmpcli/learn/warp.py, ``metric.warp.type=residual``), ``warp_path`` both;
+- ``tree_fit``: ``warp_path``'s leaves fine-tuned together through the tree (``fine_tune=tree``,
+  rmpcli/learn/tree_fit.py);
 - ``seed_<k>`` (run-to-run variation): ``nominal`` refitted with ``seed=<k>`` (the potential's
   certificate search and the metric's initialisation and training follow the seed);
 - ``dynamics`` (``scenario=dynamics``), ``dynamics_perturbed`` (drawer, 20 perturbed starts),
@@ -49,6 +51,7 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
         "path_loss": (["metric.loss=path"], "fit_metric"),
         "warp": (["metric.warp.type=residual"], "fit_metric"),
         "warp_path": (["metric.warp.type=residual", "metric.loss=path"], "fit_metric"),
+        "tree_fit": (["fine_tune=tree"], "fit_metric"),
         "dynamics": (["scenario=dynamics"], "simulate"),
         "dynamics_perturbed": (["scenario=dynamics", "simulate.starts=perturbed"], "simulate"),
         "dynamics_push": (["scenario=push"], "simulate"),
@@ -62,6 +65,7 @@ VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
         "path_loss": (["metric.loss=path"], "fit_metric"),
         "warp": (["metric.warp.type=residual"], "fit_metric"),
         "warp_path": (["metric.warp.type=residual", "metric.loss=path"], "fit_metric"),
+        "tree_fit": (["fine_tune=tree"], "fit_metric"),
         "dynamics": (["scenario=dynamics"], "simulate"),
         "dynamics_moved": (["scenario=[door_moved,dynamics]"], "simulate"),
     },

@@ -130,7 +130,7 @@ class FitMetricCfg:
 @dataclass
 class TreeFitCfg:
     enabled: bool = False  # fine-tune the learned leaves together through the tree (learn/tree_fit.py; fine_tune=tree)
-    updates: int = 40  # its Adam updates
+    updates: int = 50  # its Adam updates
     lr: float = 3e-4  # its Adam learning rate (on the metric networks' weights; the warps' in m)
     dt: float = 0.05  # s, integration step of its training rollouts
     horizon: float = 1.0  # simulated time of its training rollouts / the longest demo's duration

@@ -217,15 +217,21 @@ class TorchTree(nn.Module):
         rad = torch.as_tensor(a["sph_rad"][s0:s0 + ns])
         prm = torch.as_tensor(a["col_prm"][g])
         x, xd, Jp, jd = X[:, pts], XD[:, pts], J[:, pts], JD[:, pts]  # (B, S, ...)
-        if obj:
-            xo = ((x - t[:, None]) @ R)  # Rᵀ(x − t) per row
-            d, go, curv = lt.obstacle_distance(shape, prm, xo, xd @ R)
-            grad = go @ R.transpose(1, 2)
-        else:
-            d, grad, curv = lt.obstacle_distance(shape, prm, x, xd)
+        bar = torch.as_tensor(a["col_bar"][g])
+
+        def distance(x: Tensor, xd: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+            if obj:  # Rᵀ(x − t) per row; the gradient rotated back
+                d, go, curv = lt.obstacle_distance(shape, prm, (x - t[:, None]) @ R, xd @ R)
+                return d, go @ R.transpose(1, 2), curv
+            return lt.obstacle_distance(shape, prm, x, xd)
+
+        with torch.no_grad():  # no sphere within the active distance: the barrier's f and M are exactly 0
+            if not bool(((distance(x, xd)[0] - rad) < bar[lt.BAR_DA]).any()):
+                return f, M
+        d, grad, curv = distance(x, xd)
         sd = (grad * xd).sum(-1)
         h2 = (grad * jd).sum(-1) + curv
-        fb, mb = lt.barrier(d - rad, sd, torch.as_tensor(a["col_bar"][g]))
+        fb, mb = lt.barrier(d - rad, sd, bar)
         fb = fb - mb * h2
         jr = (grad[..., None] * Jp).sum(-2)  # (B, S, n)
         f = f + (jr * fb[..., None]).sum(1)

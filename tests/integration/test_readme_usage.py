@@ -99,7 +99,7 @@ def test_readme_main_job_and_usage_block_in_order(tmp_path: Path):
     for variant in ("drawer_closing/tree-drawer_gripper", "drawer_closing/scenario-drawer_obstacle",
                     "drawer_closing/scenario-perturbed", "drawer_closing/explicit_start",
                     "door_reaching/scenario-door_moved", "drawer_closing/scenario-dynamics",
-                    "drawer_closing/scenario-push", "franka_reach", "my_task"):
+                    "drawer_closing/scenario-push", "drawer_closing/fine_tune-tree", "franka_reach", "my_task"):
         assert (out / variant / "07_evaluate/metrics.json").is_file(), variant
     assert "variant tree-drawer_gripper" in (out / "drawer_closing/tree-drawer_gripper/report/report.md").read_text()
     dyn = (out / "drawer_closing/scenario-dynamics/07_evaluate/summary.md").read_text()
