@@ -18,10 +18,9 @@ task:
   # over all yaws), so a panel there would contradict the real recordings.
   scene:
     handle: {shape: cylinder, role: target, frame: object, position: [0.0429, 0.0205, 0.0435], radius: 0.01, length: 0.12}
-# The paper's leaf (metric.loss=direction, no warp) stays the default. The residual warp alone lengthens
-# the door's paths (25.1 vs 23.0 mm DTW per point over seeds 0-2); with metric.loss=path as well they are
-# shorter (17.9 mm), but the hand then strikes the moved handle in the dynamics mode (316 N; none with
-# the paper's leaf). docs/benchmarks/warp.md has the evidence.
+# The paper's leaf (metric.loss=direction, no warp) is the default; fine_tune=tree gives the closest paths. What
+# the options cost (the path loss strikes the moved handle harder under physics): docs/benchmarks/warp.md and
+# docs/benchmarks/tree_fit.md.
 potential:
   sigma: 0.01
   eta: 100.0

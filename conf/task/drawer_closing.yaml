@@ -40,12 +40,10 @@ tree:
     cabinet: {scene: cabinet}
   leaves:
     avoid_cabinet: {type: collision, obstacle: cabinet, active_distance: 0.02, min_distance: 0.0005}
-# The paper's leaf (metric.loss=direction, no warp) stays the default. The residual warp
-# (metric.warp.type=residual) shortens the paths' DTW per point to 12.6-13.5 mm over seeds 0-2 (15.0-15.7
-# now), and with metric.loss=path as well to 11.3-12.5 mm. Under physics the warp alone closes 58 of 60
-# perturbed starts over seeds 0-2 against 57 (re-measured; an earlier lost start was chaotic contact),
-# but it loses on the door and makes fit-metric 2-3x as long; the path loss hits the drawer front twice as hard
-# (254 vs 113 N). docs/benchmarks/warp.md has the evidence.
+# The paper's leaf (metric.loss=direction, no warp) is the default. Closer paths: the residual warp with the
+# path loss (metric.warp.type=residual metric.loss=path), and fine_tune=tree on top of them (the leaves
+# fine-tuned together through the tree). What each costs (fit time, contact forces under physics):
+# docs/benchmarks/warp.md and docs/benchmarks/tree_fit.md.
 potential:
   sigma: 0.01
   eta: 100.0

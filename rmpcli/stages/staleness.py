@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from rmpcli.errors import ArtifactError, RmpError
-from rmpcli.stages.table import BY_NAME, STAGE_FILES, stage_path
+from rmpcli.stages.table import BY_NAME, FIT_CHECK_KEY, STAGE_FILES, fit_check, stage_path
 from rmpcli.tree_spec import LEARNED_SUBTASKS_KEY, tree_learned_subtasks
 
 _BY_FILE = {f"{sub}/{name}": stage for stage, (sub, name) in STAGE_FILES.items()}
@@ -88,6 +88,9 @@ def _sections(yaml_text: str, names: tuple[str, ...]) -> dict:
     for n in names:  # a section, or one key inside one (simulate.dt)
         if n == LEARNED_SUBTASKS_KEY:  # derived: which subtasks the tree learns
             out[n] = tree_learned_subtasks(recorded.get("tree"))
+            continue
+        if n == FIT_CHECK_KEY:  # derived: what the fine-tune's acceptance check reads, when it is on
+            out[n] = fit_check(recorded)
             continue
         node: Any = recorded
         for part in n.split("."):

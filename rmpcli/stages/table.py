@@ -51,6 +51,27 @@ class Stage:
 CONVERGENCE_KEYS = ("robot.name", "simulate.dt", "simulate.horizon_factor", "simulate.damping", "simulate.speed",
                     "simulate.record_every", "evaluate.converge_tolerance")
 
+#: what build-tree's fine-tune through the tree (``build_tree.fit.enabled``) reads besides its own section: its
+#: acceptance check rolls the tree out at simulate's rates and judges arrival and DTW as evaluate does, and it
+#: recertifies each leaf as fit-metric does. A derived key (:func:`fit_check`): these matter only with the fine-tune on
+FIT_CHECK_KEY = "build_tree.fit.check"
+FIT_CHECK_KEYS = ("seed", "simulate.dt", "simulate.learned_rate", "simulate.hand_rate", "simulate.horizon_factor",
+                  "simulate.record_every", "simulate.stop_tolerance", "simulate.stop_speed",
+                  "evaluate.success_tolerance", "evaluate.n_resample", "fit_metric.cert_starts", "fit_metric.cert_dt",
+                  "fit_metric.cert_steps", "fit_metric.min_flow_gain")
+
+
+def fit_check(config: dict) -> dict | None:
+    """The values of :data:`FIT_CHECK_KEYS` in a plain ``config`` dict when its fine-tune is on, else None."""
+    def get(key: str) -> Any:
+        node: Any = config
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        return node
+
+    return {k: get(k) for k in FIT_CHECK_KEYS} if get("build_tree.fit.enabled") else None
+
+
 STAGES: tuple[Stage, ...] = (
     Stage("preprocess", "01_preprocess", "demos.h5", "demos", (), ("task", "preprocess"), ("robot", "seed"),
           "Load demonstrations; remove static segments; smooth; resample; shift to the origin."),
@@ -62,8 +83,8 @@ STAGES: tuple[Stage, ...] = (
           ("metric", "fit_metric"), (*CONVERGENCE_KEYS, "tree.learned_subtasks"),
           "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations."),
     Stage("build_tree", "05_build_tree", "policy.h5", "policy", ("preprocess", "fit_potential", "fit_metric"),
-          ("build_tree",), ("tree", "robot"), "Compile the tree YAML and the learned leaves into one self-contained "
-          "policy.h5.", robot_only=True),
+          ("build_tree",), ("tree", "robot", FIT_CHECK_KEY), "Compile the tree YAML and the learned leaves into one "
+          "self-contained policy.h5.", robot_only=True),
     Stage("simulate", "06_simulate", "rollouts.h5", "rollouts", ("build_tree",), ("simulate",), (),
           "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene (robot=panda, fr3)."),
     Stage("evaluate", "07_evaluate", "metrics.json", None, ("preprocess", "simulate"), ("evaluate",), (),

@@ -53,3 +53,20 @@ def test_the_policy_speed_figures():
                  f"evaluations/s at uniform states, {rate('rollouts')}/s at states along the rollouts",
                  f"missed {loop['missed']} of {loop['ticks']:,} deadlines"):
         assert want in README, want
+
+
+def test_the_tree_fit_dtw_figures():
+    """The fine-tune through the tree against its base runs, seeds 0-2 (benchmarks/tree_fit.py ->
+    tree_fit.json): DTW per point to the nearest demo, mean over the three control points."""
+    rows = json.loads((BENCH / "tree_fit.json").read_text())
+
+    def span(task: str, option: str) -> str:
+        per_seed = [np.mean([r[f"{p}_dtw_mean_mm"] for p in ("gripper", "finger_left", "finger_right")])
+                    for r in rows if r["task"] == task and r["option"] == option and r["seed"] in (0, 1, 2)]
+        assert len(per_seed) == 3, (task, option)
+        return _span(per_seed)
+
+    want = (f"{span('drawer_closing', 'warp_path_fit')} mm on the drawer and {span('door_reaching', 'warp_path_fit')}"
+            f" mm on the door, against {span('drawer_closing', 'warp_path')} and {span('door_reaching', 'warp_path')}"
+            " mm with the warp and the path loss alone")
+    assert want in README, want
