@@ -15,7 +15,8 @@ follows that demonstration:
   points. The tree goes to one goal per leaf while each demonstration ended near it, so each demo's end offset
   from the goal is blended out over the last ``end_blend`` of its arc length.
 
-The potentials are fixed and the metrics stay positive definite by construction, so every leaf keeps its
+The weights returned are those of the lowest loss seen. The potentials are fixed and the metrics stay positive
+definite by construction, so every leaf keeps its
 stability argument; a warp's displacement is pinned to zero at the goal after every update (the equilibrium
 stays where it was). The caller (:mod:`rmpcli.stages.tree_fit`) checks the certificates again on the result.
 Windows from states along the demonstrations (started there, compared with the rest of the demo) were tried
@@ -60,6 +61,7 @@ class TreeFit:
     n_steps: int  # steps per rollout
     metrics: dict  # leaf name -> its metric in the stored layout (TorchTree.metric_arrays)
     warps: dict  # leaf name -> its warp weights (K, 3) m (with ``warp``)
+    best_update: int  # the update whose weights are returned: the lowest loss (evaluated before that update)
 
 
 @dataclass(frozen=True)
@@ -145,6 +147,7 @@ def fine_tune(tree: TorchTree, demos: Sequence[DemoPaths], settings: TreeFitSett
     opt = Adam(params, lr=settings.lr)
     hist = np.empty(settings.updates)
     err = np.empty(settings.updates)
+    best: tuple[float, int, list[torch.Tensor]] | None = None  # the lowest loss seen, its update, its weights
     t0 = time.perf_counter()
     with flushed_denormals():
         for step in range(settings.updates):
@@ -154,6 +157,8 @@ def fine_tune(tree: TorchTree, demos: Sequence[DemoPaths], settings: TreeFitSett
                 raise FitError(f"build-tree: the fine-tune through the tree diverged at update {step} (loss "
                                f"{float(loss)}); lower build_tree.fit.lr={settings.lr:g} or "
                                f"build_tree.fit.dt={settings.dt:g}")
+            if best is None or float(loss) < best[0]:
+                best = (float(loss), step, [p.detach().clone() for p in params])
             loss.backward()
             opt.step()
             if settings.warp:
@@ -163,7 +168,12 @@ def fine_tune(tree: TorchTree, demos: Sequence[DemoPaths], settings: TreeFitSett
             if progress is not None:
                 progress(step, hist[step])
     spent = time.perf_counter() - t0
+    if best is not None:  # the weights of the lowest loss seen (a fine-tune that drifts up late keeps its best)
+        with torch.no_grad():
+            for p, b in zip(params, best[2], strict=True):
+                p.copy_(b)
     names = [n for n, k in zip(tree.program.names, tree.kinds, strict=True) if k == "learned"]
     metrics = {names[g]: tree.metric_arrays(g) for g in range(len(names)) if tree.lrn_i[g, 5]}
     warps = {names[g]: tree.warp_weights(g) for g in range(len(names)) if settings.warp and tree.has_warp[g]}
-    return TreeFit(hist, err, spent, spent / max(settings.updates, 1), len(roll.q0), roll.n_steps, metrics, warps)
+    return TreeFit(hist, err, spent, spent / max(settings.updates, 1), len(roll.q0), roll.n_steps, metrics, warps,
+                   -1 if best is None else best[1])

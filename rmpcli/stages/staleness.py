@@ -84,7 +84,7 @@ def _sections(yaml_text: str, names: tuple[str, ...]) -> dict:
     recorded = OmegaConf.to_container(OmegaConf.create(yaml_text), resolve=True)
     if not isinstance(recorded, dict):
         return {}
-    out = {}
+    out: dict[str, Any] = {}
     for n in names:  # a section, or one key inside one (simulate.dt)
         if n == LEARNED_SUBTASKS_KEY:  # derived: which subtasks the tree learns
             out[n] = tree_learned_subtasks(recorded.get("tree"))

@@ -5,7 +5,8 @@
 positive definite over the certification box and its leaf's energy non-increasing along rollouts
 (:mod:`rmpcli.learn.certificate`), and the whole tree, rolled out from every demo start with the simulator's
 integrator and rates, arriving (every learned control point within ``evaluate.success_tolerance``, no
-joint-limit, velocity or divergence stop). A fine-tune that fails any of these is not kept: the per-leaf
+joint-limit, velocity or divergence stop) and following the demos no worse than before (DTW per point to the
+nearest demo). A fine-tune that fails any of these is not kept: the per-leaf
 fits stay, and the log says why. Record: ``fine_tune`` attrs of ``policy.h5`` (``docs/artifacts.md``).
 """
 
@@ -154,6 +155,9 @@ def fine_tune_policy(cfg: Any, demos: Any, parts: dict, subs: dict, build: Any, 
     if not after["arrived"]:
         why.append(f"{after['n'] - after['n_arrived']} of {after['n']} rollouts from the demo starts do not arrive "
                    f"(largest final error {after['max_final_error'] * 1e3:.1f} mm)")
+    if after["dtw_per_point"] > before["dtw_per_point"]:
+        why.append(f"the paths from the demo starts end farther from the demos (DTW per point "
+                   f"{before['dtw_per_point'] * 1e3:.1f} -> {after['dtw_per_point'] * 1e3:.1f} mm)")
     kept = not why
     log.info("build-tree: fine-tune through the tree, %d updates on %d rollouts of %d steps in %.0f s (%.2f s per "
              "update): path error %.2f -> %.2f mm; from the demo starts DTW per point %.1f -> %.1f mm, %d/%d -> %d/%d "
@@ -166,7 +170,8 @@ def fine_tune_policy(cfg: Any, demos: Any, parts: dict, subs: dict, build: Any, 
     record = {"kept": kept, "why": "; ".join(why), "settings": {k: getattr(settings, k) for k in
                                                                  settings.__dataclass_fields__},
               "train_time_s": fit.train_time_s, "time_per_update_s": fit.time_per_update_s,
-              "n_rollouts": fit.n_rollouts, "n_steps": fit.n_steps, "warp_scale": scale if fit.warps else None,
+              "n_rollouts": fit.n_rollouts, "n_steps": fit.n_steps, "best_update": fit.best_update,
+              "warp_scale": scale if fit.warps else None,
               "before": before, "after": after, "certificates": certs}
     hist = {"loss_history": fit.loss_history, "path_error_history": fit.path_error_history}
     return (tuned if kept else parts), record, hist
