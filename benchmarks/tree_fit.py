@@ -132,7 +132,7 @@ def report(rows: list[dict], updates: int) -> str:
             kept = r.get("kept")
             kept = "—" if kept is None or (isinstance(kept, float) and pd.isna(kept)) else ("yes" if kept else "no")
             lines.append(f"| {r.option} | {r.seed} | {succ} | {mean} | {worst} | {fin:.1f} | {kept} | "
-                         f"{_f(r.get('s_per_update'), '.2f')} | {ba} | {r.wall_s:.0f} |")
+                         f"{_f(r.get('s_per_update'), '.2f')} | {ba} | {_f(r.wall_s, '.0f')} |")
         lines += ["", "Over the seeds (the three control points' mean DTW, mean over seeds (min–max); the worst "
                   "rollout of any point, max over seeds):", "", "| option | mean DTW per point | worst rollout |",
                   "|---|---|---|"]

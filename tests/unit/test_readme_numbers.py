@@ -19,17 +19,18 @@ def _span(values: list[float], fmt: str = ".1f", sep: str = "-") -> str:
     return lo if lo == hi else f"{lo}{sep}{hi}"
 
 
+def _tree_fit_span(task: str, option: str) -> str:
+    """DTW per point to the nearest demo, mean over the three control points, its span over seeds 0-2
+    (benchmarks/tree_fit.py -> tree_fit.json: every leaf option of the README measured by one benchmark)."""
+    rows = json.loads((BENCH / "tree_fit.json").read_text())
+    per_seed = [np.mean([r[f"{p}_dtw_mean_mm"] for p in ("gripper", "finger_left", "finger_right")])
+                for r in rows if r["task"] == task and r["option"] == option and r["seed"] in (0, 1, 2)]
+    assert len(per_seed) == 3, (task, option)
+    return _span(per_seed)
+
+
 def test_the_leaf_options_dtw_figures():
-    """DTW per point to the nearest demo, mean over the three control points, seeds 0-2
-    (benchmarks/leaf_options.py -> leaf_options.json)."""
-    rows = json.loads((BENCH / "leaf_options.json").read_text())
-
-    def span(task: str, option: str) -> str:
-        per_seed = [np.mean([r[f"{p}_dtw_mean_mm"] for p in ("gripper", "finger_left", "finger_right")])
-                    for r in rows if r["task"] == task and r["option"] == option and r["seed"] in (0, 1, 2)]
-        assert len(per_seed) == 3, (task, option)
-        return _span(per_seed)
-
+    span = _tree_fit_span
     want = (f"{span('drawer_closing', 'warp_path')} mm on the drawer and {span('door_reaching', 'warp_path')} mm "
             f"on the door, against {span('drawer_closing', 'direction')} and {span('door_reaching', 'direction')} mm")
     assert want in README, want
@@ -56,16 +57,8 @@ def test_the_policy_speed_figures():
 
 
 def test_the_tree_fit_dtw_figures():
-    """The fine-tune through the tree against its base runs, seeds 0-2 (benchmarks/tree_fit.py ->
-    tree_fit.json): DTW per point to the nearest demo, mean over the three control points."""
-    rows = json.loads((BENCH / "tree_fit.json").read_text())
-
-    def span(task: str, option: str) -> str:
-        per_seed = [np.mean([r[f"{p}_dtw_mean_mm"] for p in ("gripper", "finger_left", "finger_right")])
-                    for r in rows if r["task"] == task and r["option"] == option and r["seed"] in (0, 1, 2)]
-        assert len(per_seed) == 3, (task, option)
-        return _span(per_seed)
-
+    """The fine-tune through the tree against its base runs, seeds 0-2, the same benchmark."""
+    span = _tree_fit_span
     want = (f"{span('drawer_closing', 'warp_path_fit')} mm on the drawer and {span('door_reaching', 'warp_path_fit')}"
             f" mm on the door, against {span('drawer_closing', 'warp_path')} and {span('door_reaching', 'warp_path')}"
             " mm with the warp and the path loss alone")
