@@ -157,8 +157,9 @@ def fine_tune(tree: TorchTree, demos: Sequence[DemoPaths], settings: TreeFitSett
                 raise FitError(f"build-tree: the fine-tune through the tree diverged at update {step} (loss "
                                f"{float(loss)}); lower build_tree.fit.lr={settings.lr:g} or "
                                f"build_tree.fit.dt={settings.dt:g}")
-            if best is None or float(loss) < best[0]:
-                best = (float(loss), step, [p.detach().clone() for p in params])
+            value = float(loss.detach())
+            if best is None or value < best[0]:
+                best = (value, step, [p.detach().clone() for p in params])
             loss.backward()
             opt.step()
             if settings.warp:

@@ -155,6 +155,8 @@ def fine_tune_policy(cfg: Any, demos: Any, parts: dict, subs: dict, build: Any, 
     if not after["arrived"]:
         why.append(f"{after['n'] - after['n_arrived']} of {after['n']} rollouts from the demo starts do not arrive "
                    f"(largest final error {after['max_final_error'] * 1e3:.1f} mm)")
+    if fit.best_update == 0:
+        why.append("no update lowered the training loss: its best weights are the per-leaf fits'")
     if after["dtw_per_point"] > before["dtw_per_point"]:
         why.append(f"the paths from the demo starts end farther from the demos (DTW per point "
                    f"{before['dtw_per_point'] * 1e3:.1f} -> {after['dtw_per_point'] * 1e3:.1f} mm)")

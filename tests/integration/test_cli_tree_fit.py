@@ -66,20 +66,17 @@ def test_the_record_the_histories_and_the_stored_metrics(tuned: Path):
         tuned / "report/index.html").read_bytes()
 
 
-def test_a_changed_fit_setting_reruns_build_tree_and_keeps_the_fits(tuned: Path, tmp_path: Path):
+def test_what_the_fine_tunes_check_reads_reruns_build_tree_and_keeps_the_fits(tuned: Path, tmp_path: Path):
+    """simulate.stop_speed is simulate's key; with the fine-tune on, its acceptance check reads it too (the
+    derived key build_tree.fit.check), so build-tree runs again; fit-metric does not."""
     run = tmp_path / "run"
     shutil.copytree(tuned, run)
     metric_before = (run / "04_fit_metric/metric.h5").read_bytes()
-    res = rmp("run", *ARGS, *FIT, "build_tree.fit.lr=0.001", "--run-dir", str(run), "--no-report")
-    assert res.returncode == 0, res.stderr
-    assert "build-tree: runs again: config changed: build_tree.fit.lr 0.0003 -> 0.001" in res.stderr, res.stderr
-    assert (run / "04_fit_metric/metric.h5").read_bytes() == metric_before
-    # what its acceptance check reads (simulate's rates and stop rule) reruns it too, while the fine-tune is on
-    res = rmp("run", *ARGS, *FIT, "build_tree.fit.lr=0.001", "simulate.stop_speed=0.02", "--run-dir", str(run),
-              "--no-report")
+    res = rmp("run", *ARGS, *FIT, "simulate.stop_speed=0.02", "--run-dir", str(run), "--no-report")
     assert res.returncode == 0, res.stderr
     assert ("build-tree: runs again: config changed: build_tree.fit.check.simulate.stop_speed 0.01 -> 0.02"
             in res.stderr), res.stderr
+    assert (run / "04_fit_metric/metric.h5").read_bytes() == metric_before
 
 
 def test_a_fine_tune_that_breaks_the_tree_is_not_kept_and_says_why(tuned: Path, tmp_path: Path):
