@@ -1,17 +1,6 @@
-"""The one JIT configuration of the engine (numba).
-
-Every kernel is compiled with ``cache=True``, ``nogil=True`` and numpy's error model (a division
-by zero gives inf/NaN, as in numpy, instead of raising). ``fastjit`` additionally lets LLVM
-reassociate sums and contract multiply-adds (``fastmath={"reassoc", "contract"}``): used only by
-the dense inner loops (the metric network's dot products), whose results then differ from a
-strict left-to-right sum by rounding only. No kernel assumes finite inputs (``nnan``/``ninf`` stay
-off), so NaN and inf propagate as in numpy.
-
-Cache. numba keys a cached kernel on its own source file only, so a kernel calling into another
-engine file would keep stale machine code after that file changed. The cache folder is therefore
-named by a hash of every engine source file: ``$NUMBA_CACHE_DIR`` (or ``~/.cache/rmpcli``, or the
-system temp folder where that is not writable) ``/numba-<hash>``. A first process compiles the
-kernels (~20-40 s on 2 cores); later ones load them in well under a second.
+"""The one JIT configuration of the engine: ``njit`` (``cache``, ``nogil``, numpy's error model: x/0 gives inf/NaN; no
+``nnan``/``ninf``, so NaN and inf propagate) and ``fastjit``, which adds ``fastmath={"reassoc", "contract"}`` for the
+dense inner loops only (the metric network's dot products: rounding differences only). Cache folder: :func:`_cache_dir`.
 """
 
 from __future__ import annotations
@@ -23,6 +12,13 @@ from pathlib import Path
 
 
 def _cache_dir() -> str:
+    """The numba cache folder, created and writable, or "" (no cache) if none is.
+
+    numba keys a cached kernel on its own source file only, so a kernel calling into another engine file would keep
+    stale machine code after that file changed. The folder is therefore named by a hash of every engine source file:
+    ``$NUMBA_CACHE_DIR`` (or ``~/.cache/rmpcli``, or the system temp folder where that is not writable)
+    ``/numba-<hash>``. A first process compiles the kernels (docs/benchmarks/performance.md); later ones load them.
+    """
     here = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for f in sorted(here.glob("*.py")):

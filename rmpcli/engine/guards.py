@@ -1,10 +1,5 @@
 """Input and output checks of the public policy call (``Policy.__call__``), compiled: one pass over
-the rows, no temporaries, well under a microsecond for one state (``rmp bench perf`` times the call
-with them). A robot must never get a NaN torque from a NaN joint reading.
-
-Codes of :func:`check_states`: 0 fine; 1 q not finite; 2 q̇ not finite; 3 q below its lower limit
-by more than the margin; 4 above its upper limit by more. Of :func:`check_poses`: 0 fine; 1 not
-finite; 2 last row not [0, 0, 0, 1]; 3 R not a rotation (‖RᵀR − I‖_max > tol or det R < 0).
+the rows, no temporaries. A robot must never get a NaN torque from a NaN joint reading.
 """
 
 from __future__ import annotations
@@ -15,8 +10,13 @@ from rmpcli.engine._jit import njit
 
 
 @njit
-def check_states(Q, QD, lower, upper, margin):  # pragma: no cover  (compiled)
-    """(code, row, joint) of the first bad entry of Q, QD (B, n) rad, rad/s; (0, 0, 0) if none."""
+def check_states(Q: np.ndarray, QD: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 margin: float) -> tuple[int, int, int]:  # pragma: no cover  (compiled)
+    """(code, row, joint) of the first bad entry of Q, QD (B, n) rad, rad/s; (0, 0, 0) if none.
+
+    Codes: 0 fine; 1 q not finite; 2 q̇ not finite; 3 q below its lower limit by more than ``margin``; 4 above its
+    upper limit by more. ``rmp bench perf`` times the policy call with these checks.
+    """
     b, n = Q.shape
     for r in range(b):
         for j in range(n):
@@ -33,7 +33,7 @@ def check_states(Q, QD, lower, upper, margin):  # pragma: no cover  (compiled)
 
 
 @njit
-def first_not_finite(A):  # pragma: no cover  (compiled)
+def first_not_finite(A: np.ndarray) -> tuple[int, int]:  # pragma: no cover  (compiled)
     """(row, col) of the first non-finite entry of A (B, n), or (-1, -1)."""
     b, n = A.shape
     for r in range(b):
@@ -44,8 +44,11 @@ def first_not_finite(A):  # pragma: no cover  (compiled)
 
 
 @njit
-def check_poses(T, tol):  # pragma: no cover  (compiled)
-    """(code, row) of the first pose of T (B, 4, 4) that is not a rigid transform; (0, 0) if none."""
+def check_poses(T: np.ndarray, tol: float) -> tuple[int, int]:  # pragma: no cover  (compiled)
+    """(code, row) of the first pose of T (B, 4, 4) that is not a rigid transform; (0, 0) if none.
+
+    Codes: 0 fine; 1 not finite; 2 last row not [0, 0, 0, 1]; 3 R not a rotation (‖RᵀR − I‖_max > tol or det R < 0).
+    """
     for r in range(T.shape[0]):
         for i in range(4):
             for j in range(4):

@@ -1,24 +1,6 @@
 """Forward kinematics of a serial revolute arm: positions, Jacobians and J̇q̇ of fixed points.
 
-Frames and units: the base frame is the URDF's root link (``panda_link0`` for the Panda),
-metres; ``q`` (n,) rad, ``qd`` (n,) rad/s with n = 7 for the Panda (columns in URDF order).
-A point is a fixed offset (m) in the URDF frame of its link (the link frame, not the centre of
-mass: pybullet's ``calculateJacobian`` localPosition convention). Prismatic joints off the arm
-(the Panda's fingers) are held at ``finger_opening`` (m) and are not degrees of freedom.
-
-Method. Every arm joint rotates about the z axis of its child frame (checked when the URDF is
-parsed). With F_j the pose of joint j's child frame, F_j = F_{j−1} · S_j · Rz(q_j), where the
-static S_j (4, 4) collects the URDF origins (and fixed / held joints) between two arm joints,
-computed in float64 from the URDF text. A point x = F_k · l on a link below arm joint k; with
-a_j the z column of F_j, o_j its origin, v_j = a_j q̇_j and ω_j = Σ_{i≤j} v_i:
-
-    J_j = a_j × (x − o_j)  (j ≤ k, else 0),   ẋ = Σ_j J_j q̇_j,
-    ȧ_j = ω_j × a_j,   ȯ_j = ω_j × o_j − Σ_{i≤j} v_i × o_i,
-    J̇q̇ = Σ_{j≤k} q̇_j [ȧ_j × (x − o_j) + a_j × (ẋ − ȯ_j)].
-
-:func:`fk_row` outputs, for P points: ``X`` (P, 3) m, ``XD`` (P, 3) m/s, ``J`` (P, 3, n) m/rad,
-``JD`` (P, 3) m/s², all in the base frame. Tests check them against pybullet's kinematics and
-finite differences.
+Base frame: the URDF's root link, metres; method, frames and units: :class:`Chain`.
 """
 
 from __future__ import annotations
@@ -30,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from rmpcli.engine._jit import njit
+from rmpcli.engine.taskmaps import TaskMap
 from rmpcli.engine.urdf import parse_urdf
 
 
@@ -55,6 +38,26 @@ class Chain:
     of the frame each point is fixed in (= number of arm joints that move it); ``point_local``
     (P, 4) the homogeneous point in that frame (m). Raises ValueError naming what is not
     supported (a joint that is not revolute about z, a point off the chain).
+
+    Frames and units: the base frame is the URDF's root link (``panda_link0`` for the Panda),
+    metres; ``q`` (n,) rad, ``qd`` (n,) rad/s with n = 7 for the Panda (columns in URDF order).
+    A point is a fixed offset (m) in the URDF frame of its link (the link frame, not the centre of
+    mass: pybullet's ``calculateJacobian`` localPosition convention). Prismatic joints off the arm
+    (the Panda's fingers) are held at ``finger_opening`` (m) and are not degrees of freedom.
+
+    Method (:func:`fk_row`). Every arm joint rotates about the z axis of its child frame (checked when the URDF is
+    parsed). With F_j the pose of joint j's child frame, F_j = F_{j−1} · S_j · Rz(q_j), where the
+    static S_j (4, 4) collects the URDF origins (and fixed / held joints) between two arm joints,
+    computed in float64 from the URDF text. A point x = F_k · l on a link below arm joint k; with
+    a_j the z column of F_j, o_j its origin, v_j = a_j q̇_j and ω_j = Σ_{i≤j} v_i:
+
+        J_j = a_j × (x − o_j)  (j ≤ k, else 0),   ẋ = Σ_j J_j q̇_j,
+        ȧ_j = ω_j × a_j,   ȯ_j = ω_j × o_j − Σ_{i≤j} v_i × o_i,
+        J̇q̇ = Σ_{j≤k} q̇_j [ȧ_j × (x − o_j) + a_j × (ẋ − ȯ_j)].
+
+    :func:`fk_row` outputs, for P points (a :class:`~rmpcli.engine.taskmaps.TaskMap`): ``X`` (P, 3) m,
+    ``XD`` (P, 3) m/s, ``J`` (P, 3, n) m/rad, ``JD`` (P, 3) m/s², all in the base frame. Tests check them against
+    pybullet's kinematics and finite differences.
     """
 
     def __init__(self, urdf_text: str, joint_names: Sequence[str], finger_opening: float,
@@ -141,7 +144,7 @@ class Chain:
     def n_points(self) -> int:
         return int(self.point_frame.shape[0])
 
-    def forward(self, q: np.ndarray, qd: np.ndarray | None = None):
+    def forward(self, q: np.ndarray, qd: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched kinematics: ``q``, ``qd`` (B, n) -> x (B, P, 3) m, J (B, P, 3, n) m/rad,
         J̇q̇ (B, P, 3) m/s² (base frame); ``qd`` None = zero velocity."""
         q = np.ascontiguousarray(np.asarray(q, dtype=np.float64).reshape(-1, self.n_joints))
@@ -150,11 +153,13 @@ class Chain:
 
 
 @njit
-def fk_row(q, qd, S, pt_frame, pt_local, X, XD, J, JD) -> None:
-    """One configuration (see the module doc): fills X, XD (P, 3), J (P, 3, n), JD (P, 3).
+def fk_row(q: np.ndarray, qd: np.ndarray, S: np.ndarray, pt_frame: np.ndarray, pt_local: np.ndarray,
+           out: TaskMap) -> None:
+    """One configuration (method: :class:`Chain`): fills ``out`` (x, ẋ (P, 3), J (P, 3, n), J̇q̇ (P, 3)).
 
     Scalar code throughout (no temporaries): a (n, 3) joint axes, o origins, w angular
     velocities ω_j, ad = ȧ_j, od = ȯ_j."""
+    X, XD, J, JD = out
     n = S.shape[0]
     F = np.zeros((n + 1, 3, 4))
     F[0, 0, 0] = 1.0
@@ -231,7 +236,8 @@ def fk_row(q, qd, S, pt_frame, pt_local, X, XD, J, JD) -> None:
 
 
 @njit
-def fk_batch(Q, QD, S, pt_frame, pt_local):
+def fk_batch(Q: np.ndarray, QD: np.ndarray, S: np.ndarray, pt_frame: np.ndarray,
+             pt_local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`fk_row` over rows: Q, QD (B, n) -> X (B, P, 3), J (B, P, 3, n), JD (B, P, 3)."""
     b = Q.shape[0]
     n = S.shape[0]
@@ -241,5 +247,5 @@ def fk_batch(Q, QD, S, pt_frame, pt_local):
     J = np.empty((b, p, 3, n))
     JD = np.empty((b, p, 3))
     for r in range(b):
-        fk_row(Q[r], QD[r], S, pt_frame, pt_local, X[r], XD[r], J[r], JD[r])
+        fk_row(Q[r], QD[r], S, pt_frame, pt_local, TaskMap(X[r], XD[r], J[r], JD[r]))
     return X, J, JD

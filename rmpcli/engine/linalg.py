@@ -1,16 +1,10 @@
-"""Small dense linear algebra for RMPflow's root: q̈ = M^† f (one row at a time, in place).
-
-``resolve_row(f, M, rcond, out)``: ``f`` (n,), ``M`` (n, n) symmetric positive semi-definite, ``out``
-(n,). A Cholesky factorisation is used when every pivot is positive and the smallest squared
-pivot L_ii² exceeds ``tol`` × the largest, ``tol = max(rcond, n·eps)``; otherwise the
-Moore–Penrose pseudo-inverse with the same relative cutoff on the singular values (the
-minimum-norm least-squares solution, e.g. for a joint no leaf constrains). Non-finite ``f`` or
-``M`` give a NaN row.
+"""Small dense linear algebra for RMPflow's root: q̈ = M^† f (one row at a time, in place; method: :func:`resolve_row`).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rmpcli.engine._jit import njit
 
@@ -18,7 +12,7 @@ EPS64 = float(np.finfo(np.float64).eps)
 
 
 @njit
-def cholesky_solve_row(f, M, tol, low, out) -> bool:
+def cholesky_solve_row(f: np.ndarray, M: np.ndarray, tol: float, low: np.ndarray, out: np.ndarray) -> bool:
     """Solve M out = f by Cholesky into ``out``; False (out untouched) if M is not safely PD.
 
     ``low`` (n, n) scratch for the factor."""
@@ -57,8 +51,15 @@ def cholesky_solve_row(f, M, tol, low, out) -> bool:
 
 
 @njit
-def resolve_row(f, M, rcond, out) -> None:
-    """out = M^† f (see the module doc)."""
+def resolve_row(f: np.ndarray, M: np.ndarray, rcond: float, out: np.ndarray) -> None:
+    """out = M^† f: ``f`` (n,), ``M`` (n, n) symmetric positive semi-definite, ``out`` (n,).
+
+    A Cholesky factorisation is used when every pivot is positive and the smallest squared
+    pivot L_ii² exceeds ``tol`` × the largest, ``tol = max(rcond, n·eps)``; otherwise the
+    Moore–Penrose pseudo-inverse with the same relative cutoff on the singular values (the
+    minimum-norm least-squares solution, e.g. for a joint no leaf constrains). Non-finite ``f`` or
+    ``M`` give a NaN row.
+    """
     n = M.shape[0]
     tol = max(rcond, n * 2.220446049250313e-16)
     for i in range(n):
@@ -81,7 +82,7 @@ def resolve_row(f, M, rcond, out) -> None:
 
 
 @njit
-def resolve_batch(F, Ms, rcond):
+def resolve_batch(F: np.ndarray, Ms: np.ndarray, rcond: float) -> np.ndarray:
     """Q̈ (B, n) = M_b^† f_b per row for F (B, n), Ms (B, n, n)."""
     b, n = F.shape
     out = np.empty((b, n))
@@ -90,8 +91,8 @@ def resolve_batch(F, Ms, rcond):
     return out
 
 
-def resolve(f, M, rcond: float = 1e-10) -> np.ndarray:
-    """a = M^† f for ``f`` (B, n), ``M`` (B, n, n) (float64 numpy), see the module doc."""
+def resolve(f: ArrayLike, M: ArrayLike, rcond: float = 1e-10) -> np.ndarray:
+    """a = M^† f for ``f`` (B, n), ``M`` (B, n, n) (float64 numpy), see :func:`resolve_row`."""
     f = np.ascontiguousarray(f, dtype=np.float64)
     M = np.ascontiguousarray(M, dtype=np.float64)
     return resolve_batch(f, M, float(rcond))

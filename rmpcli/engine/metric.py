@@ -1,41 +1,44 @@
-"""The learned Riemannian metric M(y) = L(y) L(y)ᵀ (docs/method.md §3) and its curvature term ξ_M.
+"""The learned Riemannian metric M(y) = L(y) L(y)ᵀ (docs/method.md §3) and its curvature term ξ_M (eq. 2).
 
-Network (the one :class:`rmpcli.learn.metric.CholeskyMetric` trains): y -> z = clamp((y − shift)
-/scale, ±clamp) -> [Linear -> ReLU]* -> Linear -> m + m(m−1)/2 outputs o; L's diagonal is
-|o_i| + eps (i < m), its strictly lower entries o_{m+k} in row-major order (1,0), (2,0), (2,1), …
-(``torch.tril_indices(m, m, -1)``). ``y`` (m,) subtask units, ``yd`` (m,) units/s.
-
-Packed weights (:class:`MetricPack`): one float64 buffer ``w`` with, per layer, Wᵀ (n_in, n_out)
-row-major and the bias (n_out,); ``layers`` (L, 4) int rows [n_in, n_out, offset of Wᵀ, offset of
-the bias]; ``shift`` (m,), ``scale``, ``clamp``, ``eps``. With Wᵀ's rows contiguous, the forward
-pass adds one row per *live* input (a ReLU unit that is off contributes nothing and is skipped,
-about half of them) and the reverse pass computes one dot product per live input.
-
-:func:`metric_row` computes, in one forward pass carrying the values and their rate along ẏ
-and one reverse pass (a vector–Jacobian product):
-
-- L (m, m) lower triangular and, with ``want_xi``,
-- ξ_M = Ṁẏ − ½ ∇_y(ẏᵀMẏ) (eq. 2), where Ṁẏ = L̇(Lᵀẏ) + L(L̇ᵀẏ) and ½∇_y|Lᵀẏ|² = J_oᵀ c with
-  c_o = s_o ẏ_i (Lᵀẏ)_j for the output o that is L_ij (s_o the sign of a diagonal output, 1
-  off the diagonal). ReLU makes L piecewise linear in y, so this is exact between kinks.
-
-Cost: for the 3→128→64→6 network at most ~24k multiply-adds (forward with one tangent, then
-reverse), about half of it skipped with the ReLU units that are off; the loops are vectorised (a
-forward pass with all m Jacobian columns instead, 32k multiply-adds, measured 1.4x slower).
+Network and packed layout: :class:`MetricPack`; the passes: :func:`metric_block`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from rmpcli.engine._jit import fastjit, njit
 
 
+class MetricNet(NamedTuple):
+    """One metric's packed arrays as the kernels take them (layout: :class:`MetricPack`)."""
+
+    w: np.ndarray  # (W,) float64
+    layers: np.ndarray  # (L, 4) int64
+    shift: np.ndarray  # (m,) subtask units
+    scale: float  # subtask units
+    clamp: float  # dimensionless
+    eps: float  # dimensionless
+
+
 @dataclass
 class MetricPack:
-    """One metric's packed arrays (see the module doc)."""
+    """One metric's packed arrays.
+
+    Network (the one :class:`rmpcli.learn.metric.CholeskyMetric` trains): y -> z = clamp((y − shift)
+    /scale, ±clamp) -> [Linear -> ReLU]* -> Linear -> m + m(m−1)/2 outputs o; L's diagonal is
+    |o_i| + eps (i < m), its strictly lower entries o_{m+k} in row-major order (1,0), (2,0), (2,1), …
+    (``torch.tril_indices(m, m, -1)``). ``y`` (m,) subtask units, ``yd`` (m,) units/s.
+
+    Packed weights: one float64 buffer ``w`` with, per layer, Wᵀ (n_in, n_out)
+    row-major and the bias (n_out,); ``layers`` (L, 4) int rows [n_in, n_out, offset of Wᵀ, offset of
+    the bias]; ``shift`` (m,), ``scale``, ``clamp``, ``eps``. With Wᵀ's rows contiguous, the forward
+    pass adds one row per *live* input (a ReLU unit that is off contributes nothing and is skipped)
+    and the reverse pass computes one dot product per live input.
+    """
 
     w: np.ndarray  # (W,) float64
     layers: np.ndarray  # (L, 4) int64
@@ -47,6 +50,11 @@ class MetricPack:
     @property
     def dim(self) -> int:
         return int(self.shift.shape[0])
+
+    @property
+    def net(self) -> MetricNet:
+        """These arrays as the kernels take them."""
+        return MetricNet(self.w, self.layers, self.shift, self.scale, self.clamp, self.eps)
 
     @classmethod
     def from_arrays(cls, arch: dict, arrays: dict) -> MetricPack:
@@ -75,8 +83,7 @@ class MetricPack:
     def L(self, Y: np.ndarray) -> np.ndarray:
         """L (B, m, m) at the rows of Y (B, m)."""
         Y = np.ascontiguousarray(Y, dtype=np.float64).reshape(-1, self.dim)
-        return metric_batch(Y, np.zeros_like(Y), self.w, self.layers, self.shift, self.scale, self.clamp,
-                            self.eps, False)[0]
+        return metric_batch(Y, np.zeros_like(Y), self.net, False)[0]
 
     def M(self, Y: np.ndarray) -> np.ndarray:
         """M = L Lᵀ (B, m, m)."""
@@ -87,11 +94,12 @@ class MetricPack:
         """L (B, m, m) and ξ_M (B, m) at the rows of Y, YD (B, m)."""
         Y = np.ascontiguousarray(Y, dtype=np.float64).reshape(-1, self.dim)
         YD = np.ascontiguousarray(YD, dtype=np.float64).reshape(Y.shape)
-        return metric_batch(Y, YD, self.w, self.layers, self.shift, self.scale, self.clamp, self.eps, True)
+        return metric_batch(Y, YD, self.net, True)
 
 
 @fastjit
-def _layer(w, wto, n_in, n_out, h, t, hn, tn) -> None:
+def _layer(w: np.ndarray, wto: int, n_in: int, n_out: int, h: np.ndarray, t: np.ndarray, hn: np.ndarray,
+           tn: np.ndarray) -> None:
     """hn = Wh, tn = Wt, one row of Wᵀ (at ``wto``) per input that is not zero in both. The 2-D
     view lets LLVM prove the indices non-negative and vectorise the row updates."""
     WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
@@ -109,7 +117,7 @@ def _layer(w, wto, n_in, n_out, h, t, hn, tn) -> None:
 
 
 @fastjit
-def _back(w, wto, n_in, n_out, g, gin, live) -> None:
+def _back(w: np.ndarray, wto: int, n_in: int, n_out: int, g: np.ndarray, gin: np.ndarray, live: np.ndarray) -> None:
     """gin = (Wᵀ g) ⊙ live: a dot product per input j with live[j] ≠ 0, zero for the others."""
     WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
     for j in range(n_in):
@@ -131,7 +139,7 @@ _MIN_GEMM_ROWS = 4
 
 
 @njit
-def _block_rows(layers, nb) -> int:
+def _block_rows(layers: np.ndarray, nb: int) -> int:
     """Rows of one BLAS product: the forward pass multiplies 2·rows (values and rates) at once."""
     big = 1
     for li in range(layers.shape[0]):
@@ -140,21 +148,32 @@ def _block_rows(layers, nb) -> int:
 
 
 @njit
-def metric_block(Y, YD, w, layers, shift, scale, clamp, eps, want_xi, L, XI) -> None:
-    """L (B, m, m) and, if ``want_xi``, ξ_M (B, m) at the rows of Y, YD (B, m) (see the module doc).
+def metric_block(Y: np.ndarray, YD: np.ndarray, net: MetricNet, want_xi: bool, L: np.ndarray,
+                 XI: np.ndarray) -> None:
+    """L (B, m, m) and, if ``want_xi``, ξ_M (B, m) at the rows of Y, YD (B, m) (network: :class:`MetricPack`).
+
+    One forward pass carrying the values and their rate along ẏ and one reverse pass (a vector–Jacobian
+    product) give L (m, m) lower triangular and, with ``want_xi``, ξ_M = Ṁẏ − ½ ∇_y(ẏᵀMẏ) (eq. 2), where
+    Ṁẏ = L̇(Lᵀẏ) + L(L̇ᵀẏ) and ½∇_y|Lᵀẏ|² = J_oᵀ c with c_o = s_o ẏ_i (Lᵀẏ)_j for the output o that is L_ij
+    (s_o the sign of a diagonal output, 1 off the diagonal). ReLU makes L piecewise linear in y, so this is
+    exact between kinks. Cost and the alternatives measured: docs/benchmarks/performance.md.
 
     Each layer is one matrix product over the rows: through BLAS (numba's ``np.dot``) in blocks of
     :func:`_block_rows` rows, or, for fewer than ``_MIN_GEMM_ROWS`` rows, row by row with the off
     units skipped (the same product, summed in another order)."""
     b, m = Y.shape
-    step = _block_rows(layers, b)
+    step = _block_rows(net.layers, b)
     for r0 in range(0, b, step):
         r1 = min(b, r0 + step)
-        _metric_rows(Y[r0:r1], YD[r0:r1], w, layers, shift, scale, clamp, eps, want_xi, L[r0:r1], XI[r0:r1])
+        _metric_rows(Y[r0:r1], YD[r0:r1], net, want_xi, L[r0:r1], XI[r0:r1])
 
 
 @njit
-def _metric_rows(Y, YD, w, layers, shift, scale, clamp, eps, want_xi, L, XI) -> None:
+def _metric_rows(Y: np.ndarray, YD: np.ndarray, net: MetricNet, want_xi: bool, L: np.ndarray,
+                 XI: np.ndarray) -> None:
+    """:func:`metric_block` for one block of nb rows: the forward pass (values and rates along ẏ),
+    L and the reverse pass's seed per row (:func:`_factor`), the reverse pass (with ``want_xi``)."""
+    w, layers, shift, scale, clamp = net.w, net.layers, net.shift, net.scale, net.clamp
     nb, m = Y.shape
     nl = layers.shape[0]
     hmax = m
@@ -192,9 +211,35 @@ def _metric_rows(Y, YD, w, layers, shift, scale, clamp, eps, want_xi, L, XI) -> 
                         Hn[r, i] = 0.0
                         Hn[nb + r, i] = 0.0
         H = Hn
-    n_o = layers[nl - 1, 1]
-    G = np.empty((nb, n_o))  # the reverse pass's seed: ½∂|Lᵀẏ|²/∂o per output o
-    Ld = np.empty((m, m))
+    G = np.empty((nb, layers[nl - 1, 1]))  # the reverse pass's seed: ½∂|Lᵀẏ|²/∂o per output o
+    _factor(H, YD, net.eps, want_xi, L, XI, G)
+    if not want_xi:
+        return
+    for li in range(nl - 1, -1, -1):
+        n_in, n_out, wto = layers[li, 0], layers[li, 1], layers[li, 2]
+        WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
+        if gemm:
+            Gin = np.dot(G, WT.T)
+            for r in range(nb):
+                for j in range(n_in):
+                    Gin[r, j] *= live[li, r, j]
+        else:
+            Gin = np.empty((nb, n_in))
+            for r in range(nb):
+                _back(w, wto, n_in, n_out, G[r], Gin[r], live[li, r])
+        G = Gin
+    for r in range(nb):
+        for i in range(m):
+            XI[r, i] -= G[r, i] / scale  # G already carries the clamp's derivative (live[0])
+
+
+@njit
+def _factor(H: np.ndarray, YD: np.ndarray, eps: float, want_xi: bool, L: np.ndarray, XI: np.ndarray,
+            G: np.ndarray) -> None:
+    """Per row r of the network's outputs H (2nb, n_o) (values, then rates): L[r] (m, m) and, with ``want_xi``,
+    Ṁẏ into XI[r] (m,) and the reverse pass's seed G[r] (n_o,) (see :func:`metric_block`)."""
+    nb, m = YD.shape
+    Ld = np.empty((m, m))  # L̇
     u = np.empty(m)  # Lᵀẏ
     u2 = np.empty(m)  # L̇ᵀẏ
     for r in range(nb):
@@ -234,38 +279,20 @@ def _metric_rows(Y, YD, w, layers, shift, scale, clamp, eps, want_xi, L, XI) -> 
             for c in range(i):
                 G[r, k] = yd[i] * u[c]
                 k += 1
-    if not want_xi:
-        return
-    for li in range(nl - 1, -1, -1):
-        n_in, n_out, wto = layers[li, 0], layers[li, 1], layers[li, 2]
-        WT = w[wto:wto + n_in * n_out].reshape((n_in, n_out))
-        if gemm:
-            Gin = np.dot(G, WT.T)
-            for r in range(nb):
-                for j in range(n_in):
-                    Gin[r, j] *= live[li, r, j]
-        else:
-            Gin = np.empty((nb, n_in))
-            for r in range(nb):
-                _back(w, wto, n_in, n_out, G[r], Gin[r], live[li, r])
-        G = Gin
-    for r in range(nb):
-        for i in range(m):
-            XI[r, i] -= G[r, i] / scale  # G already carries the clamp's derivative (live[0])
 
 
 @njit
-def metric_row(y, yd, w, layers, shift, scale, clamp, eps, want_xi, L, xi) -> None:
+def metric_row(y: np.ndarray, yd: np.ndarray, net: MetricNet, want_xi: bool, L: np.ndarray, xi: np.ndarray) -> None:
     """:func:`metric_block` at one state: L (m, m), ξ_M (m,)."""
     m = y.shape[0]
-    _metric_rows(y.reshape((1, m)), yd.reshape((1, m)), w, layers, shift, scale, clamp, eps, want_xi,
-                 L.reshape((1, m, m)), xi.reshape((1, m)))
+    _metric_rows(y.reshape((1, m)), yd.reshape((1, m)), net, want_xi, L.reshape((1, m, m)), xi.reshape((1, m)))
 
 
 @njit
-def metric_batch(Y, YD, w, layers, shift, scale, clamp, eps, want_xi):
+def metric_batch(Y: np.ndarray, YD: np.ndarray, net: MetricNet, want_xi: bool) -> tuple[np.ndarray, np.ndarray]:
+    """L (B, m, m) and ξ_M (B, m) (zero without ``want_xi``) at the rows of Y, YD (B, m)."""
     b, m = Y.shape
     L = np.zeros((b, m, m))
     XI = np.zeros((b, m))
-    metric_block(Y, YD, w, layers, shift, scale, clamp, eps, want_xi, L, XI)
+    metric_block(Y, YD, net, want_xi, L, XI)
     return L, XI

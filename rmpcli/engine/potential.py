@@ -1,22 +1,11 @@
 """The warped-demonstration potential Φ (docs/method.md §3) and its gradient, one point at a time.
 
-One subtask space of dimension m; T nominal points:
-
-- ``C`` (T, m) centres ζ_t (subtask units, m or mm), the goal last; ``bias`` (T,) φ0_t (same
-  unit: Φ is a length, ∇Φ is dimensionless); ``tilt`` (m,) the goal correction; ``sigma`` σ and
-  ``1/eta`` are lengths in the subtask unit.
-- Φ(y) = Σ_t w_t(y) (φ⊥_t(y) + φ0_t) − tiltᵀ(y − ζ_T),  w = softmax_t(−‖y − ζ_t‖²/2σ²),
-  φ⊥_t = (1/η) log(e^{ηr_t} + e^{−ηr_t}) = r_t + softplus(−2ηr_t)/η,  r_t = ‖y − ζ_t‖.
-- ∇Φ = Σ_t w_t (tanh(ηr_t)/r_t) d_t + (Φ̄ d̄ − Σ_t w_t φ_t d_t)/σ² − tilt, with d_t = y − ζ_t,
-  φ_t = φ⊥_t + φ0_t, Φ̄ = Σ w φ, d̄ = Σ w d (∇w_t = w_t (d̄ − d_t)/σ²).
-
-Centres whose unnormalised weight e^{l_t − max l} is below e^{−46} ≈ 1e-20 are skipped in
-:func:`value_grad_row` (with T ≤ 10⁴ centres their share of every sum is < 1e-16 relative, below
-float64 rounding; only the centres within ~10σ cost a transcendental). :func:`grad_affine_row`
-keeps every centre: ∇Φ(y) = c(y) + A(y) φ0 is affine in the biases, which makes the bias fit a QP.
+Arrays, units and formulas: :class:`PotentialField`.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -25,8 +14,27 @@ from rmpcli.engine._jit import njit
 _SKIP = -46.0  # log of the smallest relative weight kept (1e-20: below float64 rounding of the sums)
 
 
+class PotentialField(NamedTuple):
+    """One potential's arrays as the kernels take them: one subtask space of dimension m, T nominal points.
+
+    - ``C`` (T, m) centres ζ_t (subtask units, m or mm), the goal last; ``bias`` (T,) φ0_t (same
+      unit: Φ is a length, ∇Φ is dimensionless); ``tilt`` (m,) the goal correction; ``sigma`` σ and
+      ``1/eta`` are lengths in the subtask unit.
+    - Φ(y) = Σ_t w_t(y) (φ⊥_t(y) + φ0_t) − tiltᵀ(y − ζ_T),  w = softmax_t(−‖y − ζ_t‖²/2σ²),
+      φ⊥_t = (1/η) log(e^{ηr_t} + e^{−ηr_t}) = r_t + softplus(−2ηr_t)/η,  r_t = ‖y − ζ_t‖.
+    - ∇Φ = Σ_t w_t (tanh(ηr_t)/r_t) d_t + (Φ̄ d̄ − Σ_t w_t φ_t d_t)/σ² − tilt, with d_t = y − ζ_t,
+      φ_t = φ⊥_t + φ0_t, Φ̄ = Σ w φ, d̄ = Σ w d (∇w_t = w_t (d̄ − d_t)/σ²).
+    """
+
+    C: np.ndarray  # (T, m) centres ζ_t, subtask units, the goal last
+    bias: np.ndarray  # (T,) φ0_t, subtask units
+    tilt: np.ndarray  # (m,) goal correction, dimensionless
+    sigma: float  # subtask units
+    eta: float  # 1/subtask units
+
+
 @njit
-def _perp(r, eta):
+def _perp(r: float, eta: float) -> tuple[float, float]:
     """(φ⊥(r), tanh(ηr)/r) with the limit η(1 − (ηr)²/3) at small ηr; one exponential u = e^{−2ηr}
     serves both: φ⊥ = r + log1p(u)/η, tanh(ηr) = (1 − u)/(1 + u). For u < 1e-4 log1p(u) is its
     series u − u²/2 + u³/3 − u⁴/4 (truncation < u⁵/5 < 2e-21, below rounding), which spares the
@@ -46,7 +54,7 @@ def _perp(r, eta):
 
 
 @njit
-def _sq_dists(y, C, k, r2) -> float:
+def _sq_dists(y: np.ndarray, C: np.ndarray, k: float, r2: np.ndarray) -> float:
     """r2[t] = ‖y − ζ_t‖² for every centre; returns the largest softmax logit max_t(−k r2[t])."""
     T, m = C.shape
     lmax = -np.inf
@@ -61,8 +69,14 @@ def _sq_dists(y, C, k, r2) -> float:
 
 
 @njit
-def value_grad_row(y, C, bias, tilt, sigma, eta, grad) -> float:
-    """Φ(y) (returned) and ∇Φ(y) into ``grad`` (m,)."""
+def value_grad_row(y: np.ndarray, pot: PotentialField, grad: np.ndarray) -> float:
+    """Φ(y) (returned) and ∇Φ(y) into ``grad`` (m,) at y (m,) (formulas: :class:`PotentialField`).
+
+    Centres whose unnormalised weight e^{l_t − max l} is below e^{−46} ≈ 1e-20 are skipped (with T ≤ 10⁴
+    centres their share of every sum is < 1e-16 relative, below float64 rounding; only the centres within
+    ~10σ cost a transcendental).
+    """
+    C, bias, tilt, sigma, eta = pot
     T, m = C.shape
     k = 0.5 / (sigma * sigma)
     r2 = np.empty(T)
@@ -96,8 +110,12 @@ def value_grad_row(y, C, bias, tilt, sigma, eta, grad) -> float:
 
 
 @njit
-def grad_affine_row(y, C, tilt, sigma, eta, c, A) -> None:
-    """∇Φ(y) = c + A φ0: ``c`` (m,), ``A`` (m, T) (every centre kept)."""
+def grad_affine_row(y: np.ndarray, C: np.ndarray, tilt: np.ndarray, sigma: float, eta: float, c: np.ndarray,
+                    A: np.ndarray) -> None:
+    """∇Φ(y) = c + A φ0: ``c`` (m,), ``A`` (m, T) (every centre kept).
+
+    ∇Φ(y) = c(y) + A(y) φ0 is affine in the biases, which makes the bias fit a QP.
+    """
     T, m = C.shape
     k = 0.5 / (sigma * sigma)
     r2 = np.empty(T)
@@ -124,18 +142,21 @@ def grad_affine_row(y, C, tilt, sigma, eta, c, A) -> None:
 
 
 @njit
-def value_grad_batch(Y, C, bias, tilt, sigma, eta):
+def value_grad_batch(Y: np.ndarray, C: np.ndarray, bias: np.ndarray, tilt: np.ndarray, sigma: float,
+                     eta: float) -> tuple[np.ndarray, np.ndarray]:
     """Φ (B,) and ∇Φ (B, m) at the rows of Y (B, m)."""
     b, m = Y.shape
     V = np.empty(b)
     G = np.empty((b, m))
+    pot = PotentialField(C, bias, tilt, sigma, eta)
     for r in range(b):
-        V[r] = value_grad_row(Y[r], C, bias, tilt, sigma, eta, G[r])
+        V[r] = value_grad_row(Y[r], pot, G[r])
     return V, G
 
 
 @njit
-def grad_affine_batch(Y, C, tilt, sigma, eta):
+def grad_affine_batch(Y: np.ndarray, C: np.ndarray, tilt: np.ndarray, sigma: float,
+                      eta: float) -> tuple[np.ndarray, np.ndarray]:
     """c (B, m), A (B, m, T) of ∇Φ = c + A φ0 at the rows of Y."""
     b, m = Y.shape
     T = C.shape[0]
@@ -147,11 +168,13 @@ def grad_affine_batch(Y, C, tilt, sigma, eta):
 
 
 @njit
-def gradient_flow(X0, C, bias, tilt, sigma, eta, step, n_iter, goal_tol, settle_grad):
+def gradient_flow(X0: np.ndarray, pot: PotentialField, step: float, n_iter: int, goal_tol: float,
+                  settle_grad: float) -> tuple[np.ndarray, np.ndarray]:
     """x ← x − step·∇Φ/max(‖∇Φ‖, 1) from each row of X0 (S, m) until it is within ``goal_tol``
     of the goal or ‖∇Φ‖ < ``settle_grad`` (checked every 25 iterations), at most ``n_iter``
     iterations. Returns the ends (S, m) and ‖∇Φ‖ there (S,)."""
     s, m = X0.shape
+    C = pot.C
     T = C.shape[0]
     X = X0.copy()
     gn = np.empty(s)
@@ -159,13 +182,13 @@ def gradient_flow(X0, C, bias, tilt, sigma, eta, step, n_iter, goal_tol, settle_
     for r in range(s):
         x = X[r]
         for it in range(n_iter):
-            value_grad_row(x, C, bias, tilt, sigma, eta, g)
+            value_grad_row(x, pot, g)
             nrm = np.sqrt(np.sum(g * g))
             if it % 25 == 0:
                 dg = np.sqrt(np.sum((x - C[T - 1]) ** 2))
                 if dg <= goal_tol or nrm < settle_grad:
                     break
             x -= step * g / max(nrm, 1.0)
-        value_grad_row(x, C, bias, tilt, sigma, eta, g)
+        value_grad_row(x, pot, g)
         gn[r] = np.sqrt(np.sum(g * g))
     return X, gn

@@ -1,26 +1,35 @@
 """The packed form of a compiled tree: :class:`Program` and its :class:`ProgramBuilder`.
-
-A :class:`Program` holds everything the kernels of :mod:`rmpcli.engine.tree` need, in float64
-arrays: the arm's :class:`~rmpcli.engine.kinematics.Chain` with its P points (control points
-first, then collision-sphere centres), and the leaves grouped by type. Leaves have one global
-index each, in the order learned, goal attractors, joint limits, dampings, velocity caps,
-collisions (``Program.names``); a boolean ``enable`` (n_leaves,) selects which are summed.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike
 
+from rmpcli.engine._jit import njit
 from rmpcli.engine.kinematics import Chain
+from rmpcli.engine.metric import MetricPack
 
 KIND_ORDER = ("learned", "goal_attractor", "joint_limit", "damping", "velocity_cap", "posture", "collision")
 
 
 @dataclass
 class Program:
-    """Packed tree (see the module doc). Built with :class:`ProgramBuilder`."""
+    """Packed tree. Built with :class:`ProgramBuilder`.
+
+    Everything the kernels of :mod:`rmpcli.engine.tree` need, in float64 arrays: the arm's
+    :class:`~rmpcli.engine.kinematics.Chain` with its P points (control points first, then collision-sphere
+    centres), and the leaves grouped by type. Leaves have one global index each, in the order learned, goal
+    attractors, joint limits, dampings, velocity caps, collisions (``names``); a boolean ``enable``
+    (n_leaves,) selects which are summed.
+
+    ``arrays`` is a plain tuple in the order of ``_ARRAYS`` (numba types a plain tuple argument on its fast
+    path; a NamedTuple costs more per policy call); the kernels group it by leaf kind with :func:`program_arrays`.
+    """
 
     chain: Chain
     names: list[str]
@@ -29,7 +38,7 @@ class Program:
     rcond: float = 1e-10
     leaf_index: dict[str, int] = field(default_factory=dict)
 
-    def mask(self, leaves=None) -> np.ndarray:
+    def mask(self, leaves: Iterable[str] | None = None) -> np.ndarray:
         """``enable`` (n_leaves,) bool for the named leaves (None = all)."""
         if leaves is None:
             return np.ones(len(self.names), dtype=np.bool_)
@@ -49,7 +58,85 @@ _ARRAYS = ("S", "pt_frame", "pt_local", "lrn_i", "lrn_f", "lrn_ms", "lrn_tilt", 
 #   n warp centres (0: no warp)
 # lrn_f columns: gain (m/s²), damping (1/s), sigma (m), eta (1/m), metric scale (m), clamp, eps, goal shift (3, m),
 #   warp length ℓ (m)
-# lrn_wc, lrn_ww (Kw, 3) m: the warps' centres and weights (rmpcli.engine.warp)
+
+
+# The kernels' view of ``Program.arrays``, one group per leaf kind: a helper binds only its kind's
+# arrays (numba increfs every array of an argument at each call, ~25 ns each). G learned leaves,
+# then per kind its number of leaves; n joints, P points, S collision spheres; float64 unless said.
+
+
+class ChainArrays(NamedTuple):
+    """The arm and its points (:class:`~rmpcli.engine.kinematics.Chain`)."""
+
+    S: np.ndarray  # S (n, 4, 4) the static transforms
+    frame: np.ndarray  # pt_frame (P,) int64 the frame of each point
+    local: np.ndarray  # pt_local (P, 4) each point in its frame, homogeneous, m
+
+
+class LearnedArrays(NamedTuple):
+    """The learned leaves (each one's slice of C, b, layers, wc, ww: offsets in i)."""
+
+    i: np.ndarray  # lrn_i (G, 8) int64 (columns above)
+    f: np.ndarray  # lrn_f (G, 11) (columns above)
+    ms: np.ndarray  # lrn_ms (G, 3) metric input shift, m
+    tilt: np.ndarray  # lrn_tilt (G, 3) potential tilt
+    C: np.ndarray  # lrn_C (ΣT, 3) potential centres of every learned leaf, m
+    b: np.ndarray  # lrn_b (ΣT,) potential biases, m
+    w: np.ndarray  # lrn_w (ΣW,) metric weights (MetricPack layout, every metric's in turn)
+    layers: np.ndarray  # lrn_layers (ΣL, 4) int64 metric layer rows, offsets into w
+    wc: np.ndarray  # lrn_wc (Kw, 3) the warps' centres, m (rmpcli.engine.warp)
+    ww: np.ndarray  # lrn_ww (Kw, 3) the warps' weights, m
+
+
+class GoalArrays(NamedTuple):
+    """The goal attractors."""
+
+    i: np.ndarray  # goal_i (Ng, 2) int64: point, object frame (1) or base frame (0)
+    f: np.ndarray  # goal_f (Ng, 6) goal attractor parameters (leaves.GOAL_*)
+    off: np.ndarray  # goal_off (Ng, 3) the goal, m
+
+
+class JointArrays(NamedTuple):
+    """The joint-space leaves: joint limits, dampings, velocity caps, postures."""
+
+    lim_lo: np.ndarray  # jl_lo (Nj, n) lower limits, rad
+    lim_hi: np.ndarray  # jl_hi (Nj, n) upper limits, rad
+    lim_p: np.ndarray  # jl_p (Nj, 7) barrier parameters (leaves.BAR_*)
+    damp_p: np.ndarray  # dm_p (Nd, 2) damping gain (1/s), weight
+    cap_lim: np.ndarray  # vc_lim (Nv, n) velocity limits, rad/s
+    cap_p: np.ndarray  # vc_p (Nv, 3) velocity cap gain, weight, max_ratio
+    posture_q: np.ndarray  # ps_q (Np, n) posture target, rad
+    posture_p: np.ndarray  # ps_p (Np, 3) posture gain (1/s²), damping (1/s), weight
+
+
+class CollisionArrays(NamedTuple):
+    """The collision leaves (each one's spheres: a slice of sph_pt, sph_rad)."""
+
+    i: np.ndarray  # col_i (Nc, 4) int64: obstacle shape, first sphere, n spheres, object frame (1)
+    prm: np.ndarray  # col_prm (Nc, 16) obstacle parameters (rmpcli.engine.obstacles)
+    bar: np.ndarray  # col_bar (Nc, 7) barrier parameters
+    sph_pt: np.ndarray  # sph_pt (S,) int64 point of each collision sphere
+    sph_rad: np.ndarray  # sph_rad (S,) sphere radii, m
+
+
+class ProgramArrays(NamedTuple):
+    """``Program.arrays`` grouped (:func:`program_arrays`)."""
+
+    chain: ChainArrays
+    learned: LearnedArrays
+    goal: GoalArrays
+    joint: JointArrays
+    collision: CollisionArrays
+
+
+@njit
+def program_arrays(A: tuple) -> ProgramArrays:
+    """The groups of ``Program.arrays`` (its fields in the order of ``_ARRAYS``)."""
+    return ProgramArrays(ChainArrays(A[0], A[1], A[2]),
+                         LearnedArrays(A[3], A[4], A[5], A[6], A[7], A[8], A[9], A[10], A[27], A[28]),
+                         GoalArrays(A[11], A[12], A[13]),
+                         JointArrays(A[14], A[15], A[16], A[17], A[18], A[19], A[20], A[21]),
+                         CollisionArrays(A[22], A[23], A[24], A[25], A[26]))
 
 
 class ProgramBuilder:
@@ -60,8 +147,10 @@ class ProgramBuilder:
         self.rcond = float(rcond)
         self._by_kind: dict[str, list] = {k: [] for k in KIND_ORDER}
 
-    def add_learned(self, name: str, point: int, centers, biases, tilt, sigma: float, eta: float, metric,
-                    gain: float, damping: float, goal_shift, warp=None) -> None:
+    # flat arguments: rmpcli.policy (outside the engine) passes one learned leaf's fields positionally
+    def add_learned(self, name: str, point: int, centers: ArrayLike, biases: ArrayLike, tilt: ArrayLike, sigma: float,
+                    eta: float, metric: MetricPack | None, gain: float, damping: float, goal_shift: ArrayLike,
+                    warp: tuple[ArrayLike, ArrayLike, float] | None = None) -> None:
         """``metric``: a :class:`~rmpcli.engine.metric.MetricPack` or None (identity metric);
         ``warp``: None or (centres (K, 3) m, weights (K, 3) m, length m) of the leaf's residual warp."""
         if warp is not None:
@@ -73,30 +162,30 @@ class ProgramBuilder:
                                          float(gain), float(damping), np.asarray(goal_shift, np.float64).reshape(3),
                                          warp))
 
-    def add_goal(self, name: str, point: int, params: dict, goal, object_frame: bool) -> None:
+    def add_goal(self, name: str, point: int, params: dict, goal: ArrayLike, object_frame: bool) -> None:
         """``goal`` (3,) m in the object frame (``object_frame``) or the base frame."""
         off = np.asarray(goal, np.float64).reshape(3)
         row = [params[k] for k in ("gain", "alpha", "damping", "metric_scalar", "metric_length", "min_metric")]
         self._by_kind["goal_attractor"].append((name, int(point), bool(object_frame), row, off))
 
-    def add_joint_limit(self, name: str, lower, upper, params: dict) -> None:
+    def add_joint_limit(self, name: str, lower: ArrayLike, upper: ArrayLike, params: dict) -> None:
         self._by_kind["joint_limit"].append((name, np.asarray(lower, np.float64), np.asarray(upper, np.float64),
                                              _barrier_row(params)))
 
     def add_damping(self, name: str, params: dict) -> None:
         self._by_kind["damping"].append((name, [params["gain"], params["weight"]]))
 
-    def add_velocity_cap(self, name: str, limit, params: dict) -> None:
+    def add_velocity_cap(self, name: str, limit: ArrayLike, params: dict) -> None:
         self._by_kind["velocity_cap"].append((name, np.asarray(limit, np.float64),
                                               [params["gain"], params["weight"], params["max_ratio"]]))
 
-    def add_posture(self, name: str, target, params: dict) -> None:
+    def add_posture(self, name: str, target: ArrayLike, params: dict) -> None:
         """``target`` (n_joints,) rad."""
         self._by_kind["posture"].append((name, np.asarray(target, np.float64).reshape(self.chain.n_joints),
                                          [params["gain"], params["damping"], params["weight"]]))
 
-    def add_collision(self, name: str, shape: int, obstacle_params: np.ndarray, points, radii, params: dict,
-                      in_object_frame: bool = False) -> None:
+    def add_collision(self, name: str, shape: int, obstacle_params: np.ndarray, points: Iterable[int],
+                      radii: Iterable[float], params: dict, in_object_frame: bool = False) -> None:
         """``obstacle_params`` in the base frame, or in the object frame with ``in_object_frame`` (the
         obstacle then moves with the object pose the policy is called with)."""
         prm = np.zeros(16)
@@ -154,7 +243,7 @@ class ProgramBuilder:
             sph_pt += pts
             sph_rad += radii
 
-        def arr(rows, width, dtype=np.float64):
+        def arr(rows: Any, width: int, dtype: DTypeLike = np.float64) -> np.ndarray:
             return np.ascontiguousarray(np.asarray(rows, dtype=dtype).reshape(-1, width))
 
         a = {

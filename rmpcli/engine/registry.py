@@ -1,11 +1,5 @@
-"""The one registry of leaf types and obstacle shapes: their parameters, defaults, units, checks.
-
-A tree spec (``conf/tree/*.yaml``) names a leaf by ``type`` (a key of :data:`LEAF_TYPES`) and
-sets any of its ``params`` (numbers, with the unit given) and ``extras`` (how the builder
-attaches it: a control point, a frame, an obstacle). ``builder`` lists what the robot supplies
-(joint limits, velocity limits). Adding a leaf type = one kernel in :mod:`rmpcli.engine.leaves`,
-one packing branch in :mod:`rmpcli.engine.program`, one loop in :mod:`rmpcli.engine.tree` and one
-entry here; the agreement tests iterate over this registry (every type, every parameter).
+"""The one registry of leaf types (:data:`LEAF_TYPES`, each a :class:`LeafType`) and obstacle shapes: their
+parameters, defaults, units, checks.
 """
 
 from __future__ import annotations
@@ -41,6 +35,16 @@ class TreeContext:
 
 @dataclass(frozen=True)
 class LeafType:
+    """One leaf type of :data:`LEAF_TYPES`.
+
+    A tree spec (``conf/tree/*.yaml``) names a leaf by ``type`` (a key of :data:`LEAF_TYPES`) and
+    sets any of its ``params`` (numbers, with the unit given) and ``extras`` (how the builder
+    attaches it: a control point, a frame, an obstacle). ``builder`` lists what the robot supplies
+    (joint limits, velocity limits). Adding a leaf type = one kernel in :mod:`rmpcli.engine.leaves`,
+    one packing branch in :mod:`rmpcli.engine.program`, one loop in :mod:`rmpcli.engine.tree` and one
+    entry in :data:`LEAF_TYPES`; the agreement tests iterate over this registry (every type, every parameter).
+    """
+
     params: dict[str, Param]
     extras: dict[str, Any] = field(default_factory=dict)  # spec fields that are not numbers, with defaults
     builder: tuple[str, ...] = ()  # fields the robot or the fitted artifacts supply

@@ -1,29 +1,17 @@
-"""RMPflow over a robot: the leaves' natural RMPs pulled back to joint space and resolved.
-
-The kernels take a compiled tree packed as a :class:`~rmpcli.engine.program.Program` (its
-``arrays``; leaves grouped by type, a boolean ``enable`` (n_leaves,) selecting which are summed).
-
-Pullback of a leaf on task map y = ψ(q) with J = ∂ψ/∂q and J̇q̇: f_root += Jᵀ(f − M J̇q̇),
-M_root += Jᵀ M J (docs/method.md §2). Task maps: learned leaves and object-frame goal attractors see
-their control point in the object frame shifted by ``goal_shift``, y = Rᵀ(x − t) − shift (R, t
-the object pose T_base_object; J = RᵀJ_x, J̇q̇ = RᵀJ̇_xq̇: the pose is constant within a call);
-a learned leaf with a residual warp
-y ↦ y + δ(y) (:mod:`rmpcli.engine.warp`) sees y + δ(y) instead, with (I + ∇δ)J and
-(I + ∇δ)J̇q̇ + ẏᵀ∇²δẏ; base-frame goal attractors see x − goal; collision leaves see the clearance d(x) − radius of
-each collision sphere, J = ∇dᵀJ_x, J̇q̇ = ∇dᵀJ̇_xq̇ + ẋᵀ∇²dẋ (an obstacle in the object frame: d(Rᵀ(x − t)), its
-gradient rotated back by R; ẋᵀ∇²dẋ does not depend on the frame); joint leaves act on q directly.
-
-Object poses: ``R`` (Bp, 3, 3), ``t`` (Bp, 3) with Bp = 1 (one pose for every row) or B.
-Shapes: ``Q``, ``QD`` (B, n) rad, rad/s -> q̈ (B, n) rad/s², root f (B, n), M (B, n, n).
+"""RMPflow over a robot (docs/method.md §2): the leaves' natural RMPs pulled back to joint space, summed and
+resolved (task maps, shapes and frames: :class:`Tree`).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 from rmpcli.engine._jit import njit
 from rmpcli.engine.kinematics import fk_row
 from rmpcli.engine.leaves import (
+    Learned,
     barrier_1d,
     damping_row,
     goal_row,
@@ -35,267 +23,304 @@ from rmpcli.engine.leaves import (
     velocity_cap_row,
 )
 from rmpcli.engine.linalg import resolve_row
-from rmpcli.engine.metric import metric_block
-from rmpcli.engine.program import _ARRAYS, KIND_ORDER, Program, ProgramBuilder  # noqa: F401  (re-exported)
+from rmpcli.engine.metric import MetricNet, metric_block
+from rmpcli.engine.potential import PotentialField
+from rmpcli.engine.program import (  # noqa: F401  (re-exported)
+    _ARRAYS,
+    KIND_ORDER,
+    CollisionArrays,
+    GoalArrays,
+    JointArrays,
+    LearnedArrays,
+    Program,
+    ProgramArrays,
+    ProgramBuilder,
+    program_arrays,
+)
+from rmpcli.engine.taskmaps import TaskMap, pullback, task_at, task_scratch, to_leaf
 from rmpcli.engine.warp import warp_into
+
+
+class Tree(NamedTuple):
+    """A compiled tree as the kernels evaluate it.
+
+    The kernels take a compiled tree packed as a :class:`~rmpcli.engine.program.Program`: the public kernels
+    take its plain tuple ``A`` (``Program.arrays``: numba's fast dispatch path); inside, a :class:`Tree` holds
+    its arrays grouped by leaf kind (:class:`~rmpcli.engine.program.ProgramArrays`), the enabled leaves
+    (``enable``) and the pose(s), an :class:`Rmp` an (f, M) pair and :class:`Maps` the task maps the pullbacks
+    of a row read. The per-row helpers take only their kind's arrays: numba increfs every array of an
+    argument at each call.
+
+    Pullback of a leaf on task map y = ψ(q) with J = ∂ψ/∂q and J̇q̇: f_root += Jᵀ(f − M J̇q̇),
+    M_root += Jᵀ M J (docs/method.md §2). Task maps: learned leaves and object-frame goal attractors see
+    their control point in the object frame shifted by ``goal_shift``, y = Rᵀ(x − t) − shift (R, t
+    the object pose T_base_object; J = RᵀJ_x, J̇q̇ = RᵀJ̇_xq̇: the pose is constant within a call);
+    a learned leaf with a residual warp y ↦ y + δ(y) (:mod:`rmpcli.engine.warp`) sees y + δ(y) instead,
+    with (I + ∇δ)J and (I + ∇δ)J̇q̇ + ẏᵀ∇²δẏ; base-frame goal attractors see x − goal; collision leaves see
+    the clearance d(x) − radius of each collision sphere, J = ∇dᵀJ_x, J̇q̇ = ∇dᵀJ̇_xq̇ + ẋᵀ∇²dẋ (an obstacle in
+    the object frame: d(Rᵀ(x − t)), its gradient rotated back by R; ẋᵀ∇²dẋ does not depend on the frame);
+    joint leaves act on q directly.
+
+    Object poses: ``R`` (Bp, 3, 3), ``t`` (Bp, 3) with Bp = 1 (one pose for every row) or B.
+    Shapes: ``Q``, ``QD`` (B, n) rad, rad/s -> q̈ (B, n) rad/s², root f (B, n), M (B, n, n).
+    """
+
+    arrays: ProgramArrays
+    enable: np.ndarray  # (n_leaves,) bool: the leaves summed
+    R: np.ndarray  # (Bp, 3, 3) object pose rotations
+    t: np.ndarray  # (Bp, 3) object pose translations, m
+
+
+class Rmp(NamedTuple):
+    """A natural-form RMP (one row, or a leading row axis)."""
+
+    f: np.ndarray  # (n,)
+    M: np.ndarray  # (n, n)
+
+
+class Maps(NamedTuple):
+    """The task maps the pullbacks of one row read (for a block of rows: a leading row axis)."""
+
+    fk: TaskMap  # forward kinematics of the P points: (P, 3), (P, 3), (P, 3, n), (P, 3)
+    learned: TaskMap  # the G learned leaves' coordinates after their warps: (G, 3), (G, 3), (G, 3, n), (G, 3)
+    L: np.ndarray  # (G, 3, 3) their metrics' Cholesky factors (unset without a metric)
+    xi: np.ndarray  # (G, 3) their ξ_M
+
 
 # ---------------------------------------------------------------------------------------------
 # kernels
 
 
 @njit
-def _to_leaf(R, t, obj, x, xd, Jx, jd, off, y, yd, J, hh) -> None:
-    """Leaf coordinates of a point: object frame (Rᵀ(x − t) − off) or base frame (x − off)."""
-    n = Jx.shape[1]
-    if obj:
-        for i in range(3):
-            y[i] = R[0, i] * (x[0] - t[0]) + R[1, i] * (x[1] - t[1]) + R[2, i] * (x[2] - t[2]) - off[i]
-            yd[i] = R[0, i] * xd[0] + R[1, i] * xd[1] + R[2, i] * xd[2]
-            hh[i] = R[0, i] * jd[0] + R[1, i] * jd[1] + R[2, i] * jd[2]
-            for j in range(n):
-                J[i, j] = R[0, i] * Jx[0, j] + R[1, i] * Jx[1, j] + R[2, i] * Jx[2, j]
-    else:
-        for i in range(3):
-            y[i] = x[i] - off[i]
-            yd[i] = xd[i]
-            hh[i] = jd[i]
-            for j in range(n):
-                J[i, j] = Jx[i, j]
+def block_scratch(nb: int, P: int, G: int, n: int) -> Maps:
+    """Scratch :class:`Maps` for nb rows of P points and G learned leaves of n joints."""
+    return Maps(task_scratch(nb, P, n), task_scratch(nb, G, n), np.empty((nb, G, 3, 3)), np.empty((nb, G, 3)))
 
 
 @njit
-def _pullback(J, hh, fl, Ml, f, M) -> None:
-    """f += Jᵀ(fl − Ml hh), M += Jᵀ Ml J for a leaf of dimension m (J (m, n))."""
-    m, n = J.shape
-    g = np.empty(m)
-    for i in range(m):
-        s = fl[i]
-        for k in range(m):
-            s -= Ml[i, k] * hh[k]
-        g[i] = s
-    T = np.empty((m, n))
-    for i in range(m):
-        for j in range(n):
-            s = 0.0
-            for k in range(m):
-                s += Ml[i, k] * J[k, j]
-            T[i, j] = s
-    for j in range(n):
-        s = 0.0
-        for i in range(m):
-            s += J[i, j] * g[i]
-        f[j] += s
-        for l in range(j, n):
-            s = 0.0
-            for i in range(m):
-                s += J[i, j] * T[i, l]
-            M[j, l] += s
-            if l != j:
-                M[l, j] += s
+def _maps_at(w: Maps, k: int) -> Maps:
+    """Row k of block scratch ``w``."""
+    return Maps(task_at(w.fk, k), task_at(w.learned, k), w.L[k], w.xi[k])
 
 
 @njit
-def _learned_metrics(R, t, one, r0, en, A, X, XD, J, JD, want_xi, LL, XIL, WY, WYD, WJ, WH) -> None:
-    """The leaf coordinates of every enabled learned leaf and L, ξ_M of those with a metric, for the
-    block of rows r0..r0+nb of a batch whose forward kinematics are in X (nb, P, 3), XD, J (nb, P,
-    3, n), JD. Leaf coordinates (after the leaf's warp, if it has one: evaluated once per state) into
-    WY, WYD (nb, G, 3), WJ (nb, G, 3, n), WH (nb, G, 3) (y, ẏ, J, J̇q̇); metrics into LL (nb, G, 3, 3),
-    XIL (nb, G, 3), G = the number of learned leaves. One :func:`metric_block` call per leaf
-    evaluates its network at every row of the block (matrix products instead of vector products)."""
-    lrn_i, lrn_f, lrn_ms, lrn_w, lrn_layers, lrn_wc, lrn_ww = A[3], A[4], A[5], A[9], A[10], A[27], A[28]
-    nb = X.shape[0]
+def _learned_metrics(lrn: LearnedArrays, en: np.ndarray, R: np.ndarray, t: np.ndarray, r0: int, nb: int,
+                     maps: Maps) -> None:
+    """The leaf coordinates of every enabled learned leaf (``en`` (G,)) and L, ξ_M of those with a
+    metric, for the rows r0..r0+nb of a batch whose forward kinematics are in maps.fk (nb, P, …),
+    into maps.learned (nb, G, …), maps.L (nb, G, 3, 3) and maps.xi (nb, G, 3) (a leaf's warp is
+    evaluated once per state). One :func:`metric_block` call per leaf evaluates its network at
+    every row of the block (matrix products instead of vector products)."""
+    one = R.shape[0] == 1
     Y = np.empty((nb, 3))
     YD = np.empty((nb, 3))
     Lb = np.empty((nb, 3, 3))
     XIb = np.empty((nb, 3))
-    for g in range(lrn_i.shape[0]):
+    for g in range(lrn.i.shape[0]):
         if not en[g]:
             continue
-        p, k0, nk = lrn_i[g, 0], lrn_i[g, 6], lrn_i[g, 7]
+        p, k0, nk = lrn.i[g, 0], lrn.i[g, 6], lrn.i[g, 7]
         for k in range(nb):
             i = 0 if one else r0 + k
-            _to_leaf(R[i], t[i], True, X[k, p], XD[k, p], J[k, p], JD[k, p], lrn_f[g, 7:10], WY[k, g], WYD[k, g],
-                     WJ[k, g], WH[k, g])
+            y = task_at(maps.learned, (k, g))
+            to_leaf(R[i], t[i], True, task_at(maps.fk, (k, p)), lrn.f[g, 7:10], y)
             if nk > 0:
-                warp_into(WY[k, g], WYD[k, g], WJ[k, g], WH[k, g], lrn_wc[k0:k0 + nk], lrn_ww[k0:k0 + nk],
-                          lrn_f[g, 10])
-        if lrn_i[g, 5] == 0:
+                warp_into(y.y, y.yd, y.J, y.jd, lrn.wc[k0:k0 + nk], lrn.ww[k0:k0 + nk], lrn.f[g, 10])
+        if lrn.i[g, 5] == 0:
             continue
-        l0, nl = lrn_i[g, 3], lrn_i[g, 4]
         for k in range(nb):  # contiguous rows for the network's matrix products
-            Y[k] = WY[k, g]
-            YD[k] = WYD[k, g]
-        metric_block(Y, YD, lrn_w, lrn_layers[l0:l0 + nl], lrn_ms[g], lrn_f[g, 4], lrn_f[g, 5],
-                     lrn_f[g, 6], want_xi, Lb, XIb)
+            Y[k] = maps.learned.y[k, g]
+            YD[k] = maps.learned.yd[k, g]
+        l0, nl = lrn.i[g, 3], lrn.i[g, 4]
+        net = MetricNet(lrn.w, lrn.layers[l0:l0 + nl], lrn.ms[g], lrn.f[g, 4], lrn.f[g, 5], lrn.f[g, 6])
+        metric_block(Y, YD, net, True, Lb, XIb)
         for k in range(nb):
-            LL[k, g] = Lb[k]
-            XIL[k, g] = XIb[k]
+            maps.L[k, g] = Lb[k]
+            maps.xi[k, g] = XIb[k]
 
 
 @njit
-def root_row(q, qd, R, t, en, A, f, M, X, XD, J, JD, want_energy) -> float:
-    """Root natural RMP (f (n,), M (n, n)) of the enabled leaves at (q, q̇); returns the summed
-    leaf energy when ``want_energy`` (else 0). X, XD (P, 3), J (P, 3, n), JD (P, 3) scratch."""
-    P, n = X.shape[0], q.shape[0]
-    fk_row(q, qd, A[0], A[1], A[2], X, XD, J, JD)
-    G = A[3].shape[0]
-    LL = np.empty((1, G, 3, 3))
-    XIL = np.empty((1, G, 3))
-    WY, WYD, WJ, WH = np.empty((1, G, 3)), np.empty((1, G, 3)), np.empty((1, G, 3, n)), np.empty((1, G, 3))
-    _learned_metrics(R.reshape((1, 3, 3)), t.reshape((1, 3)), True, 0, en, A, X.reshape((1, P, 3)),
-                     XD.reshape((1, P, 3)), J.reshape((1, P, 3, n)), JD.reshape((1, P, 3)), True, LL, XIL, WY, WYD,
-                     WJ, WH)
-    return _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL[0], XIL[0], WY[0], WYD[0], WJ[0], WH[0],
-                     want_energy)
-
-
-@njit
-def _assemble(q, qd, R, t, en, A, f, M, X, XD, J, JD, LL, XIL, WY, WYD, WJ, WH, want_energy) -> float:
-    """:func:`root_row` given the forward kinematics (X, XD (P, 3), J (P, 3, n), JD (P, 3)), the
-    learned leaves' coordinates (WY, WYD (G, 3), WJ (G, 3, n), WH (G, 3)) and metrics (LL (G, 3, 3),
-    XIL (G, 3)) from :func:`_learned_metrics`."""
-    (S, ptf, ptl, lrn_i, lrn_f, lrn_ms, lrn_tilt, lrn_C, lrn_b, lrn_w, lrn_layers, goal_i, goal_f, goal_off,
-     jl_lo, jl_hi, jl_p, dm_p, vc_lim, vc_p, ps_q, ps_p, col_i, col_prm, col_bar, sph_pt, sph_rad, _wc, _ww) = A
-    n = q.shape[0]
-    f[:] = 0.0
-    M[:, :] = 0.0
-    energy = 0.0
-    y = np.empty(3)
-    yd = np.empty(3)
-    hh = np.empty(3)
-    Jl = np.empty((3, n))
+def _learned_part(lrn: LearnedArrays, en: np.ndarray, maps: Maps, out: Rmp, want_energy: bool) -> float:
+    """The enabled learned leaves (``en`` (G,)) of one row pulled back into ``out``; their energy
+    (0 without ``want_energy``)."""
     fl = np.empty(3)
     Ml = np.empty((3, 3))
-    k = 0
-    for g in range(lrn_i.shape[0]):
-        if en[k]:
-            c0, nc, hm = lrn_i[g, 1], lrn_i[g, 2], lrn_i[g, 5]
-            C = lrn_C[c0:c0 + nc]
-            b = lrn_b[c0:c0 + nc]
-            learned_rmp(WY[g], WYD[g], C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g], XIL[g],
-                        lrn_f[g, 0], lrn_f[g, 1], fl, Ml)
-            _pullback(WJ[g], WH[g], fl, Ml, f, M)
+    lm = maps.learned
+    energy = 0.0
+    for g in range(lrn.i.shape[0]):
+        if en[g]:
+            c0, nc = lrn.i[g, 1], lrn.i[g, 2]
+            pot = PotentialField(lrn.C[c0:c0 + nc], lrn.b[c0:c0 + nc], lrn.tilt[g], lrn.f[g, 2], lrn.f[g, 3])
+            leaf = Learned(pot, lrn.i[g, 5] == 1, lrn.f[g, 0], lrn.f[g, 1])
+            learned_rmp(lm.y[g], lm.yd[g], leaf, maps.L[g], maps.xi[g], fl, Ml)
+            pullback(lm.J[g], lm.jd[g], fl, Ml, out.f, out.M)
             if want_energy:
-                energy += learned_energy(WY[g], WYD[g], C, b, lrn_tilt[g], lrn_f[g, 2], lrn_f[g, 3], hm == 1, LL[g],
-                                         lrn_f[g, 0])
-        k += 1
-    for g in range(goal_i.shape[0]):
-        if en[k]:
-            p = goal_i[g, 0]
-            _to_leaf(R, t, goal_i[g, 1] == 1, X[p], XD[p], J[p], JD[p], goal_off[g], y, yd, Jl, hh)
-            e = goal_row(y, yd, goal_f[g], fl, Ml)
-            _pullback(Jl, hh, fl, Ml, f, M)
+                energy += learned_energy(lm.y[g], lm.yd[g], leaf, maps.L[g])
+    return energy
+
+
+@njit
+def _goal_part(goal: GoalArrays, en: np.ndarray, R: np.ndarray, t: np.ndarray, fk: TaskMap, out: Rmp,
+               energy: float) -> float:
+    """The enabled goal attractors (``en`` from the first) of one row pulled back into ``out``;
+    ``energy`` plus theirs."""
+    n = fk.J.shape[2]
+    y = TaskMap(np.empty(3), np.empty(3), np.empty((3, n)), np.empty(3))
+    fl = np.empty(3)
+    Ml = np.empty((3, 3))
+    for g in range(goal.i.shape[0]):
+        if en[g]:
+            to_leaf(R, t, goal.i[g, 1] == 1, task_at(fk, goal.i[g, 0]), goal.off[g], y)
+            e = goal_row(y.y, y.yd, goal.f[g], fl, Ml)
+            pullback(y.J, y.jd, fl, Ml, out.f, out.M)
             energy += e
-        k += 1
+    return energy
+
+
+@njit
+def _joint_part(joint: JointArrays, en: np.ndarray, q: np.ndarray, qd: np.ndarray, out: Rmp, energy: float) -> float:
+    """The enabled joint-space leaves of one row (``en`` from the first joint limit: limits,
+    dampings, velocity caps, postures) into ``out`` (diagonal metrics); ``energy`` plus theirs."""
+    n = q.shape[0]
+    f = out.f
+    cap_p, posture_p = joint.cap_p, joint.posture_p
     mdiag = np.zeros(n)
-    for g in range(jl_lo.shape[0]):
+    k = 0
+    for g in range(joint.lim_lo.shape[0]):
         if en[k]:
-            energy += joint_limit_row(q, qd, jl_lo[g], jl_hi[g], jl_p[g], f, mdiag)
+            energy += joint_limit_row(q, qd, joint.lim_lo[g], joint.lim_hi[g], joint.lim_p[g], f, mdiag)
         k += 1
-    for g in range(dm_p.shape[0]):
+    for g in range(joint.damp_p.shape[0]):
         if en[k]:
-            energy += damping_row(qd, dm_p[g, 0], dm_p[g, 1], f, mdiag)
+            energy += damping_row(qd, joint.damp_p[g, 0], joint.damp_p[g, 1], f, mdiag)
         k += 1
-    for g in range(vc_lim.shape[0]):
+    for g in range(joint.cap_lim.shape[0]):
         if en[k]:
-            energy += velocity_cap_row(qd, vc_lim[g], vc_p[g, 0], vc_p[g, 1], vc_p[g, 2], f, mdiag)
+            energy += velocity_cap_row(qd, joint.cap_lim[g], cap_p[g, 0], cap_p[g, 1], cap_p[g, 2], f, mdiag)
         k += 1
-    for g in range(ps_q.shape[0]):
+    for g in range(joint.posture_q.shape[0]):
         if en[k]:
-            energy += posture_row(q, qd, ps_q[g], ps_p[g, 0], ps_p[g, 1], ps_p[g, 2], f, mdiag)
+            energy += posture_row(q, qd, joint.posture_q[g], posture_p[g, 0], posture_p[g, 1], posture_p[g, 2], f,
+                                  mdiag)
         k += 1
     for i in range(n):
-        M[i, i] += mdiag[i]
+        out.M[i, i] += mdiag[i]
+    return energy
+
+
+@njit
+def _collision_part(col: CollisionArrays, en: np.ndarray, R: np.ndarray, t: np.ndarray, fk: TaskMap, out: Rmp,
+                    energy: float) -> float:
+    """The enabled collision leaves of one row (``en`` from the first), one barrier per collision
+    sphere on the clearance d(x) − radius, into ``out``; ``energy`` plus theirs."""
+    X, XD, J, JD = fk
+    f, M = out
+    n = J.shape[2]
     grad = np.empty(3)
     go = np.empty(3)
     xo = np.empty(3)
     xdo = np.empty(3)
     jr = np.empty(n)
-    for g in range(col_i.shape[0]):
-        if en[k]:
-            shape, s0, ns, obj = col_i[g, 0], col_i[g, 1], col_i[g, 2], col_i[g, 3]
-            for s in range(s0, s0 + ns):
-                p = sph_pt[s]
-                if obj:  # an object-frame obstacle: d at Rᵀ(x − t), ∇d rotated back; ẋᵀ∇²dẋ is frame-free
-                    for i in range(3):
-                        xo[i] = R[0, i] * (X[p, 0] - t[0]) + R[1, i] * (X[p, 1] - t[1]) + R[2, i] * (X[p, 2] - t[2])
-                        xdo[i] = R[0, i] * XD[p, 0] + R[1, i] * XD[p, 1] + R[2, i] * XD[p, 2]
-                    d, curv = obstacle_distance(shape, col_prm[g], xo, xdo, go)
-                    for i in range(3):
-                        grad[i] = R[i, 0] * go[0] + R[i, 1] * go[1] + R[i, 2] * go[2]
-                else:
-                    d, curv = obstacle_distance(shape, col_prm[g], X[p], XD[p], grad)
-                sd = grad[0] * XD[p, 0] + grad[1] * XD[p, 1] + grad[2] * XD[p, 2]
-                h2 = grad[0] * JD[p, 0] + grad[1] * JD[p, 1] + grad[2] * JD[p, 2] + curv
-                fb, mb, e = barrier_1d(d - sph_rad[s], sd, col_bar[g])
-                energy += e
-                fb -= mb * h2
-                for j in range(n):
-                    jr[j] = grad[0] * J[p, 0, j] + grad[1] * J[p, 1, j] + grad[2] * J[p, 2, j]
-                for j in range(n):
-                    f[j] += jr[j] * fb
-                    for l in range(n):
-                        M[j, l] += mb * jr[j] * jr[l]
-        k += 1
-    return energy if want_energy else 0.0
+    for g in range(col.i.shape[0]):
+        if not en[g]:
+            continue
+        shape, s0, ns, obj = col.i[g, 0], col.i[g, 1], col.i[g, 2], col.i[g, 3]
+        prm, bar = col.prm[g], col.bar[g]
+        for s in range(s0, s0 + ns):
+            p = col.sph_pt[s]
+            if obj:  # an object-frame obstacle: d at Rᵀ(x − t), ∇d rotated back; ẋᵀ∇²dẋ is frame-free
+                for i in range(3):
+                    xo[i] = R[0, i] * (X[p, 0] - t[0]) + R[1, i] * (X[p, 1] - t[1]) + R[2, i] * (X[p, 2] - t[2])
+                    xdo[i] = R[0, i] * XD[p, 0] + R[1, i] * XD[p, 1] + R[2, i] * XD[p, 2]
+                d, curv = obstacle_distance(shape, prm, xo, xdo, go)
+                for i in range(3):
+                    grad[i] = R[i, 0] * go[0] + R[i, 1] * go[1] + R[i, 2] * go[2]
+            else:
+                d, curv = obstacle_distance(shape, prm, X[p], XD[p], grad)
+            sd = grad[0] * XD[p, 0] + grad[1] * XD[p, 1] + grad[2] * XD[p, 2]
+            h2 = grad[0] * JD[p, 0] + grad[1] * JD[p, 1] + grad[2] * JD[p, 2] + curv
+            fb, mb, e = barrier_1d(d - col.sph_rad[s], sd, bar)
+            energy += e
+            fb -= mb * h2
+            for j in range(n):
+                jr[j] = grad[0] * J[p, 0, j] + grad[1] * J[p, 1, j] + grad[2] * J[p, 2, j]
+            for j in range(n):
+                f[j] += jr[j] * fb
+                for l in range(n):
+                    M[j, l] += mb * jr[j] * jr[l]
+    return energy
 
 
 BLOCK = 16  # rows whose learned metrics are evaluated together (matrix products; see metric_block)
 
 
 @njit
-def _block(Q, QD, R, t, one, en, A, r0, r1, want_energy, X, XD, J, JD, LL, XIL, WY, WYD, WJ, WH, F, Ms, E) -> None:
-    """Rows r0..r1 of a batch: forward kinematics of each row, the learned metrics of the block,
-    then each row's pullbacks into F (B, n), Ms (B, n, n) and, with ``want_energy``, E (B,)."""
-    nb = r1 - r0
+def root_block(Q: np.ndarray, QD: np.ndarray, tree: Tree, r0: int, maps: Maps, out: Rmp, E: np.ndarray,
+           want_energy: bool) -> None:
+    """Rows r0..r0+nb of a batch (nb: the rows of the scratch ``maps``, fewer at the end): forward
+    kinematics of each row, the learned metrics of the block, then each row's root RMP into
+    out.f[r] (n,), out.M[r] (n, n): every kind of leaf pulled back in the program's order (kinds
+    without leaves skipped), its energy summed in that order into E[r] with ``want_energy``."""
+    chain, lrn, goal, joint, col = tree.arrays
+    en, R, t = tree.enable, tree.R, tree.t
+    nb = min(Q.shape[0] - r0, maps.fk.y.shape[0])
     for k in range(nb):
-        fk_row(Q[r0 + k], QD[r0 + k], A[0], A[1], A[2], X[k], XD[k], J[k], JD[k])
-    _learned_metrics(R, t, one, r0, en, A, X[:nb], XD[:nb], J[:nb], JD[:nb], True, LL, XIL, WY, WYD, WJ, WH)
+        fk_row(Q[r0 + k], QD[r0 + k], chain.S, chain.frame, chain.local, task_at(maps.fk, k))
+    kg = lrn.i.shape[0]  # index of the first goal attractor in ``en``, then of the first joint, collision leaf
+    kj = kg + goal.i.shape[0]
+    kc = kj + joint.lim_lo.shape[0] + joint.damp_p.shape[0] + joint.cap_lim.shape[0] + joint.posture_q.shape[0]
+    if kg > 0:
+        _learned_metrics(lrn, en, R, t, r0, nb, maps)
+    one = R.shape[0] == 1
     for k in range(nb):
         r = r0 + k
         i = 0 if one else r
-        e = _assemble(Q[r], QD[r], R[i], t[i], en, A, F[r], Ms[r], X[k], XD[k], J[k], JD[k], LL[k], XIL[k], WY[k],
-                      WYD[k], WJ[k], WH[k], want_energy)
+        row = _maps_at(maps, k)
+        rmp = Rmp(out.f[r], out.M[r])
+        rmp.f[:] = 0.0
+        rmp.M[:, :] = 0.0
+        energy = _learned_part(lrn, en, row, rmp, want_energy) if kg > 0 else 0.0
+        if kj > kg:
+            energy = _goal_part(goal, en[kg:], R[i], t[i], row.fk, rmp, energy)
+        if kc > kj:
+            energy = _joint_part(joint, en[kj:], Q[r], QD[r], rmp, energy)
+        if col.i.shape[0] > 0:
+            energy = _collision_part(col, en[kc:], R[i], t[i], row.fk, rmp, energy)
         if want_energy:
-            E[r] = e
+            E[r] = energy
 
 
 @njit
-def _batch(Q, QD, R, t, en, A, want_energy):
+def _batch(Q: np.ndarray, QD: np.ndarray, tree: Tree, want_energy: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Root f (B, n), M (B, n, n) and, with ``want_energy``, energy (B,) at the rows of Q, QD (B, n)."""
     b, n = Q.shape
-    P = A[1].shape[0]
-    G = A[3].shape[0]
     nb = min(BLOCK, max(b, 1))
-    X, XD, J, JD = np.empty((nb, P, 3)), np.empty((nb, P, 3)), np.empty((nb, P, 3, n)), np.empty((nb, P, 3))
-    LL = np.empty((nb, G, 3, 3))
-    XIL = np.empty((nb, G, 3))
-    WY, WYD, WJ, WH = np.empty((nb, G, 3)), np.empty((nb, G, 3)), np.empty((nb, G, 3, n)), np.empty((nb, G, 3))
-    F = np.empty((b, n))
-    Ms = np.empty((b, n, n))
+    maps = block_scratch(nb, tree.arrays.chain.frame.shape[0], tree.arrays.learned.i.shape[0], n)
+    out = Rmp(np.empty((b, n)), np.empty((b, n, n)))
     E = np.empty(b)
-    one = R.shape[0] == 1
     for r0 in range(0, b, nb):
-        r1 = min(b, r0 + nb)
-        _block(Q, QD, R, t, one, en, A, r0, r1, want_energy, X, XD, J, JD, LL, XIL, WY, WYD, WJ, WH, F, Ms, E)
-    return F, Ms, E
+        root_block(Q, QD, tree, r0, maps, out, E, want_energy)
+    return out.f, out.M, E
 
 
 @njit
-def root_batch(Q, QD, R, t, en, A):
+def root_batch(Q: np.ndarray, QD: np.ndarray, R: np.ndarray, t: np.ndarray, en: np.ndarray,
+               A: tuple) -> tuple[np.ndarray, np.ndarray]:
     """Root f (B, n), M (B, n, n) of the enabled leaves."""
-    F, Ms, _ = _batch(Q, QD, R, t, en, A, False)
+    F, Ms, _ = _batch(Q, QD, Tree(program_arrays(A), en, R, t), False)
     return F, Ms
 
 
 @njit
-def qdd_batch(Q, QD, R, t, en, A, rcond, out) -> None:
+def qdd_batch(Q: np.ndarray, QD: np.ndarray, R: np.ndarray, t: np.ndarray, en: np.ndarray, A: tuple, rcond: float,
+              out: np.ndarray) -> None:
     """q̈ (B, n) into ``out``: the enabled leaves' root RMP resolved per row."""
-    F, Ms, _ = _batch(Q, QD, R, t, en, A, False)
+    F, Ms, _ = _batch(Q, QD, Tree(program_arrays(A), en, R, t), False)
     for r in range(Q.shape[0]):
         resolve_row(F[r], Ms[r], rcond, out[r])
 
 
 @njit
-def energy_batch(Q, QD, R, t, en, A):
+def energy_batch(Q: np.ndarray, QD: np.ndarray, R: np.ndarray, t: np.ndarray, en: np.ndarray, A: tuple) -> np.ndarray:
     """Σ_leaves (½ ẏᵀGẏ + Φ(y)) (B,): the tree's Lyapunov function."""
-    return _batch(Q, QD, R, t, en, A, True)[2]
+    return _batch(Q, QD, Tree(program_arrays(A), en, R, t), True)[2]

@@ -1,9 +1,5 @@
 """A minimal URDF reader (xml.etree): links, and joints with their type, parent, child, origin,
 axis and limits — what the kinematics need, without importing a robotics stack (or torch).
-
-Conventions (URDF): ``origin`` = (xyz (3,) m, rpy (3,) rad, R = Rz(yaw) Ry(pitch) Rx(roll)); a
-missing ``<origin>`` is the identity, a missing ``<axis>`` is (1, 0, 0); a missing ``<limit>``
-is None. :func:`parse_urdf` raises ValueError naming what is malformed.
 """
 
 from __future__ import annotations
@@ -73,7 +69,11 @@ def _vec(text: str | None, default: tuple[float, float, float], what: str) -> tu
 
 
 def parse_urdf(text: str) -> Robot:
-    """The :class:`Robot` of a URDF document's text."""
+    """The :class:`Robot` of a URDF document's text; raises ValueError naming what is malformed.
+
+    Conventions (URDF): ``origin`` = (xyz (3,) m, rpy (3,) rad, R = Rz(yaw) Ry(pitch) Rx(roll)); a
+    missing ``<origin>`` is the identity, a missing ``<axis>`` is (1, 0, 0); a missing ``<limit>`` is None.
+    """
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
