@@ -18,7 +18,7 @@ from pathlib import Path
 from rmpcli.config.compose import compose
 from rmpcli.demos.loaders import LASA_SHAPES
 from rmpcli.io import read_artifact
-from rmpcli.stages import fit_metric, fit_potential, preprocess, select_nominal
+from rmpcli.stages.runner import run_stage
 
 
 def main() -> None:
@@ -30,8 +30,8 @@ def main() -> None:
         run = Path("outputs/bench/certificates") / shape
         cfg = compose([f"task.shape={shape}", f"run_dir={run}"])
         t0 = time.perf_counter()
-        for stage in (preprocess, select_nominal, fit_potential, fit_metric):
-            stage.run(cfg, force=True)
+        for stage in ("preprocess", "select_nominal", "fit_potential", "fit_metric"):
+            run_stage(stage, cfg, force=True)
         pc = read_artifact(run / "03_fit_potential/potential.h5", "potential").attrs["certificate"]["x"]
         mc = read_artifact(run / "04_fit_metric/metric.h5", "metric").attrs["certificate"]["x"]
         cert = {**pc, **{f"metric_{k}": v for k, v in mc.items()}}

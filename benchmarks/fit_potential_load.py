@@ -14,20 +14,20 @@ import time
 from rmpcli.bench.perf import Busy
 from rmpcli.config.compose import compose
 from rmpcli.io import read_artifact
-from rmpcli.stages import fit_potential, preprocess, select_nominal
 from rmpcli.stages.common import stage_path
+from rmpcli.stages.runner import run_stage
 
 
 def main() -> None:
     out = {}
     for task in ("door_reaching", "drawer_closing"):
         cfg = compose([f"task={task}", f"run_dir=outputs/bench/fit_potential_load/{task}"])
-        preprocess.run(cfg, force=True)
-        select_nominal.run(cfg, force=True)
+        run_stage("preprocess", cfg, force=True)
+        run_stage("select_nominal", cfg, force=True)
         for label, n in (("idle", 0), ("busy, 2 other processes", 2)):
             with Busy(n):
                 t0 = time.perf_counter()
-                fit_potential.run(cfg, force=True)
+                run_stage("fit_potential", cfg, force=True)
                 wall = time.perf_counter() - t0
             fit = read_artifact(stage_path(cfg, "fit_potential"), "potential").attrs["fit"]
             row = {"stage_wall_s": round(wall, 3), **{s: round(v["stage_time_s"], 3) for s, v in fit.items()}}

@@ -1,12 +1,6 @@
 """Every artifact kind's layout (:class:`~rmpcli.io.kinds.Kind`): the one declaration that the writer
-and the reader check and that ``docs/artifacts.md``'s tables are generated from.
-
-Symbols used in the shapes: K demonstrations; n resampled points per demo, N = K·n; R raw samples
-(every loaded sample of every demo); m a subtask's dimension (3 for a robot's control points); T
-the potential's centres; W a warp's centres; the rollouts' R rollouts (``R`` again there: a
-rollouts artifact has no raw samples), S recorded samples, O obstacles, C checked contacts, V fired events, P
-pushes, U the updates of a training history. "unit" is the task's length unit (``task.units``:
-mm for LASA, m for robots).
+and the reader check and that ``docs/artifacts.md``'s tables are generated from (the shape symbols K, N, m, T,
+R, S, ...: :class:`~rmpcli.io.kinds.Entry`).
 """
 
 from __future__ import annotations
@@ -134,13 +128,12 @@ POLICY = Kind(
         Entry(_L + "warp/weights", ("W", 3), "float", "m, the warp's weights", "warp"),
         Entry(_L + "warp/length", (), "float", "m, the warp's ℓ", "warp"),
         Entry("demos/duration", ("K",), "float", "s, each demonstration's duration after static removal (simulate's "
-              "horizons and event times)", "learned"),
+              "horizons and event times)"),
         Entry("demos/goal_shift/<subtask>", (3,), "float", "m, object frame: each control point's goal (the demos' "
-              "`subtasks/<s>/goal`: on one rigid hand pose)", "learned"),
+              "`subtasks/<s>/goal`: on one rigid hand pose)"),
         Entry("demos/frame_point/x", ("N", 3), "float", "m, object frame, shifted: `task.frame_point`'s demonstrated "
-              "paths (the dynamics mode's demonstrated push)", "learned"),
-        Entry("demos/frame_point/offsets", ("K+1",), "int", "demo k is rows `offsets[k]:offsets[k+1]` of `x`",
-              "learned"),
+              "paths (the dynamics mode's demonstrated push)"),
+        Entry("demos/frame_point/offsets", ("K+1",), "int", "demo k is rows `offsets[k]:offsets[k+1]` of `x`"),
         Entry("fine_tune/loss_history", ("U",), "float", "m, the fine-tune's loss per update (the rollouts' distance "
               "to their demo's path plus the demo's to the rollout's; rmpcli/learn/tree_fit.py)", "fine_tune"),
         Entry("fine_tune/path_error_history", ("U",), "float", "m, the training rollouts' mean control-point distance "

@@ -1,28 +1,9 @@
-"""Stability certificate of a learned leaf: the energy of system (1) must not increase.
-
-For the learned leaf a = -M⁻¹(k∇Φ + ξ_M) - γ ẋ the energy E(x, ẋ) = ½ ẋᵀM(x)ẋ + kΦ(x)
-obeys, exactly, dE/dt = -γ ẋᵀMẋ ≤ 0 (docs/method.md §1). The check rolls the leaf out from
-sampled starts and, at every recorded state, measures dE/dt along the flow by central finite
-differences of E, (E(x + hẋ, ẋ + ha) − E(x − hẋ, ẋ − ha))/2h — an answer independent of the
-analytic ξ_M and ∇Φ the dynamics use (E needs only Φ and L). Any inconsistency between Φ, M, ξ_M
-and the dynamics — a wrong curvature term, a gradient that is not Φ's, an indefinite metric —
-shows up as dE/dt > 0 somewhere.
-
-The metric is piecewise linear (ReLU), so a difference that straddles a kink is not a
-derivative: each state is differenced with h and h/2, and states where the two disagree by more
-than 1e-8 of the largest dissipation are left out and counted (``n_kinks``; typically a few in
-ten thousand). Value reported: max over states of dE/dt, divided by the largest dissipation
-γ ẋᵀMẋ seen (dimensionless; ≤ 0 up to ~1e-9 for a correct leaf). Shapes: ``starts`` (N, m) in
-the subtask unit; ``dt`` s.
-
-A stable leaf can still fail to arrive: where the learned metric grows large, −M⁻¹∇Φ ≈ 0 while
-∇Φ is not, and the state crawls (LASA BendedLine, seed 0: every rollout 10-12 mm short after 5× the
-demo's duration, moving 0.16 mm in the last 200 steps). Energy decreases there, so the check above
-passes. :func:`convergence_check` measures arrival instead, on the rollouts of a point task's
-simulate (:func:`rmpcli.sim.rollouts.leaf_rollouts`).
-"""
+"""Stability and arrival certificates of a learned leaf: the energy of system (1) must not increase
+(docs/method.md §1), the leaf must reach its goal, its metric must not collapse or spoil tracking."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +11,7 @@ import numpy as np
 ENERGY_RATE_LIMIT = 1e-6
 
 
-def energy_rate(leaf, x: np.ndarray, xd: np.ndarray, rel_step: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
+def energy_rate(leaf: Any, x: np.ndarray, xd: np.ndarray, rel_step: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
     """dE/dt along the flow at the states (x, ẋ) (S, m) by central differences with h and h/2:
     returns both estimates (S,), (S,). ``h`` per state moves x by ``rel_step`` × the states' spread."""
     a = leaf.accel(x, xd)
@@ -46,13 +27,25 @@ def energy_rate(leaf, x: np.ndarray, xd: np.ndarray, rel_step: float = 1e-5) -> 
     return rate(h), rate(h / 2)
 
 
-def energy_rate_check(leaf, starts: np.ndarray, dt: float = 0.01, n_steps: int = 300,
+def energy_rate_check(leaf: Any, starts: np.ndarray, dt: float = 0.01, n_steps: int = 300,
                       record_every: int = 3, max_halvings: int = 3) -> dict:
     """{value, limit, passed, n_states, n_kinks}: the relative max dE/dt along rollouts from
-    ``starts`` (``leaf``: :class:`rmpcli.engine.point.LearnedLeaf`).
+    ``starts`` (N, m) in the subtask unit, step ``dt`` s (``leaf``: :class:`rmpcli.engine.point.LearnedLeaf`).
+
+    For the learned leaf a = -M⁻¹(k∇Φ + ξ_M) - γ ẋ the energy E(x, ẋ) = ½ ẋᵀM(x)ẋ + kΦ(x) obeys, exactly,
+    dE/dt = -γ ẋᵀMẋ ≤ 0. At every recorded state dE/dt along the flow is measured by central finite
+    differences of E, (E(x + hẋ, ẋ + ha) − E(x − hẋ, ẋ − ha))/2h (:func:`energy_rate`) — an answer
+    independent of the analytic ξ_M and ∇Φ the dynamics use (E needs only Φ and L). Any inconsistency between
+    Φ, M, ξ_M and the dynamics — a wrong curvature term, a gradient that is not Φ's, an indefinite metric —
+    shows up as dE/dt > 0 somewhere.
+
+    The metric is piecewise linear (ReLU), so a difference that straddles a kink is not a derivative: each
+    state is differenced with h and h/2, and states where the two disagree by more than 1e-8 of the largest
+    dissipation are left out and counted (``n_kinks``). ``value``: max over states of dE/dt, divided by the
+    largest dissipation γ ẋᵀMẋ seen (dimensionless; ≤ 0 up to ~1e-9 for a correct leaf).
 
     The rollouts use the energy-guarded integrator (at most ``max_halvings`` step halvings) only
-    to visit plausible states; dE/dt itself is measured at each of them (see the module doc)."""
+    to visit plausible states; dE/dt itself is measured at each of them."""
     ro = leaf.rollout(starts, dt=dt, n_steps=n_steps, record_every=record_every, max_halvings=max_halvings)
     m = ro.x.shape[-1]
     x = ro.x.reshape(-1, m)
@@ -71,10 +64,15 @@ def energy_rate_check(leaf, starts: np.ndarray, dt: float = 0.01, n_steps: int =
             "n_states": int(smooth.sum()), "n_kinks": int((~smooth).sum())}
 
 
-def convergence_check(ro, horizon: np.ndarray, tolerance: float) -> dict:
+def convergence_check(ro: Any, horizon: np.ndarray, tolerance: float) -> dict:
     """{value, limit, passed, n_rollouts, n_converged}: the largest distance to the goal (the origin)
     of rollouts ``ro`` (:class:`~rmpcli.engine.point.PointRollout`, B rollouts) at each one's
-    ``horizon`` (B,) s, against ``tolerance`` (subtask unit), as ``rmp evaluate`` measures it."""
+    ``horizon`` (B,) s, against ``tolerance`` (subtask unit), as ``rmp evaluate`` measures it.
+
+    A stable leaf can still fail to arrive: where the learned metric grows large, −M⁻¹∇Φ ≈ 0 while ∇Φ is
+    not, and the state crawls; energy decreases there, so :func:`energy_rate_check` passes. This check
+    measures arrival instead, on the rollouts of a point task's simulate
+    (:func:`rmpcli.sim.rollouts.leaf_rollouts`)."""
     t = np.asarray(ro.t)
     finals = []
     for r, hz in enumerate(np.asarray(horizon, dtype=np.float64)):
@@ -95,7 +93,7 @@ def convergence_check(ro, horizon: np.ndarray, tolerance: float) -> dict:
 FLOW_GAIN_LIMIT = 0.3
 
 
-def flow_gain_check(potential, metric, x: np.ndarray, limit: float = FLOW_GAIN_LIMIT) -> dict:
+def flow_gain_check(potential: Any, metric: Any, x: np.ndarray, limit: float = FLOW_GAIN_LIMIT) -> dict:
     """{value, limit, passed, n_points}: the median over the points ``x`` (N, m) (the demos) of
     ‖M(x)⁻¹ ∇Φ(x)‖ / ‖∇Φ(x)‖, dimensionless: how much the metric slows the potential's pull where the
     leaf was taught (1 for the identity metric). ``metric``: a MetricPack, or None (identity)."""
@@ -119,14 +117,14 @@ def flow_gain_check(potential, metric, x: np.ndarray, limit: float = FLOW_GAIN_L
 TRACKING_LIMIT = 1.25
 
 
-def tracking_check(learned, identity, demos: list[np.ndarray], n: int = 250) -> dict:
+def tracking_check(learned: Any, identity: Any, demos: list[np.ndarray], n: int = 250) -> dict:
     """{value, limit, passed, advisory, learned, identity}: rollouts of a leaf alone from each demo's start,
     ``learned`` (with its metric) and ``identity`` (its potential alone) (:class:`PointRollout`, K rollouts),
     against ``demos`` (K paths, (T_k, m)): the mean over k of the DTW per point (``n`` arc-length points) of
     rollout k to demo k, learned / identity (dimensionless)."""
     from rmpcli.eval.curves import dtw_distance, resample_arclength
 
-    def mean_dtw(ro) -> float:
+    def mean_dtw(ro: Any) -> float:
         out = []
         for k, demo in enumerate(demos):
             x = ro.x[:, k]
@@ -160,3 +158,15 @@ def failures(cert: dict, conv: dict, units: str) -> list[str]:
                    f"alone (DTW per point {tr['learned']:.3g} against {tr['identity']:.3g} {units}; limit "
                    f"{tr['limit']:g}x)")
     return why
+
+
+def certify_potential(fit: Any, length: float) -> dict:
+    """Checks every fitted potential must pass (values, limits, verdicts); the sampled
+    stationary-point search is added by ``rmp fit-potential``."""
+    checks = {
+        "grad_goal_norm": (fit.grad_goal_norm, 1e-8),
+        "monotone_violation_rel": (fit.max_monotone_violation / length, 1e-7),
+        "negative_bias_rel": (max(-fit.min_bias, 0.0) / length, 1e-7),
+        "tilt_norm": (float(np.linalg.norm(fit.tilt)), 0.5),
+    }
+    return {k: {"value": float(v), "limit": lim, "passed": bool(v <= lim)} for k, (v, lim) in checks.items()}

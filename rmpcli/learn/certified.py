@@ -1,13 +1,6 @@
-"""One subtask's metric fit as ``rmp fit-metric`` makes it: trained, certified, refitted while it fails.
+"""One subtask's metric fit as ``rmp fit-metric`` makes it: trained, certified, refitted while a certificate fails.
 
-Certificates (``certificate`` {s: {check: {value, limit, passed}}}; rmpcli/learn/certificate.py): ``min_eigenvalue``
-of M (> 0); ``energy_rate`` along rollouts from sampled starts; ``flow_gain`` (a collapsed metric); ``convergence``:
-the leaf alone (:func:`rmpcli.sim.rollouts.leaf_rollouts`) from the start of every demo it learns from ends within
-``evaluate.converge_tolerance`` (robot tasks: ``success_tolerance``) of its goal; robot tasks: ``tracking`` (the
-leaf alone follows its demos not much worse than its potential alone). ``advisory`` checks drive refits and are
-reported; build-tree refuses only the others. A failing fit is refitted with seed + 1000 k, k = 1 ..
-``fit_metric.convergence_refits``; the first that passes is kept, else the best (passed, then the most rollouts
-that arrive, then the nearest). Attempts: ``fit`` {s: {convergence: {..., attempt, seed, attempts}}}.
+The certificates and the refit rule: ``docs/artifacts.md`` (kind ``metric``) and :func:`fit_certified`.
 """
 
 from __future__ import annotations
@@ -19,6 +12,7 @@ import numpy as np
 
 from rmpcli.demos.tasks import mean_speed
 from rmpcli.engine.metric import MetricPack
+from rmpcli.engine.point import LearnedLeaf
 from rmpcli.errors import FitError
 from rmpcli.io.ragged import split
 from rmpcli.learn.certificate import (
@@ -28,36 +22,46 @@ from rmpcli.learn.certificate import (
     flow_gain_check,
     tracking_check,
 )
+from rmpcli.learn.leaf_rollouts import horizons, leaf_rollouts
 from rmpcli.learn.metric import certification_points, metric_to_arrays, min_eigenvalue
+from rmpcli.learn.settings import CertifiedFit
 from rmpcli.learn.training import train_subtask
-from rmpcli.sim.rollouts import horizons, leaf_rollouts
 
 log = logging.getLogger("rmpcli")
 
 
-def fit_certified(cfg: Any, demos: Any, s: str, pot: Any, warp_cert: dict) -> tuple[dict, dict, dict, dict, dict]:
+def fit_certified(mf: CertifiedFit, demos: Any, s: str, pot: Any, warp_cert: dict
+                  ) -> tuple[dict, dict, dict, dict, dict]:
     """(architecture, fit record, certificates, metric arrays, histories) of subtask ``s``; ``pot`` its
-    fitted potential, ``warp_cert`` the warp's certificate (empty without a warp)."""
+    fitted potential, ``warp_cert`` the warp's certificate (empty without a warp).
+
+    Certificates (rmpcli/learn/certificate.py): ``min_eigenvalue`` of M (> 0); ``energy_rate`` along rollouts
+    from sampled starts; ``flow_gain`` (a collapsed metric); ``convergence``: the leaf alone from the start of
+    every demo it learns from ends within ``mf.arrival.tolerance`` of its goal; robot tasks: ``tracking`` (the
+    leaf alone follows its demos not much worse than its potential alone). ``advisory`` checks drive refits and
+    are reported; build-tree refuses only the others. A failing fit is refitted with seed + 1000 k, k = 1 ..
+    ``mf.refits``; the first that passes is kept, else the best (passed, then the most rollouts that arrive,
+    then the nearest). Attempts: ``fit`` {s: {convergence: {..., attempt, seed, attempts}}}."""
     sub = demos.data["subtasks"][s]
     x, u = sub["x"], sub["u"]
-    refits = int(cfg.fit_metric.convergence_refits)
+    refits = mf.refits
     best: tuple | None = None
     tried: list[dict] = []
     for attempt in range(refits + 1):
-        seed = int(cfg.seed) + 1000 * attempt
-        model_t, fit, histories = train_subtask(s, x, u, np.asarray(sub["offsets"]), pot, cfg.metric, seed,
+        seed = mf.seed + 1000 * attempt
+        model_t, fit, histories = train_subtask(s, x, u, np.asarray(sub["offsets"]), pot, mf.metric, seed,
                                                 str(demos.attrs["units"]))
         arrays = metric_to_arrays(model_t)
         arch = model_t.architecture()
         # the certificates on the model as stored (float32 weights evaluated in float64)
         model = MetricPack.from_arrays(arch, arrays)
-        lam = min_eigenvalue(model, certification_points(x, int(cfg.seed)))
+        lam = min_eigenvalue(model, certification_points(x, mf.cert.seed))
         if not lam > 0:
             raise FitError(f"fit-metric[{s}]: metric not positive definite (min eigenvalue {lam:.3g})")
         cert = {**warp_cert, "min_eigenvalue": {"value": lam, "limit": 0.0, "passed": True},
-                "energy_rate": _energy_certificate(cfg, demos, s, pot, model, x),
-                "flow_gain": {**flow_gain_check(pot, model, x, float(cfg.fit_metric.min_flow_gain)), "advisory": True}}
-        conv, tracking = _alone(cfg, demos, s, pot, model)
+                "energy_rate": _energy_certificate(mf, demos, s, pot, model, x),
+                "flow_gain": {**flow_gain_check(pot, model, x, mf.cert.min_flow_gain), "advisory": True}}
+        conv, tracking = _alone(mf, demos, s, pot, model)
         cert["convergence"] = {**{k: conv[k] for k in ("value", "limit", "passed")},
                                **({"advisory": True} if tracking else {})}
         cert.update({"tracking": tracking} if tracking else {})
@@ -91,29 +95,25 @@ def _log(s: str, conv: dict, passed: bool, seed: int, attempt: int, refits: int,
     log.warning("fit-metric[%s]: %s (seed %d); %s", s, "; ".join(why) or "a certificate failed", seed, then)
 
 
-def _alone(cfg: Any, demos: Any, s: str, pot: Any, metric: Any) -> tuple[dict, dict | None]:
+def _alone(mf: CertifiedFit, demos: Any, s: str, pot: Any, metric: Any) -> tuple[dict, dict | None]:
     """The leaf alone from its demos' starts: the convergence check, and (robot tasks) the tracking check."""
     idx = np.arange(len(demos.data["demo_names"]))
-    ro, _ = leaf_rollouts(cfg, demos, s, pot, metric, idx)
+    ro, _ = leaf_rollouts(mf.run, demos, s, pot, metric, idx)
     tracking = None
-    if cfg.robot.name != "point":
+    if mf.robot:
         sub = demos.data["subtasks"][s]
-        tracking = tracking_check(ro, leaf_rollouts(cfg, demos, s, pot, None, idx)[0],
-                                  split(sub["raw_x"], sub["raw_offsets"]), int(cfg.evaluate.n_resample))
-    key = "converge_tolerance" if cfg.robot.name == "point" else "success_tolerance"
-    conv = convergence_check(ro, horizons(cfg, demos, idx)[0], float(cfg.evaluate[key]))
-    return {**conv, "key": f"evaluate.{key}"}, tracking
+        tracking = tracking_check(ro, leaf_rollouts(mf.run, demos, s, pot, None, idx)[0],
+                                  split(sub["raw_x"], sub["raw_offsets"]), mf.arrival.n_resample)
+    conv = convergence_check(ro, horizons(mf.run, demos, idx)[0], mf.arrival.tolerance)
+    return {**conv, "key": mf.arrival.key}, tracking
 
 
-def _energy_certificate(cfg: Any, demos: Any, s: str, pot: Any, model: Any, x: np.ndarray) -> dict:
+def _energy_certificate(mf: CertifiedFit, demos: Any, s: str, pot: Any, model: Any, x: np.ndarray) -> dict:
     """dE/dt ≤ 0 along rollouts of the leaf (rmpcli.learn.certificate) from
-    ``fit_metric.cert_starts`` starts sampled in the demos' box grown by 50 %, with the gain and
-    damping the rollouts use (simulate.damping × the mean demonstrated speed)."""
-    from rmpcli.engine.point import LearnedLeaf
-
-    fm = cfg.fit_metric
+    ``mf.cert.starts`` starts sampled in the demos' box grown by 50 %, with the damping the rollouts use
+    and the gain damping × the mean demonstrated speed."""
     speed = mean_speed(demos.data, s)
-    damping = float(cfg.simulate.damping)
+    damping = mf.run.damping
     leaf = LearnedLeaf(pot, model, gain=damping * speed, damping=damping)
-    starts = certification_points(x, int(cfg.seed) + 1, n=int(fm.cert_starts))[: int(fm.cert_starts)]
-    return energy_rate_check(leaf, starts, dt=float(fm.cert_dt), n_steps=int(fm.cert_steps))
+    starts = certification_points(x, mf.cert.seed + 1, n=mf.cert.starts)[: mf.cert.starts]
+    return energy_rate_check(leaf, starts, dt=mf.cert.dt, n_steps=mf.cert.steps)

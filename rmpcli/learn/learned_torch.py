@@ -1,13 +1,6 @@
-"""Every learned leaf of a tree at once, in torch: the G leaves' potentials, metrics and warps stacked.
-
-The training tree (:mod:`rmpcli.learn.tree_torch`) evaluates its learned leaves here when they share one
-shape (the same metric layers, as many potential centres and warp centres): one batched product per layer
-instead of one per leaf, a third of the operations for the drawer's three leaves, which is what a training
-step through the tree costs on a CPU. Same formulas as the engine (:mod:`rmpcli.engine.potential`,
-:mod:`rmpcli.engine.metric`, :mod:`rmpcli.engine.warp`); the tests compare them through the tree.
-
-Shapes: B states, G leaves, T centres, K warp centres; ``y``, ``yd`` (B, G, 3) leaf coordinates (m, m/s).
-"""
+"""Every learned leaf of a tree at once, in torch, for the training tree (:mod:`rmpcli.learn.tree_torch`) when
+they share one shape (metric layers, numbers of potential and warp centres): one batched product per layer, not
+one per leaf. The engine's formulas (:mod:`rmpcli.engine.potential`, ``.metric``, ``.warp``)."""
 
 from __future__ import annotations
 
@@ -17,7 +10,8 @@ Tensor = torch.Tensor
 
 
 def potential_grad(y: Tensor, C: Tensor, bias: Tensor, tilt: Tensor, sigma: Tensor, eta: Tensor) -> Tensor:
-    """∇Φ (B, G, 3); ``C`` (G, T, 3) m, ``bias`` (G, T) m, ``tilt`` (G, 3), ``sigma``, ``eta`` (G,)."""
+    """∇Φ (B, G, 3) at ``y`` (B, G, 3) leaf coordinates m (B states, G leaves); ``C`` (G, T, 3) m (T centres),
+    ``bias`` (G, T) m, ``tilt`` (G, 3), ``sigma``, ``eta`` (G,)."""
     k = (0.5 / (sigma * sigma))[None, :, None]
     et = eta[None, :, None]
     d = y[:, :, None, :] - C[None]  # (B, G, T, 3)
@@ -54,8 +48,9 @@ def _lower(diag: Tensor, off: Tensor, m: int) -> Tensor:
 
 def metric(y: Tensor, yd: Tensor, layers: list[tuple[Tensor, Tensor]], shift: Tensor, scale: Tensor, clamp: Tensor,
            eps: Tensor) -> tuple[Tensor, Tensor]:
-    """L (B, G, m, m) and ξ_M (B, G, m): ``layers`` [(Wᵀ (G, n_in, n_out), bias (G, n_out))], ``shift`` (G, m),
-    ``scale``, ``clamp``, ``eps`` (G,) (the engine's forward pass with one tangent, then its reverse pass)."""
+    """L (B, G, m, m) and ξ_M (B, G, m) at ``y``, ``yd`` (B, G, m) leaf coordinates (m, m/s; B states, G leaves):
+    ``layers`` [(Wᵀ (G, n_in, n_out), bias (G, n_out))], ``shift`` (G, m), ``scale``, ``clamp``, ``eps`` (G,)
+    (the engine's forward pass with one tangent, then its reverse pass)."""
     m = y.shape[-1]
     z = (y - shift[None]) / scale[None, :, None]
     c = clamp[None, :, None]
@@ -85,7 +80,8 @@ def metric(y: Tensor, yd: Tensor, layers: list[tuple[Tensor, Tensor]], shift: Te
 
 def warp(y: Tensor, yd: Tensor, J: Tensor, hh: Tensor, C: Tensor, W: Tensor, ell: Tensor
          ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """(ψ(y), J_ψẏ, J_ψJ, J_ψ·hh + ẏᵀ∇²ψẏ) with ``C``, ``W`` (G, K, 3) m, ``ell`` (G,) m; ``J`` (B, G, 3, n)."""
+    """(ψ(y), J_ψẏ, J_ψJ, J_ψ·hh + ẏᵀ∇²ψẏ) at ``y``, ``yd`` (B, G, 3) leaf coordinates (m, m/s; B states,
+    G leaves) with ``C``, ``W`` (G, K, 3) m (K warp centres), ``ell`` (G,) m; ``J`` (B, G, 3, n)."""
     inv2 = (1.0 / (ell * ell))[None, :, None]
     d = y[:, :, None, :] - C[None]  # (B, G, K, 3)
     kern = torch.exp(-0.5 * (d * d).sum(-1) * inv2)  # (B, G, K)

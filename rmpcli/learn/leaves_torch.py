@@ -1,10 +1,6 @@
-"""The hand-designed leaves of :mod:`rmpcli.engine.leaves` in torch, batched, for training through the tree.
-
-Each function mirrors its engine kernel term for term (the tests compare the two to 1e-9 on random
-states); none has a trainable parameter, but all are differentiable in the state, which the fine-tune's
-rollouts need. Shapes: a batch of B states (and S collision spheres); units as in the engine: m, m/s for
-Cartesian leaves, rad, rad/s for joint leaves.
-"""
+"""The hand-designed leaves of :mod:`rmpcli.engine.leaves` in torch, batched, for training through the tree:
+each mirrors its engine kernel term for term, has no trainable parameter and is differentiable in the state
+(the fine-tune's rollouts need that)."""
 
 from __future__ import annotations
 
@@ -36,7 +32,8 @@ TINY = 2.2250738585072014e-308  # the engine's floor under a squared norm
 
 
 def goal(v: Tensor, yd: Tensor, p: Tensor) -> tuple[Tensor, Tensor]:
-    """Goal attractor (:func:`rmpcli.engine.leaves.goal_row`) at v = y − goal, ẏ (B, 3): f (B, 3), M (B, 3, 3)."""
+    """Goal attractor (:func:`rmpcli.engine.leaves.goal_row`) at v = y − goal, ẏ (B, 3) (B states; m, m/s):
+    f (B, 3), M (B, 3, 3)."""
     gain, alpha, damp = p[GOAL_GAIN], p[GOAL_ALPHA], p[GOAL_DAMP]
     c, ell2, eps = p[GOAL_C], p[GOAL_ELL] ** 2, p[GOAL_EPS]
     s = (v * v).sum(-1, keepdim=True)
@@ -77,20 +74,22 @@ def barrier(s: Tensor, sd: Tensor, p: Tensor) -> tuple[Tensor, Tensor]:
 
 
 def joint_limit(q: Tensor, qd: Tensor, lower: Tensor, upper: Tensor, p: Tensor) -> tuple[Tensor, Tensor]:
-    """Both barriers per joint: f (B, n), the metric's diagonal (B, n)."""
+    """Both barriers per joint at ``q``, ``qd`` (B, n) rad, rad/s (B states), limits (n,) rad: f (B, n), the
+    metric's diagonal (B, n)."""
     f1, m1 = barrier(q - lower, qd, p)
     f2, m2 = barrier(upper - q, -qd, p)
     return f1 - f2, m1 + m2
 
 
 def damping(qd: Tensor, p: Tensor) -> tuple[Tensor, Tensor]:
-    """M = weight·I, f = −gain·weight·q̇: f (B, n), diagonal (B, n)."""
+    """M = weight·I, f = −gain·weight·q̇ at ``qd`` (B, n) rad/s: f (B, n), diagonal (B, n)."""
     gain, weight = p[0], p[1]
     return -gain * weight * qd, weight * torch.ones_like(qd)
 
 
 def velocity_cap(qd: Tensor, limit: Tensor, p: Tensor) -> tuple[Tensor, Tensor]:
-    """f_i = −weight·gain·b(z_i)·q̇_i with z = |q̇_i|/limit_i (:func:`~rmpcli.engine.leaves.velocity_cap_row`)."""
+    """f_i = −weight·gain·b(z_i)·q̇_i with z = |q̇_i|/limit_i (:func:`~rmpcli.engine.leaves.velocity_cap_row`),
+    ``qd`` (B, n) rad/s, ``limit`` (n,) rad/s: f (B, n), diagonal (B, n)."""
     gain, weight, max_ratio = p[0], p[1], p[2]
     z2 = (qd / limit) ** 2
     b = z2 / torch.clamp(1.0 - z2, min=float(1.0 - max_ratio * max_ratio))
@@ -98,7 +97,8 @@ def velocity_cap(qd: Tensor, limit: Tensor, p: Tensor) -> tuple[Tensor, Tensor]:
 
 
 def posture(q: Tensor, qd: Tensor, target: Tensor, p: Tensor) -> tuple[Tensor, Tensor]:
-    """f = −weight·(gain·(q − q*) + damping·q̇), M = weight·I."""
+    """f = −weight·(gain·(q − q*) + damping·q̇), M = weight·I at ``q``, ``qd`` (B, n) rad, rad/s, q* ``target``
+    (n,) rad: f (B, n), diagonal (B, n)."""
     gain, damp, weight = p[0], p[1], p[2]
     return -weight * (gain * (q - target) + damp * qd), weight * torch.ones_like(qd)
 

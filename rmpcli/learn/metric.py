@@ -1,23 +1,5 @@
-"""The learned Riemannian metric M(x) = L(x) L(x)ᵀ (docs/method.md §3, paper Fig. 2) and its fit.
-
-Shapes: ``x`` (B, m) subtask coordinates (units of the subtask, m or mm); ``L`` (B, m, m)
-lower triangular with diagonal |·| + ε > 0, so M is positive definite everywhere;
-``dL`` (B, m, m, m) with ``dL[b, i, j, k] = ∂L_ij/∂x_k`` (per subtask unit).
-
-The network is x -> clamp((x - shift)/scale, ±input_clamp) -> Linear(m,128) -> ReLU ->
-Linear(128,64) -> ReLU -> Linear(64, m + m(m-1)/2). The input normalisation constants are
-fixed from the training data (the data spans [-1, 1]) and saved with the weights. The clamp
-makes M constant outside a box around the data: a ReLU network's outputs grow linearly far
-away, which made M nearly singular there (min eigenvalue ~1e-8 seen on LASA RShape) and the
-rollouts explode; with the clamp M is bounded and uniformly positive definite on all of
-R^m, so sampling the clamp box certifies the whole space. The last layer's diagonal biases start at 1 - ε so that
-training starts from M ≈ I (the unwarped potential field).
-
-This module trains the network (torch autograd, float32); every evaluation after training — L,
-M, the curvature term ξ_M, the certificate's eigenvalues — runs in :mod:`rmpcli.engine.metric` on
-the stored weights (float64), the one implementation. The tests check the engine's L against this
-module's torch forward pass and its ξ_M against finite differences.
-"""
+"""The learned Riemannian metric M(x) = L(x) L(x)ᵀ (docs/method.md §3, paper Fig. 2) and its fit to eq. (8),
+in torch (float32); after training, :mod:`rmpcli.engine.metric` evaluates the stored weights (float64)."""
 
 from __future__ import annotations
 
@@ -25,6 +7,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -32,7 +15,26 @@ from torch import nn
 
 
 class CholeskyMetric(nn.Module):
-    """x -> L(x), lower triangular with positive diagonal (batched)."""
+    """x -> L(x), lower triangular with positive diagonal (batched), M = L Lᵀ.
+
+    Shapes: ``x`` (B, m) subtask coordinates (units of the subtask, m or mm); ``L`` (B, m, m)
+    lower triangular with diagonal |·| + ε > 0, so M is positive definite everywhere;
+    ``dL`` (B, m, m, m) with ``dL[b, i, j, k] = ∂L_ij/∂x_k`` (per subtask unit).
+
+    The network is x -> clamp((x - shift)/scale, ±input_clamp) -> Linear(m,128) -> ReLU ->
+    Linear(128,64) -> ReLU -> Linear(64, m + m(m-1)/2). The input normalisation constants are
+    fixed from the training data (the data spans [-1, 1]) and saved with the weights. The clamp
+    makes M constant outside a box around the data: a ReLU network's outputs grow linearly far
+    away, which without it makes M nearly singular there and the rollouts explode; with the clamp
+    M is bounded and uniformly positive definite on all of R^m, so sampling the clamp box certifies
+    the whole space. The last layer's diagonal biases start at 1 - ε so that training starts from
+    M ≈ I (the unwarped potential field).
+
+    Only training uses this module (torch autograd); every evaluation after it — L, M, the curvature
+    term ξ_M, the certificate's eigenvalues — runs in :mod:`rmpcli.engine.metric`, the one
+    implementation. The tests check the engine's L against this forward pass and its ξ_M against
+    finite differences.
+    """
 
     shift: torch.Tensor
     scale: torch.Tensor
@@ -139,37 +141,37 @@ class MetricFit:
     info: dict = field(default_factory=dict)
 
 
-def fit_metric(
-    x: np.ndarray,
-    u: np.ndarray,
-    grad_phi: np.ndarray,
-    *,
-    hidden: tuple[int, ...] = (128, 64),
-    eps: float = 1e-3,
-    lr: float = 5e-3,
-    weight_decay: float = 3e-5,
-    n_updates: int = 1000,
-    criterion: str = "l2",
-    seed: int = 0,
-    progress=None,
-) -> MetricFit:
+@dataclass(frozen=True)
+class Training:
+    """How the metric network of :func:`fit_metric` is trained (the ``metric`` config section's values)."""
+
+    hidden: tuple[int, ...] = (128, 64)  # hidden layer widths of the Cholesky MLP
+    eps: float = 1e-3  # M = L Lᵀ + eps·I: the smallest eigenvalue's floor (subtask unit⁻² scaled)
+    lr: float = 5e-3  # Adam's learning rate
+    weight_decay: float = 3e-5  # Adam's L2 weight decay
+    n_updates: int = 1000  # full-batch updates
+    criterion: str = "l2"  # the penalty on the direction error: l2 or smooth_l1
+    seed: int = 0  # torch's seed for the initial weights
+
+
+def fit_metric(x: np.ndarray, u: np.ndarray, grad_phi: np.ndarray, training: Training = Training(),  # noqa: B008
+               progress: Callable[[int, float], None] | None = None) -> MetricFit:
     """Fit M so that -M(x)⁻¹ ∇Φ(x) matches the unit directions u (eq. 8), full batch Adam.
 
     ``x`` (N, m) all demonstrations' points, ``u`` (N, m) unit directions, ``grad_phi`` (N, m)
     the fitted potential's gradient there (precomputed: Φ is fixed during this fit);
-    ``criterion`` the penalty on the direction error (``l2`` or ``smooth_l1``).
     ``progress``: optional callable(step, loss) for a progress bar.
     """
     with flushed_denormals():
-        torch.manual_seed(seed)
+        torch.manual_seed(training.seed)
         shift = x.mean(axis=0)
         scale = float(np.abs(x - shift).max()) or 1.0
-        model = CholeskyMetric(x.shape[1], hidden, eps, shift, scale)
-        objective = direction_objective(model, x, u, grad_phi, criterion)
-        opt = Adam(list(model.parameters()), lr=lr, weight_decay=weight_decay)
-        hist = np.empty(n_updates)
+        model = CholeskyMetric(x.shape[1], training.hidden, training.eps, shift, scale)
+        objective = direction_objective(model, x, u, grad_phi, training.criterion)
+        opt = Adam(list(model.parameters()), lr=training.lr, weight_decay=training.weight_decay)
+        hist = np.empty(training.n_updates)
         t0 = time.perf_counter()
-        for step in range(n_updates):
+        for step in range(training.n_updates):
             opt.zero_grad()
             val = objective()
             val.backward()
@@ -178,7 +180,7 @@ def fit_metric(
             if progress is not None:
                 progress(step, hist[step])
         dt = time.perf_counter() - t0
-    return MetricFit(model.eval(), hist, dt, float(hist[-1]) if n_updates else float("nan"), len(x))
+    return MetricFit(model.eval(), hist, dt, float(hist[-1]) if training.n_updates else float("nan"), len(x))
 
 
 @contextmanager
@@ -267,7 +269,7 @@ def metric_to_arrays(model: CholeskyMetric) -> dict:
     return {"layers": layers, "shift": model.shift.cpu().numpy(), "scale": np.asarray(float(model.scale))}
 
 
-def min_eigenvalue(metric, points: np.ndarray) -> float:
+def min_eigenvalue(metric: Any, points: np.ndarray) -> float:
     """Smallest eigenvalue of M over ``points`` (P, m); ``metric`` a
     :class:`~rmpcli.engine.metric.MetricPack` (the stored weights, evaluated in float64)."""
     return float(np.linalg.eigvalsh(metric.M(np.asarray(points, dtype=np.float64))).min())

@@ -1,37 +1,12 @@
-"""The path loss of the metric (``metric.loss=path``): fine-tune M so that rollouts stay on the demos.
-
-The direction loss of eq. (8) matches −M⁻¹∇Φ to the demonstrated direction at the demonstrated
-points only; a rollout that leaves them meets a field nobody fitted, and the error compounds along
-the path (the drawer's leaves drifted 7-11 mm per point from their demos). This loss rolls the
-field out instead (multiple shooting) and penalises where the rollouts go:
-
-- **Windows.** From ``starts_per_demo`` points evenly spaced along each demonstration, the
-  first-order field ẋ = −M(x)⁻¹∇Φ(x) (the quasi-steady motion of system (1) with B = γM:
-  γMẋ ≈ −k∇Φ, at the speed k/γ; its norm capped at 1, the demos' unit speed) is integrated by
-  explicit Euler with a step of ``step`` × the mean demo length L, for ``window`` × L of
-  (nominal) arc length. The rollouts are differentiable in
-  the metric's weights (torch autograd through every step).
-- **Path error.** Each rolled-out point's distance to the nearest segment of *its own*
-  demonstration's polyline (time-free: the demo's timing plays no part), averaged over the points
-  of every window, in subtask units; the loss divides it by L (dimensionless).
-- **Regulariser.** The direction loss of eq. (8) on every demo point, weighted by
-  ``direction_weight``: the field keeps its unit speed along the demos, so that a rollout cannot
-  lower the path error by stalling.
-
-The potential is fixed (fitted before); its gradient is written here in torch
-(:func:`potential_grad`) and tested against the engine's (:mod:`rmpcli.engine.potential`) and
-against finite differences of Φ. Only the metric changes, so the stability argument of system (1)
-holds for any result: M stays positive definite by construction, and the certificate checks it.
-
-Shapes: ``x`` (N, m) demo points in the subtask frame (subtask units), ``offsets`` (K + 1,) ragged
-offsets of the K demos, windows (B, m) starts, rolled-out paths (S, B, m).
-"""
+"""The path loss of the metric (``metric.loss=path``): fine-tune M so that rollouts of the field −M⁻¹∇Φ,
+shot from points along the demos, stay on the demos."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -64,7 +39,8 @@ class PathFit:
 def potential_grad(x: torch.Tensor, centers: torch.Tensor, biases: torch.Tensor, tilt: torch.Tensor,
                    sigma: float, eta: float) -> torch.Tensor:
     """∇Φ (B, m) at ``x`` (B, m) in torch (differentiable in x): the potential of
-    :mod:`rmpcli.learn.potential` with ``centers`` (T, m), ``biases`` (T,), ``tilt`` (m,)."""
+    :mod:`rmpcli.learn.potential` with ``centers`` (T, m), ``biases`` (T,), ``tilt`` (m,). Tested against the
+    engine's (:mod:`rmpcli.engine.potential`) and against finite differences of Φ."""
     d = x[:, None, :] - centers[None]  # (B, T, m)
     r2 = (d * d).sum(-1)
     k = 0.5 / (sigma * sigma)
@@ -120,11 +96,31 @@ def window_starts(x: np.ndarray, offsets: np.ndarray, per_demo: int) -> tuple[np
 
 
 def fine_tune(model: CholeskyMetric, x: np.ndarray, offsets: np.ndarray, direction: Callable[[], torch.Tensor],
-              potential, settings: PathSettings, weight_decay: float,
+              potential: Any, settings: PathSettings, weight_decay: float,
               progress: Callable[[int, float], None] | None = None) -> PathFit:
-    """Fine-tune ``model`` in place on the path loss (module doc); ``direction()`` the direction loss of
+    """Fine-tune ``model`` in place on the path loss; ``direction()`` the direction loss of
     eq. (8) on the training points (a scalar tensor), ``potential`` the fitted
-    :class:`~rmpcli.learn.potential.Potential`. Float32, like the direction fit."""
+    :class:`~rmpcli.learn.potential.Potential`. Float32, like the direction fit. ``x`` (N, m) demo points in
+    the subtask frame (subtask units), ``offsets`` (K + 1,) ragged offsets of the K demos.
+
+    The direction loss of eq. (8) matches −M⁻¹∇Φ to the demonstrated direction at the demonstrated points
+    only; a rollout that leaves them meets a field nobody fitted, and the error compounds along the path.
+    This loss rolls the field out instead (multiple shooting) and penalises where the rollouts go:
+
+    - **Windows.** From ``starts_per_demo`` points evenly spaced along each demonstration (starts (B, m)),
+      the first-order field ẋ = −M(x)⁻¹∇Φ(x) (the quasi-steady motion of system (1) with B = γM:
+      γMẋ ≈ −k∇Φ, at the speed k/γ; its norm capped at 1, the demos' unit speed) is integrated by explicit
+      Euler (:func:`shoot`, paths (S, B, m)) with a step of ``step`` × the mean demo length L, for
+      ``window`` × L of (nominal) arc length, differentiably in the metric's weights (autograd).
+    - **Path error.** Each rolled-out point's distance to the nearest segment of *its own* demonstration's
+      polyline (time-free: the demo's timing plays no part), averaged over the points of every window, in
+      subtask units; the loss divides it by L (dimensionless).
+    - **Regulariser.** The direction loss on every demo point, weighted by ``direction_weight``: the field
+      keeps its unit speed along the demos, so that a rollout cannot lower the path error by stalling.
+
+    The potential is fixed (fitted before); only the metric changes, so the stability argument of
+    system (1) holds for any result: M stays positive definite by construction, and the certificate
+    checks it."""
     dtype = torch.float32
     lengths = [np.linalg.norm(np.diff(x[offsets[k]:offsets[k + 1]], axis=0), axis=1).sum()
                for k in range(len(offsets) - 1)]

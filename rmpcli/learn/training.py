@@ -1,11 +1,5 @@
-"""One subtask's metric training as ``rmp fit-metric`` runs it (the stage writes the artifact): the
-training points kept by ``metric.max_angle_deg``, the direction fit of eq. (8)
-(:func:`rmpcli.learn.metric.fit_metric`) and, with ``metric.loss=path``, the path fine-tune
-(:func:`rmpcli.learn.path.fine_tune`), with one progress bar and the fit's record.
-
-Shapes: ``x``, ``u`` (N, m) every demo's points (subtask units) and unit directions, ``offsets``
-(K + 1,) the demos' ragged offsets.
-"""
+"""One subtask's metric training as ``rmp fit-metric`` runs it: the direction fit of eq. (8) and, with
+``metric.loss=path``, the path fine-tune, with one progress bar and the fit's record."""
 
 from __future__ import annotations
 
@@ -16,7 +10,7 @@ import numpy as np
 
 from rmpcli.errors import FitError
 from rmpcli.inputs import plain
-from rmpcli.learn.metric import CholeskyMetric, alignment_mask, direction_objective, fit_metric
+from rmpcli.learn.metric import CholeskyMetric, Training, alignment_mask, direction_objective, fit_metric
 from rmpcli.learn.path import PathSettings, fine_tune
 from rmpcli.progress import progress_bar
 
@@ -27,7 +21,12 @@ def train_subtask(s: str, x: np.ndarray, u: np.ndarray, offsets: np.ndarray, pot
                   units: str) -> tuple[CholeskyMetric, dict, dict]:
     """The trained model, the fit's record (the artifact's ``fit`` attrs of ``s``) and the histories
     (``loss_history``, and ``path_loss_history``, ``path_error_history`` for the path loss); ``mc``
-    the ``metric`` config section, ``pot`` the fitted potential."""
+    the ``metric`` config section, ``pot`` the fitted potential. ``x``, ``u`` (N, m) every demo's points
+    (subtask units) and unit directions, ``offsets`` (K + 1,) the demos' ragged offsets.
+
+    The training points are those kept by ``metric.max_angle_deg``; the direction fit is
+    :func:`rmpcli.learn.metric.fit_metric`, the path fine-tune :func:`rmpcli.learn.path.fine_tune`. The stage
+    writes the artifact."""
     grad = pot.grad(x)
     keep = alignment_mask(grad, np.asarray(u), float(mc.max_angle_deg))
     if not keep.any():
@@ -38,9 +37,10 @@ def train_subtask(s: str, x: np.ndarray, u: np.ndarray, offsets: np.ndarray, pot
                  s, int((~keep).sum()), len(keep), mc.max_angle_deg)
     path = mc.loss == "path"
     with progress_bar(f"fit-metric [{s}]", mc.n_updates + (mc.path.updates if path else 0)) as advance:
-        fit = fit_metric(x[keep], u[keep], grad[keep], hidden=tuple(mc.hidden), eps=mc.eps, lr=mc.lr,
-                         weight_decay=mc.weight_decay, n_updates=mc.n_updates, criterion=mc.criterion,
-                         seed=seed, progress=lambda i, _loss: advance(i + 1))
+        fit = fit_metric(x[keep], u[keep], grad[keep],
+                         Training(hidden=tuple(mc.hidden), eps=mc.eps, lr=mc.lr, weight_decay=mc.weight_decay,
+                                  n_updates=mc.n_updates, criterion=mc.criterion, seed=seed),
+                         progress=lambda i, _loss: advance(i + 1))
         if not np.isfinite(fit.final_loss):
             raise FitError(f"fit-metric[{s}]: training diverged (loss {fit.final_loss}); lower metric.lr")
         log.info("fit-metric[%s]: direction loss (metric.criterion=%s, dimensionless) %.4f -> %.4f in %.2f s", s,

@@ -1,28 +1,6 @@
-"""The joint fine-tune of a tree's learned leaves through RMPflow (``build_tree.fit``).
-
-Every learned leaf is first fitted alone, in its own space. This fine-tune trains their metric networks (and,
-with ``warp``, their residual warps) together, through the whole tree (:class:`~rmpcli.learn.tree_torch.TorchTree`:
-forward kinematics, every leaf, the resolve), so that the robot's motion from each demonstration's start
-follows that demonstration:
-
-- **Rollouts.** From rest at every demonstration's start configuration (the joint-space recording's first
-  sample), the whole tree is rolled out for ``horizon`` × the longest demo's duration with the simulator's
-  integrator (semi-implicit Euler; step ``dt`` s, every leaf at every step). The rollouts are differentiable
-  in the trained weights (backpropagation through every step).
-- **Loss** (m). For every learned leaf's control point, in the object frame: each rolled-out point's distance
-  to the nearest segment of its demonstration's path, plus each demonstration point's distance to the
-  rollout's path (time free; the second term makes stalling or cutting a corner cost), averaged over the
-  points. The tree goes to one goal per leaf while each demonstration ended near it, so each demo's end offset
-  from the goal is blended out over the last ``end_blend`` of its arc length.
-
-The weights returned are those of the lowest loss seen. The potentials are fixed and the metrics stay positive
-definite by construction, so every leaf keeps its
-stability argument; a warp's displacement is pinned to zero at the goal after every update (the equilibrium
-stays where it was). The caller (:mod:`rmpcli.stages.tree_fit`) checks the certificates again on the result.
-Windows from states along the demonstrations (started there, compared with the rest of the demo) were tried
-first and lowered their own error while the rollouts from the demo starts drifted further: see
-``docs/benchmarks/tree_fit.md``.
-"""
+"""The joint fine-tune of a tree's learned leaves through RMPflow (``build_tree.fit``): their metric networks
+(and warps), each first fitted alone, trained together so that the robot's motion from each demo's start follows
+that demo."""
 
 from __future__ import annotations
 
@@ -41,7 +19,7 @@ from rmpcli.learn.tree_torch import TorchTree
 
 @dataclass(frozen=True)
 class TreeFitSettings:
-    """``build_tree.fit`` (see the module doc)."""
+    """``build_tree.fit`` (see :func:`fine_tune`, :class:`_Rollouts`)."""
 
     updates: int = 0  # Adam updates (0: no fine-tune)
     lr: float = 3e-4  # Adam learning rate (on the network weights; the warp weights in m)
@@ -89,7 +67,15 @@ def blended(d: DemoPaths, fraction: float) -> DemoPaths:
 
 
 class _Rollouts:
-    """The training rollouts (module doc): starts, poses, the demos' paths padded to one length."""
+    """The training rollouts: starts, poses, the demos' paths padded to one length.
+
+    From rest at every demonstration's start configuration (the joint-space recording's first sample), the
+    whole tree (:class:`~rmpcli.learn.tree_torch.TorchTree`: forward kinematics, every leaf, the resolve) is
+    rolled out for ``horizon`` × the longest demo's duration with the simulator's integrator (semi-implicit
+    Euler; step ``dt`` s, every leaf at every step). The rollouts are differentiable in the trained weights
+    (backpropagation through every step). Rollouts from the demo starts, not windows from states along the
+    demos: see ``docs/benchmarks/tree_fit.md``.
+    """
 
     def __init__(self, tree: TorchTree, demos: Sequence[DemoPaths], settings: TreeFitSettings) -> None:
         self.q0 = torch.as_tensor(np.stack([d.q[0] for d in demos]))
@@ -104,7 +90,13 @@ class _Rollouts:
         self.dt = float(settings.dt)
 
     def loss(self, tree: TorchTree) -> tuple[torch.Tensor, torch.Tensor]:
-        """(loss, the rolled-out points' mean distance to their demo's path), m."""
+        """(loss, the rolled-out points' mean distance to their demo's path), m.
+
+        For every learned leaf's control point, in the object frame: each rolled-out point's distance to the
+        nearest segment of its demonstration's path, plus each demonstration point's distance to the rollout's
+        path (time free; the second term makes stalling or cutting a corner cost), averaged over the points.
+        The tree goes to one goal per leaf while each demonstration ended near it, so each demo's end offset
+        from the goal is blended out over the last ``end_blend`` of its arc length (:func:`blended`)."""
         q, qd = self.q0, torch.zeros_like(self.q0)
         xs = []
         for _ in range(self.n_steps):
@@ -139,7 +131,13 @@ def _pin_warps(tree: TorchTree) -> None:
 
 def fine_tune(tree: TorchTree, demos: Sequence[DemoPaths], settings: TreeFitSettings,
               progress: Callable[[int, float], None] | None = None) -> TreeFit:
-    """Fine-tune ``tree``'s metric weights (and warps) in place (module doc); FitError if the loss diverges."""
+    """Fine-tune ``tree``'s metric weights (and, with ``warp``, its residual warps) in place on the loss of the
+    rollouts (:class:`_Rollouts`); FitError if the loss diverges.
+
+    The weights returned are those of the lowest loss seen. The potentials are fixed and the metrics stay
+    positive definite by construction, so every leaf keeps its stability argument; a warp's displacement is
+    pinned to zero at the goal after every update (the equilibrium stays where it was). The caller
+    (:mod:`rmpcli.learn.tree_tune`) checks the certificates again on the result."""
     roll = _Rollouts(tree, [blended(d, settings.end_blend) for d in demos], settings)
     for w in tree.warp_w:
         w.requires_grad_(bool(settings.warp and w.numel()))

@@ -1,22 +1,9 @@
-"""A differentiable copy of a compiled tree, in torch, for training the learned leaves through RMPflow.
-
-:class:`TorchTree` is built from a :class:`~rmpcli.engine.program.Program` (the arrays the compiled
-engine runs) and evaluates the same q̈ (the tests: to 1e-9 on random states, for every leaf type):
-forward kinematics of the chain, every leaf's natural RMP, the pullbacks and the resolve. The learned
-leaves' metric networks (and, with ``train_warp``, their warps' weights) are its parameters; everything
-else is a constant. Training only: every user call runs the compiled engine, with the weights
-:meth:`TorchTree.metric_arrays` exports.
-
-Forward kinematics is the engine's closed form (:mod:`rmpcli.engine.kinematics`) on its chain:
-pytorch-kinematics parses the URDF's joint origins in float32, which alone leaves ~3.5e-6 relative q̈
-error against the engine (``docs/benchmarks/tree_fit.md``); the tests check this FK against
-pytorch-kinematics and pybullet as well.
-
-Shapes: ``q``, ``qd`` (B, n) rad, rad/s; object poses ``R`` (B, 3, 3), ``t`` (B, 3) m (T_base_object);
-q̈ (B, n) rad/s²; control points (B, P, 3) m, base frame.
-"""
+"""A differentiable copy of a compiled tree, in torch, for training the learned leaves through RMPflow: the
+compiled engine's q̈ with the learned weights as parameters (:class:`TorchTree`)."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import torch
@@ -35,7 +22,17 @@ def _cross(a: Tensor, b: Tensor) -> Tensor:
 
 
 class TorchTree(nn.Module):
-    """The tree of ``program`` in torch (see the module doc); float64."""
+    """The tree of ``program`` in torch; float64.
+
+    Built from a :class:`~rmpcli.engine.program.Program` (the arrays the compiled engine runs), it evaluates
+    the same q̈ (the tests: to 1e-9 on random states, for every leaf type): forward kinematics of the chain,
+    every leaf's natural RMP, the pullbacks and the resolve. The learned leaves' metric networks (and, with
+    ``train_warp``, their warps' weights) are its parameters; everything else is a constant. Training only:
+    every user call runs the compiled engine, with the weights :meth:`metric_arrays` exports.
+
+    Shapes: ``q``, ``qd`` (B, n) rad, rad/s; object poses ``R`` (B, 3, 3), ``t`` (B, 3) m (T_base_object);
+    q̈ (B, n) rad/s²; control points (B, P, 3) m, base frame.
+    """
 
     def __init__(self, program: Program) -> None:
         super().__init__()
@@ -44,7 +41,7 @@ class TorchTree(nn.Module):
         arr = {k: np.asarray(program.arrays[_A[k]]) for k in _ARRAYS}
         self._np = arr
 
-        def c(name: str, dtype=torch.float64) -> Tensor:
+        def c(name: str, dtype: Any = torch.float64) -> Tensor:
             return torch.as_tensor(arr[name], dtype=dtype)
 
         self.S, self.pt_frame, self.pt_local = c("S"), arr["pt_frame"], c("pt_local")
@@ -71,7 +68,11 @@ class TorchTree(nn.Module):
     # ----------------------------------------------------------------------------------------- kinematics
 
     def fk(self, q: Tensor, qd: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """Every point's x (B, P, 3) m, ẋ (B, P, 3), J (B, P, 3, n) m/rad, J̇q̇ (B, P, 3) m/s², base frame."""
+        """Every point's x (B, P, 3) m, ẋ (B, P, 3), J (B, P, 3, n) m/rad, J̇q̇ (B, P, 3) m/s², base frame.
+
+        The engine's closed form (:mod:`rmpcli.engine.kinematics`) on its chain: pytorch-kinematics parses the
+        URDF's joint origins in float32, which alone leaves a relative q̈ error against the engine
+        (``docs/benchmarks/tree_fit.md``); the tests check this FK against pytorch-kinematics and pybullet."""
         B, n = q.shape
         c, s = torch.cos(q), torch.sin(q)
         rot = torch.eye(3, dtype=q.dtype).expand(B, 3, 3)
@@ -129,7 +130,8 @@ class TorchTree(nn.Module):
                 "wc": torch.as_tensor(np.stack([a["lrn_wc"][k:k + nk] for k in k0])) if nk else None})
         return out
 
-    def learned_rmps(self, grp: dict, X, XD, J, JD, R, t) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    def learned_rmps(self, grp: dict, X: Tensor, XD: Tensor, J: Tensor, JD: Tensor, R: Tensor, t: Tensor
+                     ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """A group's leaf coordinates before any warp y (B, G, 3), and after it its task Jacobian (B, G, 3, n),
         f − M·J̇q̇ (B, G, 3) and M (B, G, 3, 3): what the pullback takes."""
         pts = grp["points"]
@@ -157,13 +159,13 @@ class TorchTree(nn.Module):
 
     # ----------------------------------------------------------------------------------------- the root
 
-    def root(self, q: Tensor, qd: Tensor, R: Tensor, t: Tensor, enable=None) -> tuple[Tensor, Tensor]:
+    def root(self, q: Tensor, qd: Tensor, R: Tensor, t: Tensor, enable: Any = None) -> tuple[Tensor, Tensor]:
         """Root f (B, n), M (B, n, n) of the enabled leaves (``enable`` (n_leaves,) bool, None = all)."""
         f, M, _ = self.root_and_points(q, qd, R, t, enable)
         return f, M
 
     def root_and_points(self, q: Tensor, qd: Tensor, R: Tensor, t: Tensor,
-                        enable=None) -> tuple[Tensor, Tensor, Tensor]:
+                        enable: Any = None) -> tuple[Tensor, Tensor, Tensor]:
         """:meth:`root` and every point's position (B, P, 3) m, base frame (the forward kinematics it used)."""
         a = self._np
         en = np.ones(len(self.kinds), bool) if enable is None else np.asarray(enable, bool)
@@ -206,11 +208,18 @@ class TorchTree(nn.Module):
         M = M + torch.diag_embed(diag)
         for g in range(a["col_i"].shape[0]):
             if en[k]:
-                f, M = self._collision(g, X, XD, J, JD, R, t, f, M)
+                inc = self._collision(g, (X, XD, J, JD), R, t)
+                if inc is not None:
+                    f, M = f + inc[0], M + inc[1]
             k += 1
         return f, M, X
 
-    def _collision(self, g: int, X, XD, J, JD, R, t, f, M) -> tuple[Tensor, Tensor]:
+    def _collision(self, g: int, kin: tuple[Tensor, Tensor, Tensor, Tensor], R: Tensor, t: Tensor
+                   ) -> tuple[Tensor, Tensor] | None:
+        """Collision leaf ``g``'s pulled-back (f (B, n), M (B, n, n)), or None where no sphere is within its active
+        distance (both exactly 0). ``kin`` the forward kinematics (X, Ẋ, J, J̇q̇) of :meth:`fk`; ``R`` (B, 3, 3),
+        ``t`` (B, 3) m the object pose."""
+        X, XD, J, JD = kin
         a = self._np
         shape, s0, ns, obj = (int(v) for v in a["col_i"][g])
         pts = torch.as_tensor(a["sph_pt"][s0:s0 + ns])
@@ -227,23 +236,21 @@ class TorchTree(nn.Module):
 
         with torch.no_grad():  # no sphere within the active distance: the barrier's f and M are exactly 0
             if not bool(((distance(x, xd)[0] - rad) < bar[lt.BAR_DA]).any()):
-                return f, M
+                return None
         d, grad, curv = distance(x, xd)
         sd = (grad * xd).sum(-1)
         h2 = (grad * jd).sum(-1) + curv
         fb, mb = lt.barrier(d - rad, sd, bar)
         fb = fb - mb * h2
         jr = (grad[..., None] * Jp).sum(-2)  # (B, S, n)
-        f = f + (jr * fb[..., None]).sum(1)
-        M = M + torch.einsum("bs,bsi,bsj->bij", mb, jr, jr)
-        return f, M
+        return (jr * fb[..., None]).sum(1), torch.einsum("bs,bsi,bsj->bij", mb, jr, jr)
 
-    def qdd(self, q: Tensor, qd: Tensor, R: Tensor, t: Tensor, enable=None) -> Tensor:
+    def qdd(self, q: Tensor, qd: Tensor, R: Tensor, t: Tensor, enable: Any = None) -> Tensor:
         """q̈ (B, n) rad/s² = M⁻¹f of the enabled leaves (M positive definite: the tests' and training's
         states; the engine falls back to a pseudo-inverse where it is not)."""
         return self.qdd_and_points(q, qd, R, t, enable)[0]
 
-    def qdd_and_points(self, q: Tensor, qd: Tensor, R: Tensor, t: Tensor, enable=None) -> tuple[Tensor, Tensor]:
+    def qdd_and_points(self, q: Tensor, qd: Tensor, R: Tensor, t: Tensor, enable: Any = None) -> tuple[Tensor, Tensor]:
         """:meth:`qdd` and every point's position (B, P, 3) m at (q, q̇), base frame."""
         f, M, X = self.root_and_points(q, qd, R, t, enable)
         return torch.linalg.solve(M, f[..., None])[..., 0], X

@@ -1,31 +1,33 @@
-"""``build_tree.fit``: the learned leaves fine-tuned together through the tree, certified, kept or refused.
-
-:func:`fine_tune_policy` trains the compiled tree's metric networks on the joint-space demonstrations
-(:mod:`rmpcli.learn.tree_fit`), then checks the result as fit-metric checks a leaf: each fine-tuned metric
-positive definite over the certification box and its leaf's energy non-increasing along rollouts
-(:mod:`rmpcli.learn.certificate`), and the whole tree, rolled out from every demo start with the simulator's
-integrator and rates, arriving (every learned control point within ``evaluate.success_tolerance``, no
-joint-limit, velocity or divergence stop) and following the demos no worse than before (DTW per point to the
-nearest demo). A fine-tune that fails any of these is not kept: the per-leaf
-fits stay, and the log says why. Record: ``fine_tune`` attrs of ``policy.h5`` (``docs/artifacts.md``).
-"""
+"""The learned leaves fine-tuned together through the tree (``build_tree.fit``), certified, kept or refused."""
 
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from rmpcli.errors import FitError
 from rmpcli.io.ragged import split
+from rmpcli.learn.settings import Arrival, Certification, TreeRun
 
 log = logging.getLogger("rmpcli")
 #: with build_tree.fit.warp: the fractions of the trained warps' change tried, largest first, until every warp passes
 #: its invertibility certificate (the per-leaf warp, fraction 0, passed it)
 WARP_BACKOFF = (1.0, 0.8, 0.6, 0.4, 0.2)
 _NO_HISTORY = {"loss_history": np.zeros(0), "path_error_history": np.zeros(0)}
+
+
+@dataclass(frozen=True)
+class TreeTune:
+    """What the fine-tune and its acceptance read."""
+
+    fit: Any  # rmpcli.learn.tree_fit.TreeFitSettings: the training
+    threads: int  # torch threads while training
+    run: TreeRun  # the acceptance rollouts from the demo starts
+    arrival: Arrival  # when they arrive (evaluate.success_tolerance) and DTW's resampling
+    cert: Certification  # each fine-tuned leaf's certificates, as fit-metric makes them
 
 
 def _demo_paths(demos: Any, parts: dict, subs: dict) -> list:
@@ -48,24 +50,22 @@ def _demo_paths(demos: Any, parts: dict, subs: dict) -> list:
     return out
 
 
-def tree_check(cfg: Any, policy: Any, demos: Any, q0: np.ndarray, poses: np.ndarray, subtasks: list[str]) -> dict:
+def tree_check(run: TreeRun, arrival: Arrival, policy: Any, demos: Any, q0: np.ndarray, poses: np.ndarray,
+               subtasks: list[str]) -> dict:
     """The tree from every demo start (kinematic, simulate's integrator and rates, no scene): {arrived,
     n_arrived, n, max_final_error (m), final_error (per rollout, the farthest learned point from its goal at the
     stop, m), dtw_per_point (m, mean over rollouts and points, to the nearest demo), stop_reasons}."""
+    from rmpcli.engine.robot_rollout import RolloutSettings, rollout_robot
     from rmpcli.eval.curves import compare_paths
-    from rmpcli.sim.robot import RolloutSettings, rollout_robot
-    from rmpcli.sim.settings import steps_per
 
-    sc = cfg.simulate
     gs = {s: np.asarray(demos.data["subtasks"][s]["goal"]) for s in subtasks}
-    st = RolloutSettings(dt=sc.dt, learned_every=steps_per(sc.learned_rate, sc.dt, "simulate.learned_rate"),
-                         hand_every=steps_per(sc.hand_rate, sc.dt, "simulate.hand_rate"), check_every=10,
-                         record_every=sc.record_every, point_leaves={s: policy.model.point_names.index(s)
-                                                                     for s in subtasks},
-                         goal_shift=gs, stop_points=subtasks, stop_tolerance=sc.stop_tolerance,
-                         stop_speed=sc.stop_speed)
-    ro = rollout_robot(policy, q0, poses, float(sc.horizon_factor) * np.asarray(demos.data["duration"]), st)
-    tol, n = float(cfg.evaluate.success_tolerance), int(cfg.evaluate.n_resample)
+    st = RolloutSettings(dt=run.dt, learned_every=run.learned_every, hand_every=run.hand_every, check_every=10,
+                         record_every=run.record_every, point_leaves={s: policy.model.point_names.index(s)
+                                                                      for s in subtasks},
+                         goal_shift=gs, stop_points=subtasks, stop_tolerance=run.stop_tolerance,
+                         stop_speed=run.stop_speed)
+    ro = rollout_robot(policy, q0, poses, float(run.horizon_factor) * np.asarray(demos.data["duration"]), st)
+    tol, n = arrival.tolerance, arrival.n_resample
     finals, dtws = np.zeros((len(q0), len(subtasks))), []
     for j, s in enumerate(subtasks):
         sd = demos.data["subtasks"][s]
@@ -82,7 +82,7 @@ def tree_check(cfg: Any, policy: Any, demos: Any, q0: np.ndarray, poses: np.ndar
             "stop_reasons": list(ro.stop_reason)}
 
 
-def _certify(cfg: Any, demos: Any, p: Any, subtask: str, paths: np.ndarray) -> dict:
+def _certify(cert: Certification, demos: Any, p: Any, subtask: str, paths: np.ndarray) -> dict:
     """The fit-metric certificates of one fine-tuned leaf (``p`` its LearnedParts, its potential unchanged; with a
     warp, the warp's invertibility on ``paths`` (N, 3), the demos in the leaf's coordinates)."""
     from rmpcli.engine.metric import MetricPack
@@ -94,13 +94,12 @@ def _certify(cfg: Any, demos: Any, p: Any, subtask: str, paths: np.ndarray) -> d
     pot = Potential(p.centers, p.biases, p.sigma, p.eta, p.tilt)
     metric = MetricPack.from_arrays(p.metric_arch, p.metric_arrays)
     x = np.asarray(demos.data["subtasks"][subtask]["x"])
-    fm = cfg.fit_metric
-    lam = min_eigenvalue(metric, certification_points(x, int(cfg.seed)))
-    starts = certification_points(x, int(cfg.seed) + 1, n=int(fm.cert_starts))[: int(fm.cert_starts)]
+    lam = min_eigenvalue(metric, certification_points(x, cert.seed))
+    starts = certification_points(x, cert.seed + 1, n=cert.starts)[: cert.starts]
     energy = energy_rate_check(LearnedLeaf(pot, metric, gain=p.gain, damping=p.damping), starts,
-                               dt=float(fm.cert_dt), n_steps=int(fm.cert_steps))
+                               dt=cert.dt, n_steps=cert.steps)
     out = {"min_eigenvalue": {"value": lam, "limit": 0.0, "passed": bool(lam > 0)}, "energy_rate": energy,
-           "flow_gain": {**flow_gain_check(pot, metric, x, float(fm.min_flow_gain)), "advisory": True}}
+           "flow_gain": {**flow_gain_check(pot, metric, x, cert.min_flow_gain), "advisory": True}}
     if p.warp is not None:
         from rmpcli.learn.warp import certify
 
@@ -109,28 +108,35 @@ def _certify(cfg: Any, demos: Any, p: Any, subtask: str, paths: np.ndarray) -> d
     return out
 
 
-def fine_tune_policy(cfg: Any, demos: Any, parts: dict, subs: dict, build: Any, q0: np.ndarray, poses: np.ndarray
+def fine_tune_policy(tt: TreeTune, demos: Any, parts: dict, subs: dict, build: Any, q0: np.ndarray, poses: np.ndarray
                      ) -> tuple[dict, dict, dict]:
     """(the learned parts to build, the ``fine_tune`` record, its histories) for ``build_tree.fit``.
 
     ``parts`` {leaf: LearnedParts}, ``subs`` {leaf: its subtask}; ``build(parts)`` compiles a policy; ``q0``
-    (K, 7) rad the demo starts, ``poses`` (K, 4, 4) their T_base_object."""
+    (K, 7) rad the demo starts, ``poses`` (K, 4, 4) their T_base_object.
+
+    Trains the compiled tree's metric networks on the joint-space demonstrations (:mod:`rmpcli.learn.tree_fit`),
+    then checks the result as fit-metric checks a leaf: each fine-tuned metric positive definite over the
+    certification box and its leaf's energy non-increasing along rollouts (:mod:`rmpcli.learn.certificate`),
+    and the whole tree, rolled out from every demo start with the simulator's integrator and rates, arriving
+    (every learned control point within ``evaluate.success_tolerance``, no joint-limit, velocity or divergence
+    stop) and following the demos no worse than before (DTW per point to the nearest demo). A fine-tune that
+    fails any of these is not kept: the per-leaf fits stay, and the log says why. Record: ``fine_tune`` attrs
+    of ``policy.h5`` (``docs/artifacts.md``)."""
     import torch
 
-    from rmpcli.learn.tree_fit import TreeFitSettings, fine_tune
+    from rmpcli.learn.tree_fit import fine_tune
     from rmpcli.learn.tree_torch import TorchTree
     from rmpcli.progress import progress_bar
 
-    tf = cfg.build_tree.fit
-    settings = TreeFitSettings(updates=int(tf.updates), lr=float(tf.lr), dt=float(tf.dt), horizon=float(tf.horizon),
-                               end_blend=float(tf.end_blend), warp=bool(tf.warp))
+    settings = tt.fit
     names = [n for n, p in parts.items() if p.metric_arrays is not None]
     if not names:
         return parts, {"kept": False, "why": "no learned leaf has a metric network"}, _NO_HISTORY
     subtasks = [subs[n] for n in parts]
     policy = build(parts)
-    torch.set_num_threads(int(tf.threads))
-    before = tree_check(cfg, policy, demos, q0, poses, subtasks)
+    torch.set_num_threads(tt.threads)
+    before = tree_check(tt.run, tt.arrival, policy, demos, q0, poses, subtasks)
     tree = TorchTree(policy.program)
     dp = _demo_paths(demos, parts, subs)
     try:
@@ -145,11 +151,11 @@ def fine_tune_policy(cfg: Any, demos: Any, parts: dict, subs: dict, build: Any, 
                             else parts[n].metric_arrays, warp=parts[n].warp if n not in fit.warps else {
                                 **parts[n].warp, "weights": parts[n].warp["weights"] + scale * (
                                     fit.warps[n] - parts[n].warp["weights"])}) for n in parts}
-        certs = {n: _certify(cfg, demos, tuned[n], subs[n], np.concatenate([d.paths[gi[n]] for d in dp]))
+        certs = {n: _certify(tt.cert, demos, tuned[n], subs[n], np.concatenate([d.paths[gi[n]] for d in dp]))
                  for n in names}
         if all(c["warp_lipschitz"]["passed"] for c in certs.values() if "warp_lipschitz" in c):
             break
-    after = tree_check(cfg, build(tuned), demos, q0, poses, subtasks)
+    after = tree_check(tt.run, tt.arrival, build(tuned), demos, q0, poses, subtasks)
     why = [f"{n}: {k} failed ({c['value']:.3g}, limit {c['limit']:g})" for n, cs in certs.items()
            for k, c in cs.items() if not c["passed"] and not c.get("advisory")]
     if not after["arrived"]:
@@ -179,11 +185,11 @@ def fine_tune_policy(cfg: Any, demos: Any, parts: dict, subs: dict, build: Any, 
     return (tuned if kept else parts), record, hist
 
 
-def fine_tune_into(cfg: Any, demos: Any, learned: dict, meta: dict, data: dict, build: Any, q0: np.ndarray,
+def fine_tune_into(tt: TreeTune, demos: Any, learned: dict, meta: dict, data: dict, build: Any, q0: np.ndarray,
                    poses: np.ndarray) -> tuple[dict, dict]:
     """:func:`fine_tune_policy` for build-tree: the parts to compile and the root attrs to add; the kept metrics
     and the histories go into ``data`` (policy.h5's ``learned/<leaf>/metric``, ``fine_tune/``)."""
-    learned, record, hist = fine_tune_policy(cfg, demos, learned, {n: m["subtask"] for n, m in meta.items()}, build,
+    learned, record, hist = fine_tune_policy(tt, demos, learned, {n: m["subtask"] for n, m in meta.items()}, build,
                                              q0, poses)
     data["fine_tune"] = hist
     for n, parts in learned.items():

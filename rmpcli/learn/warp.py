@@ -1,28 +1,5 @@
-"""Fitting the residual warp ψ(y) = y + δ(y) of a learned leaf (``metric.warp.type=residual``).
-
-Why: the leaves learn from demonstrations shifted so that each ends at the origin
-(``preprocess.goal_shift=per_demo``), but the robot has one goal, the demos' mean end point. A
-rollout from demo k's start therefore begins offset by d_k = e_k − ē from the start its leaf
-learned (20-27 mm for the drawer's demos 3 and 4, docs/benchmarks/path_loss.md). ψ maps the
-recorded frame (relative to ē) onto the training frame: δ(r_k(τ)) ≈ −d_k·(1 − τⁿ) along demo k
-(r_k: the demo relative to ē, τ ∈ [0, 1] its arc-length fraction, n = ``ramp``), with δ(0) = 0
-exactly, so the goal is unchanged and every demonstration ends at it in the image. The leaf's
-potential and metric are read at ψ(y) (:mod:`rmpcli.engine.warp`).
-
-The fit (all lengths in the subtask unit, m for the Panda):
-
-- centres c_i: ``centres_per_demo`` points evenly spaced along each recorded demo; ℓ = ``length``
-  × the demos' mean path length;
-- min Σ‖δ(r) − target‖² + λ‖W‖² over W (K, m), λ = ``ridge`` × tr(AᵀA)/K, subject to δ(0) = 0 and
-  |∂δ_j/∂y_i| ≤ ``slope`` at every other demo point: one OSQP quadratic programme per output
-  coordinate (the problem separates);
-- the certificate: the largest spectral norm of ∇δ on a grid of spacing ℓ/5 over the demos' box
-  grown by 4ℓ (and at the demo points), below ``LIP_LIMIT``; beyond that box every centre is ≥ 4ℓ
-  away and ‖∇δ‖ ≤ Σ_i‖W_i‖·4e⁻⁸/ℓ (``tail_bound``, also below the limit). Where demonstrations
-  cross each other with different offsets (the drawer's demos 3 and 5 pass within 1.6 mm), no
-  invertible map can serve both: the slope bound makes the fit compromise there. If the grid
-  check fails, the fit is redone with the slope bound scaled down (up to ``MAX_REFITS`` times).
-"""
+"""Fitting the residual warp ψ(y) = y + δ(y) of a learned leaf (``metric.warp.type=residual``), δ(0) = 0, and
+its invertibility certificate: ψ maps the recorded demos onto the goal-shifted ones the leaf learned."""
 
 from __future__ import annotations
 
@@ -99,7 +76,12 @@ def _solve(A: np.ndarray, D: np.ndarray, anchor: np.ndarray, Gc: np.ndarray, slo
 
 
 def certify(C: np.ndarray, W: np.ndarray, ell: float, points: np.ndarray) -> dict:
-    """The warp's invertibility certificate (see the module doc): {value, limit, passed, tail_bound, n_points}."""
+    """The warp's invertibility certificate: {value, limit, passed, tail_bound, n_points}; ``C``, ``W`` (K, m),
+    ``ell`` ℓ and ``points`` (N, m) the demo points, in the subtask unit.
+
+    ``value``: the largest spectral norm of ∇δ on a grid of spacing ℓ/5 over the demos' box grown by 4ℓ (and
+    at the demo points), below ``LIP_LIMIT``; beyond that box every centre is ≥ 4ℓ away and
+    ‖∇δ‖ ≤ Σ_i‖W_i‖·4e⁻⁸/ℓ (``tail_bound``, also below the limit)."""
     lo, hi = points.min(0) - 4.0 * ell, points.max(0) + 4.0 * ell
     axes = [np.arange(lo[i], hi[i] + 1e-12, ell / 5.0) for i in range(points.shape[1])]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, points.shape[1])
@@ -113,9 +95,28 @@ def certify(C: np.ndarray, W: np.ndarray, ell: float, points: np.ndarray) -> dic
 
 def fit_warp(paths: list[np.ndarray], offsets: np.ndarray, *, length: float, ramp: float, slope: float,
              centres_per_demo: int = 25, ridge: float = 1e-3) -> WarpFit:
-    """Fit δ (module doc). ``paths``: the demos in the training frame (each (T_k, m), ending at the
+    """Fit δ. ``paths``: the demos in the training frame (each (T_k, m), ending at the
     origin); ``offsets`` d_k (K, m): each demo's end point minus the mean end point; ``length``:
-    ℓ as a fraction of the mean path length."""
+    ℓ as a fraction of the mean path length.
+
+    Why: the leaves learn from demonstrations shifted so that each ends at the origin
+    (``preprocess.goal_shift=per_demo``), but the robot has one goal, the demos' mean end point ē. A
+    rollout from demo k's start therefore begins offset by d_k = e_k − ē from the start its leaf
+    learned (docs/benchmarks/path_loss.md). ψ maps the recorded frame (relative to ē) onto the training
+    frame: δ(r_k(τ)) ≈ −d_k·(1 − τⁿ) along demo k (r_k: the demo relative to ē, τ ∈ [0, 1] its arc-length
+    fraction, n = ``ramp``), with δ(0) = 0 exactly, so the goal is unchanged and every demonstration ends at
+    it in the image. The leaf's potential and metric are read at ψ(y) (:mod:`rmpcli.engine.warp`).
+
+    The fit (all lengths in the subtask unit, m for the Panda):
+
+    - centres c_i: ``centres_per_demo`` points evenly spaced along each recorded demo; ℓ = ``length``
+      × the demos' mean path length;
+    - min Σ‖δ(r) − target‖² + λ‖W‖² over W (K, m), λ = ``ridge`` × tr(AᵀA)/K, subject to δ(0) = 0 and
+      |∂δ_j/∂y_i| ≤ ``slope`` at every other demo point: one OSQP quadratic programme per output
+      coordinate (the problem separates);
+    - the certificate (:func:`certify`). Where demonstrations cross each other with different offsets, no
+      invertible map can serve both: the slope bound makes the fit compromise there. If the certificate
+      fails, the fit is redone with the slope bound scaled down (up to ``MAX_REFITS`` times)."""
     offsets = np.asarray(offsets, dtype=np.float64)
     P, D = targets(paths, offsets, ramp)
     mean_len = float(np.mean([np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in paths]))

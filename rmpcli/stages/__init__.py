@@ -1,4 +1,2 @@
-"""Stage orchestration: read inputs -> call the algorithm -> write the artifact + provenance.
-
-The only package that touches both :mod:`rmpcli.io` and the algorithm modules.
+"""The pipeline's stages: one module per stage, the stage table and the runner.
 """

@@ -1,45 +1,26 @@
-"""``rmp fit-metric``: the Cholesky-MLP metric of eq. (8) on all demonstrations of each subtask the
-tree learns (every subtask of a point task; ``tree=drawer_gripper``: the gripper alone).
-
-Layout (kind ``metric``): ``subtasks/s/layers/NN/{weight, bias}`` float32 (Linear layers in
-order), ``subtasks/s/shift`` (m,) and ``scale`` () input normalisation (subtask unit),
-``subtasks/s/loss_history`` (n_updates,) the direction loss; with ``metric.loss=path`` also
-``subtasks/s/path_loss_history`` and ``path_error_history`` (metric.path.updates,), the latter the
-windows' mean distance to their demo (subtask unit; rmpcli/learn/path.py). attrs
-``architecture`` {s: {...}} (``type`` is ``cholesky_mlp`` or ``identity``), ``fit`` {s: {train_time_s,
-final_loss, ...}} (rmpcli/learn/training.py),
-``certificate`` {s: {check: {value, limit, passed}}}: ``min_eigenvalue`` of M over a dense sample
-of the demos' box and a 10x larger one; ``energy_rate``: the largest dE/dt of system (1) along
-rollouts from sampled starts, relative to the dissipation (rmpcli/learn/certificate.py); with
-``metric.warp.type=residual`` also ``warp_lipschitz``: the warp's largest ‖∇δ‖₂ on a grid over the
-demos' box (rmpcli/learn/warp.py); point tasks: ``convergence`` (rmpcli/stages/certified_fit.py), refitted
-with seed + 1000 k up to ``fit_metric.convergence_refits`` times. The warp: ``subtasks/s/warp/{centers,
-weights}`` (K, m) subtask unit, ``length`` () the RBF length (subtask unit); attrs ``warp`` {s: its record}.
+"""``rmp fit-metric``: the Cholesky-MLP metric of eq. (8), and with ``metric.warp.type=residual`` the warp, for
+each subtask the tree learns; certified and refitted while a certificate fails (:mod:`rmpcli.learn.certified`).
+Kind ``metric``; its layout: docs/artifacts.md.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 from rmpcli.demos.views import learning_view
-from rmpcli.io import ensure_outputs_free, write_artifact
+from rmpcli.learn.certified import fit_certified
 from rmpcli.learn.stored import load_potential
 from rmpcli.learn.warp import fit_warp
-from rmpcli.stages.certified_fit import fit_certified
-from rmpcli.stages.common import demo_goal, learned_subtasks, log, new_artifact, read_input, split, stage_path
+from rmpcli.stages.common import demo_goal, learned_subtasks, log, split
+from rmpcli.stages.runner import Output
+from rmpcli.stages.settings import metric_fit
 
 
-def run(cfg: Any, force: bool = False) -> Path:
-    src = stage_path(cfg, "preprocess")
-    psrc = stage_path(cfg, "fit_potential")
-    out = stage_path(cfg, "fit_metric")
-    ensure_outputs_free([out], force)
-    demos = read_input(cfg, "preprocess")
-    pot_art = read_input(cfg, "fit_potential")
+def compute(cfg: Any, inputs: dict[str, Any]) -> Output:
+    demos, pot_art = inputs["preprocess"], inputs["fit_potential"]
     mc = cfg.metric
     torch.set_num_threads(int(cfg.fit_metric.threads))
     data: dict = {"subtasks": {}}
@@ -47,6 +28,7 @@ def run(cfg: Any, force: bool = False) -> Path:
     fits: dict = {}
     certs: dict = {}
     warps: dict = {}
+    mf = metric_fit(cfg)
     fitted = learned_subtasks(cfg, demos)  # those the tree's learned leaves use (every subtask on point tasks)
     for s in fitted:
         view = learning_view(demos, s).demos  # the demos this subtask learns from (its grasp group's)
@@ -61,13 +43,12 @@ def run(cfg: Any, force: bool = False) -> Path:
             certs[s] = {**certs.get(s, {}), "min_eigenvalue": {"value": 1.0, "limit": 0.0, "passed": True}}
             data["subtasks"][s] = {**data["subtasks"].get(s, {}), "loss_history": np.zeros(0)}
             continue
-        arch[s], fits[s], certs[s], arrays, histories = fit_certified(cfg, view, s, load_potential(pot_art, s),
+        arch[s], fits[s], certs[s], arrays, histories = fit_certified(mf, view, s, load_potential(pot_art, s),
                                                                       certs.get(s, {}))
         data["subtasks"][s] = {**data["subtasks"].get(s, {}), **arrays, **histories}
     attrs = {"task": demos.attrs["task"], "subtasks": fitted, "architecture": arch, "fit": fits,
              "certificate": certs, **({"warp": warps} if warps else {})}
-    write_artifact(out, new_artifact("metric", cfg, [src, psrc], attrs, data), force=force)
-    return out
+    return Output(attrs, data)
 
 
 def _warp(s: str, sub: dict, wc: Any, units: str) -> tuple[dict, dict]:

@@ -1,9 +1,5 @@
-"""The config keys of each stage, with their default values and units, for ``rmp <stage> --help``.
-
-Generated, never hand-listed: the keys and types come from the schema's dataclasses
-(:mod:`rmpcli.config.schema`), each key's unit and meaning from the comment on its line there, and
-the values from composing ``conf/`` (the default task's values; a task's own are printed by
-``rmp <stage> task=NAME --cfg job``).
+"""The config keys of each stage with their defaults and units, for ``rmp <stage> --help``: generated from
+the schema's dataclasses and their comments (:mod:`rmpcli.config.schema`).
 """
 
 from __future__ import annotations

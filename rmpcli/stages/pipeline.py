@@ -1,10 +1,6 @@
-"""``rmp run``: every stage in order into one run folder, then a summary; the run's log
-(every message at DEBUG level, timestamped) goes to ``<run_dir>/rmp.log``.
-
-In a folder that already holds a run of the same task, a stage runs again only when its output
-is missing, stale (made from files that changed since) or made with other settings of its own
-config sections (:func:`rmpcli.stages.staleness.rerun_reason`); the others are kept and logged
-as up to date. ``force`` reruns every stage."""
+"""``rmp run``: every stage that is not up to date, in order, into one run folder; then a summary.
+The run's log (every message, DEBUG level) goes to ``<run_dir>/rmp.log``.
+"""
 
 from __future__ import annotations
 
@@ -21,8 +17,9 @@ from rmpcli.io.atomic import write_error
 from rmpcli.robots.panda import is_arm
 from rmpcli.stages.common import STAGE_FILES, log, stage_path
 from rmpcli.stages.preflight import preflight
+from rmpcli.stages.runner import run_stage
 from rmpcli.stages.staleness import recorded_task_section, rerun_reason
-from rmpcli.stages.table import ORDER, run_stage, stages_for
+from rmpcli.stages.table import ORDER, stages_for
 
 
 class _RunLog(logging.FileHandler):
@@ -139,7 +136,7 @@ def _robot_lines(cfg: Any, metrics: dict) -> list[str]:
     agg = metrics["aggregate"]
     mm = 1e3
 
-    def opt(v, fmt, scale=1.0, unit=""):
+    def opt(v: Any, fmt: str, scale: float = 1.0, unit: str = ""):
         return "—" if v is None else f"{v * scale:{fmt}}{unit}"
 
     lines = [

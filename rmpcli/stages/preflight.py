@@ -1,12 +1,5 @@
-"""Every config rule that needs no artifact, checked before any stage runs (``rmp run`` and each
-stage command): a bad rate, tree spec, scene object, event, articulation, push or explicit start
-is refused in one line before any fitting, not after it.
-
-The per-field rules live in :func:`rmpcli.config.rules.validate` (run when the config is
-composed); these are the rules across sections and against the robot: the simulate rates against
-``simulate.dt``, the tree's leaves and obstacles against the robot's points and the registry, the
-scene objects, events against the tree's obstacles, the dynamics mode's articulations and pushes,
-and ``simulate.start_q`` against the joint limits.
+"""Every config rule across sections, checked before any stage runs (``rmp run`` and each stage command);
+the per-field rules are :func:`rmpcli.config.rules.validate`'s.
 """
 
 from __future__ import annotations
@@ -45,7 +38,7 @@ def preflight(cfg: Any) -> None:
         robot_starts(sc, np.zeros((1, model.n_joints)), np.ones(1), model.lower, model.upper, int(cfg.seed))
     if sc.mode == "dynamics":
         from rmpcli.sim.articulated import parse_articulated
-        from rmpcli.sim.dynamics import parse_pushes
+        from rmpcli.sim.pushes import parse_pushes
 
         parse_articulated(cfg.task.articulated or {}, [o.name for o in objects])
         parse_pushes(sc.pushes)

@@ -1,17 +1,7 @@
-"""Stale inputs: an artifact made from files that have changed since.
+"""Stale inputs: an artifact made from files that have changed since, and why ``rmp run`` remakes a stage.
 
-Every artifact's provenance records the SHA-256 of each file it was made from
-(:func:`rmpcli.io.make_provenance`). An artifact is *stale* when one of those files, still on
-disk, now has another hash — e.g. ``policy.h5`` after ``rmp fit-metric --force`` rewrote
-``metric.h5``. A recorded input that lives in a run folder (``NN_stage/file``) is looked up in the
-artifact's own run folder, so a run folder can be moved or copied; an input that no longer exists
-cannot be checked and is skipped (a ``policy.h5`` copied alone still loads and simulates).
-
-:func:`check_fresh` refuses a stale input with a one-line :class:`StaleInputError` naming the
-stage to rerun; :func:`rerun_reason` tells ``rmp run`` whether a stage's output must be made again
-(missing, stale, made by other rmpcli code, or made with other settings of the stage's own config
-sections). Only ``rmp run`` looks at the code: a single stage still accepts an input made by other
-code, since its inputs' files, not the code that wrote them, are what it reads.
+:func:`check_fresh` refuses a stale input in one line naming the stage to rerun; :func:`rerun_reason` says
+whether a stage's output must be made again (missing, stale, made by other code, or with other settings).
 """
 
 from __future__ import annotations
@@ -43,7 +33,11 @@ def _resolve(recorded: str, artifact: Path) -> tuple[Path, str | None]:
 def changed_inputs(artifact: Path, memo: dict[Path, str] | None = None,
                    provenance: dict | None = None) -> list[tuple[Path, str | None]]:
     """The recorded inputs of ``artifact`` whose file on disk has another hash now:
-    ``[(path, producing stage or None)]``. ``provenance``: its record, if already read."""
+    ``[(path, producing stage or None)]``. ``provenance``: its record, if already read.
+
+    An input recorded in a run folder (``NN_stage/file``) is looked up in the artifact's own run folder,
+    so a run folder can be moved or copied; an input that no longer exists cannot be checked and is
+    skipped (a ``policy.h5`` copied alone still loads and simulates)."""
     from rmpcli.io import read_provenance, sha256_file, sha256_tree
 
     memo = {} if memo is None else memo

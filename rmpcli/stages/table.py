@@ -1,10 +1,5 @@
-"""The stage table: every stage of the pipeline declared once.
-
-Each :class:`Stage` names its module (``rmpcli.stages.<name>``, whose ``run(cfg, force)`` is the
-stage), the file it writes in a run folder, the artifact kind of that file, the stages whose
-outputs it reads, and its config sections. The CLI's stage commands, ``rmp run``, multiruns,
-the benchmarks, the report, ``--help``'s key tables and the staleness checks are all generated
-from this table; no stage module imports another.
+"""The stage table: every stage declared once, with what it reads per task kind; the runner, the CLI,
+``rmp run``, ``--help`` and the staleness checks follow it.
 """
 
 from __future__ import annotations
@@ -14,7 +9,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rmpcli.inputs import plain
 from rmpcli.robots.panda import is_arm
+
+#: the task kinds a stage's reads depend on: a point task; an arm whose tree has learned leaves; an arm whose tree
+#: is hand-designed (no learned leaf: the demos give its starts, object poses and a posture's target)
+TASK_KINDS = ("point", "robot", "robot_hand")
+ARMS = TASK_KINDS[1:]
+#: in ``reads``: the stage named by ``evaluate.source`` (simulate, or deploy's recording)
+SOURCE = "source"
 
 
 @dataclass(frozen=True)
@@ -23,7 +26,7 @@ class Stage:
     folder: str  # its subfolder of a run folder, e.g. 04_fit_metric
     file: str  # the file it writes there
     kind: str | None  # artifact kind of that file (None: evaluate's metrics.json)
-    reads: tuple[str, ...]  # stages whose outputs it reads
+    reads: dict[str, tuple[str, ...]]  # task kind -> the stages whose artifacts it reads, in order
     sections: tuple[str, ...]  # its own config sections (rmp <stage> --help lists their keys)
     also: tuple[str, ...]  # further config keys its output depends on (staleness)
     doc: str  # one line: what it does (the command's help)
@@ -42,8 +45,30 @@ class Stage:
     def path(self, cfg: Any) -> Path:
         return Path(cfg.run_dir) / self.folder / self.file
 
-    def run(self, cfg: Any, force: bool = False) -> Path:
-        return importlib.import_module(f"rmpcli.stages.{self.name}").run(cfg, force=force)
+    def inputs(self, cfg: Any) -> tuple[str, ...]:
+        """The stages whose artifacts this stage reads for ``cfg`` (:data:`SOURCE` resolved)."""
+        kind = task_kind(cfg)
+        if kind not in self.reads:
+            raise KeyError(f"stage {self.name} does not run for a {kind} task")
+        return tuple(str(cfg.evaluate.source) if r == SOURCE else r for r in self.reads[kind])
+
+    @property
+    def module(self) -> Any:
+        return importlib.import_module(f"rmpcli.stages.{self.name}")
+
+
+def task_kind(cfg: Any) -> str:
+    """One of :data:`TASK_KINDS` for the composed ``cfg`` (its robot and its tree's leaves)."""
+    if not is_arm(cfg.robot.name):
+        return "point"
+    tree = plain(cfg.tree)
+    leaves = tree.get("leaves") if isinstance(tree, dict) else None
+    leaves = [lf for lf in (leaves or {}).values() if isinstance(lf, dict)] if isinstance(leaves, dict) else []
+    return "robot" if any(lf.get("type") == "learned" for lf in leaves) else "robot_hand"
+
+
+def _every(*reads: str) -> dict[str, tuple[str, ...]]:
+    return dict.fromkeys(TASK_KINDS, reads)
 
 
 #: what fit-metric's certificates read besides its own sections: simulate's leaf rollouts (energy_rate, and the
@@ -72,29 +97,32 @@ def fit_check(config: dict) -> dict | None:
     return {k: get(k) for k in FIT_CHECK_KEYS} if get("build_tree.fit.enabled") else None
 
 
+_LEARNED = ("preprocess", "fit_potential", "fit_metric")
 STAGES: tuple[Stage, ...] = (
-    Stage("preprocess", "01_preprocess", "demos.h5", "demos", (), ("task", "preprocess"), ("robot", "seed"),
+    Stage("preprocess", "01_preprocess", "demos.h5", "demos", _every(), ("task", "preprocess"), ("robot", "seed"),
           "Load demonstrations; remove static segments; smooth; resample; shift to the origin."),
-    Stage("select_nominal", "02_select_nominal", "nominal.h5", "nominal", ("preprocess",), ("select_nominal",), (),
-          "Pairwise DTW between demonstrations; the nominal has the least mean DTW."),
-    Stage("fit_potential", "03_fit_potential", "potential.h5", "potential", ("preprocess", "select_nominal"),
+    Stage("select_nominal", "02_select_nominal", "nominal.h5", "nominal", _every("preprocess"), ("select_nominal",),
+          (), "Pairwise DTW between demonstrations; the nominal has the least mean DTW."),
+    Stage("fit_potential", "03_fit_potential", "potential.h5", "potential", _every("preprocess", "select_nominal"),
           ("potential", "fit_potential"), (), "Fit the potential's biases on the nominal (QP, eq. 7)."),
-    Stage("fit_metric", "04_fit_metric", "metric.h5", "metric", ("preprocess", "fit_potential"),
+    Stage("fit_metric", "04_fit_metric", "metric.h5", "metric", _every("preprocess", "fit_potential"),
           ("metric", "fit_metric"), (*CONVERGENCE_KEYS, "tree.learned_subtasks"),
           "Fit the Riemannian metric (Cholesky MLP, eq. 8) on all demonstrations."),
-    Stage("build_tree", "05_build_tree", "policy.h5", "policy", ("preprocess", "fit_potential", "fit_metric"),
+    Stage("build_tree", "05_build_tree", "policy.h5", "policy", {"robot": _LEARNED, "robot_hand": ("preprocess",)},
           ("build_tree",), ("tree", "robot", FIT_CHECK_KEY), "Compile the tree YAML and the learned leaves into one "
           "self-contained policy.h5.", robot_only=True),
-    Stage("simulate", "06_simulate", "rollouts.h5", "rollouts", ("build_tree",), ("simulate",), (),
+    # policy.h5 is self-contained: it holds the demos' starts, object poses, durations and goal shifts
+    Stage("simulate", "06_simulate", "rollouts.h5", "rollouts",
+          {"point": _LEARNED, **dict.fromkeys(ARMS, ("build_tree",))}, ("simulate",), (),
           "Roll out the learned leaves (robot=point) or the compiled policy in a PyBullet scene (robot=panda, fr3)."),
-    Stage("evaluate", "07_evaluate", "metrics.json", None, ("preprocess", "simulate"), ("evaluate",), (),
+    Stage("evaluate", "07_evaluate", "metrics.json", None, _every("preprocess", SOURCE), ("evaluate",), (),
           "Compare reproductions with demonstrations: DTW, Fréchet, swept area, convergence."),
 )
 
 #: ``rmp deploy``: a stage of its own (its artifact, provenance and --help keys), never run by ``rmp run``
-DEPLOY = Stage("deploy", "08_deploy", "rollouts.h5", "rollouts", ("build_tree",), ("deploy",), ("robot",),
-               "Run the policy on a Franka (FR3) through libfranka at 1 kHz; record every tick (docs/deploy.md).",
-               robot_only=True)
+DEPLOY = Stage("deploy", "08_deploy", "rollouts.h5", "rollouts", dict.fromkeys(ARMS, ("build_tree",)), ("deploy",),
+               ("robot",), "Run the policy on a Franka (FR3) through libfranka at 1 kHz; record every tick "
+               "(docs/deploy.md).", robot_only=True)
 
 BY_NAME: dict[str, Stage] = {s.name: s for s in (*STAGES, DEPLOY)}
 ORDER: tuple[str, ...] = tuple(s.name for s in STAGES)
@@ -113,8 +141,3 @@ def stage_path(cfg: Any, stage: str) -> Path:
 def stages_for(robot: str) -> tuple[Stage, ...]:
     """The stages ``rmp run`` runs for a robot (build-tree only for an arm)."""
     return tuple(s for s in STAGES if is_arm(robot) or not s.robot_only)
-
-
-def run_stage(name: str, cfg: Any, force: bool = False) -> Path:
-    """Run one stage by name (its module's ``run``)."""
-    return BY_NAME[name].run(cfg, force=force)
