@@ -1,42 +1,67 @@
 """Computed torque + joint PD tracking a compiled policy: the one controller of
 ``simulate.mode=dynamics`` (PyBullet's inverse dynamics) and of ``rmp deploy`` (libfranka's model).
-
-Every control tick of ``dt`` s (``docs/control.md``):
-
-1. the policy is evaluated — the learned leaves every ``learned_every`` ticks (their root RMP
-   held in between), the hand-designed ones every ``hand_every`` ticks; q̈_p = resolve(f, M) — at
-   the state that ``reference`` names, and q̈_p is integrated (semi-implicit Euler) into the
-   desired state (q_d, q̇_d) for the next tick:
-
-   - ``desired`` (default): at the desired state itself, q̇_d += q̈_p·dt, q_d += q̇_d·dt: the
-     policy runs open loop and the arm tracks it;
-   - ``integrated``: at the measured state, the desired state integrated open loop (winds up
-     while the arm is blocked);
-   - ``anchored``: at the measured state, the desired state one tick ahead of it, q̇_d = q̇ +
-     q̈_p·dt, q_d = q + q̇_d·dt (no integral action: stalls on friction);
-2. the joint acceleration a = q̈_p + kp·(q_r − q_m) + kd·(q̇_r − q̇), with (q_r, q̇_r) the
-   reference the previous tick set for this one and q_m the measured joints (with encoder noise
-   where simulated);
-3. τ = ``inverse_dynamics(a)``, given by the caller for the current measured state: PyBullet's
-   M(q)a + C(q, q̇)q̇ + g(q) in simulation, libfranka's M(q)a + c(q, q̇) on the robot (which adds
-   gravity itself);
-4. τ clipped to ``torque_limit`` (N·m); with ``delay_ticks`` = 1 the caller gets the previous
-   tick's torque.
-
-Units: q rad, q̇ rad/s, q̈ rad/s², kp 1/s², kd 1/s, τ N·m; all arrays (7,).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from rmpcli.policy import Policy
 
 REFERENCES = ("desired", "integrated", "anchored")
 
 
+@dataclass(frozen=True)
+class Rates:
+    """The controller's tick and the policy's two rates."""
+
+    dt: float  # s, the control tick
+    learned_every: int  # ticks between evaluations of the learned leaves
+    hand_every: int  # ticks between evaluations of the hand-designed leaves
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The tracking law's gains and options (docs/control.md)."""
+
+    kp: float = 900.0  # 1/s², joint PD stiffness (per unit joint inertia)
+    kd: float = 60.0  # 1/s, joint PD damping
+    reference: str = "desired"  # what the policy reads: desired | integrated | anchored (REFERENCES)
+    delay_ticks: int = 0  # 0, or 1: the torque computed from tick k-1's state
+    torque_limit: Sequence[float] | np.ndarray = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # N·m per joint
+
+
 class TorqueController:
-    """State and step of the controller for one motion (see the module doc).
+    """State and step of the controller for one motion.
+
+    Every control tick of ``dt`` s (``docs/control.md``):
+
+    1. the policy is evaluated — the learned leaves every ``learned_every`` ticks (their root RMP
+       held in between), the hand-designed ones every ``hand_every`` ticks; q̈_p = resolve(f, M) — at
+       the state that ``reference`` names, and q̈_p is integrated (semi-implicit Euler) into the
+       desired state (q_d, q̇_d) for the next tick:
+
+       - ``desired`` (default): at the desired state itself, q̇_d += q̈_p·dt, q_d += q̇_d·dt: the
+         policy runs open loop and the arm tracks it;
+       - ``integrated``: at the measured state, the desired state integrated open loop (winds up
+         while the arm is blocked);
+       - ``anchored``: at the measured state, the desired state one tick ahead of it, q̇_d = q̇ +
+         q̈_p·dt, q_d = q + q̇_d·dt (no integral action: stalls on friction);
+    2. the joint acceleration a = q̈_p + kp·(q_r − q_m) + kd·(q̇_r − q̇), with (q_r, q̇_r) the
+       reference the previous tick set for this one and q_m the measured joints (with encoder noise
+       where simulated);
+    3. τ = ``inverse_dynamics(a)``, given by the caller for the current measured state: PyBullet's
+       M(q)a + C(q, q̇)q̇ + g(q) in simulation, libfranka's M(q)a + c(q, q̇) on the robot (which adds
+       gravity itself);
+    4. τ clipped to ``torque_limit`` (N·m); with ``delay_ticks`` = 1 the caller gets the previous
+       tick's torque.
+
+    Units: q rad, q̇ rad/s, q̈ rad/s², kp 1/s², kd 1/s, τ N·m; all arrays (7,).
 
     ``policy``: a :class:`rmpcli.policy.Policy` (its object pose is the caller's to set);
     ``learned``/``hand``: the leaves evaluated at the slow and the fast rate (names).
@@ -46,16 +71,15 @@ class TorqueController:
     desired state.
     """
 
-    def __init__(self, policy, q0: np.ndarray, *, dt: float, learned_every: int, hand_every: int,
-                 learned: Sequence[str], hand: Sequence[str], kp: float = 900.0, kd: float = 60.0,
-                 reference: str = "desired", delay_ticks: int = 0,
-                 torque_limit: Sequence[float] | np.ndarray = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)) -> None:
-        if reference not in REFERENCES:
-            raise ValueError(f"reference={reference!r}; use one of {', '.join(REFERENCES)}")
+    def __init__(self, policy: Policy, q0: np.ndarray, rates: Rates, gains: Gains = Gains(),  # noqa: B008 (frozen)
+                 *, learned: Sequence[str], hand: Sequence[str]) -> None:
+        if gains.reference not in REFERENCES:
+            raise ValueError(f"reference={gains.reference!r}; use one of {', '.join(REFERENCES)}")
         self.policy = policy
-        self.dt, self.learned_every, self.hand_every = float(dt), int(learned_every), int(hand_every)
-        self.kp, self.kd, self.reference, self.delay_ticks = float(kp), float(kd), reference, int(delay_ticks)
-        self.limit = np.asarray(torque_limit, dtype=np.float64)
+        self.dt, self.learned_every, self.hand_every = float(rates.dt), int(rates.learned_every), int(rates.hand_every)
+        self.kp, self.kd = float(gains.kp), float(gains.kd)
+        self.reference, self.delay_ticks = gains.reference, int(gains.delay_ticks)
+        self.limit = np.asarray(gains.torque_limit, dtype=np.float64)
         self.en_l = policy.program.mask(list(learned))
         self.en_h = policy.program.mask(list(hand))
         self.q_des = np.array(q0, dtype=np.float64)

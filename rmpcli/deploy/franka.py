@@ -1,16 +1,9 @@
-"""The robot side of ``rmp deploy``: a Franka (FR3) through libfranka's Python bindings (``pylibfranka``).
-
-libfranka ≥ 0.10 serves the FR3 only; a Panda needs libfranka 0.9.2 (not supported here). The same
-client talks to a real arm and to a libfranka-protocol simulator (``franky-sim``), which is how
-this path is tested (``docs/deploy.md``).
-
-Units: q rad, q̇ rad/s, τ N·m (7,); the mass matrix (7, 7) kg·m²; the external wrench on the
-hand ``O_F_ext_hat_K`` (6,) N, N·m in the base frame.
-"""
+"""The robot side of ``rmp deploy``: a Franka (FR3) through libfranka's Python bindings (``pylibfranka``)."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,7 +33,11 @@ def fault_message(exc: BaseException) -> str:
 
 @dataclass
 class State:
-    """What one tick reads: q, dq (7,), the external wrench (6,), the tick's period (s)."""
+    """What one tick reads: q, dq (7,), the external wrench (6,), the tick's period (s).
+
+    Units: q rad, q̇ rad/s, τ N·m (7,); the mass matrix (7, 7) kg·m²; the external wrench on the hand
+    ``O_F_ext_hat_K`` (6,) N, N·m in the base frame.
+    """
 
     q: np.ndarray
     dq: np.ndarray
@@ -51,7 +48,12 @@ class State:
 
 
 class FrankaLink:
-    """A connection to one robot: ``read()``, ``model terms``, ``move_to``, ``torque_control``."""
+    """A connection to one robot: ``read()``, ``model terms``, ``move_to``, ``torque_control``.
+
+    libfranka ≥ 0.10 serves the FR3 only; a Panda needs libfranka 0.9.2 (not supported here). The same
+    client talks to a real arm and to a libfranka-protocol simulator (``franky-sim``), which is how this
+    path is tested (``docs/deploy.md``).
+    """
 
     def __init__(self, ip: str, realtime: str = "ignore", timeout: float = 10.0) -> None:
         fr = _franka()
@@ -92,7 +94,7 @@ class FrankaLink:
         """c(q, q̇) = C(q, q̇)q̇ (7,) N·m."""
         return np.asarray(self.model.coriolis(state.raw), dtype=np.float64)
 
-    def move_to(self, q_goal: np.ndarray, speed: float, should_stop=lambda: False) -> float:
+    def move_to(self, q_goal: np.ndarray, speed: float, should_stop: Callable[[], bool] = lambda: False) -> float:
         """A smooth joint motion (quintic in time, zero velocity and acceleration at both ends) from
         the current joints to ``q_goal`` whose largest joint speed is ``speed`` rad/s, in libfranka's
         joint position control; returns its duration (s). Ends with ``motion_finished``."""

@@ -1,16 +1,6 @@
 """The 1 kHz torque loop of ``rmp deploy``: the controller of :mod:`rmpcli.control.torque` (the one
 ``simulate.mode=dynamics`` runs) with libfranka's model in place of PyBullet's, inside the safety
 envelope of :mod:`rmpcli.deploy.safety`, recording every tick.
-
-Per tick: read the state (blocks until the robot's next 1 ms tick); forward kinematics of the
-control points; the envelope's checks; the stop rule (every stopping point within
-``stop_tolerance`` of its goal and every joint slower than ``stop_speed``, then ``settle_time``
-more); the torque τ = (M(q) + diag(armature))·a + c(q, q̇) of the controller's acceleration a
-(the robot adds gravity); the envelope's rate limit; write; then, while the robot applies it, the
-policy for the next tick (the controller's ``prepare``: with ``reference=desired`` it reads only
-the desired state, known one tick ahead), so that the policy is off the read-to-write path. Every way out — arrival,
-``max_duration``, Ctrl-C, a tripped check — ends the motion with ``motion_finished`` on a damping
-torque; a libfranka exception (a reflex, a lost connection) means the robot has stopped itself.
 """
 
 from __future__ import annotations
@@ -23,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from rmpcli.control import TorqueController
+from rmpcli.control import Gains, Rates, TorqueController
 from rmpcli.deploy.franka import FrankaLink, fault_message
 from rmpcli.deploy.safety import Envelope, Trip
 from rmpcli.engine.kinematics import fk_batch
@@ -70,6 +60,17 @@ class DeployRecord:
 
 @dataclass(frozen=True)
 class LoopSettings:
+    """The settings of :func:`torque_loop`, which runs, per tick: read the state (blocks until the robot's next
+    1 ms tick); forward kinematics of the control points; the envelope's checks; the stop rule (every stopping
+    point within ``stop_tolerance`` of its goal and every joint slower than ``stop_speed``, then ``settle_time``
+    more); the torque τ = (M(q) + diag(armature))·a + c(q, q̇) of the controller's acceleration a (the robot adds
+    gravity); the envelope's rate limit; write; then, while the robot applies it, the policy for the next tick
+    (the controller's ``prepare``: with ``reference=desired`` it reads only the desired state, known one tick
+    ahead), so that the policy is off the read-to-write path. Every way out — arrival, ``max_duration``, Ctrl-C,
+    a tripped check — ends the motion with ``motion_finished`` on a damping torque; a libfranka exception (a
+    reflex, a lost connection) means the robot has stopped itself.
+    """
+
     dt: float  # s, the robot's tick (1 ms)
     max_ticks: int
     settle_ticks: int
@@ -79,6 +80,16 @@ class LoopSettings:
     armature: np.ndarray  # (7,) kg·m²
     stop_tolerance: float  # m
     stop_speed: float  # rad/s
+
+
+@dataclass(frozen=True)
+class Targets:
+    """What the torque loop steers and watches: the object and the control points' goals in its frame."""
+
+    pose: np.ndarray  # (4, 4) m, T_base_object for the whole motion
+    points: list[int]  # (C,) the control points' indices in the policy's chain
+    goals: np.ndarray  # (C, 3) m, each control point's goal in the object frame (its leaf's goal shift)
+    stop_cols: list[int]  # the columns of ``points`` that must arrive for the motion to stop
 
 
 def _model_torque(M: np.ndarray, c: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -111,10 +122,9 @@ def _warm_controller(policy: Any, link: FrankaLink, st: LoopSettings, env: Envel
     """The loop's controller, with every compiled kernel of a tick loaded (0.1-0.5 s the first time) before
     torque control starts, so that no tick pays for it: the controller at k = 0 (every leaf), the
     control points' kinematics, the envelope's checks. The loop resets the controller at its first tick."""
-    ctl = TorqueController(policy, np.zeros(7), dt=st.dt, learned_every=st.learned_every, hand_every=1,
-                           learned=policy.learned_leaves,
-                           hand=[m for m in policy.leaf_names if m not in policy.learned_leaves], kp=st.kp, kd=st.kd,
-                           torque_limit=env.tau_max)
+    ctl = TorqueController(policy, np.zeros(7), Rates(dt=st.dt, learned_every=st.learned_every, hand_every=1),
+                           Gains(kp=st.kp, kd=st.kd, torque_limit=env.tau_max), learned=policy.learned_leaves,
+                           hand=[m for m in policy.leaf_names if m not in policy.learned_leaves])
     q = link.read().q
     ctl.command(0, q, np.zeros(7), q, lambda a: a)
     x = fk_batch(q[None], np.zeros((1, 7)), policy.program.chain.S, frames, local)[0][0]
@@ -123,12 +133,11 @@ def _warm_controller(policy: Any, link: FrankaLink, st: LoopSettings, env: Envel
     return ctl
 
 
-def torque_loop(policy: Any, link: FrankaLink, pose: np.ndarray, points: list[int], shifts: np.ndarray,
-                stop_cols: list[int], st: LoopSettings, env: Envelope,
+def torque_loop(policy: Any, link: FrankaLink, targets: Targets, st: LoopSettings, env: Envelope,
                 interrupted: Callable[[], bool]) -> DeployRecord:
-    """Run the policy on the robot from where it stands (see the module doc). ``pose`` T_base_object
-    (4, 4) m; ``points`` the control points' indices in the policy's chain, ``shifts`` (C, 3) m their
-    goals in the object frame, ``stop_cols`` the columns that must arrive."""
+    """Run the policy on the robot from where it stands (each tick: :class:`LoopSettings`), steering
+    ``targets``; ``interrupted`` is polled once a tick (Ctrl-C, SIGTERM)."""
+    pose, points, shifts, stop_cols = targets.pose, targets.points, targets.goals, targets.stop_cols
     n, rec, chain = st.max_ticks, _buffers(st.max_ticks, len(points)), policy.program.chain
     out = DeployRecord(**rec)  # type: ignore[arg-type]
     policy.set_object_pose(pose)

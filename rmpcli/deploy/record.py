@@ -1,18 +1,30 @@
-"""A deployment's recording in the rollouts layout (kind ``rollouts``, ``mode: deploy``, one rollout
-sampled every tick) plus the ``deploy/`` datasets (``docs/artifacts.md``), so that ``rmp evaluate``
-and ``rmp report`` read it as they read a simulation."""
+"""A deployment's recording in the rollouts layout (kind ``rollouts``, ``mode: deploy``, one rollout sampled
+every tick) plus the ``deploy/`` datasets (``docs/artifacts.md``), read by ``rmp evaluate`` and ``rmp report``
+as a simulation is.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 
-def recording(rec: Any, cfg: Any, art: Any, cps: list[str], learned: list[str], q_start: np.ndarray, demo: int,
-              pose: np.ndarray, ip: str) -> tuple[dict, dict]:
-    """(data, attrs) of :class:`rmpcli.deploy.loop.DeployRecord` ``rec`` (R = 1, S = its ticks)."""
+class DeployStart(NamedTuple):
+    """Where a deployment starts: what its recording says about the start."""
+
+    q: np.ndarray  # (7,) rad, the joints the robot moved to before torque control
+    demo: int  # the demonstration the start comes from (deploy.start=demo:K); -1: none
+    pose: np.ndarray  # (4, 4) m, T_base_object for the whole motion
+
+
+def recording(rec: Any, cfg: Any, art: Any, cps: list[str], learned: list[str], start: DeployStart,
+              ip: str) -> tuple[dict, dict]:
+    """(data, attrs) of :class:`rmpcli.deploy.loop.DeployRecord` ``rec`` (R = 1, S = its ticks) of the policy
+    artifact ``art``: ``cps`` the control points recorded, ``learned`` the learned leaves' subtasks, ``ip``
+    the robot's address."""
     d = cfg.deploy
+    q_start, demo, pose = start
     one = lambda a: np.asarray(a, dtype=np.float64)[None]  # noqa: E731  (R = 1)
     n = len(rec.t)
     stop_time = float(rec.t[-1]) if n else 0.0

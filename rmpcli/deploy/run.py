@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import signal
+from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -67,8 +68,8 @@ def deploy(cfg: Any, art: Any, tsrc: Any) -> tuple[dict, dict, str | None]:
     """Run the policy of ``art`` (policy.h5 at ``tsrc``) on the robot at ``deploy.robot_ip``; returns
     the recording (data, attrs) and the one-line reason it failed (None: arrived)."""
     from rmpcli.deploy.franka import FrankaLink
-    from rmpcli.deploy.loop import LoopSettings, torque_loop
-    from rmpcli.deploy.record import recording
+    from rmpcli.deploy.loop import LoopSettings, Targets, torque_loop
+    from rmpcli.deploy.record import DeployStart, recording
     from rmpcli.deploy.safety import Envelope
     from rmpcli.policy import load_policy
 
@@ -104,7 +105,7 @@ def deploy(cfg: Any, art: Any, tsrc: Any) -> tuple[dict, dict, str | None]:
     pose = _pose(cfg, art, demo)
     stop = {"flag": False}
 
-    def on_sigint(signum, frame):  # noqa: ARG001
+    def on_sigint(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001
         stop["flag"] = True
 
     previous = signal.signal(signal.SIGINT, on_sigint)
@@ -120,14 +121,14 @@ def deploy(cfg: Any, art: Any, tsrc: Any) -> tuple[dict, dict, str | None]:
                           learned_every=max(1, int(round(1000.0 / float(d.learned_rate)))), kp=float(d.kp),
                           kd=float(d.kd), armature=arm, stop_tolerance=float(d.stop_tolerance),
                           stop_speed=float(d.stop_speed))
-        points = [model.point_names.index(s) for s in cps]
-        shifts = np.stack([np.asarray(facts["goal_shift"][s], dtype=np.float64) for s in cps])
+        targets = Targets(pose=pose, points=[model.point_names.index(s) for s in cps],
+                          goals=np.stack([np.asarray(facts["goal_shift"][s], dtype=np.float64) for s in cps]),
+                          stop_cols=[cps.index(s) for s in learned if s in cps])
         log.info("deploy: torque control for up to %g s (Ctrl-C stops the robot)", float(d.max_duration))
-        rec = torque_loop(policy, link, pose, points, shifts, [cps.index(s) for s in learned if s in cps], st, env,
-                          lambda: stop["flag"])
+        rec = torque_loop(policy, link, targets, st, env, lambda: stop["flag"])
         rec.start_move_s = moved
     finally:
         signal.signal(signal.SIGINT, previous)
         signal.signal(signal.SIGTERM, previous_term)
-    data, attrs = recording(rec, cfg, art, cps, learned, q_goal, demo, pose, link.ip)
+    data, attrs = recording(rec, cfg, art, cps, learned, DeployStart(q_goal, demo, pose), link.ip)
     return data, attrs, None if rec.stop_reason == "settled" else rec.message

@@ -1,8 +1,4 @@
-"""The safety envelope of ``rmp deploy``, checked every control tick (``docs/deploy.md``).
-
-Each check that trips stops the robot and is reported in one line naming the check, the joint or
-control point and the value against its limit. Units: rad, rad/s, N·m, N·m/s, m (base frame), N.
-"""
+"""The safety envelope of ``rmp deploy``, checked every control tick (``docs/deploy.md``)."""
 
 from __future__ import annotations
 
@@ -19,27 +15,32 @@ _CODES = ("", "state", "joint position margin", "joint velocity", "workspace box
 
 
 @njit
-def _check_state(q, dq, x, f_ext, lower, upper, margin, vmax, vfrac, lo, hi, max_force):  # pragma: no cover
+def _check_state(q: np.ndarray, dq: np.ndarray, x: np.ndarray, f_ext: np.ndarray, joint: np.ndarray, box: np.ndarray,
+                 max_force: float) -> tuple[int, int, int, float, float]:  # pragma: no cover
     """One tick's checks in one compiled pass (a few µs, no temporaries): (code, index, axis,
-    value, limit) of the first that trips, code 0 when none does (see ``_CODES``)."""
+    value, limit) of the first that trips, code 0 when none does (see ``_CODES``).
+
+    ``q``, ``dq`` (7,) rad, rad/s; ``x`` (C, 3) m base frame; ``f_ext`` (6,) N, N·m; ``joint`` (3, 7): the
+    lowest and highest q allowed (rad: the limits less the margin) and the largest |dq| (rad/s); ``box`` (2, 3) m:
+    the workspace's lower and upper corner; ``max_force`` N."""
     n = q.shape[0]
     for j in range(n):
         if not (np.isfinite(q[j]) and np.isfinite(dq[j])):
             return 1, j, 0, np.nan, 0.0
     for j in range(n):
-        if q[j] < lower[j] + margin:
-            return 2, j, 0, q[j], lower[j] + margin
-        if q[j] > upper[j] - margin:
-            return 2, j, 0, q[j], upper[j] - margin
+        if q[j] < joint[0, j]:
+            return 2, j, 0, q[j], joint[0, j]
+        if q[j] > joint[1, j]:
+            return 2, j, 0, q[j], joint[1, j]
     for j in range(n):
-        if abs(dq[j]) > vfrac * vmax[j]:
-            return 3, j, 0, dq[j], vfrac * vmax[j]
+        if abs(dq[j]) > joint[2, j]:
+            return 3, j, 0, dq[j], joint[2, j]
     for c in range(x.shape[0]):
         for a in range(3):
-            if x[c, a] < lo[a]:
-                return 4, c, a, x[c, a], lo[a]
-            if x[c, a] > hi[a]:
-                return 4, c, a, x[c, a], hi[a]
+            if x[c, a] < box[0, a]:
+                return 4, c, a, x[c, a], box[0, a]
+            if x[c, a] > box[1, a]:
+                return 4, c, a, x[c, a], box[1, a]
     force = np.sqrt(f_ext[0] * f_ext[0] + f_ext[1] * f_ext[1] + f_ext[2] * f_ext[2])
     if force > max_force:
         return 5, 0, 0, force, max_force
@@ -47,8 +48,9 @@ def _check_state(q, dq, x, f_ext, lower, upper, margin, vmax, vfrac, lo, hi, max
 
 
 @njit
-def _rate_limit(tau, tau_prev, step, tau_max, out):  # pragma: no cover
-    """out = clip(clip(tau, tau_prev ± step), ±tau_max); whether tau was finite."""
+def _rate_limit(tau: np.ndarray, tau_prev: np.ndarray, step: float, tau_max: np.ndarray,
+                out: np.ndarray) -> bool:  # pragma: no cover
+    """out = clip(clip(tau, tau_prev ± step), ±tau_max) (7,) N·m, ``step`` N·m per tick; whether tau was finite."""
     ok = True
     for j in range(tau.shape[0]):
         v = tau[j]
@@ -78,7 +80,11 @@ class Trip:
 
 class Envelope:
     """The limits of one deployment: the policy's joint limits and velocity limits (its robot's),
-    the drives' torque limits, and the ``deploy.safety`` section."""
+    the drives' torque limits, and the ``deploy.safety`` section.
+
+    Each check that trips stops the robot and is reported in one line (:class:`Trip`) naming the check, the
+    joint or control point and the value against its limit. Units: rad, rad/s, N·m, N·m/s, m (base frame), N.
+    """
 
     def __init__(self, cfg: Any, lower: np.ndarray, upper: np.ndarray, vmax: np.ndarray, tau_max: np.ndarray,
                  points: list[str]) -> None:
@@ -104,6 +110,9 @@ class Envelope:
         f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
         self.lower, self.upper, self.vmax, self.tau_max = f64(lower), f64(upper), f64(vmax), f64(tau_max)
         self.points = points
+        # _check_state's bounds, computed once: rows lowest q, highest q (rad), largest |dq| (rad/s); box corners m
+        self._joint = np.ascontiguousarray([self.lower + self.margin, self.upper - self.margin, self.vfrac * self.vmax])
+        self._box = np.ascontiguousarray([self.box_lo, self.box_hi])
         self.clipped_run = 0
         self.late_run = 0
 
@@ -116,8 +125,7 @@ class Envelope:
               period: float) -> Trip | None:
         """The checks on what the robot reports at tick ``k``: joints, speeds, the control points'
         positions ``x`` (C, 3) m base frame, the external force, the tick's period (s)."""
-        code, i, a, value, limit = _check_state(q, dq, x, f_ext, self.lower, self.upper, self.margin, self.vmax,
-                                                self.vfrac, self.box_lo, self.box_hi, self.max_force)
+        code, i, a, value, limit = _check_state(q, dq, x, f_ext, self._joint, self._box, self.max_force)
         if code:
             what = ("q, dq" if code == 1 else f"q{i + 1}" if code == 2 else f"dq{i + 1}" if code == 3 else
                     f"{self.points[i]} {'xyz'[a]}" if code == 4 else "|O_F_ext_hat_K[:3]|")

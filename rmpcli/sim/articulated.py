@@ -1,21 +1,5 @@
-"""Articulated scene objects for the dynamics simulation: a drawer on a prismatic joint.
-
-Declared in the task config (``task.articulated``, name -> spec) over two bodies of ``task.scene``:
-
-- ``fixed``: the body that stays (the cabinet), ``moving``: the body on the joint (the drawer
-  front the hand pushes);
-- ``axis`` (3,): the direction, in the object frame, in which the moving body travels as the
-  drawer *opens* (normalised); the joint position is the opening (m): 0 = closed (the pose the
-  scene gives the moving body), limits [0, ``max_opening``];
-- ``mass`` (kg) of the moving body, ``friction`` (N, Coulomb, at the joint) and ``damping``
-  (N·s/m, viscous, at the joint);
-- ``opening``: the initial opening (m), or ``auto``: the length of the demonstrated final push
-  along the closing direction (:func:`demonstrated_push`);
-- ``closed_tolerance`` (m): the drawer counts as closed at the end when its opening is at most this.
-
-In the kinematic mode the two bodies stay static boxes as declared; only ``simulate.mode=dynamics``
-builds the joint (:func:`drawer_urdf`, loaded by :class:`rmpcli.sim.scene.Scene`).
-"""
+"""Articulated scene objects for the dynamics simulation: a drawer on a prismatic joint between two bodies of
+``task.scene`` (``task.articulated``)."""
 
 from __future__ import annotations
 
@@ -34,7 +18,23 @@ FIELDS = ("fixed", "moving", "type", "axis", "mass", "friction", "damping", "ope
 
 @dataclass
 class Articulation:
-    """A prismatic joint between two scene bodies (see the module doc for the units)."""
+    """A prismatic joint between two scene bodies, declared in the task config (``task.articulated``,
+    name -> spec) over two bodies of ``task.scene``:
+
+    - ``fixed``: the body that stays (the cabinet), ``moving``: the body on the joint (the drawer
+      front the hand pushes);
+    - ``axis`` (3,): the direction, in the object frame, in which the moving body travels as the
+      drawer *opens* (normalised); the joint position is the opening (m): 0 = closed (the pose the
+      scene gives the moving body), limits [0, ``max_opening``];
+    - ``mass`` (kg) of the moving body, ``friction`` (N, Coulomb, at the joint) and ``damping``
+      (N·s/m, viscous, at the joint);
+    - ``opening``: the initial opening (m), or ``auto``: the length of the demonstrated final push
+      along the closing direction (:func:`demonstrated_push`);
+    - ``closed_tolerance`` (m): the drawer counts as closed at the end when its opening is at most this.
+
+    In the kinematic mode the two bodies stay static boxes as declared; only ``simulate.mode=dynamics``
+    builds the joint (:func:`drawer_urdf`, loaded by :class:`rmpcli.sim.scene.Scene`).
+    """
 
     name: str
     fixed: str

@@ -1,12 +1,4 @@
-"""The tree's obstacles as scene bodies, and scene bodies as the tree's obstacles.
-
-A tree obstacle (``tree.obstacles``, :data:`rmpcli.engine.registry.OBSTACLE_SHAPES`) is avoided by
-the collision leaves and stands in the PyBullet world as a body of role ``obstacle`` (its clearance
-recorded), in the frame its spec names (``base``: ``panda_link0``; ``object``: the task's object
-frame, moving with it). ``{scene: NAME}`` takes a ``task.scene`` body's geometry instead (the drawer's
-cabinet: a fixture the collision leaf keeps the arm off), so the body is declared once; it stays a
-body of the scene, not a second one. Lengths in m.
-"""
+"""The tree's obstacles as scene bodies, and scene bodies as the tree's obstacles."""
 
 from __future__ import annotations
 
@@ -23,7 +15,9 @@ def resolve_scene_obstacles(tree: dict, scene: Mapping | None) -> dict:
     """The tree spec with each ``tree.obstacles.X = {scene: NAME}`` replaced by the geometry of the
     ``task.scene`` object NAME (its shape, pose and frame: an object-frame body stays in the object
     frame), so that a collision leaf avoids exactly the body the simulation holds and the scene is
-    declared once. ConfigError naming the obstacle if NAME is not a scene object or has other fields."""
+    declared once (the drawer's cabinet: a fixture the collision leaf keeps the arm off); it stays a body of
+    the scene, not a second one. ConfigError naming the obstacle if NAME is not a scene object or has other
+    fields."""
     obstacles = tree.get("obstacles") or {}
     if not any(isinstance(o, Mapping) and "scene" in o for o in obstacles.values()):
         return tree
@@ -67,7 +61,12 @@ def scene_obstacle(obj: SceneObject) -> dict:
 
 def obstacle_objects(obstacles: Mapping | None) -> list[SceneObject]:
     """The tree spec's obstacles (already validated by the tree parser) as bodies in their frame; those
-    taken from the scene (``scene`` set) are already bodies of it and are left out."""
+    taken from the scene (``scene`` set) are already bodies of it and are left out.
+
+    A tree obstacle (``tree.obstacles``, :data:`rmpcli.engine.registry.OBSTACLE_SHAPES`) is avoided by the
+    collision leaves and stands in the PyBullet world as a body of role ``obstacle`` (its clearance
+    recorded), in the frame its spec names (``base``: ``panda_link0``; ``object``: the task's object frame,
+    moving with it). Lengths in m."""
     out = []
     for name, o in (obstacles or {}).items():
         if o.get("scene") is not None:

@@ -1,30 +1,5 @@
-"""PyBullet scenes: the Panda, the task's objects and the tree's obstacles, one world per rollout.
-
-A scene is declared in the task config (``task.scene``, a mapping name -> object) plus the
-obstacles of the tree spec (``tree.obstacles``, the same geometry the collision RMPs avoid).
-Each object has
-
-- ``shape``: ``box`` (``half_extents`` (3,) m), ``sphere`` (``radius`` m), ``cylinder``
-  (``radius`` m, ``length`` m, along the object's local z axis);
-- ``frame``: ``object`` (its pose is given in the task's object frame and follows it: the
-  drawer front at the virtual drawer frame, the handle at each demonstration's measured pose)
-  or ``base`` (``panda_link0``);
-- ``position`` (3,) m and ``rpy_deg`` (3,) degrees (URDF convention R = Rz Ry Rx) in that frame;
-- ``role``: ``target`` (the thing the skill touches: contacts are recorded, never a failure),
-  ``fixture`` (cabinet body, door panel: a contact is a collision) or ``obstacle`` (a contact is
-  a collision; clearance is recorded).
-
-Geometry comes from pybullet primitives only (no files fetched). The robot is pybullet_data's
-``franka_panda/panda.urdf`` (or ``robot.urdf``) with a fixed base. In a kinematic world its
-joints are *set*, never simulated (the bundled URDF's inertias are placeholders); a dynamics world
-(``dynamics=True``, ``simulate.mode=dynamics``) loads it with the identified inertials of
-:mod:`rmpcli.robots.panda_dynamics`, turns gravity on and builds the articulated objects
-(:mod:`rmpcli.sim.articulated`) as jointed bodies.
-
-Distances come from ``getClosestPoints`` between the robot's collision meshes and an object:
-a contact is a closest distance ≤ ``contact_distance`` (m); a clearance is the smallest distance
-(m), capped at ``max_clearance`` (reported as that cap when nothing is closer).
-"""
+"""PyBullet scenes: the Panda, the task's objects (``task.scene``) and the tree's obstacles, one world per
+rollout."""
 
 from __future__ import annotations
 
@@ -99,7 +74,20 @@ def _positive(value: Any, key: str) -> float:
 
 
 def parse_task_objects(scene: Mapping | None) -> list[SceneObject]:
-    """Validate ``task.scene`` (name -> object, see module doc); ConfigError naming the field."""
+    """Validate ``task.scene`` (name -> object); ConfigError naming the field.
+
+    A scene is declared in the task config (``task.scene``, a mapping name -> object) plus the obstacles of
+    the tree spec (``tree.obstacles``, the same geometry the collision RMPs avoid). Each object has
+
+    - ``shape``: ``box`` (``half_extents`` (3,) m), ``sphere`` (``radius`` m), ``cylinder``
+      (``radius`` m, ``length`` m, along the object's local z axis);
+    - ``frame``: ``object`` (its pose is given in the task's object frame and follows it: the
+      drawer front at the virtual drawer frame, the handle at each demonstration's measured pose)
+      or ``base`` (``panda_link0``);
+    - ``position`` (3,) m and ``rpy_deg`` (3,) degrees (URDF convention R = Rz Ry Rx) in that frame;
+    - ``role``: ``target`` (the thing the skill touches: contacts are recorded, never a failure),
+      ``fixture`` (cabinet body, door panel: a contact is a collision) or ``obstacle`` (a contact is
+      a collision; clearance is recorded)."""
     out: list[SceneObject] = []
     for name, spec in (scene or {}).items():
         key = f"task.scene.{name}"
@@ -157,6 +145,13 @@ class Scene:
 
     ``T_base_object`` (4, 4) places the ``frame: object`` bodies. Methods set the arm's joints
     (rad), move the object frame, and measure contacts and clearances (m).
+
+    Geometry comes from pybullet primitives only (no files fetched). The robot is pybullet_data's
+    ``franka_panda/panda.urdf`` (or ``robot.urdf``) with a fixed base. In a kinematic world its
+    joints are *set*, never simulated (the bundled URDF's inertias are placeholders); a dynamics world
+    (``dynamics=True``, ``simulate.mode=dynamics``) loads it with the identified inertials of
+    :mod:`rmpcli.robots.panda_dynamics`, turns gravity on and builds the articulated objects
+    (:mod:`rmpcli.sim.articulated`) as jointed bodies.
     """
 
     def __init__(self, objects: list[SceneObject], T_base_object: np.ndarray, urdf: str | None = None,
@@ -318,7 +313,9 @@ class Scene:
 
     def distance(self, name: str, max_distance: float) -> float:
         """Smallest distance (m) between the robot and object ``name`` (negative: penetration),
-        or ``max_distance`` when nothing is closer."""
+        or ``max_distance`` when nothing is closer: ``getClosestPoints`` between the robot's collision
+        meshes and the object. The rollouts count a contact where it is ≤ ``contact_distance`` (m) and
+        record a clearance capped at ``max_clearance`` (m; reported as that cap when nothing is closer)."""
         link = self.links.get(name, -1)
         if self.bodies[name] in self.joint_of_bodies():  # one link of a jointed body
             pts = self.client.getClosestPoints(self.robot, self.bodies[name], float(max_distance), linkIndexB=link)

@@ -1,7 +1,6 @@
-"""The simulate settings that need checking beyond their own field: rates as whole numbers of
-integration steps, and scripted events (``simulate.events``) as :class:`~rmpcli.sim.robot.Event`
-lists. Used by ``rmp simulate`` and by the preflight checks before any stage runs
-(:mod:`rmpcli.stages.preflight`)."""
+"""The simulate settings that need checking beyond their own field: rates as whole numbers of integration steps,
+scripted events (``simulate.events``) as :class:`~rmpcli.engine.robot_rollout.Event` lists; for ``rmp simulate``
+and the preflight checks before any stage runs (:mod:`rmpcli.stages.preflight`)."""
 
 from __future__ import annotations
 
@@ -24,8 +23,8 @@ def steps_per(rate_hz: float, dt: float, key: str) -> int:
 
 
 def parse_events(sc: Any, poses: np.ndarray, durations: np.ndarray, obstacles: dict) -> list:
-    """``simulate.events`` -> sim.robot.Event list (times per rollout, s)."""
-    from rmpcli.sim.robot import Event
+    """``simulate.events`` -> engine.robot_rollout.Event list (times per rollout, s)."""
+    from rmpcli.engine.robot_rollout import Event
     from rmpcli.sim.scene import rpy_matrix
 
     out = []
