@@ -1,7 +1,6 @@
-"""The ``rmp`` command line (Typer). One command per stage; no logic here.
-
-Every command takes trailing ``key=value`` Hydra overrides (``rmp fit-metric metric.lr=0.01``).
-Heavy libraries are imported inside the commands so that ``rmp --help`` stays fast.
+"""The ``rmp`` command line (Typer): one command per stage, no logic here; every command takes trailing ``key=value``
+Hydra overrides (``rmp fit-metric metric.lr=0.01``). Heavy libraries are imported inside the commands so that
+``rmp --help`` stays fast.
 """
 
 from __future__ import annotations
@@ -9,6 +8,7 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
+from typing import Any
 
 import typer
 from typer.core import TyperCommand, TyperGroup
@@ -17,7 +17,7 @@ from rmpcli.errors import RmpError
 from rmpcli.stages.table import DEPLOY, STAGES
 
 
-def _flags_take_no_value(params) -> None:
+def _flags_take_no_value(params: Any) -> None:
     """Typer shows a flag (``--help``, ``--force``) as ``<bool>``, as if it took a value: show none."""
     for p in params:
         if getattr(p, "is_flag", False) and p.metavar is None:
@@ -25,7 +25,7 @@ def _flags_take_no_value(params) -> None:
 
 
 class _NoBoolFlags:
-    def format_help(self, ctx, formatter):
+    def format_help(self, ctx: Any, formatter: Any):
         _flags_take_no_value(self.get_params(ctx))  # type: ignore[attr-defined]
         super().format_help(ctx, formatter)  # type: ignore[misc]
 
@@ -67,7 +67,7 @@ class StageCommand(Command):
     """A command whose ``--help`` ends with the config keys it reads: their defaults (the default
     task's) and units, generated from the schema (:mod:`rmpcli.stages.keys`)."""
 
-    def format_help(self, ctx, formatter):
+    def format_help(self, ctx: Any, formatter: Any):
         super().format_help(ctx, formatter)
         from rich.console import Console
         from rich.markup import escape
@@ -122,17 +122,18 @@ def _config(overrides: list[str] | None, run_dir: Path | None, cfg_: str | None 
     return cfg
 
 
-def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: bool, cfg_: str | None,
-           config_dir: Path | None = None, allow_stale: bool = False, wait: bool = False) -> None:
+def _stage(name: str, overrides: list[str] | None, force: bool, opts: dict[str, Any]) -> None:
+    """Run stage ``name``; ``opts`` the stage command's other options (run_dir, verbose, quiet, cfg_,
+    config_dir, allow_stale, wait)."""
     from rmpcli.io.lock import run_folder_lock
-    from rmpcli.stages.table import run_stage
-
-    _setup_logging(verbose, quiet)
-    cfg = _config([*(overrides or []), *(["allow_stale=true"] if allow_stale else [])], run_dir, cfg_, config_dir)
     from rmpcli.stages.preflight import preflight
+    from rmpcli.stages.runner import run_stage
 
+    _setup_logging(opts["verbose"], opts["quiet"])
+    stale = ["allow_stale=true"] if opts["allow_stale"] else []
+    cfg = _config([*(overrides or []), *stale], opts["run_dir"], opts["cfg_"], opts["config_dir"])
     preflight(cfg)  # the rules across sections, before the stage runs (rmp run: run_all checks them)
-    with run_folder_lock(Path(cfg.run_dir), wait=wait):  # one writer per run folder
+    with run_folder_lock(Path(cfg.run_dir), wait=opts["wait"]):  # one writer per run folder
         out = run_stage(name, cfg, force=force)
     typer.echo(str(out))
 
@@ -140,15 +141,18 @@ def _stage(name: str, overrides, force: bool, run_dir, verbose: bool, quiet: boo
 def _stage_command(name: str, doc: str) -> None:
     """Register ``rmp <name>`` (hyphens) running stage ``name``."""
 
+    # flat arguments: a typer command takes one parameter per command-line option
     def command(overrides: list[str] | None = OVERRIDES, force: bool = FORCE, run_dir: Path | None = RUN_DIR,
                 verbose: bool = VERBOSE, quiet: bool = QUIET, cfg_: str | None = CFG,
                 config_dir: Path | None = CONFIG_DIR, allow_stale: bool = ALLOW_STALE, wait: bool = WAIT) -> None:
-        _stage(name, overrides, force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale, wait)
+        _stage(name, overrides, force, {"run_dir": run_dir, "verbose": verbose, "quiet": quiet, "cfg_": cfg_,
+                                        "config_dir": config_dir, "allow_stale": allow_stale, "wait": wait})
 
     command.__doc__ = doc
     app.command(name.replace("_", "-"), cls=StageCommand)(command)
 
 
+# flat arguments: a typer command takes one parameter per command-line option
 def _build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                run_dir: Path | None = RUN_DIR, verbose: bool = VERBOSE, quiet: bool = QUIET,
                allow_uncertified: bool = typer.Option(False, "--allow-uncertified", metavar="",
@@ -157,8 +161,9 @@ def _build_tree(overrides: list[str] | None = OVERRIDES, force: bool = FORCE,
                cfg_: str | None = CFG, config_dir: Path | None = CONFIG_DIR,
                allow_stale: bool = ALLOW_STALE, wait: bool = WAIT) -> None:
     extra = ["build_tree.allow_uncertified=true"] if allow_uncertified else []
-    _stage("build_tree", [*(overrides or []), *extra], force, run_dir, verbose, quiet, cfg_, config_dir, allow_stale,
-           wait)
+    _stage("build_tree", [*(overrides or []), *extra], force, {
+        "run_dir": run_dir, "verbose": verbose, "quiet": quiet, "cfg_": cfg_, "config_dir": config_dir,
+        "allow_stale": allow_stale, "wait": wait})
 
 
 for _s in (*STAGES, DEPLOY):  # one command per stage of the stage table, in its order; build-tree has one more option
@@ -169,6 +174,7 @@ for _s in (*STAGES, DEPLOY):  # one command per stage of the stage table, in its
         _stage_command(_s.name, _s.doc)
 
 
+# flat arguments: a typer command takes one parameter per command-line option
 @app.command(cls=StageCommand)
 def run(overrides: list[str] | None = OVERRIDES,
         force: bool = typer.Option(False, "--force", metavar="", help="remake every stage, stale or not (without "
@@ -272,6 +278,7 @@ def shapes() -> None:
     typer.echo("\n".join(LASA_SHAPES))
 
 
+# flat arguments: a typer command takes one parameter per command-line option
 @app.command(cls=Command)
 def bench(
     suite: str = typer.Argument("lasa", help="lasa: all 26 LASA shapes with the GMR and DMP baselines; "
@@ -357,7 +364,7 @@ class Terminated(BaseException):
         self.signum = signum
 
 
-def _on_signal(signum, frame) -> None:  # noqa: ARG001
+def _on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
     raise Terminated(signum)
 
 

@@ -1,15 +1,14 @@
-"""The project's exception types.
-
-Every error a *user* can cause (bad file, bad config value, missing artifact) is an
-:class:`RmpError`. The CLI prints its message on one line and exits non-zero, with no
-traceback. Anything else escaping is a bug and keeps its traceback.
-"""
+"""The project's exception types: :class:`RmpError` and its kinds, for every error a user can cause."""
 
 from __future__ import annotations
 
 
 class RmpError(Exception):
-    """A user-facing error: the message names the file/field/value and what is valid."""
+    """A user-facing error: the message names the file/field/value and what is valid.
+
+    Every error a *user* can cause (bad file, bad config value, missing artifact) is one. The CLI prints its
+    message on one line and exits non-zero, with no traceback. Anything else escaping is a bug and keeps its
+    traceback."""
 
     exit_code = 2
 

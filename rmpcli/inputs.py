@@ -1,7 +1,6 @@
-"""Helpers for the values a user gives, shared by the config layer (:mod:`rmpcli.config`) and the
-modules that parse their own free-form sections (``task.articulated``, ``simulate.pushes``), so that
-those modules need not import the config layer: one-line ConfigErrors naming the field and what would
-be valid, OmegaConf nodes as plain Python, data paths, whether a display is there."""
+"""Helpers for the values a user gives, shared by the config layer (:mod:`rmpcli.config`) and the modules that parse
+their own free-form sections (``task.articulated``, ``simulate.pushes``) without importing it: one-line ConfigErrors
+naming the field and what would be valid, OmegaConf nodes as plain Python, data paths, whether a display is there."""
 
 from __future__ import annotations
 

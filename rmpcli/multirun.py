@@ -1,13 +1,5 @@
-"""``rmp run -m``: Hydra multiruns (sweeps, ablations, seeds) on a real Hydra launcher.
-
-The command line after ``-m`` is Hydra's: ``key=a,b`` sweeps, ``hydra/launcher=joblib``
-runs jobs in parallel on this machine (hydra-joblib-launcher; ``hydra.launcher.n_jobs=N``),
-``hydra/launcher=submitit_slurm`` submits them to SLURM (``pip install -e ".[cluster]"``;
-``conf/hydra/launcher/`` has no file of ours: Hydra's plugin configs apply, see README).
-Every job is a whole ``rmp run`` in its own folder ``<hydra.sweep.dir>/<job number>`` (stage
-outputs, ``.hydra/`` with the job's config and overrides, Hydra's log file ``run.log``), with
-one torch thread. A job that fails with a user error writes ``job_status.json`` with the
-message; the command exits 2 if any job failed.
+"""``rmp run -m``: Hydra multiruns (sweeps, ablations, seeds) on a real Hydra launcher, each job a whole
+``rmp run`` in its own folder (:func:`multirun`).
 """
 
 from __future__ import annotations
@@ -75,7 +67,15 @@ def multirun(overrides: list[str], sweep_dir: Path | None = None, console_level:
     """Launch the sweep; returns the sweep folder. Raises RmpError if any job failed.
 
     ``console_level`` (a logging level name) filters what the jobs print; each job's run.log
-    keeps everything at INFO and above whatever it is."""
+    keeps everything at INFO and above whatever it is.
+
+    ``overrides`` are Hydra's command line: ``key=a,b`` sweeps, ``hydra/launcher=joblib`` runs jobs in
+    parallel on this machine (hydra-joblib-launcher; ``hydra.launcher.n_jobs=N``), ``hydra/launcher=submitit_slurm``
+    submits them to SLURM (``pip install -e ".[cluster]"``; ``conf/hydra/launcher/`` has no file of ours: Hydra's
+    plugin configs apply, see README). Every job is a whole ``rmp run`` in its own folder
+    ``<hydra.sweep.dir>/<job number>`` (stage outputs, ``.hydra/`` with the job's config and overrides, Hydra's
+    log file ``run.log``), with one torch thread. A job that fails with a user error writes ``job_status.json``
+    with the message; the command exits 2 if any job failed."""
     import datetime
 
     import hydra

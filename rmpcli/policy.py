@@ -1,27 +1,24 @@
-"""The compiled whole-robot policy: ``rmp build-tree`` validates the tree spec
-(:mod:`rmpcli.tree_spec`) against the robot and the run's learned artifacts and writes one
-self-contained ``policy.h5``; :func:`load_policy` rebuilds the :class:`Policy` from it alone.
-The policy evaluates the whole tree in one compiled kernel of :mod:`rmpcli.engine` (float64
-inside, one thread).
-
-Frames and units: joint space q (B, 7) rad, q̇ rad/s, q̈ rad/s²; the robot base frame
-``panda_link0`` (m); an object pose is T_base_object (4, 4) or (B, 4, 4) (the object frame
-in the base frame). A learned leaf lives in its control point's subtask space: the object
-frame shifted by the mean demonstrated end point (``goal_shift``, m), so moving the object
-moves every learned leaf's goal.
+"""The compiled whole-robot policy: ``rmp build-tree`` validates the tree spec (:mod:`rmpcli.tree_spec`) against
+the robot and the run's learned artifacts and writes one self-contained ``policy.h5``; :func:`load_policy`
+rebuilds the :class:`Policy` from it alone.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rmpcli.engine.registry import leaf_params, pack_obstacle
 from rmpcli.errors import ArtifactError, ConfigError
 from rmpcli.tree_spec import validate_tree_spec
+
+if TYPE_CHECKING:
+    from rmpcli.engine.program import Program, ProgramBuilder
+    from rmpcli.robots.panda import PandaModel
 
 
 @dataclass
@@ -64,8 +61,14 @@ class Policy:
     numpy, torch or lists; returns q̈ rad/s² of that shape, as a numpy array (torch tensor for
     torch input), in the input's float dtype (float32 in, float32 out; the arithmetic is float64).
     ``object_pose``: T_base_object (4, 4), or (B, 4, 4) one per row; it stays in effect for later
-    calls (as :meth:`set_object_pose`). One call evaluates the whole tree in one compiled kernel on
-    the calling thread (no thread pool, no BLAS threads).
+    calls (as :meth:`set_object_pose`). One call evaluates the whole tree in one compiled kernel of
+    :mod:`rmpcli.engine` (float64 inside) on the calling thread (no thread pool, no BLAS threads).
+
+    Frames and units: joint space q (B, 7) rad, q̇ rad/s, q̈ rad/s²; the robot base frame
+    ``panda_link0`` (m); an object pose is T_base_object (4, 4) or (B, 4, 4) (the object frame
+    in the base frame). A learned leaf lives in its control point's subtask space: the object
+    frame shifted by the mean demonstrated end point (``goal_shift``, m), so moving the object
+    moves every learned leaf's goal.
 
     Also :meth:`root_rmp` (f (B, 7), M (B, 7, 7) of a subset of leaves), :meth:`energy` (the
     tree's Lyapunov function (B,)), ``leaf_names``, ``learned_leaves``, ``model`` (the
@@ -73,7 +76,7 @@ class Policy:
     ``spec`` (the validated tree spec).
     """
 
-    def __init__(self, model, program, default_pose: np.ndarray, spec: dict) -> None:
+    def __init__(self, model: PandaModel, program: Program, default_pose: np.ndarray, spec: dict) -> None:
         self.model = model
         self.robot: str = model.name  # robot.name it was built for (panda, fr3): its limits are in the tree
         self.program = program
@@ -91,7 +94,7 @@ class Policy:
     def leaf_kind(self, name: str) -> str:
         return self.program.kinds[self.program.leaf_index[name]]
 
-    def set_object_pose(self, T_base_object) -> None:
+    def set_object_pose(self, T_base_object: Any) -> None:
         """Move the object: ``T_base_object`` (4, 4) or (B, 4, 4) (m); every learned leaf and
         object-frame goal follows. ValueError (naming the row) for a pose that is not a finite
         rigid transform (‖RᵀR − I‖ > 1e-6, det R < 0, last row not [0, 0, 0, 1])."""
@@ -125,7 +128,7 @@ class Policy:
         T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = self._R, self._t, 1.0
         return T
 
-    def _mask(self, leaves) -> np.ndarray:
+    def _mask(self, leaves: Sequence[str] | None) -> np.ndarray:
         if leaves is None:
             return self._all
         key = tuple(leaves)
@@ -159,7 +162,7 @@ class Policy:
             raise ValueError(f"the object pose has {self._R.shape[0]} rows for a batch of {b}; give one pose "
                              "or one per row")
 
-    def __call__(self, q, qd, object_pose=None, leaves=None):
+    def __call__(self, q: Any, qd: Any, object_pose: Any = None, leaves: Sequence[str] | None = None) -> Any:
         """q̈ rad/s² for q, q̇ (see the class doc). ValueError, before any arithmetic, for NaN or
         inf in q or q̇, q more than :attr:`limit_margin` outside the joint limits, or an object pose
         that is not a rigid transform; and for a q̈ that is not finite. A (4, 4) ``object_pose`` stays
@@ -175,7 +178,7 @@ class Policy:
             if kept is not None:
                 self._R, self._t = kept
 
-    def _qdd(self, q, qd, leaves):
+    def _qdd(self, q: Any, qd: Any, leaves: Sequence[str] | None) -> Any:
         from rmpcli.engine.guards import first_not_finite
         from rmpcli.engine.tree import qdd_batch
 
@@ -196,14 +199,14 @@ class Policy:
 
     evaluate = __call__
 
-    def root_rmp(self, q, qd, leaves=None) -> tuple[np.ndarray, np.ndarray]:
+    def root_rmp(self, q: Any, qd: Any, leaves: Sequence[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Root natural RMP of ``leaves`` (default all): f (B, 7), M (B, 7, 7), float64 numpy."""
         from rmpcli.engine.tree import root_batch
 
         Q, QD, _, _ = self._states(q, qd)
         return root_batch(Q, QD, self._R, self._t, self._mask(leaves), self.program.arrays)
 
-    def resolve(self, f, M) -> np.ndarray:
+    def resolve(self, f: Any, M: Any) -> np.ndarray:
         """q̈ = M^† f per row for root RMPs f (B, 7), M (B, 7, 7) (e.g. sums of :meth:`root_rmp` of
         leaf subsets evaluated at different rates), float64 numpy (B, 7)."""
         from rmpcli.engine.linalg import resolve
@@ -211,7 +214,7 @@ class Policy:
         return resolve(np.asarray(f).reshape(-1, self.n_joints), np.asarray(M).reshape(-1, self.n_joints,
                                                                                       self.n_joints), self.rcond)
 
-    def energy(self, q, qd, leaves=None) -> np.ndarray | float:
+    def energy(self, q: Any, qd: Any, leaves: Sequence[str] | None = None) -> np.ndarray | float:
         """Σ_leaves (½ ẏᵀGẏ + Φ(y)): the tree's Lyapunov function, (B,) float64 for a batch, a
         float for one state (q (7,))."""
         from rmpcli.engine.tree import energy_batch
@@ -229,7 +232,7 @@ class Policy:
         return energy_batch(np.ascontiguousarray(Q), np.ascontiguousarray(QD.reshape(Q.shape)), self._R, self._t,
                             self._all, self.program.arrays)
 
-    def _states(self, q, qd) -> tuple[np.ndarray, np.ndarray, bool, Any]:
+    def _states(self, q: Any, qd: Any) -> tuple[np.ndarray, np.ndarray, bool, Any]:
         """q, q̇ as checked (B, 7) float64 rows (the checks of :meth:`__call__`), whether one state,
         and the torch dtype of a tensor input (None otherwise)."""
         Q, one, tdt = _as_rows(q, self.n_joints, "q")
@@ -241,7 +244,7 @@ class Policy:
         return Q, QD, one, tdt
 
 
-def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_pose: np.ndarray) -> Policy:
+def build_policy(spec: dict, model: PandaModel, learned: dict[str, LearnedParts], default_pose: np.ndarray) -> Policy:
     """Compile a validated spec into a :class:`Policy` on ``model`` (a PandaModel).
 
     ``spec`` has passed :func:`validate_tree_spec` (every field checked by the registry)."""
@@ -254,7 +257,8 @@ def build_policy(spec: dict, model, learned: dict[str, LearnedParts], default_po
     return Policy(model, builder.build(), default_pose, spec)
 
 
-def _add_leaf(builder, name: str, leaf: dict, params: dict, spec: dict, model, learned: dict) -> None:
+def _add_leaf(builder: ProgramBuilder, name: str, leaf: dict, params: dict, spec: dict, model: PandaModel,
+              learned: dict[str, LearnedParts]) -> None:
     """Pack one leaf of a validated spec (see build_policy)."""
     from rmpcli.engine.metric import MetricPack
 
@@ -290,8 +294,8 @@ def _add_leaf(builder, name: str, leaf: dict, params: dict, spec: dict, model, l
         shape, prm = pack_obstacle(obstacle)  # checked by validate_tree_spec
         n_cp = model.n_control_points
         radii = model.sphere_radii.tolist()  # one leaf, all collision spheres
-        builder.add_collision(name, shape, prm, [n_cp + i for i in range(len(radii))], radii, params,
-                              in_object_frame=obstacle.get("frame", "base") == "object")
+        builder.add_collision(name, shape, np.asarray(prm, dtype=np.float64), [n_cp + i for i in range(len(radii))],
+                              radii, params, in_object_frame=obstacle.get("frame", "base") == "object")
     else:  # validate_tree_spec admits only registered types
         raise ConfigError(f"tree.leaves.{name}.type={kind!r} has no builder")
 

@@ -1,17 +1,4 @@
-"""Thread pools, set on purpose: every stage's problems are small, so one thread is the default.
-
-On a 2-core machine that another job shares, torch's default thread count made ``fit-potential`` 8x
-slower (75 s vs 9.7 s): the pools spin against each other. :func:`apply` limits, to ``n`` threads,
-torch's intra-op pool and the BLAS/OpenMP pools of numpy and scipy (threadpoolctl), and sets
-``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` for libraries loaded later and
-for child processes. numba's own pool serves only ``parallel=True`` kernels, which the engine has
-none of: ``NUMBA_NUM_THREADS`` is set once, before numba loads (:func:`set_env_defaults`), and never
-changed afterwards (numba refuses a changed value at its next compilation once its pool exists).
-The ``rmp`` command calls :func:`apply` with the config key ``threads`` (default 1; e.g.
-``rmp run threads=2``) before any stage runs; ``RMP_THREADS`` sets the default the command starts
-with. The engine's kernels themselves never
-start a thread: :func:`rmpcli.load_policy` runs on the calling thread whatever these settings are.
-"""
+"""Thread pools, set on purpose: every stage's problems are small, so one thread is the default (:func:`apply`)."""
 
 from __future__ import annotations
 
@@ -30,7 +17,11 @@ def default_threads() -> int:
 
 
 def set_env_defaults(n: int | None = None) -> None:
-    """Before heavy imports: the pools' sizes for libraries not loaded yet (existing values kept)."""
+    """Before heavy imports: the pools' sizes for libraries not loaded yet (existing values kept).
+
+    numba's own pool serves only ``parallel=True`` kernels, which the engine has none of:
+    ``NUMBA_NUM_THREADS`` is set once, here, before numba loads, and never changed afterwards (numba
+    refuses a changed value at its next compilation once its pool exists)."""
     n = default_threads() if n is None else int(n)
     for k in _ENV:
         os.environ.setdefault(k, str(n))
@@ -39,7 +30,15 @@ def set_env_defaults(n: int | None = None) -> None:
 
 
 def apply(n: int) -> None:
-    """Limit torch and BLAS/OpenMP to ``n`` threads now (see the module doc)."""
+    """Limit torch and BLAS/OpenMP to ``n`` threads now.
+
+    On a small machine that another job shares, torch's default thread count makes the pools spin against
+    each other. This limits, to ``n`` threads, torch's intra-op pool and the BLAS/OpenMP pools of numpy and
+    scipy (threadpoolctl), and sets ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` for
+    libraries loaded later and for child processes (numba: :func:`set_env_defaults`). The ``rmp`` command
+    calls it with the config key ``threads`` (default 1; e.g. ``rmp run threads=2``) before any stage runs;
+    ``RMP_THREADS`` sets the default the command starts with. The engine's kernels themselves never start a
+    thread: :func:`rmpcli.load_policy` runs on the calling thread whatever these settings are."""
     global _limits
     n = int(n)
     for k in _ENV:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Iterable
 from typing import Any
 
 from rmpcli.engine.registry import (
@@ -21,7 +22,7 @@ from rmpcli.engine.registry import (
 from rmpcli.errors import ConfigError
 
 
-def _close(word: str, options) -> str:
+def _close(word: str, options: Iterable[str]) -> str:
     m = difflib.get_close_matches(word, list(options), n=1)
     return f" (did you mean {m[0]!r}?)" if m else ""
 

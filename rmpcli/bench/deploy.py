@@ -1,11 +1,5 @@
 """``rmp bench deploy``: ``rmp deploy`` of the drawer and door policies (built for robot=fr3) against
 franky-sim (MuJoCo FR3, libfranka protocol) on loopback, from every demo start.
-
-Per deployment: the stop, every control point's final distance to its goal (mm, from the robot's
-reported joints), per-tick work p50/p99/max (µs, reading the state to writing the torque), late
-ticks (period over 1.5 ms), libfranka's least command success rate, the tracking error p50/p99
-(rad). On a machine with two or more cores the simulator runs on core 0 and ``rmp deploy`` on core
-1 (``taskset``), as a robot's controller and its workstation are two machines; the report says so.
 """
 
 from __future__ import annotations
@@ -31,10 +25,21 @@ def _rmp() -> list[str]:
 
 
 def _pin(core: int) -> list[str]:
+    """``taskset`` prefix pinning a process to ``core``, on a machine with two or more cores (else none).
+
+    The simulator runs on core 0 and ``rmp deploy`` on core 1, as a robot's controller and its
+    workstation are two machines; the report says whether they were pinned.
+    """
     return ["taskset", "-c", str(core)] if shutil.which("taskset") and (os.cpu_count() or 1) >= 2 else []
 
 
 def _row(path: Path) -> dict:
+    """One deployment's row from its ``rollouts.h5``.
+
+    The stop, every control point's final distance to its goal (mm, from the robot's reported joints),
+    per-tick work p50/p99/max (µs, reading the state to writing the torque), late ticks (period over
+    1.5 ms), libfranka's least command success rate, the tracking error p50/p99 (rad).
+    """
     from rmpcli.io import read_artifact
 
     ro = read_artifact(path, "rollouts")

@@ -1,29 +1,6 @@
 """``rmp bench franka``: the paper's experiments and ablations on the simulated Panda.
 
-For each task (drawer_closing, door_reaching) and each variant, a run folder under
-``outputs/bench/franka/<task>/<variant>``:
-
-- ``nominal``: the full pipeline from the shipped demonstrations, rollouts from the 6 demo starts;
-- ``perturbed``: the same policy from 20 seeded starts (each joint ±0.1 rad), ``scenario=perturbed``;
-- ``obstacle`` (drawer): a bar across the demonstrated path + a collision RMP, ``scenario=drawer_obstacle``;
-- ``moved`` (door): the handle turns 10° and moves 5 cm at 30 % of the run, ``scenario=door_moved``;
-- ``gripper_only`` (ablation): one learned leaf on the gripper centre, ``tree=<task>_gripper``;
-- ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``;
-- the leaf's options (docs/benchmarks/warp.md; the default is the paper's leaf): ``path_loss`` the metric
-  fine-tuned through rollouts (rmpcli/learn/path.py, ``metric.loss=path``), ``warp`` each learned leaf
-  under its residual warp (rmpcli/learn/warp.py, ``metric.warp.type=residual``), ``warp_path`` both;
-- ``tree_fit``: ``warp_path``'s leaves fine-tuned together through the tree (``fine_tune=tree``,
-  rmpcli/learn/tree_fit.py);
-- ``seed_<k>`` (run-to-run variation): ``nominal`` refitted with ``seed=<k>`` (the potential's
-  certificate search and the metric's initialisation and training follow the seed);
-- ``dynamics`` (``scenario=dynamics``), ``dynamics_perturbed`` (drawer, 20 perturbed starts),
-  ``dynamics_push`` (drawer, ``scenario=push``), ``dynamics_moved`` (door,
-  ``scenario=[door_moved,dynamics]``): the same policies under physics (docs/control.md), each
-  compared with its kinematic twin (:data:`KINEMATIC_TWIN`).
-
-Stages a variant shares with ``nominal`` (preprocess, select-nominal, fits, the compiled policy)
-are copied from it rather than recomputed: they are deterministic for the same config and seed
-(the reproducibility test checks it). Writes a Markdown report and a JSON file beside it.
+One run folder per task and variant (:func:`run_franka_bench`), a Markdown report and a JSON file beside it.
 """
 
 from __future__ import annotations
@@ -38,7 +15,8 @@ from rmpcli.bench.markdown import write_keeping_notes
 from rmpcli.config.compose import compose, quoted
 from rmpcli.stages.common import STAGE_FILES
 from rmpcli.stages.pipeline import run_all
-from rmpcli.stages.table import ORDER, run_stage
+from rmpcli.stages.runner import run_stage
+from rmpcli.stages.table import ORDER
 
 #: variant -> (overrides, first stage to recompute); the stages before it are copied from nominal
 VARIANTS: dict[str, dict[str, tuple[list[str], str]]] = {
@@ -80,13 +58,38 @@ SEED_PREFIX = "seed_"
 
 
 def _variant(task: str, variant: str) -> tuple[list[str], str]:
-    """(overrides, first stage to recompute) of a variant, ``seed_<k>`` included."""
+    """(overrides, first stage to recompute) of a variant, ``seed_<k>`` included.
+
+    For each task (drawer_closing, door_reaching) and each variant, a run folder ``root/<task>/<variant>``:
+
+    - ``nominal``: the full pipeline from the shipped demonstrations, rollouts from the 6 demo starts;
+    - ``perturbed``: the same policy from 20 seeded starts (each joint ±0.1 rad), ``scenario=perturbed``;
+    - ``obstacle`` (drawer): a bar across the demonstrated path + a collision RMP, ``scenario=drawer_obstacle``;
+    - ``moved`` (door): the handle turns 10° and moves 5 cm at 30 % of the run, ``scenario=door_moved``;
+    - ``gripper_only`` (ablation): one learned leaf on the gripper centre, ``tree=<task>_gripper``;
+    - ``identity_metric`` (ablation): the three leaves with M = I (potential only), ``metric=identity``;
+    - the leaf's options (docs/benchmarks/warp.md; the default is the paper's leaf): ``path_loss`` the metric
+      fine-tuned through rollouts (rmpcli/learn/path.py, ``metric.loss=path``), ``warp`` each learned leaf
+      under its residual warp (rmpcli/learn/warp.py, ``metric.warp.type=residual``), ``warp_path`` both;
+    - ``tree_fit``: ``warp_path``'s leaves fine-tuned together through the tree (``fine_tune=tree``,
+      rmpcli/learn/tree_fit.py);
+    - ``seed_<k>`` (run-to-run variation): ``nominal`` refitted with ``seed=<k>`` (the potential's
+      certificate search and the metric's initialisation and training follow the seed);
+    - ``dynamics`` (``scenario=dynamics``), ``dynamics_perturbed`` (drawer, 20 perturbed starts), ``dynamics_push``
+      (drawer, ``scenario=push``), ``dynamics_moved`` (door, ``scenario=[door_moved,dynamics]``): the same
+      policies under physics (docs/control.md), each compared with its kinematic twin (:data:`KINEMATIC_TWIN`).
+    """
     if variant.startswith(SEED_PREFIX):
         return [f"seed={int(variant[len(SEED_PREFIX):])}"], "fit_potential"
     return VARIANTS[task][variant]
 
 
 def _run_variant(task: str, variant: str, root: Path, overrides: list[str]) -> tuple[dict, float]:
+    """Run one variant in ``root/<task>/<variant>``; (its metrics, wall time in s).
+
+    Stages a variant shares with ``nominal`` (preprocess, select-nominal, fits, the compiled policy) are copied
+    from it rather than recomputed: they are deterministic for the same config and seed (the reproducibility
+    test checks it)."""
     extra, first = _variant(task, variant)
     run_dir = root / task / variant
     cfg = compose([f"task={task}", f"run_dir={quoted(run_dir)}", *extra, *overrides])
@@ -145,6 +148,7 @@ def run_franka_bench(out_md: Path, tasks: list[str] | None, variants: list[str] 
                      seeds: list[int] | None = None) -> dict:
     """Run the variants (or, with ``report_only``, re-read their metrics.json) and write the report.
 
+    Writes a Markdown report to ``out_md`` and a JSON file beside it.
     ``seeds``: extra seeds for ``nominal`` (variants ``seed_<k>``; ``seed=0`` is ``nominal`` itself)."""
     import torch
 

@@ -1,15 +1,5 @@
-"""``rmp bench lasa``: every single-pattern LASA shape through the real pipeline, with baselines.
-
-For each shape: rmp's stages (preprocess -> ... -> evaluate) in a run folder under
-``outputs/bench/lasa/<shape>``, and, in the same run, the GMR and DMP baselines evaluated
-under the identical protocol (both paths resampled to 250 points by arc length; DTW =
-accumulated Euclidean cost; convergence = within 1 mm of the goal after 5x the demo's
-duration). Writes a per-shape Markdown table + means and a JSON file beside it.
-
-``seeds``: rmp is refitted on every shape with each extra seed (run folders under
-``outputs/bench/lasa_seeds/<shape>/seed_<k>``) and a seed-variation table says on how many
-seeds each shape meets the bar (the baselines are fitted once: GMR with its own seed 0, the DMP
-deterministically).
+"""``rmp bench lasa``: every single-pattern LASA shape through the real pipeline, with the GMR and DMP
+baselines under the same protocol.
 """
 
 from __future__ import annotations
@@ -30,6 +20,10 @@ from rmpcli.stages.pipeline import run_all
 
 
 def _baseline_rows(shape: str, tol: float, n: int) -> dict:
+    """The GMR and DMP baselines on one shape, under rmp's protocol: both paths resampled to ``n`` (250)
+    points by arc length; DTW = accumulated Euclidean cost; convergence = within ``tol`` (1 mm) of the goal
+    after 5x the demo's duration. Fitted once, whatever the seeds: GMR with its own seed 0, the DMP
+    deterministically."""
     from functools import partial
 
     from rmpcli.bench.baselines import dmp_rollouts, gmr_policy, gmr_rollouts, velocity_rmse
@@ -134,7 +128,14 @@ def _shape_job(shape: str, baselines: bool, overrides: list[str], extra: list[in
 def run_lasa_bench(out_md: Path, shapes: list[str] | None, baselines: bool, overrides: list[str],
                    seeds: list[int] | None = None, jobs: int | None = None) -> dict:
     """Every shape's runs; shapes in ``jobs`` worker processes at once (default: one per core), each
-    single-threaded (the results do not depend on the number of workers)."""
+    single-threaded (the results do not depend on the number of workers).
+
+    For each shape: rmp's stages (preprocess -> ... -> evaluate) in a run folder under
+    ``outputs/bench/lasa/<shape>`` and, with ``baselines``, the GMR and DMP baselines in the same run
+    (:func:`_baseline_rows`). With ``seeds``, rmp is refitted on every shape with each extra seed (run
+    folders under ``outputs/bench/lasa_seeds/<shape>/seed_<k>``) and a seed-variation table says on how
+    many seeds each shape meets the bar. Writes a per-shape Markdown table + means to ``out_md`` and a
+    JSON file beside it."""
     import os
 
     import torch
@@ -163,7 +164,7 @@ def run_lasa_bench(out_md: Path, shapes: list[str] | None, baselines: bool, over
     return results
 
 
-def _attrs(cfg, stage: str) -> dict:
+def _attrs(cfg: Any, stage: str) -> dict:
     from rmpcli.io import read_artifact
     from rmpcli.stages.common import stage_path
 

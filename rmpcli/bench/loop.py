@@ -1,30 +1,38 @@
-"""``rmp bench loop``: the policy a user loads, called from a Python loop paced to wall-clock 1 kHz.
-
-Each tick waits for its deadline on a fixed grid — ``spin``: busy-waiting on ``time.perf_counter``
-(a real-time loop on its own core); ``sleep``: ``time.sleep`` until ~300 µs before it, then a
-spin (the core is free in between, the cache and clock cool down) — evaluates the policy on the
-current state and integrates it (semi-implicit Euler at the tick period: a kinematic robot, so
-the states are the ones the policy itself produces, from a demonstration start). Two variants:
-
-- ``full``: ``policy(q, qd)`` — the whole tree — every tick;
-- ``split``: the learned leaves' root RMP (``policy.root_rmp(q, qd, leaves=learned)``) every
-  ``learned_every`` ticks (50 Hz) and held, the hand-designed leaves every tick, then
-  ``policy.resolve(f, M)`` — as ``rmp simulate`` and the paper run it.
-
-Reported per variant: ticks, missed deadlines (the tick's work ended after the next tick's start),
-tick work time p50/p99/max (µs), and jitter: the tick's start past its deadline, p50/p99/max (µs).
+"""``rmp bench loop``: the policy a user loads, called from a Python loop paced to wall-clock 1 kHz, from a
+demonstration start, whole (``full``) or with the learned leaves at a lower rate (``split``).
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from rmpcli.policy import Policy
 
-def paced_loop(policy, q0: np.ndarray, *, duration_s: float, rate_hz: float = 1000.0, variant: str = "full",
-               learned_every: int = 20, pose=None, wait: str = "spin") -> dict:
-    """Run one variant (see the module doc); returns its statistics."""
+
+def paced_loop(policy: Policy, q0: np.ndarray, *, duration_s: float, rate_hz: float = 1000.0, variant: str = "full",
+               learned_every: int = 20, pose: np.ndarray | None = None, wait: str = "spin") -> dict:
+    """Run one variant from ``q0`` (7,) rad at rest, ``pose`` T_base_object (4, 4) m (None: the policy's
+    current one); returns its statistics.
+
+    Each tick waits for its deadline on a fixed grid — ``wait="spin"``: busy-waiting on ``time.perf_counter``
+    (a real-time loop on its own core); ``"sleep"``: ``time.sleep`` until ~300 µs before it, then a spin (the
+    core is free in between, the cache and clock cool down) — evaluates the policy on the current state and
+    integrates it (semi-implicit Euler at the tick period: a kinematic robot, so the states are the ones the
+    policy itself produces). Two variants:
+
+    - ``full``: ``policy(q, qd)`` — the whole tree — every tick;
+    - ``split``: the learned leaves' root RMP (``policy.root_rmp(q, qd, leaves=learned)``) every
+      ``learned_every`` ticks (50 Hz) and held, the hand-designed leaves every tick, then
+      ``policy.resolve(f, M)`` — as ``rmp simulate`` and the paper run it.
+
+    Returns ticks, missed deadlines (the tick's work ended after the next tick's start), tick work time
+    p50/p99/max (µs), and jitter: the tick's start past its deadline, p50/p99/max (µs).
+    """
     period = 1.0 / rate_hz
     n = int(round(duration_s * rate_hz))
     learned = list(policy.learned_leaves)
@@ -75,7 +83,7 @@ def paced_loop(policy, q0: np.ndarray, *, duration_s: float, rate_hz: float = 10
             "final_q": q.tolist(), "finite": bool(np.isfinite(q).all())}
 
 
-def run_loop_bench(policy_path=None, *, duration_s: float = 60.0, rate_hz: float = 1000.0) -> dict:
+def run_loop_bench(policy_path: Path | None = None, *, duration_s: float = 60.0, rate_hz: float = 1000.0) -> dict:
     """Both variants on ``policy_path`` (a policy.h5; default the synthetic drawer-sized tree),
     from its first demonstration start (or the Panda's ready pose)."""
     import platform

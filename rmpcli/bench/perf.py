@@ -1,16 +1,4 @@
-"""Latency and throughput of the policy a user loads (:func:`rmpcli.load_policy`), and pipeline timings.
-
-:func:`run_perf_bench` times ``policy(q, qd)`` — the documented API, numpy and torch in, float64
-and float32 — at batch 1 (per-call latency p50/p99 over ``n_calls`` calls after a warm-up, each
-timed with ``time.perf_counter``, the garbage collector paused) and its throughput (evaluations/s)
-at batch ``batch``, once on an idle machine and once while ``busy`` other CPU-bound processes run
-(a pure-Python spin loop each). States: q uniform within the joint limits, q̇ ~ N(0, 0.5) rad/s,
-the policy's default object pose. It writes a Markdown table to ``out_md`` and the same numbers
-as JSON beside it.
-
-The policy is ``policy_path`` (a ``policy.h5``) or, without one, the drawer-sized
-:func:`rmpcli.bench.synthetic.synthetic_policy`.
-"""
+"""Latency and throughput of the policy a user loads (:func:`rmpcli.load_policy`), and pipeline timings."""
 
 from __future__ import annotations
 
@@ -19,19 +7,27 @@ import json
 import multiprocessing as mp
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rmpcli.bench.markdown import cpu_model
 
+if TYPE_CHECKING:
+    from multiprocessing.synchronize import Event
 
-def _states(model, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    from rmpcli.policy import Policy
+    from rmpcli.robots.panda import PandaModel
+
+
+def _states(model: PandaModel, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = model.lower, model.upper
     return lo + (hi - lo) * rng.uniform(size=(n, 7)), rng.normal(0.0, 0.5, size=(n, 7))
 
 
-def _latency(fn, args: list, n_calls: int, warmup: int) -> dict:
+def _latency(fn: Callable[..., Any], args: list, n_calls: int, warmup: int) -> dict:
     """p50/p99/max/mean (µs) of ``fn(*args[i % len(args)])`` over ``n_calls`` calls."""
     for i in range(warmup):
         fn(*args[i % len(args)])
@@ -52,7 +48,7 @@ def _latency(fn, args: list, n_calls: int, warmup: int) -> dict:
             "max_us": float(us.max()), "mean_us": float(us.mean()), "n_calls": int(n_calls)}
 
 
-def _throughput(fn, q, qd, reps: int) -> dict:
+def _throughput(fn: Callable[..., Any], q: np.ndarray, qd: np.ndarray, reps: int) -> dict:
     """Evaluations/s at batch len(q): batch size / median wall time of ``reps`` calls."""
     fn(q, qd)
     times = []
@@ -65,7 +61,7 @@ def _throughput(fn, q, qd, reps: int) -> dict:
             "best_call_ms": float(min(times)) * 1e3, "reps": int(reps)}
 
 
-def _spin(stop) -> None:  # a CPU-bound neighbour (pure Python, holds its own core)
+def _spin(stop: Event) -> None:  # a CPU-bound neighbour (pure Python, holds its own core)
     x = 0
     while not stop.is_set():
         x = (x * 1103515245 + 12345) % 2147483648
@@ -87,7 +83,7 @@ class Busy:
         time.sleep(0.5 if self.n else 0.0)
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self._stop.set()
         for p in self._procs:
             p.join(5)
@@ -95,7 +91,9 @@ class Busy:
                 p.terminate()
 
 
-def _measure(policy, q1, qd1, qb, qdb, n_calls: int) -> dict:
+def _measure(policy: Policy, q1: np.ndarray, qd1: np.ndarray, qb: np.ndarray, qdb: np.ndarray, n_calls: int) -> dict:
+    """Per input type: the latency at batch 1, calling on the rows of ``q1``, ``qd1`` (N, 7) rad, rad/s in
+    turn, and the throughput at the batch ``qb``, ``qdb`` (B, 7)."""
     import torch
 
     torch.set_num_threads(1)
@@ -113,7 +111,16 @@ def _measure(policy, q1, qd1, qb, qdb, n_calls: int) -> dict:
 
 def run_perf_bench(out_md: Path, policy_path: str | Path | None = None, *, n_calls: int = 20000,
                    batch: int = 1000, busy: int = 2, seed: int = 0) -> dict:
-    """Time ``policy(q, qd)`` (see the module doc); writes ``out_md`` and its ``.json``."""
+    """Time ``policy(q, qd)``; writes ``out_md`` and its ``.json``.
+
+    Times ``policy(q, qd)`` — the documented API, numpy and torch in, float64 and float32 — at batch 1
+    (per-call latency p50/p99 over ``n_calls`` calls after a warm-up, each timed with ``time.perf_counter``,
+    the garbage collector paused) and its throughput (evaluations/s) at batch ``batch``, once on an idle
+    machine and once while ``busy`` other CPU-bound processes run (a pure-Python spin loop each). States: q
+    uniform within the joint limits, q̇ ~ N(0, 0.5) rad/s, the policy's default object pose. It writes a
+    Markdown table to ``out_md`` and the same numbers as JSON beside it. The policy is ``policy_path`` (a
+    ``policy.h5``) or, without one, the drawer-sized :func:`rmpcli.bench.synthetic.synthetic_policy`.
+    """
     from rmpcli.bench.synthetic import synthetic_policy
     from rmpcli.policy import load_policy
 
@@ -142,7 +149,7 @@ def run_perf_bench(out_md: Path, policy_path: str | Path | None = None, *, n_cal
     return {"meta": meta, "runs": runs}
 
 
-def _guard_cost(policy, q: np.ndarray, qd: np.ndarray, n: int = 20000) -> dict:
+def _guard_cost(policy: Policy, q: np.ndarray, qd: np.ndarray, n: int = 20000) -> dict:
     """µs (p50, p99) of the policy call's own checks on one state (rmpcli.engine.guards): the input
     states (NaN, inf, limits), the output q̈, and an object pose (rigid transform)."""
     from rmpcli.engine.guards import check_poses, check_states, first_not_finite
@@ -165,7 +172,7 @@ def _guard_cost(policy, q: np.ndarray, qd: np.ndarray, n: int = 20000) -> dict:
 _MARKER = "<!-- hand-written notes below this line are kept when the bench reruns -->"
 
 
-def write_performance(out_md: Path, **parts) -> dict:
+def write_performance(out_md: Path, **parts: dict | None) -> dict:
     """Merge ``parts`` (perf=..., pipeline=..., loop=...) into ``out_md``'s JSON and rewrite the
     Markdown from every part present, keeping the hand-written tail below the marker."""
     out_md = Path(out_md)
@@ -195,7 +202,8 @@ def write_performance(out_md: Path, **parts) -> dict:
     return data
 
 
-def _rollout_states(policy_path, n: int, rng) -> tuple[np.ndarray, np.ndarray] | None:
+def _rollout_states(policy_path: str | Path | None, n: int,
+                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
     """n (q, q̇) samples along the run's own rollouts (``06_simulate/rollouts.h5`` beside the policy),
     shuffled: the states the policy meets in use (near the demonstrations, where more potential
     centres are within reach than at uniform random states)."""
@@ -260,12 +268,13 @@ def pipeline_timings(run_dir: Path, n_batch: int = 1000, n_steps: int = 2000) ->
     simulated second, and a batched study: ``n_batch`` perturbed starts × ``n_steps`` steps of
     1 ms without PyBullet (learned leaves at 50 Hz)."""
     from rmpcli.config.compose import compose, quoted
+    from rmpcli.engine.robot_rollout import RolloutSettings, rollout_robot
     from rmpcli.io import read_artifact
     from rmpcli.policy import load_policy
-    from rmpcli.sim.robot import RolloutSettings, rollout_robot
     from rmpcli.sim.starts import robot_starts
     from rmpcli.stages.common import stage_path
-    from rmpcli.stages.table import ORDER, run_stage
+    from rmpcli.stages.runner import run_stage
+    from rmpcli.stages.table import ORDER
 
     cfg = compose(["task=drawer_closing", f"run_dir={quoted(run_dir)}"])
     times = {}

@@ -1,9 +1,5 @@
 """``rmp bench smoke``: the CI batch — smoke-profile runs of a few LASA shapes and both Franka
 tasks through the real pipeline, a report for each, and thresholds that must hold.
-
-The thresholds (:data:`THRESHOLDS`) are deliberately loose (the smoke profile fits on 100
-points with 60 metric updates and rolls out 2 starts for 2x the demo's duration): they catch a
-broken pipeline, not a small regression — `rmp bench lasa` / `rmp bench franka` measure those.
 """
 
 from __future__ import annotations
@@ -33,7 +29,11 @@ _OPS = {"<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">=": lambda a, b: a
 
 def run_smoke_bench(out: Path) -> dict:
     """Run every smoke job into ``out/<name>``, report each, write ``out/ci_report.md``; raise
-    RmpError naming the failed thresholds (after writing the table)."""
+    RmpError naming the failed thresholds (after writing the table).
+
+    The thresholds (:data:`THRESHOLDS`) are deliberately loose (the smoke profile fits on 100 points with
+    60 metric updates and rolls out 2 starts for 2x the demo's duration): they catch a broken pipeline, not
+    a small regression — `rmp bench lasa` / `rmp bench franka` measure those."""
     out = Path(out)
     rows, failed = [], []
     for name, (overrides, checks) in THRESHOLDS.items():

@@ -1,14 +1,14 @@
-"""A drawer-sized policy without a run folder, for benchmarks and tests.
-
-:func:`synthetic_policy` builds the tree of the drawer task (3 learned leaves with 200 centres
-each and the default 128-64 Cholesky metric, 7 joint limits, 1 cylinder obstacle against the 13
-collision spheres, damping) from randomly initialised but realistic arrays: the timing of a
-policy depends on the tree's size, not on its fitted values.
-"""
+"""A drawer-sized policy without a run folder, for benchmarks and tests (:func:`synthetic_policy`)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from rmpcli.policy import LearnedParts, Policy
 
 #: nominal Panda configuration (rad), the "ready" pose the synthetic object is placed around
 READY_Q = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
@@ -17,17 +17,23 @@ POLE = {"shape": "cylinder", "center": [0.70, -0.15, 0.25], "axis": [1.0, 0.0, 0
         "half_length": 0.10}
 
 
-def synthetic_learned_parts(start: np.ndarray, *, n_centers: int = 200, metric: bool = True,
-                            hidden: tuple[int, ...] = (128, 64), sigma: float = 0.01, eta: float = 100.0,
-                            seed: int = 0, metric_gain: float = 10.0, goal_shift=(0.0, 0.0, 0.0)):
+class SyntheticMetric(NamedTuple):
+    """A randomly initialised :class:`~rmpcli.learn.metric.CholeskyMetric` for :func:`synthetic_learned_parts`."""
+
+    hidden: tuple[int, ...] = (128, 64)  # the hidden layers' widths
+    gain: float = 10.0  # the last layer's weights are scaled by this, so that M(x) is far from the identity
+
+
+def synthetic_learned_parts(start: np.ndarray, *, n_centers: int = 200,
+                            metric: SyntheticMetric | None = SyntheticMetric(), sigma: float = 0.01, eta: float = 100.0,
+                            seed: int = 0, goal_shift: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0)) -> LearnedParts:
     """One learned leaf's arrays (:class:`rmpcli.policy.LearnedParts`) without a fit.
 
     Centres (T, 3) m along a bent curve from ``start`` (3,) m (subtask frame) to the goal at the
     origin; biases (T,) the remaining path length (monotone, 0 at the goal); a small random tilt;
-    gain = 10 /s · 0.1 m/s, damping 10 /s. ``metric``: a randomly initialised
-    :class:`~rmpcli.learn.metric.CholeskyMetric` (``hidden`` layers, normalised to the centres),
-    its last layer scaled by ``metric_gain`` so that M(x) is far from the identity; else None
-    (identity metric).
+    ``sigma`` m, ``eta`` 1/m; gain = 10 /s · 0.1 m/s, damping 10 /s; ``goal_shift`` (3,) m. ``metric``: a
+    randomly initialised :class:`~rmpcli.learn.metric.CholeskyMetric` (normalised to the centres, see
+    :class:`SyntheticMetric`); None: the identity metric.
     """
     from rmpcli.learn.metric import CholeskyMetric, metric_to_arrays
     from rmpcli.policy import LearnedParts
@@ -43,14 +49,14 @@ def synthetic_learned_parts(start: np.ndarray, *, n_centers: int = 200, metric: 
     tilt = 1e-3 * rng.normal(size=3)
     arch: dict = {"type": "identity"}
     arrays = None
-    if metric:
+    if metric is not None:
         import torch
 
         torch.manual_seed(seed)
         shift = centers.mean(0)
-        model = CholeskyMetric(3, hidden, 1e-3, shift, float(np.abs(centers - shift).max()))
+        model = CholeskyMetric(3, metric.hidden, 1e-3, shift, float(np.abs(centers - shift).max()))
         with torch.no_grad():
-            model.layers[-1].weight.mul_(metric_gain)
+            model.layers[-1].weight.mul_(metric.gain)
         arch, arrays = model.architecture(), metric_to_arrays(model)
     return LearnedParts(centers=centers, biases=biases, tilt=tilt, sigma=sigma, eta=eta, metric_arch=arch,
                         metric_arrays=arrays, gain=1.0, damping=10.0, goal_shift=np.asarray(goal_shift, float))
@@ -73,7 +79,7 @@ def synthetic_warp(centers: np.ndarray, *, n: int = 20, length: float = 0.05, sl
 
 def synthetic_policy(*, n_centers: int = 200, hidden: tuple[int, ...] = (128, 64), obstacles: dict | None = None,
                      extra_leaves: dict | None = None, identity_metric: tuple[str, ...] = (), seed: int = 0,
-                     warp: bool = False):
+                     warp: bool = False) -> Policy:
     """The drawer-sized policy (:func:`rmpcli.policy.build_policy`) without a run folder.
 
     Leaves: learned ``gripper``, ``finger_left``, ``finger_right`` (names in ``identity_metric``
@@ -82,6 +88,11 @@ def synthetic_policy(*, n_centers: int = 200, hidden: tuple[int, ...] = (128, 64
     entries). The default object pose places each control point at the start of its curve at
     the Panda's ready pose (object frame rotated 30° about z). ``warp``: each learned leaf gets a
     :func:`synthetic_warp`.
+
+    The tree of the drawer task (3 learned leaves with 200 centres each and the default 128-64 Cholesky
+    metric, 7 joint limits, 1 cylinder obstacle against the 13 collision spheres, damping) from randomly
+    initialised but realistic arrays: the timing of a policy depends on the tree's size, not on its fitted
+    values.
     """
     from rmpcli.policy import build_policy
     from rmpcli.robots.panda import PandaModel
@@ -112,8 +123,9 @@ def synthetic_policy(*, n_centers: int = 200, hidden: tuple[int, ...] = (128, 64
     learned = {}
     for i, n in enumerate(names):
         start_i = R.T @ (x[i] - t) - shift  # each control point starts at its own curve's start
-        learned[n] = synthetic_learned_parts(start_i, n_centers=n_centers, hidden=hidden, seed=seed + i,
-                                             metric=n not in identity_metric, goal_shift=shift)
+        metric = None if n in identity_metric else SyntheticMetric(hidden=hidden)
+        learned[n] = synthetic_learned_parts(start_i, n_centers=n_centers, metric=metric, seed=seed + i,
+                                             goal_shift=shift)
         if warp:
             learned[n].warp = synthetic_warp(learned[n].centers, seed=seed + i)
     return build_policy(spec, model, learned, pose)

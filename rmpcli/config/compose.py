@@ -1,7 +1,6 @@
 """Compose the Hydra config for a command (Compose API; Typer owns the command line).
 
-Where ``conf/`` is found, in order: ``$RMP_CONFIG_DIR``; the ``conf/`` folder next to the
-package (a source checkout / editable install); ``./conf``.
+``conf/`` is ``$RMP_CONFIG_DIR``, else the one next to the package (source checkout, editable install), else ``./conf``.
 """
 
 from __future__ import annotations

@@ -1,14 +1,5 @@
-"""``rmp new-task NAME --demos PATH``: a task config of your own, in a config folder of your own.
-
-Writes ``<config_dir>/task/NAME.yaml`` (``config_dir`` default ``./rmp_conf``), which every command
-finds with ``--config-dir <config_dir>``. The demonstrations are loaded first (the same loaders and
-the same one-line errors as ``rmp preprocess``), so a folder that would fail later fails now, and
-the kind of task follows from them: joint recordings (CSV ``t,q1..q7``, ROS 2 bags, robomimic,
-LeRobot: ``data/README.md``) make a Panda task that *extends* ``task=franka_reach`` (its defaults line:
-the three learned hand leaves, joint limits, damping and the joint velocity cap, **no scene**, and
-every setting derived or chosen there, ``docs/own-demos.md``), so that the file holds only what is
-yours — the name and the demonstrations — and a commented list of the settings most often changed;
-point paths (``t,x,y[,z]``) make a point task with its settings written out.
+"""``rmp new-task NAME --demos PATH``: a task config of your own, in a config folder of your own
+(``<config_dir>/task/NAME.yaml``, found with ``--config-dir``).
 """
 
 from __future__ import annotations
@@ -37,8 +28,19 @@ def kind_of(folder: Path) -> str:
 
 
 def write_task(name: str, demos: Path, config_dir: Path, units: str = "m", force: bool = False) -> Path:
-    """Write the task file (see the module doc); returns its path. ConfigError / DemoError (one
-    line) for a bad name, a bad demo folder or an existing file without ``force``."""
+    """Write the task file; returns its path. ConfigError / DemoError (one line) for a bad name, a bad
+    demo folder or an existing file without ``force``.
+
+    Writes ``<config_dir>/task/NAME.yaml`` (``config_dir`` default ``./rmp_conf``), which every command
+    finds with ``--config-dir <config_dir>``. The demonstrations are loaded first (the same loaders and
+    the same one-line errors as ``rmp preprocess``), so a folder that would fail later fails now, and
+    the kind of task follows from them: joint recordings (CSV ``t,q1..q7``, ROS 2 bags, robomimic,
+    LeRobot: ``data/README.md``) make a Panda task that *extends* ``task=franka_reach`` (its defaults line:
+    the three learned hand leaves, joint limits, damping and the joint velocity cap, **no scene**, and
+    every setting derived or chosen there, ``docs/own-demos.md``), so that the file holds only what is
+    yours — the name and the demonstrations — and a commented list of the settings most often changed;
+    point paths (``t,x,y[,z]``) make a point task with its settings written out.
+    """
     from rmpcli.demos.loaders import load_demo_folder
 
     if not _NAME.fullmatch(name):

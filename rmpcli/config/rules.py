@@ -1,7 +1,6 @@
 """The value and range rules of a composed config (:func:`validate`), run when it is composed.
 
-The fields and their types are :mod:`rmpcli.config.schema`'s; each rule here names the key, the value and
-what would be valid, in one line (ConfigError).
+Fields and types are :mod:`rmpcli.config.schema`'s; each rule names the key, the value and what would be valid.
 """
 
 from __future__ import annotations
@@ -30,8 +29,20 @@ def _auto_or_number(value: Any, *, zero_ok: bool) -> bool:
 
 
 def validate(cfg: Any) -> None:
-    """Value and range checks on a schema-typed config (raises ConfigError, one line)."""
-    t = cfg.task
+    """Value and range checks on a schema-typed config (raises ConfigError, one line).
+
+    The groups run in this order, each rule in its written order: the first rule that fails is the one reported."""
+    _task_rules(cfg.task)
+    _preprocess_rules(cfg)
+    _potential_rules(cfg)
+    _metric_rules(cfg)
+    _fit_rules(cfg)
+    _simulate_rules(cfg)
+    _evaluate_rules(cfg)
+
+
+def _task_rules(t: Any) -> None:
+    """``task``: where the demonstrations come from and their units."""
     _need(t.source in ("lasa", "point", "franka"), "task.source", t.source, "use lasa, point or franka")
     from rmpcli.demos.formats import FORMATS
 
@@ -43,7 +54,11 @@ def validate(cfg: Any) -> None:
           "robot tasks (task.source=franka) are in m: joint recordings give hand positions in m")
     _need(t.split_gap > 0, "task.split_gap", t.split_gap, "must be > 0 (s)")
     _need(t.rate_hz is None or t.rate_hz > 0, "task.rate_hz", t.rate_hz, "null or > 0 (Hz)")
-    p = cfg.preprocess
+
+
+def _preprocess_rules(cfg: Any) -> None:
+    """``preprocess``, ``task.grasp`` and ``select_nominal``: cleaning the demos and choosing among them."""
+    t, p = cfg.task, cfg.preprocess
     _need(p.smooth_window >= 1, "preprocess.smooth_window", p.smooth_window, "must be >= 1")
     _need(p.smooth_window == 1 or p.smooth_window % 2 == 1, "preprocess.smooth_window", p.smooth_window,
           "must be odd (or 1 for no smoothing)")
@@ -59,6 +74,10 @@ def validate(cfg: Any) -> None:
     nom = cfg.select_nominal.nominal
     _need(nom in ("auto", "per_subtask") or (isinstance(nom, int) and not isinstance(nom, bool) and nom >= 0),
           "select_nominal.nominal", nom, "use auto, per_subtask or a demo index >= 0")
+
+
+def _potential_rules(cfg: Any) -> None:
+    """``potential`` and ``fit_potential``: the learned potential and its solver."""
     pot = cfg.potential
     _need(_auto_or_number(pot.sigma, zero_ok=False), "potential.sigma", pot.sigma,
           "give a number > 0 (task length unit) or auto")
@@ -77,6 +96,10 @@ def validate(cfg: Any) -> None:
     _need(len(fp.sigma_escalation) >= 1 and all(f > 0 for f in fp.sigma_escalation), "fit_potential.sigma_escalation",
           list(fp.sigma_escalation), "a non-empty list of positive factors of potential.sigma")
     _need(fp.goal_tolerance_sigmas > 0, "fit_potential.goal_tolerance_sigmas", fp.goal_tolerance_sigmas, "must be > 0")
+
+
+def _metric_rules(cfg: Any) -> None:
+    """``metric``, ``metric.warp`` and ``metric.path``: the learned metric and its losses."""
     m = cfg.metric
     _need(m.type in ("cholesky_mlp", "identity"), "metric.type", m.type, "use cholesky_mlp or identity")
     _need(len(m.hidden) >= 1 and all(h > 0 for h in m.hidden), "metric.hidden", list(m.hidden),
@@ -106,6 +129,11 @@ def validate(cfg: Any) -> None:
     _need(mp.window <= 2, "metric.path.window", mp.window, "must be in (0, 2] (a fraction of the demo length)")
     _need(mp.starts_per_demo >= 1, "metric.path.starts_per_demo", mp.starts_per_demo, "must be >= 1")
     _need(mp.direction_weight >= 0, "metric.path.direction_weight", mp.direction_weight, "must be >= 0")
+
+
+def _fit_rules(cfg: Any) -> None:
+    """``build_tree.fit``, ``metric.max_angle_deg``, ``threads`` and ``fit_metric``: the fits' settings."""
+    m = cfg.metric
     tf = cfg.build_tree.fit
     _need(tf.updates >= 1, "build_tree.fit.updates", tf.updates, "must be >= 1 (build_tree.fit.enabled=false: none)")
     _need(tf.lr > 0, "build_tree.fit.lr", tf.lr, "must be > 0")
@@ -123,7 +151,11 @@ def validate(cfg: Any) -> None:
     _need(fm.convergence_refits >= 0, "fit_metric.convergence_refits", fm.convergence_refits, "must be >= 0")
     _need(fm.min_flow_gain >= 0, "fit_metric.min_flow_gain", fm.min_flow_gain, "must be >= 0 (0 turns the check off)")
     _need(cfg.fit_metric.cert_steps >= 1, "fit_metric.cert_steps", cfg.fit_metric.cert_steps, "must be >= 1")
-    s = cfg.simulate
+
+
+def _simulate_rules(cfg: Any) -> None:
+    """``simulate``: the rollouts (kinematic or dynamics), their starts, stops and pushes."""
+    t, s = cfg.task, cfg.simulate
     _need(s.dt > 0, "simulate.dt", s.dt, "must be > 0 (s)")
     _need(not s.gui or has_display(), "simulate.gui", s.gui,
           "a PyBullet window needs a display and DISPLAY is not set (run under xvfb-run, or leave simulate.gui=false)")
@@ -160,7 +192,7 @@ def validate(cfg: Any) -> None:
     _need(not s.pushes or s.mode == "dynamics", "simulate.pushes", list(s.pushes),
           "pushes are forces: they need simulate.mode=dynamics (or scenario=push)")
     if s.mode == "dynamics":
-        from rmpcli.sim.dynamics import parse_pushes
+        from rmpcli.sim.pushes import parse_pushes
 
         parse_pushes(s.pushes)  # ConfigError naming the push and field
         _need(bool(s.pybullet), "simulate.pybullet", s.pybullet, "dynamics runs in PyBullet: leave it true")
@@ -168,6 +200,11 @@ def validate(cfg: Any) -> None:
         from rmpcli.sim.articulated import parse_articulated
 
         parse_articulated(t.articulated, list(t.scene or {}))
+
+
+def _evaluate_rules(cfg: Any) -> None:
+    """``build_tree.goal``, ``evaluate``, ``robot`` and ``task.object_frame``."""
+    t = cfg.task
     _need(cfg.build_tree.goal == "mean_shift", "build_tree.goal", cfg.build_tree.goal, "use mean_shift")
     e = cfg.evaluate
     _need(e.n_resample >= 2, "evaluate.n_resample", e.n_resample, "must be >= 2")

@@ -1,8 +1,6 @@
-"""Typed schemas of the composed config (OmegaConf structured configs).
-
-Composition (``conf/``) gives the values; merging them into these dataclasses rejects
-unknown keys and wrong types; :func:`rmpcli.config.rules.validate` then checks values and ranges.
-Everything happens before any work starts, so a typo costs nothing.
+"""Typed schemas of the composed config (OmegaConf structured configs): merging ``conf/``'s values into them
+rejects unknown keys and wrong types, :func:`rmpcli.config.rules.validate` checks values and ranges — all before
+any work starts, so a typo costs nothing.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
-"""The CSV dialect of demonstration files, read into numeric tables with one-line errors (the rules in
-:mod:`rmpcli.demos.loaders`' docstring): cells, header matching, row numbers as file lines, and the
-time-column checks shared by every loader."""
+"""The CSV dialect of demonstration files, read into numeric tables with one-line errors (the rules:
+:func:`rmpcli.demos.loaders.load_demo_folder`): cells, header matching, row numbers as file lines, and the
+time-column checks shared by every loader.
+"""
 
 from __future__ import annotations
 

@@ -1,27 +1,5 @@
 """Joint-space demonstrations in the formats robot labs record: ROS 2 bags, robomimic HDF5 files,
-LeRobot datasets — beside the CSV folders of :mod:`rmpcli.demos.loaders`.
-
-Every loader returns :class:`~rmpcli.demos.loaders.RawDemo` s as the CSV loader does: ``x`` (T, 7)
-rad, the Panda's joints 1-7 in order; ``t`` (T,) s from the first sample (strictly increasing:
-irregular sampling is fine, preprocessing resamples); ``extra["fingers"]`` (T, 2) m (NaN when not
-recorded); ``extra["record_on"]`` all True. Bad input raises
-:class:`~rmpcli.errors.DemoError`, one line naming the file and the topic / episode / message.
-
-- **ROS 2 bags** (``task.format=rosbag``; rosbag2, sqlite3 or MCAP storage, read by ``rosbags``):
-  ``sensor_msgs/msg/JointState`` on ``task.topic`` (default ``/joint_states``); the joints are
-  matched by *name* (``panda_joint1..7``; ``panda_finger_joint1/2`` optional), the time is the
-  header stamp. A folder of bags: one demonstration per bag. One bag: cut into demonstrations
-  wherever the stamps jump by more than ``task.split_gap`` s (default 1 s).
-- **robomimic** (``task.format=robomimic``): ``data/demo_<k>/obs/robot0_joint_pos`` (T, 7) rad,
-  optional ``robot0_gripper_qpos`` (T, 2) m, demos in the order of k; the rate from the ``data``
-  group's ``env_args`` attribute (``env_kwargs.control_freq``, Hz) or ``task.rate_hz``.
-- **LeRobot** (``task.format=lerobot``): ``meta/info.json`` (``fps``, ``features``) and the parquet
-  episodes under ``data/`` with ``observation.state``, ``timestamp`` and ``episode_index``; the 7
-  joints are the state entries ``task.state_joints`` (default the first 7).
-
-``task.format=auto`` (default) picks by layout: a folder of ``*.csv`` -> csv; a bag folder
-(``metadata.yaml``), an ``.mcap`` / ``.db3`` file, or a folder of bag folders -> rosbag; an
-``.hdf5`` / ``.h5`` file -> robomimic; a folder with ``meta/info.json`` -> lerobot.
+LeRobot datasets — beside the CSV folders of :mod:`rmpcli.demos.loaders` (:func:`load_joint_demos`).
 """
 
 from __future__ import annotations
@@ -43,7 +21,12 @@ PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
 
 def detect_format(path: Path) -> str:
-    """The format of ``path`` by its layout (see the module doc); DemoError when none fits."""
+    """The format of ``path`` by its layout; DemoError when none fits.
+
+    ``task.format=auto`` (default) picks by layout: a folder of ``*.csv`` -> csv; a bag folder
+    (``metadata.yaml``), an ``.mcap`` / ``.db3`` file, or a folder of bag folders -> rosbag; an
+    ``.hdf5`` / ``.h5`` file -> robomimic; a folder with ``meta/info.json`` -> lerobot.
+    """
     p = Path(path)
     if not p.exists():
         raise DemoError(f"{p}: demo file or folder not found")
@@ -124,7 +107,14 @@ def _bag_messages(bag: Path, topic: str) -> tuple[np.ndarray, np.ndarray, np.nda
 
 def load_rosbags(path: Path, *, topic: str = "/joint_states", split_gap: float = 1.0,
                  min_samples: int = 2) -> list[RawDemo]:
-    """A folder of bags (one demonstration each) or one bag cut at gaps > ``split_gap`` s."""
+    """A folder of bags (one demonstration each) or one bag cut at gaps > ``split_gap`` s.
+
+    ROS 2 bags (``task.format=rosbag``; rosbag2, sqlite3 or MCAP storage, read by ``rosbags``):
+    ``sensor_msgs/msg/JointState`` on ``task.topic`` (default ``/joint_states``); the joints are
+    matched by *name* (``panda_joint1..7``; ``panda_finger_joint1/2`` optional), the time is the
+    header stamp. A folder of bags: one demonstration per bag. One bag: cut into demonstrations
+    wherever the stamps jump by more than ``task.split_gap`` s (default 1 s).
+    """
     p = Path(path)
     bags = sorted(c for c in p.iterdir() if c.is_dir() and (c / "metadata.yaml").is_file()) \
         if p.is_dir() and not (p / "metadata.yaml").is_file() else [p]
@@ -145,6 +135,12 @@ def load_rosbags(path: Path, *, topic: str = "/joint_states", split_gap: float =
 
 # -- robomimic -------------------------------------------------------------------------------------
 def load_robomimic(path: Path, *, rate_hz: float | None = None, min_samples: int = 2) -> list[RawDemo]:
+    """The demos of a robomimic HDF5 file (``task.format=robomimic``).
+
+    ``data/demo_<k>/obs/robot0_joint_pos`` (T, 7) rad, optional ``robot0_gripper_qpos`` (T, 2) m, demos in
+    the order of k; the rate from the ``data`` group's ``env_args`` attribute (``env_kwargs.control_freq``,
+    Hz) or ``task.rate_hz``.
+    """
     import h5py
 
     p = Path(path)
@@ -187,6 +183,12 @@ def load_robomimic(path: Path, *, rate_hz: float | None = None, min_samples: int
 
 # -- LeRobot ---------------------------------------------------------------------------------------
 def load_lerobot(path: Path, *, state_joints: Sequence[int] | None = None, min_samples: int = 2) -> list[RawDemo]:
+    """The episodes of a LeRobot dataset folder (``task.format=lerobot``).
+
+    ``meta/info.json`` (``fps``, ``features``) and the parquet episodes under ``data/`` with
+    ``observation.state``, ``timestamp`` and ``episode_index``; the 7 joints are the state entries
+    ``task.state_joints`` (default the first 7).
+    """
     p = Path(path)
     try:
         import pyarrow.parquet as pq
@@ -234,7 +236,14 @@ def load_lerobot(path: Path, *, state_joints: Sequence[int] | None = None, min_s
 def load_joint_demos(path: Path, fmt: str = "auto", *, topic: str = "/joint_states", split_gap: float = 1.0,
                      rate_hz: float | None = None, state_joints: Sequence[int] | None = None,
                      min_samples: int = 2) -> list[RawDemo]:
-    """Joint-space demonstrations from ``path`` in ``fmt`` (see the module doc)."""
+    """Joint-space demonstrations from ``path`` in ``fmt`` (:func:`detect_format` for ``auto``).
+
+    Every loader returns :class:`~rmpcli.demos.loaders.RawDemo` s as the CSV loader does: ``x`` (T, 7)
+    rad, the Panda's joints 1-7 in order; ``t`` (T,) s from the first sample (strictly increasing:
+    irregular sampling is fine, preprocessing resamples); ``extra["fingers"]`` (T, 2) m (NaN when not
+    recorded); ``extra["record_on"]`` all True. Bad input raises :class:`~rmpcli.errors.DemoError`, one
+    line naming the file and the topic / episode / message.
+    """
     from rmpcli.demos.loaders import load_demo_folder
 
     if fmt not in FORMATS:

@@ -1,7 +1,5 @@
-"""Object frames of robot tasks (pure numpy).
-
-Conventions (as in data/franka/README.md): 4x4 homogeneous transforms; ``T_a_b`` is the pose
-of frame b expressed in frame a (it maps coordinates in b into a). Positions in m.
+"""Object frames of robot tasks (pure numpy): 4x4 homogeneous transforms, ``T_a_b`` the pose of frame b in frame
+a (it maps coordinates in b into a; data/franka/README.md), positions in m.
 """
 
 from __future__ import annotations

@@ -1,25 +1,4 @@
-"""Grasp groups of a robot task's demonstrations, and goals one rigid hand can reach.
-
-Points on one link (the gripper centre and the fingertips on ``panda_hand``) end where the hand's pose
-puts them. Demos that end in different hand poses (two good grasps of one object, 80-90° apart about the
-approach axis) would give each point the mean of its end points: a set of goals no hand pose reaches.
-
-Here (pure numpy, positions in m in the object frame):
-
-- the *end shape* of demo k is its hand points' end positions minus their centroid, (H, 3): what the
-  hand's rotation sets, with the translation removed;
-- a turn-symmetric hand (a parallel gripper, ``robot.hand.turn_symmetric``) turned 180° about its
-  approach axis is the same grasp with the finger labels swapped: such a demo has its labels swapped
-  for the whole demo (:attr:`Grasps.swapped`), the minority side's (ties: the side whose joints travel more);
-- demos whose end shapes lie within ``tolerance`` (largest point distance, m) of each other, chained
-  (single linkage), form one group; groups are numbered largest first (ties: the group holding
-  ``prefer``, the demo of least mean DTW);
-- the chosen group's hand points get their goals from one pose: the rigid placement of the link's
-  offsets nearest, in least squares, to the group's mean end points (Kabsch), which is also the pose
-  nearest to every group demo's end points;
-- each point learns from the chosen group's demos and from any other demo whose end point lies within
-  ``tolerance`` of the point's goal (the gripper centre, on the turn axis, keeps them all).
-"""
+"""Grasp groups of a robot task's demonstrations, and goals one rigid hand can reach (:func:`group_grasps`)."""
 
 from __future__ import annotations
 
@@ -39,7 +18,28 @@ GOAL_RULE = ("points on one link: the rigid placement of the link's points neare
 
 @dataclass
 class Grasps:
-    """The outcome of :func:`group_grasps` for K demos and the control points ``names``."""
+    """The outcome of :func:`group_grasps` for K demos and the control points ``names``.
+
+    Points on one link (the gripper centre and the fingertips on ``panda_hand``) end where the hand's pose
+    puts them. Demos that end in different hand poses (two good grasps of one object, 80-90° apart about the
+    approach axis) would give each point the mean of its end points: a set of goals no hand pose reaches.
+
+    The method (pure numpy, positions in m in the object frame):
+
+    - the *end shape* of demo k is its hand points' end positions minus their centroid, (H, 3): what the
+      hand's rotation sets, with the translation removed;
+    - a turn-symmetric hand (a parallel gripper, ``robot.hand.turn_symmetric``) turned 180° about its
+      approach axis is the same grasp with the finger labels swapped: such a demo has its labels swapped
+      for the whole demo (:attr:`Grasps.swapped`), the minority side's (ties: the side whose joints travel more);
+    - demos whose end shapes lie within ``tolerance`` (largest point distance, m) of each other, chained
+      (single linkage), form one group; groups are numbered largest first (ties: the group holding
+      ``prefer``, the demo of least mean DTW);
+    - the chosen group's hand points get their goals from one pose: the rigid placement of the link's
+      offsets nearest, in least squares, to the group's mean end points (Kabsch), which is also the pose
+      nearest to every group demo's end points;
+    - each point learns from the chosen group's demos and from any other demo whose end point lies within
+      ``tolerance`` of the point's goal (the gripper centre, on the turn axis, keeps them all).
+    """
 
     group: np.ndarray  # (K,) int, each demo's grasp group, 0 = the largest
     swapped: np.ndarray  # (K,) bool, the demo's symmetric points' labels were swapped (a 180° turn)
@@ -49,6 +49,24 @@ class Grasps:
     angles: list[tuple[float, float]] = field(default_factory=list)  # per group: (deg total, deg about the
     #                                                                  approach axis) from the chosen group
     summary: list[str] = field(default_factory=list)  # what the run log and summary say (:func:`summary`)
+
+
+@dataclass(frozen=True)
+class ControlPoints:
+    """A task's C control points, as :func:`group_grasps` places them on the robot's links."""
+
+    names: list[str]  # (C,)
+    links: list[str]  # (C,) each point's URDF link
+    offsets: np.ndarray  # (C, 3) m, each point in its link's frame
+
+
+@dataclass(frozen=True)
+class Hand:
+    """The robot's hand (``robot.hand``)."""
+
+    link: str | None  # the link the hand's points are on; None: no hand
+    approach_axis: np.ndarray  # (3,) the axis the hand approaches along, link frame (any length > 0)
+    turn_symmetric: bool  # a 180° turn about the approach axis is the same grasp (a parallel gripper)
 
 
 def symmetric_permutation(offsets: np.ndarray, axis: np.ndarray, atol: float = 1e-3) -> np.ndarray | None:
@@ -124,25 +142,25 @@ def _labels_within(labels: np.ndarray, dmat: np.ndarray, flipped: np.ndarray, to
     return swap
 
 
-def group_grasps(names: list[str], ends: np.ndarray, links: list[str], offsets: np.ndarray, *, hand_link: str | None,
-                 approach_axis: np.ndarray, turn_symmetric: bool, tolerance: float, choice: str | int,
+def group_grasps(points: ControlPoints, ends: np.ndarray, hand: Hand, *, tolerance: float, choice: str | int,
                  prefer: Callable[[], int], travel: np.ndarray | None = None) -> Grasps:
-    """Group K demos by their end hand pose and give every control point its goal (module doc).
+    """Group K demos by their end hand pose and give every control point its goal (method: :class:`Grasps`).
 
-    ``ends`` (K, C, 3) m, object frame: each demo's end point of each control point ``names`` (C), after
-    any label swap is *not* applied (this function decides it); ``links`` (C,) each point's link;
-    ``offsets`` (C, 3) m, each point in its link's frame; ``hand_link``/``approach_axis``/``turn_symmetric``
-    the robot's hand (``robot.hand``); ``tolerance`` m; ``choice`` ``auto`` or a group number (``task.grasp``);
-    ``prefer`` gives the demo whose group wins a tie of sizes (called only on a tie); ``travel`` (K,) rad each
-    demo's joint travel (‖q_end − q_start‖), which breaks a tie between the two sides of a symmetric grasp.
+    ``points``: the C control points; ``ends`` (K, C, 3) m, object frame: each demo's end point of each control
+    point, any label swap *not* applied (this function decides it); ``hand``: the robot's hand; ``tolerance``
+    m; ``choice`` ``auto`` or a group number (``task.grasp``); ``prefer`` gives the demo whose group wins a tie
+    of sizes (called only on a tie); ``travel`` (K,) rad each demo's joint travel (‖q_end − q_start‖), which
+    breaks a tie between the two sides of a symmetric grasp.
     """
+    names, links, offsets = points.names, points.links, points.offsets
+    hand_link, approach_axis = hand.link, hand.approach_axis
     K, C = ends.shape[0], ends.shape[1]
     ends = np.array(ends, dtype=np.float64)
     bodies = {ln: [c for c in range(C) if links[c] == ln] for ln in dict.fromkeys(links)}
     rigid = {ln: idx for ln, idx in bodies.items() if len(idx) >= 2}
     swapped = np.zeros(K, dtype=bool)
     perm = None
-    if turn_symmetric and hand_link in rigid:
+    if hand.turn_symmetric and hand_link in rigid:
         h = rigid[hand_link]
         p = symmetric_permutation(offsets[h], approach_axis)
         if p is not None and not np.array_equal(p, np.arange(len(h))):

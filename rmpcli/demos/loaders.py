@@ -1,23 +1,5 @@
-"""Load and validate demonstrations: Franka joint-space CSVs, user point CSVs, LASA shapes.
-
-Every problem a user can cause (missing/empty/binary file, wrong header, a cell that is not a
-number, NaN/inf, time not strictly increasing, too few samples, a pose whose rotation is not
-orthonormal, ...) raises :class:`~rmpcli.errors.DemoError` with a one-line message naming the
-file and, where relevant, the row, the column, the offending value and what would be valid.
-Nothing else escapes for malformed input.
-
-Row numbers in messages are the physical line numbers of the file, 1-based, with the header
-line as row 1 (blank lines are skipped but still counted), so ``sed -n '<row>p' file`` shows
-the offending line.
-
-CSV dialect accepted: UTF-8 (an optional BOM is ignored), ``,`` separators, ``\\n`` or
-``\\r\\n`` line ends, blank lines ignored, whitespace around a cell ignored, one pair of
-double quotes around a cell ignored. Numbers are plain decimal literals (``-1.5``, ``.5``,
-``2e-3``); ``nan``/``inf`` are reported as non-finite.
-
-Time handling, for every loader: ``t`` must be strictly increasing in the file (a duplicate
-timestamp is an error), and the returned ``RawDemo.t`` is re-zeroed so that ``t[0] == 0``
-(the file's own timestamps of the kept rows are in ``extra["t_file"]``).
+"""Load and validate demonstrations: Franka joint-space CSVs, user point CSVs, LASA shapes; malformed input
+raises a one-line :class:`~rmpcli.errors.DemoError` (the rules: :func:`load_demo_folder`).
 """
 
 from __future__ import annotations
@@ -185,6 +167,25 @@ def load_demo_folder(folder: Path, fmt: str, *, min_samples: int = 2) -> list[Ra
 
     ``fmt`` is ``"franka"`` (:func:`load_franka_csv`) or ``"point"`` (:func:`load_point_csv`);
     point demos of one folder must all have the same dimension.
+
+    Every problem a user can cause (missing/empty/binary file, wrong header, a cell that is not a
+    number, NaN/inf, time not strictly increasing, too few samples, a pose whose rotation is not
+    orthonormal, ...) raises :class:`~rmpcli.errors.DemoError` with a one-line message naming the
+    file and, where relevant, the row, the column, the offending value and what would be valid.
+    Nothing else escapes for malformed input.
+
+    Row numbers in messages are the physical line numbers of the file, 1-based, with the header
+    line as row 1 (blank lines are skipped but still counted), so ``sed -n '<row>p' file`` shows
+    the offending line.
+
+    CSV dialect accepted: UTF-8 (an optional BOM is ignored), ``,`` separators, ``\\n`` or
+    ``\\r\\n`` line ends, blank lines ignored, whitespace around a cell ignored, one pair of
+    double quotes around a cell ignored. Numbers are plain decimal literals (``-1.5``, ``.5``,
+    ``2e-3``); ``nan``/``inf`` are reported as non-finite.
+
+    Time handling, for every loader: ``t`` must be strictly increasing in the file (a duplicate
+    timestamp is an error), and the returned ``RawDemo.t`` is re-zeroed so that ``t[0] == 0``
+    (the file's own timestamps of the kept rows are in ``extra["t_file"]``).
     """
     folder = Path(folder)
     if fmt not in _DEMO_FORMATS:

@@ -1,15 +1,9 @@
-"""Demonstration preprocessing: static-segment removal, smoothing, resampling.
-
-All functions are pure numpy/scipy. Conventions:
-
-- ``t``: (T,) float64, s, strictly increasing.
-- ``x``: (T, d) float64 positions in the demonstration's space and unit (joint space in
-  rad for robot demos before forward kinematics; task space in m or mm).
-"""
+"""Demonstration preprocessing: static-segment removal, smoothing, resampling (pure numpy/scipy)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -159,26 +153,35 @@ def unit_directions(v: np.ndarray, eps: float = 1e-12) -> np.ndarray:
     return u
 
 
-def preprocess_one(
-    name: str,
-    t: np.ndarray,
-    x: np.ndarray,
-    *,
-    static_threshold: float | str,
-    smooth_window: int,
-    smooth_order: int,
-    n_points: int,
-    unit: str = "task units",
-    where: str | None = None,
-) -> Processed:
+@dataclass(frozen=True)
+class Cleaning:
+    """The settings of :func:`preprocess_one`'s steps (the ``preprocess`` config section's)."""
+
+    static_threshold: float | str  # the demo's unit (of x), or "auto": per demo (:func:`static_thresholds`)
+    smooth_window: int  # samples, odd; 1: no smoothing
+    smooth_order: int  # the Savitzky-Golay polynomial order, < smooth_window
+    n_points: int  # samples after resampling, evenly spaced in time
+
+    @classmethod
+    def from_config(cls, p: Any) -> Cleaning:
+        """The four settings of a ``preprocess`` config section, as they are."""
+        return cls(static_threshold=p.static_threshold, smooth_window=p.smooth_window, smooth_order=p.smooth_order,
+                   n_points=p.n_points)
+
+
+def preprocess_one(name: str, t: np.ndarray, x: np.ndarray, cleaning: Cleaning, *, unit: str = "task units",
+                   where: str | None = None) -> Processed:
     """Static removal -> Savitzky-Golay -> cubic resampling -> velocities -> directions.
 
-    The result is *not* shifted; see :func:`shift_to_origin`. ``unit``: the unit of ``x``; ``where``:
-    the demo's file, named in errors (default ``name``).
+    ``t``: (T,) float64, s, strictly increasing; ``x``: (T, d) float64 positions in the demonstration's
+    space and unit (joint space in rad for robot demos before forward kinematics; task space in m or mm)
+    — the conventions of every function here. The result is *not* shifted; see :func:`shift_to_origin`.
+    ``unit``: the unit of ``x``; ``where``: the demo's file, named in errors (default ``name``).
     """
-    t1, x1, n0, n1 = remove_static(t, x, static_threshold, where or name, unit)
-    xs = smooth(x1, smooth_window, smooth_order, name)
-    tr, xr = resample(t1, xs, n_points)
+    c = cleaning
+    t1, x1, n0, n1 = remove_static(t, x, c.static_threshold, where or name, unit)
+    xs = smooth(x1, c.smooth_window, c.smooth_order, name)
+    tr, xr = resample(t1, xs, c.n_points)
     v = velocities(tr, xr)
     return Processed(name, tr, xr, v, unit_directions(v), n0, n1, float(t1[-1]))
 

@@ -1,9 +1,5 @@
-"""The demos a leaf learns from: a ``demos`` artifact restricted to some of its K demonstrations.
-
-A robot task's control points may learn from different demos (``subtasks/<s>/used``, set by the grasp
-groups of :mod:`rmpcli.demos.grasps`). :func:`learning_view` gives the artifact as if only those demos had
-been recorded, so that nominal selection, the potential and the metric fits read it unchanged; its
-``index`` (K_used,) maps each kept demo back to its number in the full artifact.
+"""The demos a leaf learns from: a ``demos`` artifact restricted to some of its K demonstrations
+(:func:`learning_view`).
 """
 
 from __future__ import annotations
@@ -96,7 +92,13 @@ class LearningView:
 
 
 def learning_view(demos: Any, s: str) -> LearningView:
-    """The artifact ``demos`` as subtask ``s`` learns from it (module doc)."""
+    """The artifact ``demos`` as subtask ``s`` learns from it.
+
+    A robot task's control points may learn from different demos (``subtasks/<s>/used``, set by the grasp
+    groups of :mod:`rmpcli.demos.grasps`). This gives the artifact as if only those demos had been recorded,
+    so that nominal selection, the potential and the metric fits read it unchanged; its ``index`` (K_used,)
+    maps each kept demo back to its number in the full artifact.
+    """
     keep = used_mask(demos.data, s)
     if keep.all():
         return LearningView(demos, np.arange(len(keep)))

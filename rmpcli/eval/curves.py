@@ -1,13 +1,6 @@
-"""Curve-comparison metrics between a reproduced path and a demonstrated path.
+"""Curve-comparison metrics between a reproduced path and a demonstrated path (paths: :func:`_as_path`).
 
 Pure numpy (plus the maintained ``dtw-python`` package for DTW); no file I/O, no plotting.
-
-Conventions:
-
-- A *path* is a float array of shape ``(N, d)`` with ``N >= 1`` points and ``d`` in
-  ``{2, 3}``, in some length unit (e.g. mm). Both paths compared must share ``d`` and unit.
-- Distances (DTW, Fréchet) are in that length unit; :func:`swept_area` is in length².
-- Time is ignored: only the sequence of points matters.
 """
 
 from __future__ import annotations
@@ -29,6 +22,11 @@ __all__ = [
 
 def _as_path(path: object, name: str = "path", min_points: int = 1) -> np.ndarray:
     """Validate ``path`` and return it as a float64 array of shape (N, d), d in {2, 3}.
+
+    The conventions of every metric here: a *path* is a float array of shape ``(N, d)`` with ``N >= 1``
+    points and ``d`` in ``{2, 3}``, in some length unit (e.g. mm); both paths compared must share ``d`` and
+    unit. Distances (DTW, Fréchet) are in that length unit; :func:`swept_area` is in length². Time is
+    ignored: only the sequence of points matters.
 
     Raises :class:`RmpError` when it is not numeric, not 2-D, has a bad ``d``, fewer than
     ``min_points`` rows, or non-finite values.
@@ -177,7 +175,7 @@ def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @_njit
-def _frechet_table(a, b) -> float:
+def _frechet_table(a: np.ndarray, b: np.ndarray) -> float:
     """c[N-1, M-1] of :func:`frechet_distance`'s recursion, one row of c kept at a time."""
     n, m = a.shape[0], b.shape[0]
     d = a.shape[1]

@@ -1,12 +1,5 @@
 """The events of a robot run and what each did: pushes on the hand (``rollouts.h5`` ``pushes``),
-a moved object frame and an added obstacle (``events``). One row per event per rollout:
-``rollout``, ``time`` s, ``kind`` (push, move_object, add_obstacle), ``what`` in words, ``effect``
-in words and ``value`` (m) its size:
-
-- push: the hand's peak distance from where the commanded (integrated) joint state puts it,
-  from the push until 1 s after it ends (``‖p(q) − p(q_des)‖``, the gripper point);
-- move_object: the distance the gripper's goal moved (m), world frame;
-- add_obstacle: the closest approach to that obstacle after it appeared (m).
+a moved object frame and an added obstacle (``events``), one row per event per rollout (:func:`events_of`).
 """
 
 from __future__ import annotations
@@ -20,7 +13,16 @@ AFTER_PUSH_S = 1.0  # s: the window after a push's end in which its peak deviati
 
 def events_of(ro: Any, forward: Any = None, hand_index: int | None = None) -> list[dict]:
     """The events of rollouts ``ro``; ``forward(q (B, 7)) -> (B, P, 3)`` m base-frame points and
-    ``hand_index`` the gripper point's index (needed for pushes; None leaves their value out)."""
+    ``hand_index`` the gripper point's index (needed for pushes; None leaves their value out).
+
+    One row per event per rollout: ``rollout``, ``time`` s, ``kind`` (push, move_object, add_obstacle),
+    ``what`` in words, ``effect`` in words and ``value`` (m) its size:
+
+    - push: the hand's peak distance from where the commanded (integrated) joint state puts it,
+      from the push until 1 s after it ends (``‖p(q) − p(q_des)‖``, the gripper point);
+    - move_object: the distance the gripper's goal moved (m), world frame;
+    - add_obstacle: the closest approach to that obstacle after it appeared (m).
+    """
     d = ro.data
     t = np.asarray(d["t"])
     rows: list[dict] = []

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -61,15 +61,8 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
     t = np.asarray(ro.data["t"])
     subs = list(ro.attrs["subtasks"])
     shifts = {s: np.asarray(ro.attrs["goal_shift"][s]) for s in subs}
-    demo_paths = {}
-    for s in subs:
-        sub_d = demos.data["subtasks"][s]
-        paths = split(sub_d["raw_x"], sub_d["raw_offsets"])
-        demo_paths[s] = [p + sub_d["shift"][i] - shifts[s] for i, p in enumerate(paths)]
-    contacts = ro.data.get("contacts", {})
-    roles = {str(k): str(v) for k, v in (ro.attrs.get("objects") or {}).items()}  # body name -> role
-    check_hz = float((ro.attrs.get("rates_hz") or {}).get("scene_checks", cfg.simulate.check_rate))
-    c_roll = np.asarray(contacts.get("rollout", np.zeros(0, dtype=np.int64)))
+    demo_paths = {s: _DemoPaths.of(demos, s, shifts[s]) for s in subs}
+    contacts = _Contacts.of(ro, cfg)
     clearance = np.asarray(ro.data["clearance"]) if "clearance" in ro.data else None
     rows, per_rollout = [], []
     for r, di in enumerate(np.asarray(ro.data["demo_index"])):
@@ -78,62 +71,112 @@ def evaluate_robot(demos: Any, ro: Any, cfg: Any) -> tuple[list[dict], list[dict
         for s in subs:
             x = np.asarray(ro.data["subtasks"][s]["x"][r])
             keep = np.isfinite(x).all(1)
-            path = x[keep]
-            finals[s] = path[-1]
+            finals[s] = x[keep][-1]
             dist_t.append(np.where(keep, np.linalg.norm(np.where(keep[:, None], x, 0.0), axis=1), np.nan))
-            cmps = [compare_paths(path, dp, n=n) for dp in demo_paths[s]]
-            best = int(np.argmin([c["dtw"] for c in cmps]))
-            # the same, against the demos translated to end at the leaf's goal: the shape alone,
-            # without the spread of the demonstrated end points around their mean
-            sub_d = demos.data["subtasks"][s]
-            aligned = min(compare_paths(path, dp, n=n)["dtw"] for dp in split(sub_d["raw_x"], sub_d["raw_offsets"]))
-            rows.append({"rollout": r, "demo": int(di), "subtask": s, "dtw": cmps[best]["dtw"],
-                         "dtw_per_point": cmps[best]["dtw"] / n, "nearest_demo": best,
-                         "dtw_aligned_per_point": aligned / n,
-                         "dtw_own": cmps[int(di)]["dtw"] / n if di >= 0 else None,
-                         "frechet": cmps[best]["frechet"], "swept_area": cmps[best]["swept_area"],
-                         "final_distance": float(np.linalg.norm(path[-1])),
-                         "arrived": bool(np.linalg.norm(path[-1]) < tol),
-                         "horizon": float(ro.data["horizon"][r]), "stop_reason": str(ro.data["stop_reason"][r])})
-        d_all = np.fmax.reduce(np.stack(dist_t), axis=0)  # (S,) worst point per sample (NaN after the stop)
-        valid = np.isfinite(d_all)
-        outside = np.flatnonzero(valid & (d_all >= tol))
-        last_valid = np.flatnonzero(valid)[-1]
-        t_conv = None if outside.size and outside[-1] >= last_valid else (
-            float(t[outside[-1] + 1]) if outside.size else 0.0)
+            rows.append(_point_row(ro, r, int(di), s, x[keep], demo_paths[s], n, tol))
         why = str(ro.data["stop_reason"][r])
         margin = float(np.asarray(ro.data["joint_margin"])[r])
         within = all(np.linalg.norm(v) < tol for v in finals.values())
         clear = None
         if clearance is not None and clearance.shape[-1] and np.isfinite(clearance[r]).any():
             clear = float(np.nanmin(clearance[r]))
-        orient = None
-        if "finger_left" in finals and "finger_right" in finals:
-            goal_axis = shifts["finger_left"] - shifts["finger_right"]
-            axis = finals["finger_left"] + shifts["finger_left"] - finals["finger_right"] - shifts["finger_right"]
-            cosang = float(np.dot(goal_axis, axis) / (np.linalg.norm(goal_axis) * np.linalg.norm(axis)))
-            orient = float(np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))))
-        mine = c_roll == r
-        bodies = np.asarray(contacts.get("body", []))[mine] if c_roll.size else np.zeros(0)
-        names = [b.decode() if isinstance(b, bytes) else str(b) for b in bodies]
-        times = np.asarray(contacts.get("time", np.zeros(0)))[mine] if c_roll.size else np.zeros(0)
-        on_target = {float(tk) for tk, b in zip(times, names, strict=True) if roles.get(b) == "target"}
+        names, on_target = contacts.of_rollout(r)
         dyn_row = _dynamics_row(ro, r)
         closed = all(dyn_row.get(f"{a}_closed", True) for a in (ro.data.get("objects") or {}))
         per_rollout.append({
             "rollout": r, "demo": int(di),
             "success": bool(within and why in ("settled", "timeout") and margin >= 0 and closed),
-            "stop_reason": why, "stop_time": float(ro.data["stop_time"][r]), "time_to_arrive": t_conv,
+            "stop_reason": why, "stop_time": float(ro.data["stop_time"][r]),
+            "time_to_arrive": _time_to_arrive(dist_t, t, tol),
             "max_final_distance": float(max(np.linalg.norm(v) for v in finals.values())),
             "min_clearance": clear, "min_joint_margin": margin,
             "max_speed_ratio": float(np.asarray(ro.data["max_speed_ratio"])[r]),
-            "orientation_error_deg": orient,
+            "orientation_error_deg": _orientation_error(finals, shifts),
             # s: how long the hand touched a target (the drawer front: intended), from the contact checks
-            "target_contact_s": len(on_target) / check_hz,
+            "target_contact_s": len(on_target) / contacts.check_hz,
             "contact_bodies": sorted(set(names)),
             **dyn_row,
         })
     return rows, per_rollout
+
+
+class _DemoPaths(NamedTuple):
+    """One control point's demonstrated paths, (T_k, 3) m each, object frame."""
+
+    about_goal: list[np.ndarray]  # about the leaf's goal (the mean end point), as the rollouts are
+    aligned: list[np.ndarray]  # each translated to end at the goal: the shape alone, without the end points' spread
+
+    @classmethod
+    def of(cls, demos: Any, s: str, shift: np.ndarray) -> _DemoPaths:
+        """Control point ``s``'s paths of a ``demos`` artifact; ``shift`` (3,) m its leaf's goal shift."""
+        sub_d = demos.data["subtasks"][s]
+        paths = split(sub_d["raw_x"], sub_d["raw_offsets"])
+        return cls([p + sub_d["shift"][i] - shift for i, p in enumerate(paths)], paths)
+
+
+def _point_row(ro: Any, r: int, di: int, s: str, path: np.ndarray, demo_paths: _DemoPaths, n: int,
+               tol: float) -> dict:
+    """Rollout ``r`` (started from demo ``di``; -1: none)'s row for control point ``s``: ``path`` (S, 3) m its
+    finite samples, about the goal; ``n`` points the paths are resampled to; ``tol`` m."""
+    cmps = [compare_paths(path, dp, n=n) for dp in demo_paths.about_goal]
+    best = int(np.argmin([c["dtw"] for c in cmps]))
+    aligned = min(compare_paths(path, dp, n=n)["dtw"] for dp in demo_paths.aligned)
+    return {"rollout": r, "demo": di, "subtask": s, "dtw": cmps[best]["dtw"],
+            "dtw_per_point": cmps[best]["dtw"] / n, "nearest_demo": best,
+            "dtw_aligned_per_point": aligned / n,
+            "dtw_own": cmps[di]["dtw"] / n if di >= 0 else None,
+            "frechet": cmps[best]["frechet"], "swept_area": cmps[best]["swept_area"],
+            "final_distance": float(np.linalg.norm(path[-1])),
+            "arrived": bool(np.linalg.norm(path[-1]) < tol),
+            "horizon": float(ro.data["horizon"][r]), "stop_reason": str(ro.data["stop_reason"][r])}
+
+
+def _time_to_arrive(dist_t: list[np.ndarray], t: np.ndarray, tol: float) -> float | None:
+    """s: the first sample time after which every control point stays within ``tol`` m of its goal (0: from the
+    start; None: never). ``dist_t``: per point (S,) m its distance per sample, NaN after the stop."""
+    d_all = np.fmax.reduce(np.stack(dist_t), axis=0)  # (S,) worst point per sample (NaN after the stop)
+    valid = np.isfinite(d_all)
+    outside = np.flatnonzero(valid & (d_all >= tol))
+    last_valid = np.flatnonzero(valid)[-1]
+    return None if outside.size and outside[-1] >= last_valid else (
+        float(t[outside[-1] + 1]) if outside.size else 0.0)
+
+
+def _orientation_error(finals: dict[str, np.ndarray], shifts: dict[str, np.ndarray]) -> float | None:
+    """Degrees between the final and the demonstrated fingertip axis (finger_right -> finger_left), or None
+    without both fingertips. ``finals``: each point's last position about its goal; ``shifts``: the goals, m."""
+    if "finger_left" not in finals or "finger_right" not in finals:
+        return None
+    goal_axis = shifts["finger_left"] - shifts["finger_right"]
+    axis = finals["finger_left"] + shifts["finger_left"] - finals["finger_right"] - shifts["finger_right"]
+    cosang = float(np.dot(goal_axis, axis) / (np.linalg.norm(goal_axis) * np.linalg.norm(axis)))
+    return float(np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))))
+
+
+class _Contacts(NamedTuple):
+    """The contact checks' records of a rollouts artifact (one per contact found, every rollout together)."""
+
+    rollout: np.ndarray  # (N,) int, the rollout of each contact
+    body: np.ndarray  # (N,) the body touched (bytes or str)
+    time: np.ndarray  # (N,) s
+    roles: dict[str, str]  # body name -> its role in the scene (target, obstacle, ...)
+    check_hz: float  # Hz, the rate of the contact checks
+
+    @classmethod
+    def of(cls, ro: Any, cfg: Any) -> _Contacts:
+        contacts = ro.data.get("contacts", {})
+        roles = {str(k): str(v) for k, v in (ro.attrs.get("objects") or {}).items()}  # body name -> role
+        check_hz = float((ro.attrs.get("rates_hz") or {}).get("scene_checks", cfg.simulate.check_rate))
+        return cls(np.asarray(contacts.get("rollout", np.zeros(0, dtype=np.int64))),
+                   np.asarray(contacts.get("body", [])), np.asarray(contacts.get("time", np.zeros(0))), roles, check_hz)
+
+    def of_rollout(self, r: int) -> tuple[list[str], set[float]]:
+        """Rollout ``r``'s bodies touched (one name per contact) and the check times (s) it touched a target."""
+        mine = self.rollout == r
+        bodies = self.body[mine] if self.rollout.size else np.zeros(0)
+        names = [b.decode() if isinstance(b, bytes) else str(b) for b in bodies]
+        times = self.time[mine] if self.rollout.size else np.zeros(0)
+        return names, {float(tk) for tk, b in zip(times, names, strict=True) if self.roles.get(b) == "target"}
 
 
 def _dynamics_row(ro: Any, r: int) -> dict:

@@ -1,14 +1,6 @@
-"""The words results are given in, defined once and used by the terminal, ``summary.md``, the
-report and the sweep tables: each ``metrics.json`` aggregate's plain name and the unit a person
-reads it in (lengths of robot tasks in mm, angles in deg, times in s, fractions in %).
-
-Two words that older outputs mixed up:
-
-- **arrived**: every control point is within the success tolerance of its goal at the stop
-  (``n_arrived``; with no collision, limit or divergence on top: ``n_success``);
-- **settled**: the stop reason of a rollout that came to rest near its goal (within
-  ``simulate.stop_tolerance`` and slow); the others are ``timeout`` (the horizon), ``collision``,
-  ``limit``, ``velocity`` and ``diverged``.
+"""The words results are given in, defined once and used by the terminal, ``summary.md``, the report and the
+sweep tables: each ``metrics.json`` aggregate's plain name and the unit a person reads it in (lengths of robot
+tasks in mm, angles in deg, times in s, fractions in %).
 """
 
 from __future__ import annotations
@@ -24,7 +16,16 @@ SETTLED = "at rest near the goal; timeout: at the horizon"
 @dataclass(frozen=True)
 class Word:
     """One metric: its plain name and its quantity (length, area, count, fraction, deg, s, rad, N,
-    ratio, text); ``robot_only``/``point_only``: shown for those runs only."""
+    ratio, text); ``robot_only``/``point_only``: shown for those runs only.
+
+    Two words kept apart (:data:`ARRIVED`, :data:`SETTLED`):
+
+    - **arrived**: every control point is within the success tolerance of its goal at the stop
+      (``n_arrived``; with no collision, limit or divergence on top: ``n_success``);
+    - **settled**: the stop reason of a rollout that came to rest near its goal (within
+      ``simulate.stop_tolerance`` and slow); the others are ``timeout`` (the horizon), ``collision``,
+      ``limit``, ``velocity`` and ``diverged``.
+    """
 
     label: str
     quantity: str

@@ -1,7 +1,5 @@
-"""Artifact I/O: HDF5 stage outputs, provenance records and atomic text/JSON writes.
-
-Only :mod:`rmpcli.io.artifacts` (reading) and :mod:`rmpcli.io.h5write` (writing) touch h5py
-(imported on first read/write). The file layout is documented in ``docs/artifacts.md``.
+"""Artifact I/O: HDF5 stage outputs (layout: ``docs/artifacts.md``), provenance records and atomic text/JSON writes.
+Only :mod:`rmpcli.io.artifacts` (reading) and :mod:`rmpcli.io.h5write` (writing) touch h5py, on first read/write.
 """
 
 from rmpcli.io.artifacts import (

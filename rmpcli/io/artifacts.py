@@ -1,22 +1,6 @@
-"""Pipeline artifacts (one HDF5 file per stage output): the :class:`Artifact` type, the schema
-versions, and reading (writing: :mod:`rmpcli.io.h5write`).
-
-These two are the only modules of rmpcli that touch h5py (imported lazily, so that importing
-``rmpcli.io`` stays cheap). The on-disk layout is documented in ``docs/artifacts.md``:
-
-* root attributes ``kind`` (str), ``schema_version`` (int64), ``rmpcli_version`` (str) and
-  ``attrs_json`` (str: ``json.dumps(Artifact.attrs)``);
-* group ``/provenance``: one variable-length UTF-8 string dataset per provenance key, with
-  dataset attribute ``encoding`` = ``"text"`` (``config_yaml``, stored verbatim) or ``"json"``
-  (every other key, stored as ``json.dumps(value)``);
-* group ``/data``: mirrors ``Artifact.data``; dict -> group (insertion order kept),
-  ``np.ndarray`` -> dataset (same dtype and shape, contiguous, uncompressed),
-  ``str`` -> scalar variable-length UTF-8 string dataset, ``str`` array (numpy ``U``) ->
-  variable-length UTF-8 string dataset with attribute ``rmp_dtype`` (e.g. ``"<U12"``).
-
-All writes are atomic (temporary file in the same folder, fsync, ``os.replace``, fsync of
-the folder): a reader sees either the previous file or the complete new one, even if the
-writer is killed.
+"""Pipeline artifacts (one HDF5 file per stage output): the :class:`Artifact` type and its layout, the schema
+versions, and reading (writing: :mod:`rmpcli.io.h5write`). These two are the only modules that touch h5py
+(imported lazily, so that importing ``rmpcli.io`` stays cheap).
 """
 
 from __future__ import annotations
@@ -91,6 +75,22 @@ class Artifact:
             (``docs/artifacts.md``).
         provenance: see :func:`rmpcli.io.make_provenance`.
         path: the file it was read from (set by :func:`read_artifact`), else ``None``.
+
+    The on-disk layout (``docs/artifacts.md``):
+
+    * root attributes ``kind`` (str), ``schema_version`` (int64), ``rmpcli_version`` (str) and
+      ``attrs_json`` (str: ``json.dumps(Artifact.attrs)``);
+    * group ``/provenance``: one variable-length UTF-8 string dataset per provenance key, with
+      dataset attribute ``encoding`` = ``"text"`` (``config_yaml``, stored verbatim) or ``"json"``
+      (every other key, stored as ``json.dumps(value)``);
+    * group ``/data``: mirrors ``Artifact.data``; dict -> group (insertion order kept),
+      ``np.ndarray`` -> dataset (same dtype and shape, contiguous, uncompressed),
+      ``str`` -> scalar variable-length UTF-8 string dataset, ``str`` array (numpy ``U``) ->
+      variable-length UTF-8 string dataset with attribute ``rmp_dtype`` (e.g. ``"<U12"``).
+
+    All writes are atomic (temporary file in the same folder, fsync, ``os.replace``, fsync of
+    the folder): a reader sees either the previous file or the complete new one, even if the
+    writer is killed.
     """
 
     kind: str

@@ -1,9 +1,5 @@
-"""Atomic files: a reader sees either the previous file or the complete new one, even if the
-writer is killed (temporary file in the same folder, fsync, ``os.replace``, fsync of the folder);
-the refusal to overwrite an output without ``--force``; strict JSON and text outputs.
-
-Temporary files are named ``.<name>.<pid>.<hex>.tmp``; one left by a killed writer is removed by
-the next write of the same file (never one a live process is writing).
+"""Atomic files (temporary file, fsync, ``os.replace``: :func:`atomic_write`), the refusal to overwrite an output
+without ``--force``, and strict JSON and text outputs.
 """
 
 from __future__ import annotations
@@ -143,7 +139,9 @@ def atomic_write(path: Path, force: bool, write_tmp: Callable[[Path], None]) -> 
     folder, which is fsynced and then renamed over ``path``. On any exception the temp file
     is removed and ``path`` is untouched. Without ``force`` an existing ``path`` is never
     replaced, even one created concurrently (the final step is then ``os.link``, which
-    fails if ``path`` exists)."""
+    fails if ``path`` exists). The folder is fsynced last: a reader sees either the previous file or the
+    complete new one, even if the writer is killed. Temp files are named ``.<name>.<pid>.<hex>.tmp``; one
+    left by a killed writer is removed by the next write of the same file (never one a live process is writing)."""
     path = Path(path)
     refuse_existing(path, force)
     try:

@@ -1,6 +1,7 @@
-"""Writing an :class:`~rmpcli.io.artifacts.Artifact` to its HDF5 file, atomically (the layout in
-:mod:`rmpcli.io.artifacts` and ``docs/artifacts.md``): every key, string and array checked first,
-so a bad value names its path in the tree and nothing is written."""
+"""Writing an :class:`~rmpcli.io.artifacts.Artifact` to its HDF5 file, atomically (the layout: its class doc and
+``docs/artifacts.md``): every key, string and array checked first, so a bad value names its path in the tree and
+nothing is written.
+"""
 
 from __future__ import annotations
 

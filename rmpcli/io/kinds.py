@@ -1,18 +1,5 @@
-"""The typed layout of every artifact kind, declared once: checked when an artifact is written and
-when it is read, and rendered into ``docs/artifacts.md``'s tables.
-
-Each kind is one :class:`Kind`: the command that writes it, its schema version, the root attributes
-it must have, and one :class:`Entry` per dataset under ``/data`` with its shape, dtype and
-unit / frame. The entries themselves are in :mod:`rmpcli.io.kind_tables`. A path segment ``<s>``
-stands for every key of that group (``subtasks/<s>/x``: each subtask has ``x``; the group has at
-least one key), ``NN`` for the numbered layers of a network. A shape is a tuple of dimensions: an
-int, a symbol (``K`` demos, ``N`` resampled points, ``m`` a subtask's dimension, ...; the same symbol
-must have the same size wherever it occurs, within one ``<s>`` key for rows under a placeholder),
-``K+1`` (one more than ``K``) or ``*`` (any size).
-
-:func:`layout_error` is the one check; :func:`render_table` writes a kind's doc table, and
-``python -m rmpcli.io docs/artifacts.md`` (:mod:`rmpcli.io.__main__`) rewrites them in place
-(``tests/unit/test_layouts.py`` fails when the doc and this declaration differ).
+"""The typed layout of every artifact kind, declared once (:class:`Kind`, :class:`Entry`): checked when an
+artifact is written and when it is read, and rendered into ``docs/artifacts.md``'s tables.
 """
 
 from __future__ import annotations
@@ -33,10 +20,20 @@ class Entry:
 
     Attributes:
         path: ``/``-separated path; ``<name>`` segments stand for every key of that group, ``NN``
-            for the numbered layers of a network (``00``, ``01``, ...).
-        shape: dimensions (see the module doc); ``()`` a scalar.
+            for the numbered layers of a network (``00``, ``01``, ...). A segment ``<s>`` stands for
+            every key of that group (``subtasks/<s>/x``: each subtask has ``x``; the group has at least
+            one key).
+        shape: a tuple of dimensions, ``()`` a scalar: an int, a symbol (the same symbol must have the
+            same size wherever it occurs, within one ``<s>`` key for rows under a placeholder), ``K+1``
+            (one more than ``K``) or ``*`` (any size). The symbols of :mod:`rmpcli.io.kind_tables`: K
+            demonstrations; n resampled points per demo, N = K·n; R raw samples (every loaded sample of
+            every demo); m a subtask's dimension (3 for a robot's control points); T the potential's
+            centres; W a warp's centres; the rollouts' R rollouts (``R`` again there: a rollouts artifact
+            has no raw samples), S recorded samples, O obstacles, C checked contacts, V fired events, P
+            pushes, U the updates of a training history.
         dtype: a key of :data:`DTYPES` (``str`` with shape ``()``: a scalar string).
-        doc: unit, frame and meaning (the doc's last column).
+        doc: unit, frame and meaning (the doc's last column); "unit" is the task's length unit
+            (``task.units``: mm for LASA, m for robots).
         when: ``""`` every artifact of the kind has it; else a key of :attr:`Kind.when` (required in
             the artifacts that condition holds for) or ``"optional"`` (written by some runs only;
             checked where present).
@@ -65,7 +62,13 @@ class Condition:
 
 @dataclass(frozen=True)
 class Kind:
-    """One artifact kind: what writes it, its version, its root attributes and its datasets."""
+    """One artifact kind: what writes it, its version, its root attributes and its datasets (one
+    :class:`Entry` each; the entries themselves are in :mod:`rmpcli.io.kind_tables`).
+
+    :func:`layout_error` is the one check; :func:`render_table` writes a kind's doc table, and
+    ``python -m rmpcli.io docs/artifacts.md`` (:mod:`rmpcli.io.__main__`) rewrites them in place
+    (``tests/unit/test_layouts.py`` fails when the doc and this declaration differ).
+    """
 
     name: str
     producer: str  # the command that writes it (its file in a run folder: rmpcli/stages/table.py)

@@ -1,8 +1,5 @@
-"""One writer per run folder: ``rmp run`` and every stage hold ``<run_dir>/.rmp.lock`` with
-``fcntl.flock`` while they work. The kernel releases the lock when the process ends however it
-ends (a crash, SIGKILL), so a lock of a dead process is never in the way: only a live writer is.
-The file records the holder (pid, command, start time) for the refusal's one line. Readers
-(``rmp report``, ``rmpcli.load_policy``) take no lock: every write is atomic.
+"""One writer per run folder: ``rmp run`` and every stage hold ``<run_dir>/.rmp.lock`` while they work
+(:func:`run_folder_lock`).
 """
 
 from __future__ import annotations
@@ -39,7 +36,12 @@ def _holder(path: Path) -> str:
 def run_folder_lock(run_dir: Path, wait: bool = False) -> Iterator[None]:
     """Hold the run folder's lock for the block; RunFolderBusy (one line, naming the holder) when
     another live process holds it, or with ``wait`` block until it is free. A folder this call
-    created is removed again if the block left it empty."""
+    created is removed again if the block left it empty.
+
+    The lock is ``fcntl.flock`` on ``<run_dir>/.rmp.lock``: the kernel releases it when the process ends
+    however it ends (a crash, SIGKILL), so a lock of a dead process is never in the way: only a live writer
+    is. The file records the holder (pid, command, start time) for the refusal's one line. Readers
+    (``rmp report``, ``rmpcli.load_policy``) take no lock: every write is atomic."""
     run_dir = Path(run_dir)
     created = [p for p in (run_dir, *run_dir.parents) if not p.exists()]
     try:

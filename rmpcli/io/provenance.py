@@ -1,9 +1,4 @@
-"""Provenance records: what produced an artifact, from which inputs, with which code.
-
-A provenance record is a plain ``dict`` (JSON-serialisable except ``config_yaml``, which is
-a possibly large YAML string). :func:`make_provenance` builds one; the artifact writer
-stores it in the ``/provenance`` group (see ``docs/artifacts.md``).
-
+"""Provenance records: what produced an artifact, from which inputs, with which code (:func:`make_provenance`).
 This module never imports h5py, torch or any other heavy dependency.
 """
 
@@ -154,6 +149,9 @@ def make_provenance(config_yaml: str, inputs: list[Path], seed: int | None) -> d
     ``git_commit`` (see :func:`git_commit`), ``created_utc`` (ISO-8601, UTC, seconds, e.g.
     ``"2025-01-31T12:00:00+00:00"``), ``python``, ``platform``, and the installed versions
     of ``numpy``, ``h5py`` and ``torch`` (``None`` if not installed; nothing is imported).
+
+    The record is a plain ``dict`` (JSON-serialisable except ``config_yaml``, a possibly large YAML
+    string); the artifact writer stores it in the ``/provenance`` group (see ``docs/artifacts.md``).
 
     Raises :class:`ArtifactError` if an input cannot be read.
     """

@@ -1,7 +1,6 @@
 """Interactive comparison charts (plotly) shared by ``rmp report --sweep``, ``rmp bench franka``
-and ``rmp report RUN_A RUN_B``: per group (a variant, a run), every job as a point (hover: its
-job and seed), the mean as a bar with the sample standard deviation over the group's jobs; a menu
-picks the metric. Values are shown in the units of :mod:`rmpcli.eval.words`."""
+and ``rmp report RUN_A RUN_B`` (:func:`comparison_chart`).
+"""
 
 from __future__ import annotations
 
@@ -17,7 +16,11 @@ CHART_METRICS = ("mean_dtw_per_point", "max_final_distance", "success_rate", "n_
 
 
 def comparison_chart(rows: list[dict], title: str = "") -> Any | None:
-    """``rows``: {group, job, seed, units, aggregate}; None when no metric has a value."""
+    """``rows``: {group, job, seed, units, aggregate}; None when no metric has a value.
+
+    Per group (a variant, a run), every job as a point (hover: its job and seed), the mean as a bar with the
+    sample standard deviation over the group's jobs; a menu picks the metric. Values are shown in the units
+    of :mod:`rmpcli.eval.words`."""
     import plotly.graph_objects as go
 
     groups = list(dict.fromkeys(str(r["group"]) for r in rows))

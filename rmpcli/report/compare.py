@@ -1,7 +1,4 @@
-"""``rmp report RUN_A RUN_B``: two runs of one task side by side in ``compare_<B>.html`` (in
-RUN_A's report folder, or ``--out``): their results in plain words with units and the difference,
-per control point, and their paths beside the demonstrations in one view to turn (robot: 3-D, in
-the object frame with the goal at the origin, m; point tasks: 2-D in the task's unit)."""
+"""``rmp report RUN_A RUN_B``: two runs of one task side by side in ``compare_<B>.html`` (:func:`build_compare`)."""
 
 from __future__ import annotations
 
@@ -102,7 +99,12 @@ def _paths_figure(runs: list[Path], names: list[str], robot: bool, unit: str) ->
 
 def build_compare(run_a: Path, run_b: Path, out_dir: Path | None = None) -> Path:
     """Write the comparison page; returns its path. ArtifactError (one line) for a run that is not
-    evaluated or two runs of different tasks."""
+    evaluated or two runs of different tasks.
+
+    The page, ``compare_<B>.html`` in RUN_A's report folder (or ``out_dir``): the two runs' results in
+    plain words with units and the difference, per control point, and their paths beside the demonstrations
+    in one view to turn (robot: 3-D, in the object frame with the goal at the origin, m; point tasks: 2-D in
+    the task's unit)."""
     from rmpcli.report.figures import load_stage
     from rmpcli.report.interactive import figure_html, plotly_bundle
 

@@ -1,7 +1,6 @@
-"""The report's deployment section: the robot's recording (``08_deploy/rollouts.h5``, ``rmp deploy``)
-beside the simulated rollout from the same start and the demonstrations; its tracking error and its
-tick timing; its outcome in one table (``08_deploy/metrics.json`` when ``rmp evaluate
-evaluate.source=deploy`` has run)."""
+"""The report's deployment section: the robot's recording beside the simulated rollout and the demonstrations,
+its tracking and tick timing, its outcome (:func:`deploy_section`).
+"""
 
 from __future__ import annotations
 
@@ -94,7 +93,11 @@ def deploy_figures(figs: Figures, run: Path, demos: Any, sim: Any, ro: Any) -> N
 
 
 def deploy_section(figs: Figures, run: Path, demos: Any, sim: Any) -> list[dict]:
-    """The deployment's figures (added to ``figs``) and table rows; [] when the run has none."""
+    """The deployment's figures (added to ``figs``) and table rows; [] when the run has none.
+
+    The robot's recording (``08_deploy/rollouts.h5``, ``rmp deploy``) beside the simulated rollout from the
+    same start and the demonstrations; its tracking error and its tick timing; its outcome in one table
+    (``08_deploy/metrics.json`` when ``rmp evaluate evaluate.source=deploy`` has run)."""
     ro = load_stage(run, "deploy")
     if ro is None:
         return []

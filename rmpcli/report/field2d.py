@@ -1,6 +1,6 @@
-"""The point task's 2-D view (LASA, a user's 2-D paths): the learned field's streamlines (the
-acceleration direction at rest, −M⁻¹∇Φ), the potential's level sets, the demonstrations and the
-rollouts, in the task frame (goal at the origin, the task's length unit); zoom and pan in the page."""
+"""The point task's 2-D view (LASA, a user's 2-D paths): the learned field, the potential's level sets, the
+demonstrations and the rollouts; zoom and pan in the page (:func:`point_view`).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +11,9 @@ import numpy as np
 
 def point_view(s: str, pot_art: Any, met_art: Any, demos: list[np.ndarray], rollouts: list[np.ndarray],
                unit: str) -> Any:
+    """Subtask ``s``'s 2-D view: the learned field's streamlines (the acceleration direction at rest,
+    −M⁻¹∇Φ), the potential's level sets, the demonstrations and the rollouts ((N, 2) each), in the task
+    frame (goal at the origin, the task's length unit ``unit``)."""
     import plotly.figure_factory as ff
     import plotly.graph_objects as go
 

@@ -1,14 +1,5 @@
 """The report's figures (matplotlib, Agg backend; PyBullet snapshots): each adds PNG bytes to a
 :class:`Figures` collection that :func:`rmpcli.report.html.build_report` embeds and writes.
-
-- demonstrations vs reproductions per control point in the object frame (goal at the origin;
-  3-D view and the three planar projections for 3-D points, the plane for 2-D ones); robot runs
-  add the hand drawn as the triangle through its three points at a few moments;
-- 2-D leaves (LASA, user 2-D demos): the learned vector field (the acceleration direction at
-  rest, -M⁻¹∇Φ) with the demonstrations, and the metric M drawn as ellipses;
-- the Lyapunov energy over time; robot runs add joint-limit margin and obstacle clearance over time;
-- robot runs: PyBullet snapshots (TinyRenderer, offscreen) of the first rollout at 4 moments, and
-  in a dynamics run the articulations' openings and the torques.
 """
 
 from __future__ import annotations
@@ -34,7 +25,17 @@ def _plt():
 
 
 class Figures:
-    """Collects (title, PNG bytes, file name)."""
+    """Collects (title, PNG bytes, file name): the figures :func:`rmpcli.report.html.build_report` embeds.
+
+    - demonstrations vs reproductions per control point in the object frame (goal at the origin;
+      3-D view and the three planar projections for 3-D points, the plane for 2-D ones); robot runs
+      add the hand drawn as the triangle through its three points at a few moments;
+    - 2-D leaves (LASA, user 2-D demos): the learned vector field (the acceleration direction at
+      rest, -M⁻¹∇Φ) with the demonstrations, and the metric M drawn as ellipses;
+    - the Lyapunov energy over time; robot runs add joint-limit margin and obstacle clearance over time;
+    - robot runs: PyBullet snapshots (TinyRenderer, offscreen) of the first rollout at 4 moments, and
+      in a dynamics run the articulations' openings and the torques.
+    """
 
     def __init__(self) -> None:
         self.items: list[tuple[str, bytes, str]] = []

@@ -1,9 +1,5 @@
 """Build the report of one run folder: ``<run>/report/index.html`` (every image embedded as a
 PNG data URI, no network) and ``<run>/report/report.md`` (the same figures as PNG files beside it).
-
-Figures: :mod:`rmpcli.report.figures` (paths, 2-D fields, energy and margins over time, PyBullet
-snapshots, dynamics). Tables: aggregate metrics, per control point, per rollout; provenance of every
-artifact; a line for each output made from a file that changed since (stale).
 """
 
 from __future__ import annotations
@@ -12,7 +8,7 @@ import base64
 import html
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -85,7 +81,17 @@ def _stale_lines(run: Path) -> list[str]:
     return out
 
 
-def _interactive(run: Path, demos: Any, ro: Any, pot: Any, met: Any, policy: Any, robot: bool, unit: str) -> list[str]:
+class _Stages(NamedTuple):
+    """The run folder's artifacts the report draws (:func:`load_stage`; None: that stage has not run)."""
+
+    demos: Any  # preprocess: demos.h5
+    ro: Any  # simulate: rollouts.h5
+    pot: Any | None  # fit_potential: potential.h5
+    met: Any | None  # fit_metric: metric.h5
+    policy: Any | None  # build_tree: policy.h5
+
+
+def _interactive(run: Path, st: _Stages, robot: bool, unit: str) -> list[str]:
     """The interactive views' HTML: the 3-D robot view (with the deploy recording's rollout when one
     exists) or each 2-D point leaf's field view."""
     import yaml
@@ -93,6 +99,7 @@ def _interactive(run: Path, demos: Any, ro: Any, pot: Any, met: Any, policy: Any
     from rmpcli.report.field2d import point_view
     from rmpcli.report.interactive import figure_html, player_html
 
+    demos, ro, pot, met, policy = st
     out: list[str] = []
     if robot:
         from rmpcli.report.scene3d import robot_view
@@ -139,8 +146,9 @@ _CSS = ("body{font-family:sans-serif;max-width:1250px;margin:2em auto;color:#222
         "pre{background:#f6f6f6;padding:0.5em;font-size:11px;overflow:auto;max-height:300px}")
 
 
-def _figures(run: Path, demos: Any, ro: Any, pot: Any, met: Any, policy: Any, robot: bool, unit: str,
-             snapshots: bool) -> Figures:
+def _figures(run: Path, st: _Stages, robot: bool, unit: str, snapshots: bool) -> Figures:
+    """The report's static figures (PNG): paths, 2-D fields, time series, fine-tune, snapshots, dynamics."""
+    demos, ro, pot, met, policy = st
     figs = Figures()
     subs = list(ro.attrs["subtasks"])
     shifts = {s: np.asarray(ro.attrs["goal_shift"][s]) for s in subs} if robot else {s: None for s in subs}
@@ -169,6 +177,9 @@ def _figures(run: Path, demos: Any, ro: Any, pot: Any, met: Any, policy: Any, ro
 def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True) -> Path:
     """Write ``<run>/report/index.html`` and ``report.md``; returns the HTML path.
 
+    Figures: :mod:`rmpcli.report.figures` (paths, 2-D fields, energy and margins over time, PyBullet snapshots,
+    dynamics). Tables: aggregate metrics, per control point, per rollout; provenance of every artifact; a line
+    for each output made from a file that changed since (stale).
     Raises ArtifactError (one line) when the run folder has no evaluated run."""
     from rmpcli.report.interactive import plotly_bundle
     from rmpcli.report.tables import aggregate_rows, events_table, html_table, md_table, point_rows, rollout_rows
@@ -185,9 +196,10 @@ def build_report(run: Path, out_dir: Path | None = None, snapshots: bool = True)
     pot, met, policy = load_stage(run, "fit_potential"), load_stage(run, "fit_metric"), load_stage(run, "build_tree")
     unit = str(demos.attrs.get("units", ""))
     robot = is_arm(ro.attrs.get("robot"))
-    figs = _figures(run, demos, ro, pot, met, policy, robot, unit, snapshots)
+    stages = _Stages(demos, ro, pot, met, policy)
+    figs = _figures(run, stages, robot, unit, snapshots)
     deployed = deploy_section(figs, run, demos, ro) if robot else []  # rmp deploy's recording, if any
-    views = _interactive(run, demos, ro, pot, met, policy, robot, unit)
+    views = _interactive(run, stages, robot, unit)
 
     out_dir = Path(out_dir) if out_dir is not None else run / "report"
     try:

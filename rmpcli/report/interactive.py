@@ -1,10 +1,6 @@
 """The report's interactive views: plotly figures drawn by the plotly.js bundle that is embedded
 once in ``index.html`` (no network, no server: the file opens by double-click), and the small
 script that animates the robot view (a time slider, a play button, a rollout selector).
-
-Why plotly: its offline bundle is one 4.7 MB script that draws WebGL 3-D scenes, zooms 2-D plots
-and needs nothing else; viser's embeddable recordings need its client build served beside the
-file. A report with the 3-D view adds the bundle once plus ~0.05-0.1 MB per rollout.
 """
 
 from __future__ import annotations
@@ -18,7 +14,11 @@ ARM_RGB = (230, 85, 13)
 
 
 def plotly_bundle() -> str:
-    """The plotly.js bundle (the installed plotly package's own copy), as a <script> element."""
+    """The plotly.js bundle (the installed plotly package's own copy), as a <script> element.
+
+    Why plotly: its offline bundle is one script that draws WebGL 3-D scenes, zooms 2-D plots and needs
+    nothing else; viser's embeddable recordings need its client build served beside the file. A report
+    embeds the bundle once (its size and the report's: docs/benchmarks/performance.md)."""
     from plotly.offline import get_plotlyjs
 
     return f"<script>{get_plotlyjs()}</script>"

@@ -1,9 +1,6 @@
-"""The robot run's 3-D view: the Panda (its links as solid segments, PyBullet's forward kinematics
-of the recorded joints) moving along a rollout, every control point's demonstrated and simulated
-path, the goals, the scene's bodies (the drawer at its current opening, a moved handle after its
-event, an added obstacle once it appears) and the pushes on the hand while they act. Everything is
-in the robot's base (world) frame, m. Frames: up to ``MAX_FRAMES`` per rollout, evenly spaced in
-the recorded samples up to the stop."""
+"""The robot run's 3-D view: the Panda moving along a rollout with the control points' paths, the goals, the
+scene's bodies and the pushes (:func:`robot_view`).
+"""
 
 from __future__ import annotations
 
@@ -242,7 +239,13 @@ def _figure(subs: list[str], objects: list[Any]) -> tuple[Any, dict[str, Any]]:
 
 def robot_view(ro: Any, demos: Any, policy: Any, cfg: dict, label: str = "rollout") -> tuple[Any, dict, list[str]]:
     """The plotly figure (static parts and placeholders), the per-rollout animation data for
-    :func:`rmpcli.report.interactive.player_html`, and the rollouts' names."""
+    :func:`rmpcli.report.interactive.player_html`, and the rollouts' names.
+
+    The Panda (its links as solid segments, PyBullet's forward kinematics of the recorded joints) moving
+    along a rollout, every control point's demonstrated and simulated path, the goals, the scene's bodies
+    (the drawer at its current opening, a moved handle after its event, an added obstacle once it appears)
+    and the pushes on the hand while they act. Everything is in the robot's base (world) frame, m. Frames:
+    up to ``MAX_FRAMES`` per rollout, evenly spaced in the recorded samples up to the stop."""
     from rmpcli.sim.scene import Scene
 
     view = _View(ro, demos, policy, cfg)

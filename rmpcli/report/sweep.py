@@ -1,11 +1,4 @@
-"""``rmp report --sweep SWEEP_DIR``: one comparison table over the jobs of a Hydra multirun.
-
-Reads every job folder's ``.hydra/overrides.yaml`` and ``07_evaluate/metrics.json``. A job's
-*variant* is its overrides without ``seed=...``; the table gives, per variant, the number of
-jobs and mean ± std (over seeds) of the aggregate metrics. Writes ``<sweep>/sweep.csv`` (one
-row per job), ``sweep_summary.csv`` (one row per variant), ``sweep.md`` and ``sweep.html``
-(with a plot of the mean DTW per point per variant, image embedded).
-"""
+"""``rmp report --sweep SWEEP_DIR``: one comparison table over the jobs of a Hydra multirun."""
 
 from __future__ import annotations
 
@@ -35,7 +28,10 @@ def _label(metric: str, length_unit: str) -> tuple[str, float]:
 
 
 def collect(sweep: Path) -> Any:
-    """One row per finished job: job, variant, seed, overrides, the aggregate metrics."""
+    """One row per finished job: job, variant, seed, overrides, the aggregate metrics.
+
+    Reads every job folder's ``.hydra/overrides.yaml`` and ``07_evaluate/metrics.json``. A job's
+    *variant* is its overrides without ``seed=...``."""
     import pandas as pd
     import yaml
 
@@ -70,7 +66,11 @@ def summarise(df: Any) -> Any:
 
 
 def build_sweep_report(sweep: Path) -> Path:
-    """Write the sweep table files; returns sweep.html."""
+    """Write the sweep table files; returns sweep.html.
+
+    The table gives, per variant, the number of jobs and mean ± std (over seeds) of the aggregate metrics.
+    Writes ``<sweep>/sweep.csv`` (one row per job), ``sweep_summary.csv`` (one row per variant), ``sweep.md``
+    and ``sweep.html`` (with a plot of the mean DTW per point per variant, image embedded)."""
     import matplotlib
 
     from rmpcli.report.charts import comparison_chart

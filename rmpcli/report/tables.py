@@ -1,7 +1,6 @@
-"""The report's tables in plain words (:mod:`rmpcli.eval.words`): every cell's number carries its
-unit (robot lengths in mm, joint angles in mrad, fractions in %), and each cell made from
-``metrics.json`` names the value it shows (``data-key``), so a test can check one against the other.
-Rows are dicts {column: (text, key or None)}; :func:`html_table` and :func:`md_table` render them."""
+"""The report's tables in plain words (:mod:`rmpcli.eval.words`): every cell's number carries its unit (robot
+lengths in mm, joint angles in mrad, fractions in %); :func:`html_table` and :func:`md_table` render the rows.
+"""
 
 from __future__ import annotations
 
@@ -87,6 +86,8 @@ def events_table(metrics: dict, limit: int = 40) -> list[dict[str, Cell]]:
 
 
 def html_table(rows: list[dict[str, Cell]], more: str = "") -> str:
+    """Rows (dicts {column: (text, key or None)}) as an HTML table; each cell made from ``metrics.json``
+    names the value it shows (``data-key``), so a test can check one against the other."""
     if not rows:
         return "<p>(none)</p>"
     cols = list(dict.fromkeys(c for r in rows for c in r))

@@ -1,32 +1,10 @@
-"""Franka Emika Panda kinematics for RMPflow: batched positions, Jacobians and J̇q̇ of points.
-
-Frames and units
-----------------
-- Base frame: ``panda_link0`` of pybullet_data's ``franka_panda/panda.urdf`` (the arm chain of
-  the authors' model). All returned positions are in metres in this frame.
-- Joint space: ``q`` (B, 7) rad and ``qd`` (B, 7) rad/s, columns ``panda_joint1..7`` in
-  URDF order. The two prismatic finger joints are *not* degrees of freedom: they are held at
-  ``finger_opening`` (m, per finger) and have no Jacobian column.
-- Points: ``P = n_control_points + n_spheres`` task-space points, control points first (in the
-  order given), then the collision-sphere centres ``sphere_0, sphere_1, ...``. A point is a
-  fixed ``offset`` (3,) in metres expressed in the URDF frame of its link (the link frame, not
-  the centre of mass; the same convention as pybullet's ``calculateJacobian`` localPosition).
-
-Outputs of :meth:`PandaModel.forward`
--------------------------------------
-- ``x``    (B, P, 3)     point positions, m, base frame.
-- ``J``    (B, P, 3, 7)  ∂x/∂q, m/rad, base frame.
-- ``Jdqd`` (B, P, 3)     J̇(q, q̇) q̇, m/s², base frame (zero velocity when ``qd`` is None).
-
-The kinematics are those of the engine (:class:`rmpcli.engine.kinematics.Chain`, the one
-implementation, float64 from the URDF text): this class parses and validates the robot
-configuration (URDF, control points, collision spheres, limits) and holds it as numpy arrays.
+"""Franka Emika Panda kinematics for RMPflow: batched positions, Jacobians and J̇q̇ of points
+(:class:`PandaModel`).
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,8 +13,16 @@ import numpy as np
 
 from rmpcli.errors import ConfigError
 from rmpcli.inputs import config_dir
+from rmpcli.robots.checks import (
+    N_JOINTS,
+    arm_joints,
+    check_finger_opening,
+    joint_limits,
+    parse_robot,
+    task_points,
+    vec7,
+)
 
-N_JOINTS = 7
 #: the arms of ``conf/robot/``: one kinematic chain (the Panda's), each with its own limits
 ARMS = ("panda", "fr3")
 
@@ -92,9 +78,6 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-_FINGER_SLACK = 1e-3  # m: the drawer demos record 0.0405 m, 0.5 mm above the URDF's 0.04 limit
-
-
 def panda_urdf_path(urdf: str | None = None) -> Path:
     """The Panda URDF file: ``urdf`` if given, else pybullet_data's ``franka_panda/panda.urdf``.
 
@@ -115,26 +98,6 @@ def panda_urdf_path(urdf: str | None = None) -> Path:
     return path
 
 
-def _vec3(value: Any, what: str) -> tuple[float, float, float]:
-    try:
-        vals = [float(v) for v in value]
-    except (TypeError, ValueError):
-        raise ConfigError(f"{what} = {value!r} must be a list of 3 numbers (m)") from None
-    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
-        raise ConfigError(f"{what} = {value!r} must be a list of 3 finite numbers (m)")
-    return vals[0], vals[1], vals[2]
-
-
-def _vec7(value: Any, what: str, unit: str) -> list[float]:
-    try:
-        vals = [float(v) for v in value]
-    except (TypeError, ValueError):
-        raise ConfigError(f"{what} = {value!r} must be a list of {N_JOINTS} numbers ({unit})") from None
-    if len(vals) != N_JOINTS or not all(math.isfinite(v) for v in vals):
-        raise ConfigError(f"{what} = {value!r} must be a list of {N_JOINTS} finite numbers ({unit}), one per joint")
-    return vals
-
-
 def _field(cfg: Any, key: str, default: Any) -> Any:
     """``cfg[key]`` for mappings (dict, OmegaConf DictConfig), ``cfg.key`` otherwise; default if absent."""
     if isinstance(cfg, Mapping):
@@ -145,7 +108,23 @@ def _field(cfg: Any, key: str, default: Any) -> Any:
 
 
 class PandaModel:
-    """Batched Panda kinematics of control points and collision-sphere centres (see module doc).
+    """Batched Panda kinematics of control points and collision-sphere centres.
+
+    The kinematics are those of the engine (:class:`rmpcli.engine.kinematics.Chain`, the one
+    implementation, float64 from the URDF text): this class parses and validates the robot
+    configuration (URDF, control points, collision spheres, limits) and holds it as numpy arrays.
+
+    Frames and units:
+
+    - Base frame: ``panda_link0`` of pybullet_data's ``franka_panda/panda.urdf`` (the arm chain of
+      the authors' model). All returned positions are in metres in this frame.
+    - Joint space: ``q`` (B, 7) rad and ``qd`` (B, 7) rad/s, columns ``panda_joint1..7`` in
+      URDF order. The two prismatic finger joints are *not* degrees of freedom: they are held at
+      ``finger_opening`` (m, per finger) and have no Jacobian column.
+    - Points: ``P = n_control_points + n_spheres`` task-space points, control points first (in the
+      order given), then the collision-sphere centres ``sphere_0, sphere_1, ...``. A point is a
+      fixed ``offset`` (3,) in metres expressed in the URDF frame of its link (the link frame, not
+      the centre of mass; the same convention as pybullet's ``calculateJacobian`` localPosition).
 
     Args:
         control_points: name -> (link, offset (3,) m in the link frame).
@@ -180,132 +159,36 @@ class PandaModel:
         urdf_text: str | None = None,
     ) -> None:
         from rmpcli.engine.kinematics import Chain
-        from rmpcli.engine.urdf import parse_urdf
 
         # urdf_text (e.g. from a compiled policy.h5) wins over the path: no file needed
         self.urdf_path = Path("<policy>") if urdf_text is not None else panda_urdf_path(urdf)
         text = urdf_text if urdf_text is not None else self.urdf_path.read_text()
         self.urdf_text = text
-
-        try:  # quietly: the Panda URDF has <contact>/<material> tags the parser does not know
-            robot = parse_urdf(text)
-        except Exception as exc:  # a malformed user URDF
-            raise ConfigError(f"robot.urdf = {str(self.urdf_path)!r} cannot be parsed as a URDF: {exc}") from None
-
+        robot = parse_robot(text, self.urdf_path)
         self.link_names: list[str] = [link.name for link in robot.links]
-        joints = {j.name: j for j in robot.joints}
-        parent_of = {j.child: j for j in robot.joints}  # child link -> joint
-        movable = [j.name for j in robot.joints if j.type != "fixed"]  # URDF order
-        arm = [n for n in movable if joints[n].type in ("revolute", "continuous")]
-        fingers = [n for n in movable if joints[n].type == "prismatic"]
-        if len(arm) != N_JOINTS:
-            raise ConfigError(
-                f"robot.urdf = {str(self.urdf_path)!r} has {len(arm)} revolute joints ({', '.join(arm)}); "
-                f"the Panda model needs {N_JOINTS}"
-            )
-        self.joint_names: list[str] = arm
+        joints = arm_joints(robot, self.urdf_path)
+        self.joint_names: list[str] = joints.arm
+        self.finger_opening = check_finger_opening(
+            defaults()["DEFAULT_FINGER_OPENING"] if finger_opening is None else finger_opening, joints)
 
-        def ancestors(link: str) -> list[str]:  # joints from the link up to the root
-            out = []
-            while link in parent_of:
-                out.append(parent_of[link].name)
-                link = parent_of[link].parent
-            return out
+        pts = task_points(control_points, spheres, self.link_names)
+        self.n_control_points = pts.n_control_points
+        self.n_spheres = len(pts.radii)
+        self.n_points = len(pts.names)
+        self.point_names: list[str] = pts.names
+        self.point_links: list[str] = pts.links
+        self.offsets = np.asarray(pts.offsets, dtype=np.float64).reshape(-1, 3)  # (P, 3) m, link frames
+        self.sphere_radii = np.asarray(pts.radii, dtype=np.float64).reshape(-1)  # (S,) m
 
-        # the arm joints must form a serial chain in order (ω_j = Σ_{k≤j} v_k relies on it)
-        for k in range(1, N_JOINTS):
-            if arm[k - 1] not in ancestors(joints[arm[k]].child):
-                raise ConfigError(
-                    f"robot.urdf = {str(self.urdf_path)!r}: joint {arm[k - 1]} is not an ancestor of {arm[k]}; "
-                    "the Panda model needs a serial chain of revolute joints"
-                )
-
-        # finger opening within the URDF's prismatic limits (+1 mm for the recorded 0.0405 m)
-        finger_opening = float(defaults()["DEFAULT_FINGER_OPENING"] if finger_opening is None else finger_opening)
-        for n in fingers:
-            lim = joints[n].limit
-            lo, hi = (float(lim.lower), float(lim.upper)) if lim is not None else (-math.inf, math.inf)
-            if not (math.isfinite(finger_opening) and lo - _FINGER_SLACK <= finger_opening <= hi + _FINGER_SLACK):
-                raise ConfigError(
-                    f"robot.finger_opening = {finger_opening!r} is outside [{lo}, {hi}] m ({n}, URDF limits)"
-                )
-        self.finger_opening = finger_opening
-
-        # --- points -------------------------------------------------------------------------
-        valid_links = ", ".join(self.link_names)
-        names: list[str] = []
-        links: list[str] = []
-        offsets: list[tuple[float, float, float]] = []
-        if not isinstance(control_points, Mapping):
-            raise ConfigError(f"robot.control_points = {control_points!r} must be a mapping name -> {{link, offset}}")
-        for name, spec in control_points.items():
-            try:
-                link, offset = (spec["link"], spec["offset"]) if isinstance(spec, Mapping) else spec
-            except (KeyError, TypeError, ValueError):
-                raise ConfigError(
-                    f"robot.control_points.{name} = {spec!r} must be (link, offset) / {{link, offset}}"
-                ) from None
-            if link not in self.link_names:
-                raise ConfigError(
-                    f"robot.control_points.{name}.link = {link!r} is not a link of the URDF; valid links: {valid_links}"
-                )
-            names.append(str(name))
-            links.append(str(link))
-            offsets.append(_vec3(offset, f"robot.control_points.{name}.offset"))
-        self.n_control_points = len(names)
-
-        radii: list[float] = []
-        for i, sph in enumerate(spheres):
-            try:
-                link, offset, radius = (
-                    (sph["link"], sph["offset"], sph["radius"]) if isinstance(sph, Mapping) else sph
-                )
-            except (KeyError, TypeError, ValueError):
-                raise ConfigError(
-                    f"robot.collision_spheres[{i}] = {spec!r} must be (link, offset, radius) / {{link, offset, radius}}"
-                ) from None
-            if link not in self.link_names:
-                raise ConfigError(
-                    f"robot.collision_spheres[{i}].link = {link!r} is not a link of the URDF; "
-                    f"valid links: {valid_links}"
-                )
-            try:
-                r = float(radius)
-            except (TypeError, ValueError):
-                r = math.nan
-            if not (math.isfinite(r) and r > 0):
-                raise ConfigError(f"robot.collision_spheres[{i}].radius = {radius!r} must be a finite number > 0 (m)")
-            names.append(f"sphere_{i}")
-            links.append(str(link))
-            offsets.append(_vec3(offset, f"robot.collision_spheres[{i}].offset"))
-            radii.append(r)
-        if not names:
-            raise ConfigError(
-                "robot.control_points is empty and there are no collision spheres: give at least one point"
-            )
-        self.n_spheres = len(radii)
-        self.n_points = len(names)
-        self.point_names: list[str] = names
-        self.point_links: list[str] = links
-        self.offsets = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)  # (P, 3) m, link frames
-        self.sphere_radii = np.asarray(radii, dtype=np.float64).reshape(-1)  # (S,) m
-
-        # --- limits ---------------------------------------------------------------------------
-        lo_v = _vec7(defaults()["DATASHEET_LOWER"] if lower is None else lower, "robot.lower", "rad")
-        hi_v = _vec7(defaults()["DATASHEET_UPPER"] if upper is None else upper, "robot.upper", "rad")
-        bad = [i for i in range(N_JOINTS) if not lo_v[i] < hi_v[i]]
-        if bad:
-            i = bad[0]
-            raise ConfigError(f"robot.lower[{i}] = {lo_v[i]} must be < robot.upper[{i}] = {hi_v[i]} (rad, {arm[i]})")
-        vel = _vec7(defaults()["DATASHEET_VELOCITY"] if velocity_limit is None else velocity_limit,
-                    "robot.velocity_limit", "rad/s")
-        if not all(v > 0 for v in vel):
-            raise ConfigError(f"robot.velocity_limit = {vel} must be > 0 (rad/s) for every joint")
+        lo_v, hi_v, vel = joint_limits(defaults()["DATASHEET_LOWER"] if lower is None else lower,
+                                       defaults()["DATASHEET_UPPER"] if upper is None else upper,
+                                       defaults()["DATASHEET_VELOCITY"] if velocity_limit is None else velocity_limit,
+                                       joints.arm)
         self.lower = np.asarray(lo_v, dtype=np.float64)  # (7,) rad
         self.upper = np.asarray(hi_v, dtype=np.float64)  # (7,) rad
         self.velocity_limit = np.asarray(vel, dtype=np.float64)  # (7,) rad/s
         try:
-            self.chain = Chain(text, arm, self.finger_opening, links, self.offsets)
+            self.chain = Chain(text, joints.arm, self.finger_opening, pts.links, self.offsets)
         except ValueError as exc:
             raise ConfigError(f"robot.urdf = {str(self.urdf_path)!r}: {exc}") from None
 
@@ -338,7 +221,7 @@ class PandaModel:
         model.name = str(name)
         tl = _field(robot_cfg, "torque_limit", None)
         if tl:
-            model.torque_limit = np.asarray(_vec7(tl, "robot.torque_limit", "N·m"), dtype=np.float64)
+            model.torque_limit = np.asarray(vec7(tl, "robot.torque_limit", "N·m"), dtype=np.float64)
             if not (model.torque_limit > 0).all():
                 raise ConfigError(f"robot.torque_limit = {list(tl)} must be > 0 (N·m) for every joint")
         jn = _field(robot_cfg, "joint_names", None)
@@ -349,7 +232,7 @@ class PandaModel:
         return model
 
     # ------------------------------------------------------------------------------------------
-    def forward(self, q, qd=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def forward(self, q: Any, qd: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, Jacobians and J̇q̇ of all P points (base frame ``panda_link0``).
 
         Args:
@@ -357,7 +240,8 @@ class PandaModel:
             qd: (B, 7) joint velocities, rad/s, or None (zero velocity).
 
         Returns:
-            x (B, P, 3) m; J (B, P, 3, 7) m/rad; Jdqd (B, P, 3) m/s² (float64 numpy).
+            x (B, P, 3) point positions, m, base frame; J (B, P, 3, 7) ∂x/∂q, m/rad, base frame;
+            Jdqd (B, P, 3) J̇(q, q̇) q̇, m/s², base frame (zero velocity when ``qd`` is None); float64 numpy.
         """
         q = _numpy(q)
         if q.ndim != 2 or q.shape[1] != N_JOINTS:

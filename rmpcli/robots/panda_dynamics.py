@@ -1,16 +1,5 @@
-"""The Panda's identified dynamic parameters, for the dynamics simulation (``simulate.mode=dynamics``).
-
-pybullet_data's ``franka_panda/panda.urdf`` carries placeholder inertias (every link: a 0.1 kg·m²
-diagonal at the link origin). A torque-controlled simulation needs the real ones: these are the
-masses (kg), centres of mass (m, in each link's URDF frame) and inertia tensors (kg·m², about the
-centre of mass, link axes) identified by Gaz, Cognetti, Oliva, Robuffo Giordano and De Luca,
-"Dynamic Identification of the Franka Emika Panda Robot With Retrieval of Feasible Parameters Using
-Penalty-Based Optimization", IEEE RA-L 2019 — the values Franka's own ROS description ships
-(franka_description, ``inertial.yaml``). The hand and fingers are the description's nominal values.
-
-:func:`dynamics_urdf` writes a copy of the URDF with these inertials (and absolute mesh paths) and
-returns its path; the kinematics (joint origins, axes, limits) are unchanged. Torque limits are the
-datasheet's: 87 N·m for joints 1-4, 12 N·m for joints 5-7.
+"""The Panda's identified dynamic parameters (Gaz et al., IEEE RA-L 2019), for the dynamics simulation
+(``simulate.mode=dynamics``): :func:`dynamics_urdf`.
 """
 
 from __future__ import annotations
@@ -59,7 +48,15 @@ def _inertial_xml(mass: float, com: tuple[float, float, float], inertia: tuple[f
 def with_identified_inertials(urdf_text: str, mesh_root: Path) -> str:
     """The URDF text with every link of :data:`INERTIALS` given its identified inertial, links
     without one (massless frames) left as they are, and relative mesh file names made absolute
-    under ``mesh_root``. Raises ValueError when a link of the table is missing."""
+    under ``mesh_root``. Raises ValueError when a link of the table is missing.
+
+    pybullet_data's ``franka_panda/panda.urdf`` carries placeholder inertias (every link: a 0.1 kg·m²
+    diagonal at the link origin). A torque-controlled simulation needs the real ones: :data:`INERTIALS` are
+    the masses (kg), centres of mass (m, in each link's URDF frame) and inertia tensors (kg·m², about the
+    centre of mass, link axes) identified by Gaz, Cognetti, Oliva, Robuffo Giordano and De Luca,
+    "Dynamic Identification of the Franka Emika Panda Robot With Retrieval of Feasible Parameters Using
+    Penalty-Based Optimization", IEEE RA-L 2019 — the values Franka's own ROS description ships
+    (franka_description, ``inertial.yaml``). The hand and fingers are the description's nominal values."""
     out = urdf_text
     for link, (mass, com, inertia) in INERTIALS.items():
         pattern = re.compile(rf'(<link name="{link}">)(.*?)(</link>)', re.S)
@@ -77,8 +74,11 @@ def with_identified_inertials(urdf_text: str, mesh_root: Path) -> str:
 
 
 def dynamics_urdf(urdf: str | Path) -> Path:
-    """A copy of the Panda URDF ``urdf`` with the identified inertials (see the module doc), in a
-    per-user cache folder (rewritten only when its content changes). Returns its path."""
+    """A copy of the Panda URDF ``urdf`` with the identified inertials (:func:`with_identified_inertials`) and
+    absolute mesh paths, in a per-user cache folder (rewritten only when its content changes). Returns its path.
+
+    The kinematics (joint origins, axes, limits) are unchanged. Torque limits (:data:`TORQUE_LIMIT`) are the
+    datasheet's: 87 N·m for joints 1-4, 12 N·m for joints 5-7."""
     src = Path(urdf)
     text = with_identified_inertials(src.read_text(), src.parent)
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
