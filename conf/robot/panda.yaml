@@ -18,7 +18,7 @@ hand:                 # the gripper, for the demos' grasp groups (rmpcli/demos/g
   approach_axis: [0.0, 0.0, 1.0]  # link frame: the direction the fingers point
   turn_symmetric: true  # turned 180° about the approach axis it is the same grasp with the fingers swapped
 collision_spheres:    # {link, offset (m, link frame), radius (m)}: the arm from link3 to the hand, fitted to
-                      # pybullet's collision meshes (85-100 % of each link's surface inside, 95 % within 6 mm)
+                      # pybullet's collision meshes (the fit: docs/benchmarks/scene_geometry.md)
   - {link: panda_link3, offset: [0.0, 0.0, -0.09], radius: 0.08}
   - {link: panda_link3, offset: [0.065, 0.04, 0.0], radius: 0.08}
   - {link: panda_link4, offset: [0.0, 0.0, 0.05], radius: 0.08}

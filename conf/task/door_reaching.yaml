@@ -12,20 +12,18 @@ task:
   object_frame: measured
   frame_point: gripper
   control_points: null
-  # PyBullet scene, object frame = each demonstration's measured handle frame. The handle is a
-  # vertical bar through the mean demonstrated gripper end point. No door panel: every vertical
-  # plane 2-4 cm behind the grasp point is crossed by the demonstrated arm (by >= 1.4 cm, scanned
-  # over all yaws), so a panel there would contradict the real recordings.
+  # PyBullet scene, object frame = each demonstration's measured handle frame: the handle, a vertical bar through
+  # the mean demonstrated gripper end point. No door panel: the demonstrated arm crosses where one would be
+  # (docs/benchmarks/scene_geometry.md).
   scene:
     handle: {shape: cylinder, role: target, frame: object, position: [0.0429, 0.0205, 0.0435], radius: 0.01, length: 0.12}
-# The paper's leaf (metric.loss=direction, no warp) is the default; fine_tune=tree gives the closest paths. What
-# the options cost (the path loss strikes the moved handle harder under physics): docs/benchmarks/warp.md and
-# docs/benchmarks/tree_fit.md.
+# The paper's leaf (metric.loss=direction, no warp) is the default; fine_tune=tree gives the closest paths, at a
+# cost (docs/benchmarks/warp.md, tree_fit.md).
 potential:
   sigma: 0.01
   eta: 100.0
 preprocess:
-  static_threshold: 0.01    # rad, joint space (1e-3 left slow creeping starts: a spurious minimum beside the nominal's start)
+  static_threshold: 0.01    # rad, joint space (1e-3 keeps the slow creeping starts: docs/benchmarks/own_demos_derived.md)
   endpoint_tolerance: 0.05
 evaluate:
   success_tolerance: 0.01  # m: every control point within 1 cm of its goal

@@ -12,6 +12,6 @@ potential:
 preprocess:
   static_threshold: 0.5
 simulate:
-  damping: 30.0   # 1/s; chosen over all 26 shapes: 22/26 meet the bench bar vs 20/26 at 10 (docs/benchmarks/lasa.md)
+  damping: 30.0   # 1/s; chosen over all 26 shapes (docs/benchmarks/lasa.md)
 evaluate:
   converge_tolerance: 1.0

@@ -1,5 +1,6 @@
 # RMP tree for door reaching: three learned leaves (the hand's control points in the handle's
-# frame, measured per demonstration) + joint limits + damping. Leaves keyed by name: override e.g. tree.leaves.damping.gain=2
+# frame, measured per demonstration) + joint limits + damping. Leaves keyed by name: override
+# e.g. tree.leaves.damping.gain=2
 name: door
 leaves:
   gripper: {type: learned, subtask: gripper, damping: 10.0}

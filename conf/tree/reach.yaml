@@ -1,10 +1,9 @@
 # RMP tree of the generic Franka task (task=franka_reach, rmp new-task): the drawer tree's three learned
 # leaves on the hand (gripper centre, both fingertips, in the object frame) + joint limits + damping, and a
 # joint velocity cap (rmpcli/engine/leaves.py velocity_cap_row: damping that grows as |q̇_j| nears its
-# datasheet limit). Faster demonstrations than the drawer's (1 m reaches in 2.5-4.5 s, whose joints reach
-# 37-80 % of their limits) drove the wrist past its limit when the hand's orientation was corrected near the
-# goal; with the cap none did (docs/benchmarks/own_demos_derived.md). A posture leaf (weight 0.01) pulls the arm's null space toward the
-# demonstrations' mean final joint configuration, so the arm settles instead of drifting (docs/benchmarks/own_demos_derived.md).
+# datasheet limit), so fast demonstrations do not drive the wrist past its limit near the goal, and a posture
+# leaf that pulls the null space toward the demos' mean final configuration, so the arm settles instead of
+# drifting (docs/benchmarks/own_demos_derived.md).
 # Override e.g. tree.leaves.velocity_cap.max_ratio=0.9
 name: reach
 leaves:
