@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 
@@ -83,3 +85,39 @@ def fd_energy_rate(energy, accel, q, qd, h=1e-6):
         return (energy(q + s * qd, qd + s * a) - energy(q - s * qd, qd - s * a)) / (2 * s)
 
     return rate(h), rate(h / 2)
+
+
+def assert_names(message, *parts) -> str:
+    """An error message (an exception or its text) is one line, no traceback, and names every one of ``parts``.
+
+    ``parts`` are what the message must name, not its wording: the key or field, the file, the offending value,
+    and the valid alternative or command where the message promises one. So the prose can improve without breaking
+    a test, while a wrong name or value still fails. A part is a substring (``str()`` of it: a Path names the file
+    in full) or a compiled regex, such as :func:`number` for a count that must stand alone. Returns the message's
+    text.
+    """
+    text = str(message).strip()
+    assert text, "empty error message"
+    assert "\n" not in text, f"not one line: {text!r}"
+    assert "Traceback" not in text, text
+    missing = [p.pattern if isinstance(p, re.Pattern) else str(p) for p in parts
+               if not (p.search(text) if isinstance(p, re.Pattern) else str(p) in text)]
+    assert not missing, f"{missing} not named in {text!r}"
+    return text
+
+
+def number(value) -> re.Pattern:
+    """A part for :func:`assert_names`: ``value`` as a number standing alone (3, not the 3 of 0.3, q3, 30 or 3.5)."""
+    return re.compile(rf"(?<![\w.]){re.escape(str(value))}(?![\w]|\.\d)")
+
+
+def cli_error(returncode: int, stderr: str, *parts) -> str:
+    """A CLI user error: exit code 2, no traceback, and one ``error: ...`` line on stderr naming every part.
+
+    Log or warning lines beside it are allowed. Returns the error line.
+    """
+    assert "Traceback" not in stderr, stderr
+    assert returncode == 2, (returncode, stderr)
+    errors = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1, stderr
+    return assert_names(errors[0], *parts)

@@ -21,16 +21,19 @@ def recorded_inputs(stage: Stage, cfg: Any) -> list[Path]:
 
 def assert_inputs_follow_table(run: Path, overrides: list[str]) -> dict[str, list[str]]:
     """Every output of the run in ``run`` records as inputs exactly the artifacts the stage table declares
-    for the run's task kind, in the declared order; preprocess records the demonstration files (none in the
-    run folder). Returns {stage: the recorded inputs as ``<folder>/<file>``}."""
+    for the run's task kind, in the declared order, each as ``<NN_stage>/<file>`` (a recorded input in a run
+    folder is looked up in the artifact's own run folder, so a copied run folder keeps its wiring);
+    preprocess records the demonstration files (none an artifact; none for LASA, read from its package).
+    Returns {stage: the recorded inputs as ``<folder>/<file>``}."""
     cfg = compose([*overrides, f"run_dir={run}"])
     seen = {}
     for stage in stages_for(str(cfg.robot.name)):
-        got = recorded_inputs(stage, cfg)
+        got = ["/".join(p.parts[-2:]) for p in recorded_inputs(stage, cfg)]
         if stage.name == "preprocess":
-            assert got and not any(p.resolve().is_relative_to(run.resolve()) for p in got), got
+            folders = {f"{s.folder}/{s.file}" for s in BY_NAME.values()}
+            assert not folders & set(got), got
         else:
-            declared = [BY_NAME[n].path(cfg).resolve() for n in stage.inputs(cfg)]
-            assert [p.resolve() for p in got] == declared, (stage.name, got, declared)
-        seen[stage.name] = ["/".join(p.parts[-2:]) for p in got]
+            declared = ["/".join(BY_NAME[n].path(cfg).parts[-2:]) for n in stage.inputs(cfg)]
+            assert got == declared, (stage.name, got, declared)
+        seen[stage.name] = got
     return seen

@@ -15,6 +15,7 @@ from rmpcli.io import read_artifact
 pytestmark = pytest.mark.sim
 
 
+@pytest.mark.slow  # the README usage test runs this same run and checks its outcome
 def test_a_pushed_drawer_run_closes_the_drawer_and_records_the_physics(tmp_path: Path):
     run = tmp_path / "push"
     res = rmp("run", "task=drawer_closing", "scenario=push", "profile=smoke", "simulate.dt=0.001",

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_names, number
 from helpers_kinematics import pybullet_gripper
 from test_cli_lasa import _user_error, rmp
 
@@ -113,21 +114,20 @@ def test_perturbed_starts_are_seeded_and_within_limits(drawer_base: Path, tmp_pa
     assert np.abs(delta).max() <= 0.1 + 1e-12 and np.abs(delta).max() > 0.01
 
 
-@pytest.mark.parametrize("override,needle", [
-    ("simulate.learned_rate=30", "simulate.learned_rate=30"),
-    ("simulate.starts=sideways", "simulate.starts"),
-    ("simulate.events=[{type:explode,at:1.0}]", "simulate.events[0].type='explode'"),
-    ("simulate.events=[{type:move_object}]", "exactly one of at"),
-    ("task.scene.drawer_front.shape=cone", "task.scene.drawer_front.shape = 'cone'"),
-    ("simulate.starts=explicit", "simulate.start_q"),
+@pytest.mark.parametrize("override,parts", [  # the key, the value, and what is valid
+    ("simulate.learned_rate=30", ["simulate.learned_rate", number(30)]),
+    ("simulate.starts=sideways", ["simulate.starts", "'sideways'", "perturbed"]),
+    ("simulate.events=[{type:explode,at:1.0}]", ["simulate.events[0].type", "'explode'", "move_object"]),
+    ("simulate.events=[{type:move_object}]", ["simulate.events[0]", re.compile(r"\bat\b"), "at_fraction"]),
+    ("task.scene.drawer_front.shape=cone", ["task.scene.drawer_front.shape", "'cone'", "box"]),
+    ("simulate.starts=explicit", ["simulate.start_q"]),
 ])
-def test_bad_simulate_settings_are_refused_without_writing(drawer_base: Path, override: str, needle: str):
+def test_bad_simulate_settings_are_refused_without_writing(drawer_base: Path, override: str, parts: list):
     src = Path(__file__).resolve().parents[2]
     run = drawer_base
     before = (run / "06_simulate/rollouts.h5").read_bytes()
-    msg = _user_error(rmp("simulate", "task=drawer_closing", "profile=smoke", override, "--run-dir", str(run),
-                          "--force", cwd=src))
-    assert needle in msg, msg
+    _user_error(rmp("simulate", "task=drawer_closing", "profile=smoke", override, "--run-dir", str(run),
+                    "--force", cwd=src), *parts)
     assert (run / "06_simulate/rollouts.h5").read_bytes() == before  # nothing overwritten
 
 
@@ -141,8 +141,9 @@ def test_a_stale_input_is_refused_and_rmp_run_reruns_only_what_is_stale(drawer_b
         ("evaluate", "07_evaluate/metrics.json"))}
     assert rmp("fit-metric", *args, "--force", "-q").returncode == 0
     before = {s: p.read_bytes() for s, p in files.items()}
-    msg = _user_error(rmp("simulate", *args, "--force"))  # policy.h5 was made from the old metric.h5
-    assert "policy.h5 is stale" in msg and "metric.h5" in msg and "rmp build-tree --force" in msg
+    # policy.h5 was made from the old metric.h5: both named, and what to run (or to pass)
+    _user_error(rmp("simulate", *args, "--force"), files["build_tree"], files["fit_metric"], "rmp build-tree --force",
+                "--allow-stale")
     assert files["simulate"].read_bytes() == before["simulate"]  # refused: nothing written
     res = rmp("run", *args, "--no-report")
     assert res.returncode == 0, res.stderr
@@ -206,8 +207,9 @@ def test_load_policy_refuses_a_stored_spec_that_breaks_the_tree_rules(drawer_bas
         attrs = json.loads(h.attrs["attrs_json"])
         attrs["spec"]["leaves"]["joint_limits"]["min_distance"] = 0.5
         h.attrs["attrs_json"] = json.dumps(attrs)
-    with pytest.raises(ArtifactError, match=r"policy.h5: spec.leaves.joint_limits: need 0 < min_distance \(0.5\)"):
+    with pytest.raises(ArtifactError) as exc:
         rmpcli.load_policy(path)
+    assert_names(exc.value, path, "spec.leaves.joint_limits", "min_distance", "0.5", "active_distance")
 
 
 def test_load_policy_needs_no_config_folder(drawer_base: Path, monkeypatch):
@@ -295,14 +297,17 @@ def test_load_policy_as_a_user_calls_it(drawer_base: Path):
     np.testing.assert_array_equal(policy(q, qd), single)  # and a later single call still works, unchanged
     e = policy.energy(q, qd)
     assert isinstance(e, float) and e == policy.energy(q[None], qd[None])[0]
-    for args, name in (((np.r_[q[:3], np.nan, q[4:]], qd), "q[3]"), ((q, np.r_[qd[:6], np.inf]), "qd[6]")):
+    for args, parts in (((np.r_[q[:3], np.nan, q[4:]], qd), ("q[3]", "nan")), ((q, np.r_[qd[:6], np.inf]),
+                                                                               ("qd[6]", "inf"))):
         for call in (policy, policy.energy, policy.root_rmp):
-            with pytest.raises(ValueError, match=re.escape(name) + ".*not finite"):
+            with pytest.raises(ValueError) as exc:
                 call(*args)
+            assert_names(exc.value, *parts)  # the argument and index, and the value
     bad = T.copy()
     bad[0, 3] = np.nan
-    with pytest.raises(ValueError, match="object_pose holds NaN or inf"):
+    with pytest.raises(ValueError) as exc:
         policy(q, qd, object_pose=bad)
+    assert_names(exc.value, "object_pose", "NaN")
 
 
 def test_a_tree_learning_the_gripper_alone_fits_its_metric_alone(drawer_base: Path, tmp_path: Path):
@@ -322,3 +327,25 @@ def test_a_tree_learning_the_gripper_alone_fits_its_metric_alone(drawer_base: Pa
     assert res.returncode == 0, res.stderr
     assert (run / "04_fit_metric/metric.h5").read_bytes() == before  # kept: only build-tree onwards reran
     assert "fit-metric: up to date" in (run / "rmp.log").read_text()
+
+
+def test_each_artifact_records_the_inputs_the_stage_table_declares(drawer_base: Path, tmp_path: Path):
+    """The stage table is the wiring: a robot task's artifacts record exactly the inputs it declares; and a
+    hand-designed tree (no learned leaf) reads the demos alone, for its starts and object poses."""
+    from helpers_stages import assert_inputs_follow_table
+
+    seen = assert_inputs_follow_table(drawer_base, ["task=drawer_closing", "profile=smoke", "simulate.max_starts=1"])
+    assert seen["preprocess"] and all(f.endswith(".csv") for f in seen["preprocess"])  # the demonstration files
+    assert seen["build_tree"] == ["01_preprocess/demos.h5", "03_fit_potential/potential.h5", "04_fit_metric/metric.h5"]
+    assert seen["simulate"] == ["05_build_tree/policy.h5"]  # policy.h5 is self-contained
+    assert seen["evaluate"] == ["01_preprocess/demos.h5", "06_simulate/rollouts.h5"]
+    run = tmp_path / "hand"
+    shutil.copytree(drawer_base, run)
+    hand = ["task=drawer_closing", "profile=smoke", "simulate.max_starts=1", "tree=hand_designed"]
+    for stage in ("build-tree", "simulate", "evaluate"):
+        res = rmp(stage, *hand, "--run-dir", str(run), "--force", "-q")
+        assert res.returncode == 0, res.stderr[-2000:]
+    seen = assert_inputs_follow_table(run, hand)
+    assert seen["build_tree"] == ["01_preprocess/demos.h5"] and seen["simulate"] == ["05_build_tree/policy.h5"]
+    policy = read_artifact(run / "05_build_tree/policy.h5", "policy")
+    assert "learned" not in policy.data and policy.data["start_q"].shape == (6, 7)  # the 6 demos' starts

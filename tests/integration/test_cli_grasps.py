@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import cli_error
 from test_cli_lasa import rmp
 
 from rmpcli.io import read_artifact
@@ -78,7 +79,5 @@ def test_another_grasp_is_picked_with_task_grasp_and_a_missing_one_is_refused(tm
     assert (a.data["grasp"]["group"][used] == 1).all() and used.sum() == 3
     bad = rmp("preprocess", "task=franka_reach", f"task.demos={demos}", "task.grasp=2", "--run-dir",
               str(tmp_path / "b"))
-    assert bad.returncode != 0 and "Traceback" not in bad.stderr
-    line = bad.stderr.strip().splitlines()[-1]
-    assert "task.grasp=2" in line and "2 grasp group" in line
+    cli_error(bad.returncode, bad.stderr, "task.grasp=2", "auto", "0..1")  # the override; what is valid: 2 groups
     assert not (tmp_path / "b/01_preprocess/demos.h5").exists()

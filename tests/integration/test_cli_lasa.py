@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_names, cli_error, number
 
 from rmpcli.io import array_digest, read_artifact
 
@@ -24,13 +26,10 @@ def rmp(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([*RMP, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
 
 
-def _user_error(res: subprocess.CompletedProcess) -> str:
-    """A user error: non-zero exit, one line on stderr, no traceback."""
-    assert res.returncode != 0, res.stdout + res.stderr
-    assert "Traceback" not in res.stderr
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), res.stderr
-    return lines[0]
+def _user_error(res: subprocess.CompletedProcess, *parts) -> str:
+    """A user error: exit 2, one line on stderr and nothing else, no traceback, naming each of ``parts``."""
+    assert len([ln for ln in res.stderr.splitlines() if ln.strip()]) == 1, res.stdout + res.stderr
+    return cli_error(res.returncode, res.stderr, *parts)
 
 
 def _digest(p: Path) -> str:
@@ -85,8 +84,8 @@ def test_an_up_to_date_run_is_kept_and_a_single_stage_refuses_to_overwrite(smoke
     assert "metric.h5" in msg and "--force" in msg
     assert before == {f: _digest(smoke_run / f) for f in STAGE_FILES}
     # another task's run in the folder is not overwritten without --force
-    msg = _user_error(rmp("run", "task=drawer_closing", "profile=smoke", "--run-dir", str(smoke_run)))
-    assert "holds a run of task 'lasa_Sshape'" in msg and "--force" in msg
+    _user_error(rmp("run", "task=drawer_closing", "profile=smoke", "--run-dir", str(smoke_run)),
+                str(smoke_run), "'lasa_Sshape'", "drawer_closing", "--force")  # the folder, its task, ours
     assert before == {f: _digest(smoke_run / f) for f in STAGE_FILES}
 
 
@@ -182,21 +181,22 @@ def test_user_demo_folder_runs_and_bad_files_are_named(tmp_path: Path):
     other = tmp_path / "other"
     shutil.copytree(demos, other)
     before = (tmp_path / "ok/01_preprocess/demos.h5").read_bytes()
-    msg = _user_error(rmp("run", "profile=smoke", "task.source=point", f"task.demos={other}", "task.name=mine",
-                          "--run-dir", str(tmp_path / "ok"), "-q"))
-    assert "other demonstrations" in msg and str(demos) in msg and str(other) in msg and "--run-dir" in msg
+    _user_error(rmp("run", "profile=smoke", "task.source=point", f"task.demos={other}", "task.name=mine",
+                    "--run-dir", str(tmp_path / "ok"), "-q"),
+                tmp_path / "ok", demos, other, "--run-dir")  # the folder, its demos, the new ones, the way out
     assert (tmp_path / "ok/01_preprocess/demos.h5").read_bytes() == before
 
     rows = _good_rows()
     rows[10] = "0.338983,nan,1.0"
     _write_demo(demos / "demo_01.csv", rows)
-    msg = _user_error(rmp("preprocess", "task.source=point", f"task.demos={demos}", "--run-dir", str(tmp_path / "bad")))
-    assert "demo_01.csv" in msg and "12" in msg  # file and row (header is row 1)
+    _user_error(rmp("preprocess", "task.source=point", f"task.demos={demos}", "--run-dir", str(tmp_path / "bad")),
+                demos / "demo_01.csv", "row 12", "'x'", "'nan'")  # file, row (header is row 1), column, value
     assert not (tmp_path / "bad").exists()
 
     _write_demo(demos / "demo_01.csv", _good_rows(n=9))
-    msg = _user_error(rmp("preprocess", "task.source=point", f"task.demos={demos}", "--run-dir", str(tmp_path / "bad")))
-    assert "demo_01.csv" in msg and "15" in msg  # fewer samples than the smoothing window
+    msg = _user_error(rmp("preprocess", "task.source=point", f"task.demos={demos}", "--run-dir", str(tmp_path / "bad")),
+                      demos / "demo_01.csv")
+    assert_names(msg.replace(str(tmp_path), "<tmp>"), number(9), number(15))  # fewer samples than the window
 
 
 def test_help_lists_every_stage():
@@ -274,8 +274,7 @@ def test_fit_metric_leaves_out_points_too_far_from_the_gradient(smoke_run: Path,
     assert full["n_left_out"] == 0 and full["n_points"] == len(x)  # the default (180°) trains on all
     before = (run / STAGE_FILES[3]).read_bytes()
     res = rmp("fit-metric", "profile=smoke", "metric.max_angle_deg=1e-9", "--run-dir", str(run), "--force", "-q")
-    last = [ln for ln in res.stderr.splitlines() if ln.strip()][-1]
-    assert res.returncode != 0 and "metric.max_angle_deg=1e-09 leaves none" in last and "Traceback" not in res.stderr
+    cli_error(res.returncode, res.stderr, "metric.max_angle_deg", "1e-09")  # the key, and the value that leaves none
     assert (run / STAGE_FILES[3]).read_bytes() == before  # the earlier artifact is untouched
 
 
@@ -315,14 +314,13 @@ def test_every_artifact_of_a_run_has_its_layout_and_a_damaged_one_is_refused(smo
     with h5py.File(run / STAGE_FILES[2], "a") as h:  # a potential without its tilt
         del h["data/subtasks/x/tilt"]
     before = (run / STAGE_FILES[3]).read_bytes()
-    msg = _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(run), "--force"))
-    assert "potential.h5: no /data/subtasks/x/tilt (docs/artifacts.md)" in msg
-    assert "rmp fit-potential --force" in msg
+    _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(run), "--force"), run / STAGE_FILES[2],
+                "/data/subtasks/x/tilt", "docs/artifacts.md", "rmp fit-potential --force")
     assert (run / STAGE_FILES[3]).read_bytes() == before  # nothing written
     with h5py.File(run / STAGE_FILES[2], "a") as h:  # a tilt of another dimension than the task's
         h["data/subtasks/x/tilt"] = np.zeros(3)
-    msg = _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(run), "--force"))
-    assert "potential.h5: /data/subtasks/x/tilt has shape (3,), the layout has (m,) with m = 2" in msg
+    _user_error(rmp("fit-metric", "profile=smoke", "--run-dir", str(run), "--force"), run / STAGE_FILES[2],
+                "/data/subtasks/x/tilt", "(3,)", "(m,)", re.compile(r"\bm ?= ?2\b"))
     assert (run / STAGE_FILES[3]).read_bytes() == before
 
 
@@ -337,11 +335,12 @@ def test_fit_metric_certifies_that_the_leaf_arrives_and_refits_one_that_does_not
     assert agg["max_final_distance"] <= cert["value"] + 1e-12 < 1.0  # mm
     # the rollouts the check ran are simulate's, sample for sample (the same code path, leaf_rollouts)
     from rmpcli.config.compose import compose
+    from rmpcli.learn.leaf_rollouts import leaf_rollouts
     from rmpcli.learn.stored import load_metric, load_potential
-    from rmpcli.sim.rollouts import leaf_rollouts
+    from rmpcli.stages.settings import leaf_run
 
     cfg = compose(["profile=smoke", "task.shape=Sshape"])
-    ro, _ = leaf_rollouts(cfg, read_artifact(smoke_run / STAGE_FILES[0], "demos"), "x",
+    ro, _ = leaf_rollouts(leaf_run(cfg), read_artifact(smoke_run / STAGE_FILES[0], "demos"), "x",
                           load_potential(read_artifact(smoke_run / STAGE_FILES[2], "potential"), "x"),
                           load_metric(met, "x"), np.arange(n_demos))
     sim = read_artifact(smoke_run / "06_simulate/rollouts.h5", "rollouts").data["subtasks"]["x"]["x"]
@@ -405,3 +404,13 @@ def test_the_run_log_ends_with_the_error_that_ended_the_run(smoke_run: Path, tmp
     assert len(shown) == 1 and "preprocess.static_threshold" in shown[0]
     last = (run / "rmp.log").read_text().strip().splitlines()[-1]
     assert last.endswith(shown[0]) and " ERROR " in last  # the terminal's line, once, in the log
+
+
+def test_each_artifact_records_the_inputs_the_stage_table_declares(smoke_run: Path):
+    """The stage table is the wiring: a point task's artifacts record exactly the inputs it declares."""
+    from helpers_stages import assert_inputs_follow_table
+
+    seen = assert_inputs_follow_table(smoke_run, ["profile=smoke", "task.shape=Sshape"])
+    assert "build_tree" not in seen  # a point task has no tree
+    assert seen["simulate"] == ["01_preprocess/demos.h5", "03_fit_potential/potential.h5", "04_fit_metric/metric.h5"]
+    assert seen["fit_potential"] == ["01_preprocess/demos.h5", "02_select_nominal/nominal.h5"]

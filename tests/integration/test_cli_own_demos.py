@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import cli_error
 from test_cli_lasa import rmp
 
 from rmpcli.demos.loaders import load_demo_folder
@@ -42,9 +43,9 @@ def test_new_task_with_another_csv_dialect_runs_through_config_dir(tmp_path: Pat
     assert m["aggregate"]["n_success"] == m["aggregate"]["n_rollouts"] == 2
     # the same name again is refused, and a missing config folder is named
     again = rmp("new-task", "my_push", "--demos", str(demos), "--config-dir", str(tmp_path / "conf"), cwd=tmp_path)
-    assert again.returncode == 2 and "already exists" in again.stderr
+    cli_error(again.returncode, again.stderr, tmp_path / "conf/task/my_push.yaml", "--force")  # the file, way out
     bad = rmp("run", "--config-dir", str(tmp_path / "nope"), "task=my_push", cwd=tmp_path)
-    assert bad.returncode == 2 and "--config-dir" in bad.stderr and "Traceback" not in bad.stderr
+    cli_error(bad.returncode, bad.stderr, "--config-dir", tmp_path / "nope")
 
 
 def test_a_folder_of_ros2_bags_runs_as_franka_reach(tmp_path: Path, shipped):
@@ -69,9 +70,8 @@ def test_a_folder_of_ros2_bags_runs_as_franka_reach(tmp_path: Path, shipped):
     bad = tmp_path / "bad_run"
     res = rmp("preprocess", "task=franka_reach", f"task.demos={tmp_path / 'bags'}", "task.topic=/arm/joints",
               "--run-dir", str(bad))
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.returncode == 2 and len(lines) == 1
-    assert "no topic '/arm/joints'" in lines[0] and "/joint_states" in lines[0]
+    assert len([ln for ln in res.stderr.splitlines() if ln.strip()]) == 1, res.stderr
+    cli_error(res.returncode, res.stderr, tmp_path / "bags", "'/arm/joints'", "/joint_states", "task.topic")
     assert not (bad / "01_preprocess/demos.h5").exists()
     run = tmp_path / "run"
     res = rmp("run", "task=franka_reach", f"task.demos={tmp_path / 'bags'}", *SMOKE, "--run-dir", str(run), "-q")
@@ -120,7 +120,7 @@ def test_franka_reach_derives_the_static_threshold_that_the_door_demos_need(tmp_
     args = ["run", "task=franka_reach", "task.demos=data/franka/chewie_door_reaching", "potential.sigma=0.01", *SMOKE,
             "--no-report", "-q"]
     fixed = rmp(*args, "preprocess.static_threshold=0.001", "--run-dir", str(tmp_path / "fixed"), cwd=ROOT)
-    assert fixed.returncode == 2 and "failed its stability certificate (spurious_minima=" in fixed.stderr
+    cli_error(fixed.returncode, fixed.stderr, "tree.leaves.", "spurious_minima", "--allow-uncertified")
     # each warning says what follows: the next sigma, then that none is left
     assert "stop away from the goal with sigma=0.01 m" in fixed.stderr and "widening sigma to 0.015 m" in fixed.stderr
     assert "no wider sigma left (fit_potential.sigma_escalation)" in fixed.stderr

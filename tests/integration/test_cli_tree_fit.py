@@ -52,7 +52,7 @@ def test_the_record_the_histories_and_the_stored_metrics(tuned: Path):
     assert rec["kept"] == (rec["after"]["arrived"] and not rec["why"])
     # the record's check is what the stored policy does: one rollout from demo 0's start, by the engine
     policy = rmpcli.load_policy(tuned / "05_build_tree/policy.h5")
-    from rmpcli.sim.robot import RolloutSettings, rollout_robot
+    from rmpcli.engine.robot_rollout import RolloutSettings, rollout_robot
 
     gs = {s: np.asarray(pol.data["demos"]["goal_shift"][s]) for s in ("gripper", "finger_left", "finger_right")}
     st = RolloutSettings(point_leaves={s: policy.model.point_names.index(s) for s in gs}, goal_shift=gs,
@@ -66,6 +66,7 @@ def test_the_record_the_histories_and_the_stored_metrics(tuned: Path):
         tuned / "report/index.html").read_bytes()
 
 
+@pytest.mark.slow  # its config logic: tests/unit/test_stage_table.py (a fine-tune and a run less here)
 def test_what_the_fine_tunes_check_reads_reruns_build_tree_and_keeps_the_fits(tuned: Path, tmp_path: Path):
     """simulate.stop_speed is simulate's key; with the fine-tune on, its acceptance check reads it too (the
     derived key build_tree.fit.check), so build-tree runs again; fit-metric does not."""

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import cli_error
 from helpers_robot import franky_sim, need_robot_extra
 from test_cli_lasa import RMP, _user_error, rmp
 
@@ -97,10 +98,7 @@ def test_ctrl_c_mid_run_finishes_the_motion_and_keeps_the_recording(run: Path):
         time.sleep(2.0)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 2, err
-    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
-    assert len(lines) == 1 and "interrupted (Ctrl-C or SIGTERM)" in lines[0] and "recording kept" in lines[0], err
-    assert "Traceback" not in err
+    cli_error(proc.returncode, err, "Ctrl-C", run / "08_deploy/rollouts.h5")  # why, and the recording kept
     ro = read_artifact(run / "08_deploy/rollouts.h5", "rollouts")
     assert ro.data["stop_reason"].tolist() == ["interrupted"]
     assert 0.5 < float(ro.data["t"][-1]) < 10.0  # stopped mid-run, ~2 s after the loop was announced
@@ -113,10 +111,7 @@ def test_a_server_killed_mid_run_is_one_line_exit_2_and_a_partial_recording(run:
         time.sleep(1.5)
         os.killpg(server.pid, signal.SIGKILL)
         _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 2, err
-    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
-    assert len(lines) == 1 and "stopped the motion" in lines[0] and "recording kept" in lines[0], err
-    assert "Traceback" not in err
+    cli_error(proc.returncode, err, f"robot {ip}", run / "08_deploy/rollouts.h5")  # who stopped it, the recording
     ro = read_artifact(run / "08_deploy/rollouts.h5", "rollouts")
     assert ro.data["stop_reason"].tolist() == ["fault"] and float(ro.data["t"][-1]) > 0.5
 
@@ -129,8 +124,8 @@ def test_a_start_outside_the_fr3_limits_is_refused_before_any_motion(run: Path):
 
         before = np.asarray(fr.Robot(ip, fr.RealtimeConfig.kIgnore).read_once().q)
         res = _deploy(run, ip, f"deploy.start={start}")
-        line = _user_error(res)
-        assert "q6 = 0.2000 rad is outside the limits [0.4398, 4.6216]" in line and "nothing moved" in line
+        # the start, the joint and its value, the FR3's limits, the margin, and that nothing moved
+        _user_error(res, "deploy.start", "q6", "0.2", "[0.4398, 4.6216]", "deploy.safety.joint_margin", "nothing")
         after = np.asarray(fr.Robot(ip, fr.RealtimeConfig.kIgnore).read_once().q)
     assert np.abs(after - before).max() < 1e-3
 
@@ -140,11 +135,10 @@ def test_a_panda_policy_is_refused_by_the_fr3_in_one_line(run: Path, tmp_path: P
               "-q")
     assert res.returncode == 0, res.stderr[-2000:]
     try:
-        line = _user_error(rmp("deploy", "task=drawer_closing", "robot=panda", "deploy.robot_ip=127.0.0.1",
-                               "--run-dir", str(run), "--force", "-q"))
-        assert "built for robot=panda" in line and "rmp build-tree robot=fr3" in line
-        line = _user_error(rmp("deploy", "task=drawer_closing", "robot=fr3", "--run-dir", str(run), "--force", "-q"))
-        assert "was built for robot=panda, but this run is robot=fr3" in line
+        _user_error(rmp("deploy", "task=drawer_closing", "robot=panda", "deploy.robot_ip=127.0.0.1",
+                        "--run-dir", str(run), "--force", "-q"), "robot=panda", "rmp build-tree robot=fr3")
+        _user_error(rmp("deploy", "task=drawer_closing", "robot=fr3", "--run-dir", str(run), "--force", "-q"),
+                    run / "05_build_tree/policy.h5", "robot=panda", "robot=fr3")  # what it was built for, this run
     finally:  # the module's other tests need the FR3 policy
         res = rmp("build-tree", "task=drawer_closing", "robot=fr3", "profile=smoke", "--run-dir", str(run),
                   "--force", "-q")
@@ -154,8 +148,8 @@ def test_a_panda_policy_is_refused_by_the_fr3_in_one_line(run: Path, tmp_path: P
 def test_a_tripped_check_stops_the_robot_in_one_line_and_keeps_the_recording(run: Path):
     with franky_sim() as (ip, _):  # a workspace box below the hand: the first tick of the torque loop trips it
         res = _deploy(run, ip, "deploy.start=demo:0", "deploy.safety.workspace_upper=[0.9,0.9,0.05]")
-    line = _user_error(res)
-    assert "safety stop at" in line and "workspace box" in line and "z =" in line and "recording kept" in line
+    # the check, what tripped it and its limit, the recording kept
+    _user_error(res, "workspace box", "gripper z", "0.05", run / "08_deploy/rollouts.h5")
     ro = read_artifact(run / "08_deploy/rollouts.h5", "rollouts")
     assert ro.data["stop_reason"].tolist() == ["safety"]
     assert ro.attrs["deploy"]["trip"]["check"] == "workspace box"

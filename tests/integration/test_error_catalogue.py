@@ -7,6 +7,7 @@ subprocess path is covered by test_cli_lasa.py.
 
 from __future__ import annotations
 
+import re
 import shutil
 import sys
 from collections.abc import Callable
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_names, cli_error, number
 
 from rmpcli.cli import main
 from rmpcli.io import Artifact, write_artifact
@@ -28,11 +30,8 @@ def run_cli(args: list[str], capsys, monkeypatch) -> str:
     with pytest.raises(SystemExit) as exc:
         main()
     err = capsys.readouterr().err
-    assert exc.value.code not in (0, None), err
-    assert "Traceback" not in err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), err
-    return lines[0]
+    assert len([ln for ln in err.splitlines() if ln.strip()]) == 1, err  # the error line, and nothing else
+    return cli_error(exc.value.code, err)  # exit 2, no traceback
 
 
 def _rows(n: int = 60, phase: float = 0.0, end: tuple[float, float] = (0.0, 0.0)) -> list[str]:
@@ -65,7 +64,8 @@ def _with_row(tmp: Path, row_index: int, row: str) -> Path:
 
 POINT = ["task.source=point", "task.name=mine"]
 
-# case id -> (build inputs in tmp -> (args, run_dir), substrings the message must contain)
+# case id -> (build inputs in tmp -> (args, run_dir), what the message must name: helpers.assert_names, with the
+# tmp folder written <tmp>)
 Case = Callable[[Path], tuple[list[str], Path]]
 
 
@@ -74,37 +74,36 @@ def _pre(tmp: Path, demos: Path | str, *extra: str) -> tuple[list[str], Path]:
     return ["preprocess", *POINT, f"task.demos={demos}", *extra, "--run-dir", str(run)], run
 
 
-DEMO_CASES: dict[str, tuple[Case, list[str]]] = {
-    "demo_folder_missing": (lambda t: _pre(t, t / "nowhere"), ["task.demos", "nowhere"]),
-    "demo_folder_empty": (lambda t: _pre(t, _folder(t, {})), ["demos", "csv"]),
-    "demo_file_empty": (lambda t: _pre(t, _folder(t, {"demo_00.csv": "", "demo_01.csv": ""})),
-                        ["demo_00.csv", "empty"]),
+D00, D01 = "<tmp>/demos/demo_00.csv", "<tmp>/demos/demo_01.csv"
+DEMO_CASES: dict[str, tuple[Case, list]] = {
+    "demo_folder_missing": (lambda t: _pre(t, t / "nowhere"), ["task.demos", "<tmp>/nowhere"]),
+    "demo_folder_empty": (lambda t: _pre(t, _folder(t, {})), ["<tmp>/demos", "*.csv"]),
+    "demo_file_empty": (lambda t: _pre(t, _folder(t, {"demo_00.csv": "", "demo_01.csv": ""})), [D00, "empty"]),
     "wrong_column_count": (lambda t: _pre(t, _with_row(t, 5, "0.169492,1.0,2.0,3.0")),
-                           ["demo_01.csv", "row 7", "3"]),
-    "non_numeric": (lambda t: _pre(t, _with_row(t, 5, "0.169492,abc,2.0")), ["demo_01.csv", "row 7", "abc"]),
-    "nan": (lambda t: _pre(t, _with_row(t, 5, "0.169492,nan,2.0")), ["demo_01.csv", "row 7"]),
-    "inf": (lambda t: _pre(t, _with_row(t, 5, "0.169492,1.0,inf")), ["demo_01.csv", "row 7"]),
-    "non_increasing_time": (lambda t: _pre(t, _with_row(t, 5, "0.0,1.0,2.0")), ["demo_01.csv", "increasing"]),
+                           [D01, "row 7", number(4), number(3)]),  # the cells it has, those expected
+    "non_numeric": (lambda t: _pre(t, _with_row(t, 5, "0.169492,abc,2.0")), [D01, "row 7", "'x'", "'abc'"]),
+    "nan": (lambda t: _pre(t, _with_row(t, 5, "0.169492,nan,2.0")), [D01, "row 7", "'x'", "'nan'"]),
+    "inf": (lambda t: _pre(t, _with_row(t, 5, "0.169492,1.0,inf")), [D01, "row 7", "'y'", "'inf'"]),
+    "non_increasing_time": (lambda t: _pre(t, _with_row(t, 5, "0.0,1.0,2.0")),
+                            [D01, "row 7", number("0.0"), "row 6", "0.135593", "increasing"]),
     "fewer_samples_than_window": (
         lambda t: _pre(t, _folder(t, {"demo_00.csv": "t,x,y\n" + "\n".join(_rows(n=9)) + "\n",
                                       "demo_01.csv": "t,x,y\n" + "\n".join(_rows(n=60)) + "\n"})),
-        ["demo_00.csv", "15"]),
-    "single_demo": (lambda t: _pre(t, _good(t, n_files=1)), ["1 demonstration", "min_demos"]),
+        [D00, number(9), number(15), "preprocess.smooth_window"]),
+    "single_demo": (lambda t: _pre(t, _good(t, n_files=1)), [number(1), "preprocess.min_demos", number(2)]),
     "endpoints_disagree": (
         lambda t: _pre(t, _folder(t, {"demo_00.csv": "t,x,y\n" + "\n".join(_rows()) + "\n",
                                       "demo_01.csv": "t,x,y\n" + "\n".join(_rows(end=(40.0, 0.0))) + "\n"}),
                        "preprocess.endpoint_tolerance=5"),
-        ["preprocess.endpoint_tolerance", "end points disagree", "demo_01=20", "spread 40"]),
+        ["preprocess.endpoint_tolerance", number(5), "demo_01=20", "spread 40"]),
 }
 
 
 @pytest.mark.parametrize("case", list(DEMO_CASES))
 def test_bad_demonstrations(case: str, tmp_path: Path, capsys, monkeypatch):
-    build, needles = DEMO_CASES[case]
+    build, parts = DEMO_CASES[case]
     args, run = build(tmp_path)
-    msg = run_cli(args, capsys, monkeypatch)
-    for n in needles:
-        assert n in msg, (case, msg)
+    assert_names(run_cli(args, capsys, monkeypatch).replace(str(tmp_path), "<tmp>"), *parts)
     assert not run.exists()  # nothing written
 
 
@@ -206,58 +205,61 @@ def test_learned_leaf_without_its_artifact(tmp_path: Path, capsys, monkeypatch):
     assert not (run / "05_build_tree").exists()
 
 
-@pytest.mark.parametrize("override,needles", [
+@pytest.mark.parametrize("override,parts", [  # the key, the value, and what is valid
     ("task.shpe=Angle", ["task.shpe"]),
-    ("metric.lr=fast", ["Value 'fast' of type 'str' could not be converted to Float (key: metric.lr)"]),
-    ("seed=abc", ["could not be converted to Integer (key: seed)"]),
-    ("task.units=cm", ["task.units='cm' is not valid; use m or mm"]),
-    ("threads=0", ["threads=0 is not valid"]),  # not fit_metric.threads, which the user did not type
-    ("simulate.dt=-1", ["simulate.dt"]),
-    ("metric.path.step=0.5", ["metric.path.step", "metric.path.window=0.25"]),
-    ("metric.loss=l2", ["metric.loss='l2'", "metric.criterion=l2"]),
-    ("metric.warp.slope=1.2", ["metric.warp.slope=1.2", "an invertible warp needs < 1"]),
-    ("metric.warp.type=residual", ["metric.warp.type='residual'", "robot=panda"]),  # the default task is LASA
-    ("~task.sceen", ["~task.sceen: no such key"]),
-    ("potential.sigma=wide", ["potential.sigma='wide'", "or auto"]),
+    ("metric.lr=fast", ["metric.lr", "'fast'", "Float"]),
+    ("seed=abc", ["seed", "'abc'", "Integer"]),
+    ("task.units=cm", ["task.units", "'cm'", re.compile(r"\bm\b"), "mm"]),
+    ("threads=0", ["threads=0"]),  # not fit_metric.threads, which the user did not type (below)
+    ("simulate.dt=-1", ["simulate.dt", "-1", "> 0"]),
+    ("metric.path.step=0.5", ["metric.path.step", "0.5", "metric.path.window=0.25"]),
+    ("metric.loss=l2", ["metric.loss", "'l2'", "metric.criterion=l2"]),
+    ("metric.warp.slope=1.2", ["metric.warp.slope", "1.2", "< 1"]),
+    ("metric.warp.type=residual", ["metric.warp.type", "'residual'", "robot=panda"]),  # the default task is LASA
+    ("~task.sceen", ["~task.sceen"]),
+    ("potential.sigma=wide", ["potential.sigma", "'wide'", "auto"]),
 ])
-def test_bad_overrides(override: str, needles: list[str], tmp_path: Path, capsys, monkeypatch):
-    msg = run_cli(["run", override, "--run-dir", str(tmp_path / "r")], capsys, monkeypatch)
-    for n in needles:
-        assert n in msg, msg
+def test_bad_overrides(override: str, parts: list, tmp_path: Path, capsys, monkeypatch):
+    msg = assert_names(run_cli(["run", override, "--run-dir", str(tmp_path / "r")], capsys, monkeypatch), *parts)
+    assert "fit_metric.threads" not in msg
     assert not (tmp_path / "r").exists()
 
 
-@pytest.mark.parametrize("overrides,needle", [
-    (["simulate.hand_rate=1000", "simulate.dt=0.005"], "simulate.hand_rate=1000 Hz is not 1/(k·simulate.dt)"),
-    (["simulate.learned_rate=30"], "simulate.learned_rate=30 Hz"),
-    (["tree.leaves.gripper.type=lerned"], "did you mean 'learned'"),
-    (["+tree.leaves.avoid={type:collision,obstacle:wall}"], "tree.leaves.avoid.obstacle='wall' is not declared"),
-    (["simulate.events=[{type:explode,at:1.0}]"], "simulate.events[0].type='explode'"),
-    (["task.scene.drawer_front.shape=cone"], "task.scene.drawer_front.shape = 'cone'"),
-    (["simulate.starts=explicit"], "simulate.start_q"),
-    (["scenario=dynamics", "simulate.pushes=[{force:20}]"], "simulate.pushes[0]"),
+@pytest.mark.parametrize("overrides,parts", [  # the key, the value, and what is valid
+    (["simulate.hand_rate=1000", "simulate.dt=0.005"], ["simulate.hand_rate", "1000", "simulate.dt", "0.005",
+                                                        number(200)]),  # ... and the highest rate that fits
+    (["simulate.learned_rate=30"], ["simulate.learned_rate", number(30), "simulate.dt"]),
+    (["tree.leaves.gripper.type=lerned"], ["tree.leaves.gripper.type", "'lerned'", "'learned'"]),  # the suggestion
+    (["+tree.leaves.avoid={type:collision,obstacle:wall}"], ["tree.leaves.avoid.obstacle", "'wall'",
+                                                             "tree.obstacles", "cabinet"]),
+    (["simulate.events=[{type:explode,at:1.0}]"], ["simulate.events[0].type", "'explode'", "move_object",
+                                                   "add_obstacle"]),
+    (["task.scene.drawer_front.shape=cone"], ["task.scene.drawer_front.shape", "'cone'", "box"]),
+    (["simulate.starts=explicit"], ["simulate.start_q"]),
+    (["scenario=dynamics", "simulate.pushes=[{force:20}]"], ["simulate.pushes[0]", "at_fraction"]),
     # a leaf's numbers together and an obstacle's values: these failed in build-tree, after the fits
-    (["+tree.leaves.joint_limits.min_distance=0.5"], "tree.leaves.joint_limits: need 0 < min_distance (0.5) < "
-                                                     "active_distance (0.2)"),
-    (["scenario=drawer_obstacle", "tree.obstacles.pole.radius=-0.01"],
-     "tree.obstacles.pole: radius=-0.01 must be a finite number > 0 (m)"),
-    (["tree.leaves.joint_limits.min_distance=0.5"], "added with a leading +: +tree.leaves.joint_limits.min_distance="),
+    (["+tree.leaves.joint_limits.min_distance=0.5"], ["tree.leaves.joint_limits", "min_distance", "0.5",
+                                                      "active_distance", "0.2"]),
+    (["scenario=drawer_obstacle", "tree.obstacles.pole.radius=-0.01"], ["tree.obstacles.pole", "radius", "-0.01",
+                                                                        "> 0"]),
+    (["tree.leaves.joint_limits.min_distance=0.5"], ["'tree.leaves.joint_limits.min_distance'",
+                                                     "+tree.leaves.joint_limits.min_distance="]),  # the + form
     # an obstacle taken from the scene: a body it does not have, other fields beside it, a frame that is not one
-    (["+tree.obstacles.c={scene:cupboard}"], "tree.obstacles.c.scene='cupboard' is not an object of task.scene "
-                                             "(drawer_front, cabinet); without that body, drop it: ~tree.obstacles.c"),
-    (["task.scene=null"], "tree.obstacles.cabinet.scene='cabinet' is not an object of task.scene (the task has no "
-                          "scene); without that body, drop it: ~tree.obstacles.cabinet ~tree.leaves.avoid_cabinet"),
-    (["+tree.obstacles.c={scene:cabinet,radius:0.1}"], "tree.obstacles.c: an obstacle taken from the scene has the one "
-                                                       "field 'scene'"),
-    (["scenario=drawer_obstacle", "+tree.obstacles.pole.frame=drawer"], "tree.obstacles.pole.frame='drawer'; use base"),
+    (["+tree.obstacles.c={scene:cupboard}"], ["tree.obstacles.c.scene", "'cupboard'", "task.scene", "drawer_front",
+                                              "cabinet", "~tree.obstacles.c"]),  # ... and how to drop it
+    (["task.scene=null"], ["tree.obstacles.cabinet.scene", "'cabinet'", "task.scene", "~tree.obstacles.cabinet",
+                           "~tree.leaves.avoid_cabinet"]),
+    (["+tree.obstacles.c={scene:cabinet,radius:0.1}"], ["tree.obstacles.c", "'scene'", "radius"]),
+    (["scenario=drawer_obstacle", "+tree.obstacles.pole.frame=drawer"], ["tree.obstacles.pole.frame", "'drawer'",
+                                                                         "base", "object"]),
     (["+tree.obstacles.x={shape:sphere,center:[0.5,0.4,0.3],radius:0.05,scene:cabinet}"],
-     "tree.obstacles.x: declare either {scene: NAME} (a task.scene body) or a shape with its fields, not both"),
+     ["tree.obstacles.x", "scene", "shape"]),  # the two ways to declare it, of which it gave both
 ])
-def test_rules_across_sections_fail_before_any_stage(overrides: list[str], needle: str, tmp_path: Path, capsys,
+def test_rules_across_sections_fail_before_any_stage(overrides: list[str], parts: list, tmp_path: Path, capsys,
                                                      monkeypatch):
     """These used to fail only in build-tree or simulate, after a minute of fitting (rmpcli/stages/preflight.py)."""
     msg = run_cli(["run", "task=drawer_closing", *overrides, "--run-dir", str(tmp_path / "r")], capsys, monkeypatch)
-    assert needle in msg, msg
+    assert_names(msg, *parts)
     assert not (tmp_path / "r").exists()  # nothing ran, nothing was written
 
 
@@ -267,7 +269,7 @@ def test_a_gui_without_a_display_is_refused_at_once(tmp_path: Path, capsys, monk
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     msg = run_cli(["simulate", "task=drawer_closing", "simulate.gui=true", "--run-dir", str(tmp_path / "r")],
                   capsys, monkeypatch)
-    assert "simulate.gui" in msg and "DISPLAY is not set" in msg and "xvfb-run" in msg
+    assert_names(msg, "simulate.gui", "DISPLAY", "xvfb-run")
     assert not (tmp_path / "r").exists()
 
 
@@ -305,27 +307,25 @@ def test_a_bad_override_in_a_sweep_is_refused_before_the_launcher(tmp_path: Path
     """The first job's config is composed before Hydra's launcher: a misspelt key or a wrong type is one line,
     exit 2, and no sweep folder (Hydra's own message was 7 lines, exit 1, and suggested +task.shpe)."""
     sweep = tmp_path / "sweep"
-    for bad, needle in (("task.shpe=x", "unknown key 'task.shpe'"),
-                        ("metric.lr=fast", "could not be converted to Float (key: metric.lr)")):
+    for bad, parts in (("task.shpe=x", ["'task.shpe'"]), ("metric.lr=fast", ["metric.lr", "'fast'", "Float"])):
         msg = run_cli(["run", "-m", "seed=0,1", bad, "profile=smoke", "--sweep-dir", str(sweep)], capsys, monkeypatch)
-        assert needle in msg and "+task" not in msg, msg
+        assert "+task" not in assert_names(msg, *parts), msg
         assert not sweep.exists()
 
 
-@pytest.mark.parametrize("args,needles", [
-    (["task=drawer_closing", "task.units=mm"], ["task.units='mm'", "robot tasks", "in m"]),
+@pytest.mark.parametrize("args,parts", [
+    (["task=drawer_closing", "task.units=mm"], ["task.units", "'mm'", "task.source=franka", re.compile(r"\bm\b")]),
     (["task=drawer_closing", "simulate.starts=explicit", "simulate.start_q=[[0,-0.3,0,-2.2,0,2.0,9]]"],
-     ["simulate.start_q[0]: q7 = 9 rad is outside its joint limits [-2.897, 2.897] rad"]),
+     ["simulate.start_q[0]", "q7", number(9), "[-2.897, 2.897]"]),  # the start, the joint, its value, the limits
     # the shipped gripper paths are in m; the default point task (LASA) is in mm
     (["task.source=point", f"task.demos={REPO / 'data/examples/drawer_gripper_paths'}", "task.name=mine"],
-     ["drawer_gripper_paths/demo_00.csv", "no sample lies more than preprocess.static_threshold=0.5 mm from both",
-      "its farthest is 0.588 mm from the first", "if the file is in metres, set task.units=m"]),
+     ["drawer_gripper_paths/demo_00.csv", "preprocess.static_threshold", number(0.5), "mm", number(0.588),
+      "task.units=m"]),  # the threshold, the farthest sample, and the setting for a file in metres
 ])
-def test_unit_and_start_errors_name_the_value(args: list[str], needles: list[str], tmp_path: Path, capsys,
+def test_unit_and_start_errors_name_the_value(args: list[str], parts: list, tmp_path: Path, capsys,
                                               monkeypatch):
     msg = run_cli(["run", *args, "profile=smoke", "--run-dir", str(tmp_path / "r"), "-q"], capsys, monkeypatch)
-    for n in needles:
-        assert n in msg, msg
+    assert_names(msg, *parts)
     assert not (tmp_path / "r").exists()
 
 
@@ -337,8 +337,9 @@ def test_report_on_a_sweep_folder_points_to_sweep(tmp_path: Path, capsys, monkey
 
 def test_report_takes_one_run_two_to_compare_or_a_sweep(tmp_path: Path, capsys, monkeypatch):
     msg = run_cli(["report", "a", "b", "c"], capsys, monkeypatch)
-    assert "got 3" in msg and "two to compare" in msg
+    assert_names(msg, number(3), "a b c", "--sweep")  # how many it got, which, and the sweep form
     msg = run_cli(["report", "--sweep", "a", "b"], capsys, monkeypatch)
-    assert "got 2" in msg
+    assert_names(msg, number(2), "a b")
     msg = run_cli(["report", str(tmp_path / "a"), str(tmp_path / "b")], capsys, monkeypatch)  # not evaluated
-    assert f"{tmp_path / 'a'}/07_evaluate/metrics.json does not exist" in msg and not (tmp_path / "a").exists()
+    assert_names(msg, tmp_path / "a/07_evaluate/metrics.json", "rmp run")  # what is missing, what makes it
+    assert not (tmp_path / "a").exists()

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from helpers import assert_names, number
 from test_cli_lasa import rmp
 
 
@@ -53,7 +54,8 @@ def test_a_failing_job_fails_the_sweep_and_quiet_keeps_only_the_errors(tmp_path:
     assert "[ERROR]" in printed and "Nope" in printed  # ... but the failing job's error
     assert "INFO" in (sweep / "0/run.log").read_text()  # the job's own log keeps everything
     last = [ln for ln in res.stderr.splitlines() if ln.strip()][-1]
-    assert last.startswith("error: 1 job(s) of the sweep") and "job_status.json" in last
+    assert last.startswith("error: "), res.stderr  # how many failed and which, where, and what to read
+    assert_names(last.replace(str(sweep), "<sweep>"), number(1), "<sweep>", "job_status.json")
     status = json.loads((sweep / "1/job_status.json").read_text())
     assert status["ok"] is False and "Nope" in status["error"]
 

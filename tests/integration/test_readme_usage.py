@@ -11,6 +11,7 @@ display, and pass otherwise. A line that breaks fails the test with its text.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -19,8 +20,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
+from helpers import cli_error
 from test_cli_lasa import RMP
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -88,8 +91,8 @@ def test_readme_main_job_and_usage_block_in_order(tmp_path: Path):
         res = _run(_argv(line, tmp_path), tmp_path)
         took = time.perf_counter() - t0
         if "simulate.gui=true" in line:  # no display here: a one-line error within seconds, nothing run
-            err = [ln for ln in res.stderr.splitlines() if ln.strip()]
-            assert res.returncode == 2 and len(err) == 1 and "display" in err[0], (line, res.stderr)
+            assert len([ln for ln in res.stderr.splitlines() if ln.strip()]) == 1, (line, res.stderr)
+            cli_error(res.returncode, res.stderr, "simulate.gui", "DISPLAY")
             assert took < 30, (line, took)
             continue
         assert res.returncode == 0, f"README line failed (exit {res.returncode}): {line}\n{res.stderr[-2000:]}"
@@ -104,6 +107,17 @@ def test_readme_main_job_and_usage_block_in_order(tmp_path: Path):
     assert "variant tree-drawer_gripper" in (out / "drawer_closing/tree-drawer_gripper/report/report.md").read_text()
     dyn = (out / "drawer_closing/scenario-dynamics/07_evaluate/summary.md").read_text()
     assert "drawer closed at the end" in dyn and "torque-controlled" in dyn
+    # the pushed run: one seeded 20 N push recorded, the drawer still closed, within the torque limits
+    # (its physics record in detail: tests/integration/test_cli_dynamics.py, marked slow: this is the same run)
+    from rmpcli.io import read_artifact
+
+    pushed = out / "drawer_closing/scenario-push"
+    row = json.loads((pushed / "07_evaluate/metrics.json").read_text())["per_rollout"][0]
+    assert row["drawer_closed"] and row["success"] and row["peak_force_drawer_front"] > 0
+    ro = read_artifact(pushed / "06_simulate/rollouts.h5", "rollouts")
+    assert np.linalg.norm(ro.data["pushes"]["force"][0]) == pytest.approx(20.0)
+    tau, limit = ro.data["dynamics"]["tau_applied"][0], np.asarray(ro.attrs["controller"]["torque_limit"])
+    assert np.nanmax(np.abs(tau) / limit) <= 1.0 + 1e-12
     assert not (out / "drawer_closing/watch").exists()  # the refused GUI run left nothing behind
 
 

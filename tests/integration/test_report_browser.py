@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import cli_error
 from helpers_report import check_report, need_chromium
 from test_cli_lasa import rmp
 
@@ -155,7 +156,8 @@ def test_two_runs_of_a_task_side_by_side(runs: dict[str, Path]):
         diff = float(row.group(3).split()[0])
         assert diff == pytest.approx((b[key] - a[key]) * 1e3, rel=6e-3, abs=6e-3)  # mm, B − A
     other = rmp("report", str(runs["drawer"]), str(runs["lasa"]))
-    assert other.returncode == 2 and "compares two runs of one task" in other.stderr
+    # both runs and their tasks: two runs of one task are compared
+    cli_error(other.returncode, other.stderr, runs["drawer"], runs["lasa"], "drawer_closing", "lasa_Angle")
     assert not (runs["drawer"] / "report" / "compare_lasa.html").exists()
     assert len(other.stderr.strip().splitlines()) == 1
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from helpers import assert_names
 from test_cli_lasa import _user_error, rmp
 
 import rmpcli
@@ -69,19 +70,19 @@ def _nan(f: h5py.File, other: Path) -> None:
     b[...] = v
 
 
-CASES = {
-    "external link": (_external, "data/default_object_pose is an external link to"),
-    "soft link": (_soft, "data/default_object_pose is a soft link to /data/elsewhere"),
-    "virtual dataset": (_virtual, "/data/default_object_pose is a virtual dataset"),
-    "filtered dataset": (_filtered, "/data/default_object_pose is filtered"),
-    "huge dataset": (_huge, "/data/start_q claims 74.5 GiB (shape (100000, 100000))"),
-    "NaN in the numbers": (_nan, "data/learned/gripper/biases holds NaN or inf"),
+CASES = {  # the dataset, what is wrong with it (and where it points, its size against the limit)
+    "external link": (_external, ["/data/default_object_pose", "external", "other.h5"]),
+    "soft link": (_soft, ["/data/default_object_pose", "soft", "/data/elsewhere"]),
+    "virtual dataset": (_virtual, ["/data/default_object_pose", "virtual"]),
+    "filtered dataset": (_filtered, ["/data/default_object_pose", "filtered"]),
+    "huge dataset": (_huge, ["/data/start_q", "74.5 GiB", "(100000, 100000)", "1 GiB"]),
+    "NaN in the numbers": (_nan, ["data/learned/gripper/biases", "NaN"]),
 }
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_a_crafted_policy_is_refused_in_one_line(case: str, run: Path, tmp_path: Path):
-    craft, needle = CASES[case]
+    craft, parts = CASES[case]
     src = run / "05_build_tree/policy.h5"
     bad = tmp_path / "policy.h5"
     shutil.copy(src, bad)
@@ -89,7 +90,7 @@ def test_a_crafted_policy_is_refused_in_one_line(case: str, run: Path, tmp_path:
         craft(f, tmp_path / "other.h5")
     with pytest.raises(ArtifactError) as err:
         rmpcli.load_policy(bad)
-    assert str(err.value).startswith(f"{bad}: ") and needle in str(err.value) and "\n" not in str(err.value)
+    assert_names(err.value, bad, *parts)
     if case not in ("external link", "NaN in the numbers"):  # the command's path is the same for every case
         return
     # through the command: the run's policy replaced by the crafted one, the previous rollouts kept
@@ -99,5 +100,5 @@ def test_a_crafted_policy_is_refused_in_one_line(case: str, run: Path, tmp_path:
     before = (other_run / "06_simulate/rollouts.h5").read_bytes()
     line = _user_error(rmp("simulate", "task=drawer_closing", "profile=smoke", "simulate.max_starts=1",
                            "--run-dir", str(other_run), "--force", "--allow-stale", "-q"))
-    assert needle in line
+    assert_names(line, other_run / "05_build_tree/policy.h5", *parts)
     assert (other_run / "06_simulate/rollouts.h5").read_bytes() == before

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import assert_names, number
 from test_cli_lasa import RMP, rmp
 
 SMOKE = ["profile=smoke"]
@@ -53,6 +54,17 @@ def _one_line(res: subprocess.CompletedProcess, code: int = 2) -> str:
     return lines[0]
 
 
+def _cannot_write(line: str, folder: Path, cause: str, outcome: str = "kept") -> str:
+    """A refused write's line names the one file it could not write under ``folder`` (in full), the cause
+    (``cause``: the errno's words, e.g. file-size) and the outcome (``kept``: the previous file, named again;
+    ``nothing``: there was none). Returns the file."""
+    written = [t.rstrip(":;,") for t in line.split() if t.startswith(f"{folder}/")]
+    assert len(written) == 1, line
+    assert_names(line, cause, outcome)
+    assert outcome != "kept" or line.count(Path(written[0]).name) >= 2, line  # the previous one, by name
+    return written[0]
+
+
 def _temps(run: Path) -> list[Path]:
     return [p for p in run.rglob("*") if re.fullmatch(r"\..+\.\d+\.[0-9a-f]{8}\.tmp", p.name)]
 
@@ -66,10 +78,7 @@ def test_a_file_size_limit_is_one_line_and_keeps_the_previous_artifact(stage: st
     run = _copy(lasa, tmp_path)
     before = _digests(run)
     line = _one_line(_limited(stage, *SMOKE, "--run-dir", str(run), "--force", "-q", fsize=256))
-    m = re.fullmatch(r"error: cannot write (\S+): file too large \(a file-size limit\); the previous (\S+) is "
-                     r"kept", line)
-    assert m is not None, line
-    assert Path(m[1]).name == m[2] and Path(m[1]).parent == (run / FILES[stage]).parent, line
+    _cannot_write(line, (run / FILES[stage]).parent, "file-size")  # a file of the stage's folder
     assert _digests(run) == before and not _temps(run)
 
 
@@ -77,8 +86,7 @@ def test_the_report_under_a_file_size_limit(lasa: Path, tmp_path: Path):
     run = _copy(lasa, tmp_path)
     before = _digests(run)
     line = _one_line(_limited("report", str(run), "--no-snapshots", fsize=1024))
-    assert re.match(r"error: cannot write .*/report/\S+: file too large \(a file-size limit\); the previous \S+ is "
-                    r"kept", line), line
+    _cannot_write(line, run / "report", "file-size")
     assert _digests(run) == before and not _temps(run)
 
 
@@ -97,7 +105,7 @@ def test_a_read_only_run_folder(lasa: Path, tmp_path: Path):
         before = _digests(ro)
         line = _one_line(subprocess.run([*RMP, "simulate", *SMOKE, "--run-dir", str(ro), "--force", "-q"],
                                         capture_output=True, text=True, timeout=600))
-        assert line == f"error: cannot write {ro}/.rmp.lock: read-only file system; nothing was written", line
+        assert _cannot_write(line, ro, "read-only", "nothing") == f"{ro}/.rmp.lock"
         assert _digests(ro) == before
     finally:
         subprocess.run(["umount", str(ro)], capture_output=True)
@@ -123,8 +131,7 @@ def test_a_full_disk(lasa: Path, tmp_path: Path):
         before = _digests(run)
         line = _one_line(subprocess.run([*RMP, "simulate", *SMOKE, "--run-dir", str(run), "--force", "-q"],
                                         capture_output=True, text=True, timeout=600))
-        assert line == (f"error: cannot write {run}/06_simulate/rollouts.h5: no space left on the device; the "
-                        "previous rollouts.h5 is kept"), line
+        assert _cannot_write(line, run / "06_simulate", "no space") == f"{run}/06_simulate/rollouts.h5"
         assert _digests(run) == before and not _temps(run)
     finally:
         subprocess.run(["umount", str(disk)], capture_output=True)
@@ -150,7 +157,7 @@ def test_a_second_writer_is_refused_naming_the_first_and_waits_with_wait(lasa: P
         res = subprocess.run([*RMP, "simulate", *SMOKE, "--run-dir", str(run), "--force", "-q"], capture_output=True,
                              text=True, timeout=60)
         line = _one_line(res)
-        assert f"error: {run} is being written by pid {first.pid} (`rmp run" in line and "--wait" in line, line
+        assert_names(line, run, number(first.pid), "rmp run", "--wait")  # the folder, the writer, the way out
         waiter = subprocess.run([*RMP, "simulate", *SMOKE, "--run-dir", str(run), "--force", "--wait", "-q"],
                                 capture_output=True, text=True, timeout=600)
         assert first.poll() is not None  # the waiter ran after the first writer was done
@@ -172,7 +179,7 @@ def test_a_killed_writers_lock_is_not_in_the_way(lasa: Path, tmp_path: Path):
     assert res.returncode == 0, res.stderr[-2000:]
 
 
-_TERM, _INT = (signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted (Ctrl-C)")
+_TERM, _INT = (signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "Ctrl-C")
 
 
 @pytest.mark.parametrize(("sig", "code", "word", "during"), [
@@ -194,7 +201,8 @@ def test_a_signal_mid_stage_keeps_the_previous_artifact_and_run_resumes(sig, cod
     assert proc.returncode == code, err[-2000:]
     assert "Traceback" not in err
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith(word) and "`rmp run` resumes" in lines[0], err
+    assert len(lines) == 1, err
+    assert_names(lines[0], word, "rmp run")  # the signal, and the command that resumes
     assert _digests(run)[FILES[during]] == before[FILES[during]]
     assert not _temps(run) and not (run / ".rmp.lock").exists()
     res = rmp("run", *SMOKE, *extra, "--run-dir", str(run), "--no-report", "-q")
@@ -206,7 +214,7 @@ def test_a_sweep_whose_jobs_share_one_folder_is_refused_before_any_job(tmp_path:
     sweep = tmp_path / "sweep"
     res = rmp("run", "-m", *SMOKE, "seed=0,1", "hydra.sweep.subdir=same", "--sweep-dir", str(sweep), "-q")
     line = _one_line(res)
-    assert "hydra.sweep.subdir=same: every job of a sweep needs its own folder" in line, line
+    assert_names(line, "hydra.sweep.subdir", "same")
     assert not sweep.exists()
 
 
@@ -219,6 +227,5 @@ def test_a_file_size_limit_on_the_policy_and_robot_rollouts(tmp_path: Path):
     for stage, file in (("build-tree", "05_build_tree/policy.h5"), ("simulate", "06_simulate/rollouts.h5")):
         line = _one_line(_limited(stage, "task=drawer_closing", *SMOKE, "simulate.max_starts=1", "--run-dir",
                                   str(run), "--force", "-q", fsize=256))
-        assert line == (f"error: cannot write {run / file}: file too large (a file-size limit); the previous "
-                        f"{Path(file).name} is kept"), line
+        assert _cannot_write(line, (run / file).parent, "file-size") == str(run / file)
     assert _digests(run) == before and not _temps(run)

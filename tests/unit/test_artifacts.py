@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -18,6 +19,7 @@ from pathlib import Path
 import h5py  # tests may craft foreign/corrupt files directly
 import numpy as np
 import pytest
+from helpers import assert_names
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -217,8 +219,9 @@ def test_make_provenance_fields(tmp_path: Path) -> None:
 
 
 def test_make_provenance_missing_input(tmp_path: Path) -> None:
-    with pytest.raises(ArtifactError, match="does not exist"):
+    with pytest.raises(ArtifactError) as exc:
         make_provenance("", [tmp_path / "nope.csv"], 0)
+    assert_names(exc.value, tmp_path / "nope.csv")
 
 
 def test_git_commit_never_raises(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -285,10 +288,11 @@ def test_ensure_outputs_free(tmp_path: Path) -> None:
     with pytest.raises(OutputExistsError) as exc:
         ensure_outputs_free([a, b, c], force=False)
     msg = str(exc.value)  # several outputs of one run: the folder, the count and one example, on one line
-    assert f"{tmp_path} already holds a run (2 of these outputs exist, e.g. a.h5)" in msg and "--force" in msg
-    assert "c.csv" not in msg and "\n" not in msg and len(msg) < 250
-    with pytest.raises(OutputExistsError, match="c.csv already exists"):  # one output: named in full
+    assert_names(msg.replace(str(tmp_path), "<tmp>"), "<tmp>", re.compile(r"\b2\b"), "a.h5", "--force")
+    assert "c.csv" not in msg and len(msg) < 250
+    with pytest.raises(OutputExistsError) as exc:  # one output: named in full
         ensure_outputs_free([b, c], force=False)
+    assert_names(exc.value, c, "--force")
     ensure_outputs_free([a, b, c], force=True)
     ensure_outputs_free([b], force=False)
     with pytest.raises(ArtifactError, match="directory"):
@@ -307,11 +311,11 @@ def test_creates_parent_folders(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("bad", "match"),
     [
-        (np.array([1, "a"], dtype=object), "object arrays"),
-        ([1.0, 2.0], "unsupported value of type list"),
-        (np.array(["2020-01-01"], dtype="datetime64[D]"), "dtype"),
+        (np.array([1, "a"], dtype=object), "object"),
+        ([1.0, 2.0], "list"),
+        (np.array(["2020-01-01"], dtype="datetime64[D]"), "datetime64"),
         ("nul\0char", "NUL"),
-        (b"raw bytes", "unsupported value of type bytes"),
+        (b"raw bytes", "bytes"),
         (np.ma.masked_array([1.0, 2.0], mask=[0, 1]), "masked"),
     ],
 )
@@ -321,9 +325,9 @@ def test_unsupported_value_deep_in_data_leaves_old_file(tmp_path: Path, bad, mat
     before = p.read_bytes()
     data = _sample_data()
     data["groups"]["deeper"]["bad"] = bad
-    with pytest.raises(ArtifactError, match=match) as exc:
+    with pytest.raises(ArtifactError) as exc:
         write_artifact(p, _artifact(data=data), force=True)
-    assert "data/groups/deeper/bad" in str(exc.value)
+    assert_names(exc.value, "data/groups/deeper/bad", match)
     assert p.read_bytes() == before
     assert _tmp_files(tmp_path) == []
 
@@ -365,8 +369,9 @@ def test_failure_at_rename_leaves_old_file(tmp_path: Path, monkeypatch: pytest.M
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(atomic_mod.os, "replace", no_replace)  # the module that renames into place
-    with pytest.raises(ArtifactError, match="no space left on the device; the previous a.h5 is kept"):
+    with pytest.raises(ArtifactError) as exc:
         write_artifact(p, _artifact(data={"v": np.ones(3)}), force=True)
+    assert "space" in assert_names(exc.value, "a.h5").lower()  # the file and the cause (errno 28)
     assert p.read_bytes() == before
     assert _tmp_files(tmp_path) == []
 
@@ -452,9 +457,9 @@ def test_sigkill_during_large_write_keeps_previous_artifact(tmp_path: Path) -> N
 
 
 def test_missing_file_names_producer(tmp_path: Path) -> None:
-    with pytest.raises(ArtifactError, match=r"does not exist.*rmp fit-potential") as exc:
+    with pytest.raises(ArtifactError) as exc:
         read_artifact(tmp_path / "pot.h5", "potential")
-    assert "pot.h5" in str(exc.value) and "\n" not in str(exc.value)
+    assert_names(exc.value, tmp_path / "pot.h5", "rmp fit-potential")
     with pytest.raises(ArtifactError, match="rmp fit-metric"):
         read_artifact(tmp_path / "x.h5", ("potential", "metric"))
     assert KIND_PRODUCER["rollouts"] == "rmp simulate"
@@ -476,16 +481,18 @@ def test_truncated_file(tmp_path: Path) -> None:
 def test_not_an_hdf5_file(tmp_path: Path, content: bytes) -> None:
     p = tmp_path / "junk.h5"
     p.write_bytes(content)
-    with pytest.raises(ArtifactError, match="not an HDF5 file"):
+    with pytest.raises(ArtifactError) as exc:
         read_artifact(p, "demos")
+    assert_names(exc.value, p, "HDF5")
 
 
 def test_hdf5_but_not_an_rmp_artifact(tmp_path: Path) -> None:
     p = tmp_path / "foreign.h5"
     with h5py.File(p, "w") as f:
         f["x"] = np.zeros(3)
-    with pytest.raises(ArtifactError, match="not an rmp artifact"):
+    with pytest.raises(ArtifactError) as exc:
         read_artifact(p, "demos")
+    assert_names(exc.value, p, "kind")  # the file, and the attribute every rmp artifact has
 
 
 def test_directory_is_not_an_artifact(tmp_path: Path) -> None:
@@ -496,18 +503,21 @@ def test_directory_is_not_an_artifact(tmp_path: Path) -> None:
 def test_wrong_kind(tmp_path: Path) -> None:
     p = tmp_path / "m.h5"
     write_artifact(p, _artifact("metric", {"w": np.eye(2)}))
-    with pytest.raises(ArtifactError, match="is a 'metric' artifact; expected 'potential'"):
+    with pytest.raises(ArtifactError) as exc:
         read_artifact(p, "potential")
-    with pytest.raises(ArtifactError, match="expected one of 'potential', 'policy'"):
+    assert_names(exc.value, p, "'metric'", "'potential'")  # what it is, what was expected
+    with pytest.raises(ArtifactError) as exc:
         read_artifact(p, ("potential", "policy"))
+    assert_names(exc.value, p, "'metric'", "'potential'", "'policy'")
     assert read_artifact(p, ("potential", "metric")).kind == "metric"
 
 
 def test_newer_schema_version(tmp_path: Path) -> None:
     p = tmp_path / "n.h5"
     write_artifact(p, _artifact("nominal", {"x": np.zeros(2)}, schema_version=3))
-    with pytest.raises(ArtifactError, match=r"newer rmpcli .*schema v3 > v1.*upgrade rmpcli"):
+    with pytest.raises(ArtifactError) as exc:
         read_artifact(p, "nominal")
+    assert_names(exc.value, p, "nominal", "v3", "v1", "upgrade rmpcli")  # its version, ours, what to do
 
 
 def test_older_schema_version_unsupported(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -515,8 +525,9 @@ def test_older_schema_version_unsupported(tmp_path: Path, monkeypatch: pytest.Mo
     write_artifact(p, _artifact("nominal", {"x": np.zeros(2)}))
     monkeypatch.setitem(artifacts_mod.SCHEMA_VERSION, "nominal", 3)
     monkeypatch.setitem(artifacts_mod.MIN_SCHEMA_VERSION, "nominal", 2)
-    with pytest.raises(ArtifactError, match=r"older rmpcli.*v1 < v2.*rmp select-nominal"):
+    with pytest.raises(ArtifactError) as exc:
         read_artifact(p, "nominal")
+    assert_names(exc.value, p, "nominal", "v1", "v2", "rmp select-nominal")  # its version, the oldest read, redo
 
 
 def test_errors_are_rmp_errors() -> None:
@@ -524,10 +535,12 @@ def test_errors_are_rmp_errors() -> None:
 
 
 def test_unknown_kind_is_a_bug(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="unknown artifact kind"):
+    with pytest.raises(ValueError) as exc:
         write_artifact(tmp_path / "a.h5", Artifact("bogus", 1, {}, {}, {}))
-    with pytest.raises(ValueError, match="unknown artifact kind"):
+    assert_names(exc.value, "bogus")
+    with pytest.raises(ValueError) as exc:
         read_artifact(tmp_path / "a.h5", "bogus")
+    assert_names(exc.value, "bogus")
 
 
 # ------------------------------------------------------------------------------ digest

@@ -6,6 +6,7 @@ from types import ModuleType
 
 import numpy as np
 import pytest
+from helpers import assert_names
 
 from rmpcli.errors import RmpError
 
@@ -58,8 +59,9 @@ def test_dmp_rollouts_shape_and_start(lasa_demos) -> None:
 
 def test_missing_optional_dependency_advice() -> None:
     mod = _load()
-    with pytest.raises(RmpError, match=r"pip install -e"):
+    with pytest.raises(RmpError) as exc:
         mod._require("rmpcli_no_such_module_for_test")
+    assert_names(exc.value, "rmpcli_no_such_module_for_test", 'pip install -e ".[bench]"')
 
 
 def test_bad_demos_rejected() -> None:
@@ -99,5 +101,6 @@ def test_a_3d_dmp_imitates_the_mean_of_hand_paths_and_ends_at_the_goal() -> None
     assert all(r.shape[1] == 3 and np.linalg.norm(r[-1]) < 1e-3 for r in ro)
     mean = mod.dmp_rollouts([base, base], t, horizon_factor=1.0, regularization_coefficient=1e-4)[0]
     assert np.abs(mean[:: max(1, len(mean) // 20)][:20] - base[::6][:20]).max() < 0.05
-    with pytest.raises(RmpError, match="one dimension for every demo"):
+    with pytest.raises(RmpError) as exc:  # one dimension for every demo: the 2-D one is named
         mod.dmp_rollouts([base, base[:, :2]], t)
+    assert_names(exc.value, "demos_pos[1]", "(120, 2)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from helpers import metric_pack
+from helpers import assert_names, metric_pack
 
 from rmpcli.engine.metric import MetricPack
 from rmpcli.engine.point import LearnedLeaf, PointRollout
@@ -166,10 +166,13 @@ def test_build_tree_refuses_a_failed_stability_certificate_and_keeps_a_failed_ad
     slow = {"value": 0.2, "limit": 0.3, "passed": False, "advisory": True}
     met = Artifact("metric", 1, {"certificate": {"g": {"energy_rate": ok, "flow_gain": slow}}})
     cert = leaf_certificate(pot, met, "g", "tree.leaves.g")
-    assert cert["metric_flow_gain"] == slow and "did not pass metric_flow_gain" in caplog.text
+    assert cert["metric_flow_gain"] == slow
+    warned = [r.getMessage() for r in caplog.records if "metric_flow_gain" in r.getMessage()]
+    assert len(warned) == 1 and assert_names(warned[0], "tree.leaves.g", "0.2", "0.3")  # the leaf, value, limit
     met.attrs["certificate"]["g"]["energy_rate"] = {"value": 0.1, "limit": 1e-6, "passed": False}
-    with pytest.raises(FitError, match=r"tree\.leaves\.g: .*metric_energy_rate=0\.1"):
+    with pytest.raises(FitError) as exc:
         leaf_certificate(pot, met, "g", "tree.leaves.g")
+    assert_names(exc.value, "tree.leaves.g", "metric_energy_rate", "0.1", "--allow-uncertified")
     kept = leaf_certificate(pot, met, "g", "tree.leaves.g", allow_uncertified=True)
     assert kept["metric_energy_rate"]["value"] == 0.1
 

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import pytest
 import yaml
+from helpers import assert_names
 from omegaconf import OmegaConf
 from typer.testing import CliRunner
 
@@ -95,7 +97,8 @@ def test_a_run_refused_before_its_first_stage_leaves_nothing_behind(tmp_path: Pa
     run = tmp_path / "new" / "run"
     res = runner.invoke(app, ["run", "task=drawer_closing", f"task.demos={tmp_path / 'missing'}", "--run-dir",
                               str(run)])
-    assert isinstance(res.exception, RmpError) and "demo folder not found" in str(res.exception)
+    assert isinstance(res.exception, RmpError)
+    assert_names(res.exception, "task.demos", tmp_path / "missing")
     assert not (tmp_path / "new").exists()  # no rmp.log, no empty folders
     (tmp_path / "kept").mkdir()  # a folder that was there before is kept, and stays empty
     res = runner.invoke(app, ["run", "task=drawer_closing", f"task.demos={tmp_path / 'missing'}", "--run-dir",
@@ -130,16 +133,18 @@ def test_every_schema_key_of_every_task_can_be_overridden(task):
 def test_simulate_speed_on_a_robot_task_is_refused_naming_the_leaf_key():
     """On a robot task the learned leaves' speed is set per leaf (tree.leaves.<leaf>.speed);
     simulate.speed used to be ignored there without a word."""
-    with pytest.raises(ConfigError, match=r"simulate\.speed=0\.15.*tree\.leaves\.<leaf>\.speed"):
+    with pytest.raises(ConfigError) as exc:
         compose(["task=drawer_closing", "simulate.speed=0.15"])
+    assert_names(exc.value, "simulate.speed", "0.15", "tree.leaves.<leaf>.speed")
     assert compose(["task=lasa", "simulate.speed=0.15"]).simulate.speed == 0.15
 
 
 def test_the_residual_warp_is_refused_where_rollouts_run_in_the_training_frame():
     """Point rollouts (robot=point: LASA) start in the frame the leaves were trained in, so a warp
     onto it would be applied to nothing; the option is for robot tasks."""
-    with pytest.raises(ConfigError, match=r"metric\.warp\.type='residual'.*robot=panda"):
+    with pytest.raises(ConfigError) as exc:
         compose(["task=lasa", "metric.warp.type=residual"])
+    assert_names(exc.value, "metric.warp.type", "residual", "robot=panda")
     assert compose(["task=drawer_closing", "metric.warp.type=residual"]).metric.warp.type == "residual"
 
 
@@ -170,8 +175,9 @@ def test_a_key_inside_a_free_form_section_is_deleted_and_a_misspelt_one_is_refus
     one = compose(["task=drawer_closing", "~task.scene.drawer_front"])
     assert set(one.task.scene) == {"cabinet"}
     for bad in ("~tree.leaves.avoid_cabnet", "~tree.nothing.here", "~task.sceen"):
-        with pytest.raises(ConfigError, match="no such key to delete"):
+        with pytest.raises(ConfigError) as exc:
             compose(["task=drawer_closing", bad])
+        assert_names(exc.value, bad)
 
 
 @pytest.mark.parametrize("folder", ["/tmp/my run (v2)", "/tmp/a,b=c [x]", "/tmp/it's {here}"])
@@ -188,6 +194,8 @@ def test_a_run_folder_with_grammar_characters_is_taken_as_it_is(folder: str):
 def test_a_misspelt_key_gets_the_closest_real_one(bad: str, close: str):
     with pytest.raises(ConfigError) as exc:
         compose([bad])
-    assert f"unknown key '{bad.split('=')[0]}'" in str(exc.value) and f"did you mean {close}?" in str(exc.value)
-    with pytest.raises(ConfigError, match="check its spelling"):  # nothing close: no guess
+    # the key typed, and the suggestion: a whole key (simulate.dt is not the start of simulate.dtt)
+    assert_names(exc.value, f"'{bad.split('=')[0]}'", re.compile(rf"{re.escape(close)}\b(?!\.)"))
+    with pytest.raises(ConfigError) as exc:  # nothing close: no guess, the key typed is the only one named
         compose(["zzz.qqq=1"])
+    assert re.findall(r"[\w<>~+]+(?:\.[\w<>]+)+", assert_names(exc.value, "'zzz.qqq'")) == ["zzz.qqq"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import assert_names, number
 from omegaconf import OmegaConf
 
 from rmpcli.config.schema import DeploySafetyCfg
@@ -49,7 +50,7 @@ def test_each_check_trips_and_names_itself(change, check, what):
         f[2] = change["f"]
     trip = _env().state(7, q, dq, x, f, 0.001)
     assert trip is not None and trip.check == check and trip.what == what
-    assert trip.message().startswith(f"safety stop at 0.007 s: {check}: {what} = ")
+    assert_names(trip.message(), number(0.007), check, what)  # when (tick 7 of 1 kHz), which check, what tripped
 
 
 def test_the_watchdog_trips_on_late_ticks_in_a_row_only():

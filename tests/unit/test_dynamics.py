@@ -3,14 +3,17 @@ drawer's mass, friction and damping, and the push schedule."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
+from helpers import assert_names
 
 from rmpcli.config.compose import compose
 from rmpcli.errors import ConfigError
 from rmpcli.robots.panda_dynamics import INERTIALS
 from rmpcli.sim.articulated import demonstrated_push, parse_articulated
-from rmpcli.sim.dynamics import parse_pushes, push_schedule
+from rmpcli.sim.pushes import parse_pushes, push_schedule
 from rmpcli.sim.scene import Scene, parse_task_objects, rpy_matrix
 
 pytestmark = pytest.mark.sim
@@ -156,24 +159,30 @@ def test_pushes_are_seeded_and_validated():
     assert a[0][0][0] != c[0][0][0]
     assert 1.0 <= a[0][0][0] <= 7.0 and np.linalg.norm(a[0][0][2]) == pytest.approx(20.0)
     assert a[1][1][0] == 1.0 and np.allclose(a[1][1][2], [0, 0, 5.0])
-    for bad, needle in [([{"at": 1, "force": -1, "duration": 0.1}], "force"),
-                        ([{"force": 1, "duration": 0.1}], "exactly one of at"),
-                        ([{"at": 1, "force": 1, "duration": 0.1, "direction": [0, 0, 0]}], "direction"),
-                        ([{"at": 1, "force": 1, "duration": 0.1, "where": "hand"}], "unknown field")]:
-        with pytest.raises(ConfigError, match=needle):
+    for bad, parts in [([{"at": 1, "force": -1, "duration": 0.1}], ["simulate.pushes[0].force", "-1"]),
+                       ([{"force": 1, "duration": 0.1}], ["simulate.pushes[0]", re.compile(r"\bat\b"), "at_fraction"]),
+                       ([{"at": 1, "force": 1, "duration": 0.1, "direction": [0, 0, 0]}],
+                        ["simulate.pushes[0].direction", "[0, 0, 0]"]),
+                       ([{"at": 1, "force": 1, "duration": 0.1, "where": "hand"}],
+                        ["simulate.pushes[0]", "'where'", "direction"])]:  # ... and the valid fields
+        with pytest.raises(ConfigError) as exc:
             parse_pushes(bad)
+        assert_names(exc.value, *parts)
 
 
-@pytest.mark.parametrize("overrides,needle", [
-    (["simulate.pushes=[{at: 1.0, force: 20, duration: 0.2}]"], "need simulate.mode=dynamics"),
-    (["scenario=dynamics", "simulate.dt=0.005"], "dt <= 0.002"),
-    (["scenario=dynamics", "simulate.reference=magic"], "simulate.reference"),
-    (["scenario=dynamics", "task.articulated.drawer.moving=lid"], "is not a body of task.scene"),
-    (["scenario=dynamics", "task.articulated.drawer.mass=0"], "mass"),
+@pytest.mark.parametrize("overrides,parts", [  # the key, the value, and what is valid
+    (["simulate.pushes=[{at: 1.0, force: 20, duration: 0.2}]"], ["simulate.pushes", "simulate.mode=dynamics"]),
+    (["scenario=dynamics", "simulate.dt=0.005"], ["simulate.dt", "0.005", "0.002"]),
+    (["scenario=dynamics", "simulate.reference=magic"], ["simulate.reference", "magic", "anchored", "integrated",
+                                                         "desired"]),
+    (["scenario=dynamics", "task.articulated.drawer.moving=lid"], ["task.articulated.drawer.moving", "lid",
+                                                                   "task.scene", "drawer_front", "cabinet"]),
+    (["scenario=dynamics", "task.articulated.drawer.mass=0"], ["task.articulated.drawer.mass", "> 0"]),
 ])
-def test_bad_dynamics_settings_fail_before_any_work(overrides, needle):
-    with pytest.raises(ConfigError, match=needle):
+def test_bad_dynamics_settings_fail_before_any_work(overrides, parts):
+    with pytest.raises(ConfigError) as exc:
         compose(["task=drawer_closing", *overrides])
+    assert_names(exc.value, *parts)
 
 
 def test_rpy_of_the_drawer_joint_matches_the_scene():
@@ -188,16 +197,16 @@ def test_rpy_of_the_drawer_joint_matches_the_scene():
         assert np.allclose(sc.pose("drawer_front")[:3, :3], R, atol=1e-9)
 
 
-def _short_rollout(**kw):
+def _short_rollout(seed=0, **control):
     from rmpcli.bench.synthetic import READY_Q, synthetic_policy
-    from rmpcli.sim.dynamics import rollout_dynamics
-    from rmpcli.sim.robot import RolloutSettings
+    from rmpcli.engine.robot_rollout import RolloutSettings
+    from rmpcli.sim.dynamics import Control, DynamicsSettings, rollout_dynamics
 
     policy = synthetic_policy()
     q0 = np.asarray([READY_Q])
     with Scene([], np.eye(4), dynamics=True) as sc:
         return rollout_dynamics(policy, q0, np.eye(4)[None], np.array([0.4]), [sc], RolloutSettings(record_every=10),
-                                **kw)
+                                DynamicsSettings(control=Control(**control), seed=seed))
 
 
 def test_encoder_noise_is_seeded_and_a_late_torque_is_the_previous_ticks():

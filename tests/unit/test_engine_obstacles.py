@@ -3,6 +3,7 @@ formulas; their gradient and curvature ẋᵀ∇²dẋ against central finite di
 
 import numpy as np
 import pytest
+from helpers import assert_names
 
 from rmpcli.engine.leaves import obstacle_distance
 from rmpcli.engine.registry import pack_obstacle
@@ -168,8 +169,9 @@ def test_plane_distance_is_the_signed_height_above_it():
     np.testing.assert_allclose(d, x[:, 2] - 0.05, atol=1e-15)
     np.testing.assert_allclose(g, np.tile([0.0, 0.0, 1.0], (50, 1)))
     assert (c == 0).all()
-    with pytest.raises(ValueError, match="normal must not be zero"):
+    with pytest.raises(ValueError) as exc:
         pack_obstacle({"shape": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]})
+    assert_names(exc.value, "normal", "zero")
 
 
 def test_every_registered_shape_has_gradient_and_curvature_of_its_distance():

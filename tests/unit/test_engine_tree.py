@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from helpers import assert_energy_falls_along_rk4
+from helpers import assert_energy_falls_along_rk4, assert_names, number
 
 from rmpcli.bench.synthetic import READY_Q, synthetic_policy
 from rmpcli.engine.leaves import barrier_1d, goal_row, learned_row
@@ -208,12 +208,15 @@ def test_the_api_keeps_shapes_array_types_and_dtypes(policy):
     np.testing.assert_allclose(t.numpy(), ref, rtol=1e-14)
     t32 = policy(torch.as_tensor(q[0], dtype=torch.float32), torch.as_tensor(qd[0], dtype=torch.float32))
     assert t32.dtype == torch.float32 and t32.shape == (7,)
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ValueError) as exc:
         policy(q[:, :6], qd[:, :6])
-    with pytest.raises(ValueError, match="shape of q"):
+    assert_names(exc.value, "(4, 6)", "(B, 7)")  # the shape given, the shapes taken
+    with pytest.raises(ValueError) as exc:
         policy(q, qd[:2])
-    with pytest.raises(ValueError, match="rows"):
+    assert_names(exc.value, "qd", "(2, 7)", "(4, 7)")  # q̇'s shape, and q's it must have
+    with pytest.raises(ValueError) as exc:
         policy(q[:3], qd[:3], object_pose=np.repeat(np.eye(4)[None], 2, 0))
+    assert_names(exc.value, number(2), number(3))  # the poses given, the rows of the batch
     policy.set_object_pose(policy.default_pose)
 
 
@@ -256,7 +259,7 @@ def test_the_joint_limit_barrier_stops_a_joint_thrown_at_its_limit():
 def test_collision_avoidance_keeps_every_sphere_out_of_an_obstacle_on_the_way_to_a_goal():
     from rmpcli.engine.leaves import obstacle_distance
     from rmpcli.engine.registry import pack_obstacle
-    from rmpcli.sim.robot import RolloutSettings, rollout_robot
+    from rmpcli.engine.robot_rollout import RolloutSettings, rollout_robot
 
     model = PandaModel.from_config({})
     x0 = model.forward(np.asarray([READY_Q]))[0][0, 0]
@@ -288,7 +291,7 @@ def test_collision_avoidance_keeps_every_sphere_out_of_an_obstacle_on_the_way_to
 def test_a_plane_obstacle_keeps_the_hand_above_a_table_it_is_pulled_through():
     """A goal 10 cm below a table top (a plane obstacle 5 cm below the hand): without the collision
     leaf the hand goes through the table; with it every collision sphere of the hand stays above."""
-    from rmpcli.sim.robot import RolloutSettings, rollout_robot
+    from rmpcli.engine.robot_rollout import RolloutSettings, rollout_robot
 
     model = PandaModel.from_config({})
     x0 = model.forward(np.asarray([READY_Q]))[0][0, 0]
@@ -319,7 +322,7 @@ def test_a_posture_leaf_moves_the_arm_through_its_null_space_and_leaves_the_hand
     without the posture leaf the arm stays as it is; with it (default weight 0.01) the arm moves toward
     the posture in the null space of the gripper task, and the gripper stays within 1 mm (forward
     kinematics of the final configuration)."""
-    from rmpcli.sim.robot import RolloutSettings, rollout_robot
+    from rmpcli.engine.robot_rollout import RolloutSettings, rollout_robot
 
     model = PandaModel.from_config({})
     q0 = np.asarray(READY_Q)[None]

@@ -4,10 +4,12 @@ folder, and bad files are refused in one line naming the file."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_names
 from helpers_formats import RATE, bag, csv_folder, lerobot, robomimic
 
 from rmpcli.demos.formats import detect_format, load_joint_demos
@@ -58,35 +60,34 @@ def test_every_format_loads_the_same_demonstrations(tmp_path: Path, demos):
 
 def test_bad_files_are_refused_in_one_line(tmp_path: Path, demos):
     d = demos[0]
+    # besides the file (in full): the topic, joint, key, entry or sample, and what is valid
     cases = [
-        (bag(tmp_path / "topic", [d], topic="/robot/joints"), {}, ("topic", "no topic '/joint_states'",
-                                                                    "/robot/joints", "task.topic")),
-        (bag(tmp_path / "names", [d], names=[f"joint_{i}" for i in range(9)]), {},
-         ("names", "no joint 'panda_joint1'", "joint_0")),
-        (lerobot(tmp_path / "six", demos[:1], state_dim=6), {}, ("six", "task.state_joints", "shape [6]")),
-        (robomimic(tmp_path / "six.hdf5", demos[:1], q_cols=6), {}, ("six.hdf5", "data/demo_0", "(T, 7)")),
-        (robomimic(tmp_path / "norate.hdf5", demos[:1], rate=None), {}, ("norate.hdf5", "task.rate_hz")),
-        (robomimic(tmp_path / "empty.hdf5", [(d[0][:0], d[1][:0], d[2][:0])]), {}, ("empty.hdf5", "demo_0",
-                                                                                   "0 samples")),
+        (bag(tmp_path / "topic", [d], topic="/robot/joints"), {}, ("/joint_states", "/robot/joints", "task.topic")),
+        (bag(tmp_path / "names", [d], names=[f"joint_{i}" for i in range(9)]), {}, ("panda_joint1", "joint_0")),
+        (lerobot(tmp_path / "six", demos[:1], state_dim=6), {}, ("task.state_joints", "[6]")),
+        (robomimic(tmp_path / "six.hdf5", demos[:1], q_cols=6), {}, ("data/demo_0", "(T, 7)")),
+        (robomimic(tmp_path / "norate.hdf5", demos[:1], rate=None), {}, ("task.rate_hz",)),
+        (robomimic(tmp_path / "empty.hdf5", [(d[0][:0], d[1][:0], d[2][:0])]), {},
+         ("demo_0", re.compile(r"\b0\b"), re.compile(r"\b2\b"))),  # its 0 samples, the 2 needed
     ]
     # duplicate stamps: the same sample twice
     dup = (np.r_[d[0][:5], d[0][4:]], np.r_[d[1][:5], d[1][4:]], np.r_[d[2][:5], d[2][4:]])
-    cases.append((bag(tmp_path / "dup", [dup]), {}, ("dup", "not greater than", "strictly increasing")))
-    for path, kw, needles in cases:
+    cases.append((bag(tmp_path / "dup", [dup]), {}, ("/joint_states", "sample 5", "1000.1333")))
+    for path, kw, parts in cases:
         with pytest.raises(DemoError) as info:
             load_joint_demos(path, min_samples=2, **kw)
-        msg = str(info.value)
-        assert "\n" not in msg
-        for n in needles:
-            assert n in msg, (n, msg)
+        assert_names(str(info.value).replace(str(path), "<file>"), "<file>", *parts)
 
 
 def test_unknown_layouts_and_formats_are_named(tmp_path: Path):
     (tmp_path / "empty").mkdir()
-    with pytest.raises(DemoError, match="no demonstrations found"):
+    with pytest.raises(DemoError) as info:
         detect_format(tmp_path / "empty")
+    assert_names(info.value, tmp_path / "empty", "task.format")
     (tmp_path / "x.bin").write_bytes(b"\0")
-    with pytest.raises(DemoError, match="unknown format"):
+    with pytest.raises(DemoError) as info:
         detect_format(tmp_path / "x.bin")
-    with pytest.raises(DemoError, match="task.format='bagz'"):
+    assert_names(info.value, tmp_path / "x.bin", ".mcap", ".db3", ".hdf5")  # the file, the formats it could be
+    with pytest.raises(DemoError) as info:
         load_joint_demos(tmp_path, "bagz")
+    assert_names(info.value, "task.format", "bagz", "auto", "csv", "rosbag", "robomimic", "lerobot")

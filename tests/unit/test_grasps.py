@@ -5,9 +5,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import assert_names
 from scipy.spatial.transform import Rotation
 
-from rmpcli.demos.grasps import check_reconcilable, group_grasps, rigid_fit, summary, symmetric_permutation
+from rmpcli.demos.grasps import (
+    ControlPoints,
+    Hand,
+    check_reconcilable,
+    group_grasps,
+    rigid_fit,
+    summary,
+    symmetric_permutation,
+)
 from rmpcli.demos.views import learning_view, mean_final_q, subset
 from rmpcli.errors import ConfigError, DemoError
 
@@ -29,8 +38,9 @@ def _ends(yaws_deg, rng, position_noise=0.0005):
 
 
 def _group(ends, choice="auto", prefer=0, symmetric=True, tol=0.025, travel=None):
-    return group_grasps(NAMES, ends, LINKS, OFFSETS, hand_link="panda_hand", approach_axis=np.array([0, 0, 1.0]),
-                        turn_symmetric=symmetric, tolerance=tol, choice=choice, prefer=lambda: prefer, travel=travel)
+    hand = Hand("panda_hand", np.array([0, 0, 1.0]), symmetric)
+    return group_grasps(ControlPoints(NAMES, LINKS, OFFSETS), ends, hand, tolerance=tol, choice=choice,
+                        prefer=lambda: prefer, travel=travel)
 
 
 def test_a_half_turn_maps_the_fingers_onto_each_other_and_the_centre_onto_itself():
@@ -82,8 +92,9 @@ def test_task_grasp_picks_the_other_group_and_an_absent_group_is_refused():
     ends = _ends([-40, -42, -45, -44, -41, -43, 44, 41, 40, 45], rng)
     g = _group(ends, choice=1)
     assert g.chosen == 1 and g.used["finger_left"].tolist() == [False] * 6 + [True] * 4
-    with pytest.raises(ConfigError, match=r"task\.grasp=2.*2 grasp group.*0\.\.1"):
+    with pytest.raises(ConfigError) as exc:
         _group(ends, choice=2)
+    assert_names(exc.value, "task.grasp=2", "auto", "0..1")  # the override, and what is valid: 2 groups
 
 
 def test_a_tie_goes_to_the_group_of_the_preferred_demo():
@@ -117,8 +128,8 @@ def test_ends_no_group_holds_half_of_are_refused_in_one_line_with_what_to_do():
     g = _group(_ends([-60, -58, -62, 0, 2, 60, 58, 62, 61], rng), symmetric=False)
     with pytest.raises(DemoError) as e:
         check_reconcilable(g, names, "auto", 0.02)
-    msg = str(e.value)
-    assert "\n" not in msg and "none holds half" in msg and "task.grasp=K" in msg and "demo_5" in msg
+    # the tolerance that splits them, a demo of the largest group, and the way out: pick a group
+    assert_names(e.value, "preprocess.grasp_tolerance", "0.02", "demo_5", "task.grasp")
     check_reconcilable(g, names, 1, 0.02)  # a group picked by hand is the user's call
 
 

@@ -8,15 +8,23 @@ afterwards."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_names
 
 from rmpcli.errors import ArtifactError
 from rmpcli.io import Artifact, read_artifact, write_artifact
 from rmpcli.io.kind_tables import KINDS
 from rmpcli.io.kinds import DTYPES, layout_error, render_table, rewrite_doc
+
+
+def _size(symbol: str, value: int) -> re.Pattern:
+    """A layout symbol's size as a message states it (``T = 4``)."""
+    return re.compile(rf"\b{symbol} ?= ?{value}\b")
+
 
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "artifacts.md"
 
@@ -55,31 +63,30 @@ def test_a_complete_tree_passes_and_each_gap_is_named():
     data, attrs = _potential()
     assert layout_error(kind, data, attrs, strict=True) is None
     del data["subtasks"]["b"]["tilt"]
-    assert layout_error(kind, data, attrs) == "no /data/subtasks/b/tilt"
+    assert_names(layout_error(kind, data, attrs), "/data/subtasks/b/tilt")
     data["subtasks"] = {}
-    assert layout_error(kind, data, attrs) == "no /data/subtasks/<s> (an empty group)"
+    assert_names(layout_error(kind, data, attrs), "/data/subtasks/<s>", "empty")
     data, attrs = _potential()
     del attrs["fit"]
-    assert layout_error(kind, data, attrs) == "no root attribute 'fit'"
+    assert_names(layout_error(kind, data, attrs), "attribute", "'fit'")
     data, attrs = _potential()
     data["subtasks"]["a"]["tilt"] = {"x": np.zeros(2)}
-    assert layout_error(kind, data, attrs) == "/data/subtasks/a/tilt is a group where the layout has a dataset"
+    assert_names(layout_error(kind, data, attrs), "/data/subtasks/a/tilt", "group", "dataset")  # found, layout
     data["subtasks"] = np.zeros(3)
-    assert "is a dataset where the layout has a group" in layout_error(kind, data, attrs)
+    assert_names(layout_error(kind, data, attrs), "/data/subtasks", "dataset", "group")
 
 
 def test_dtypes_and_shapes_are_checked_with_their_symbols():
     kind = KINDS["potential"]
     data, attrs = _potential()
     data["subtasks"]["a"]["biases"] = np.zeros(4, dtype=np.int64)
-    assert layout_error(kind, data, attrs) == "/data/subtasks/a/biases has dtype int64, the layout has float"
+    assert_names(layout_error(kind, data, attrs), "/data/subtasks/a/biases", "int64", "float")  # found, layout
     data, attrs = _potential()
     data["subtasks"]["a"]["biases"] = np.zeros(5)  # T is 4 in this subtask's centers
-    assert layout_error(kind, data, attrs) == "/data/subtasks/a/biases has shape (5,), the layout has (T,) with T = 4"
+    assert_names(layout_error(kind, data, attrs), "/data/subtasks/a/biases", "(5,)", "(T,)", _size("T", 4))
     data, attrs = _potential()
     data["subtasks"]["a"]["tilt"] = np.zeros((2, 1))
-    assert layout_error(kind, data, attrs) == \
-        "/data/subtasks/a/tilt has shape (2, 1), the layout has 1 dimension(s) (m,)"
+    assert_names(layout_error(kind, data, attrs), "/data/subtasks/a/tilt", "(2, 1)", "(m,)")
     # symbols under a placeholder are per key: another subtask may have another m and T
     data, attrs = _potential()
     data["subtasks"]["b"] = _potential(m=3, T=7)[0]["subtasks"]["a"]
@@ -87,16 +94,15 @@ def test_dtypes_and_shapes_are_checked_with_their_symbols():
     # a global symbol (K demos) must agree everywhere, K+1 included
     demos = KINDS["demos"]
     names = np.array(["d0", "d1", "d2"])
-    assert "duration has shape (4,), the layout has (K,) with K = 3" in _demos_error(demos, names, duration=np.ones(4))
+    assert_names(_demos_error(demos, names, duration=np.ones(4)), "duration", "(4,)", "(K,)", _size("K", 3))
     assert _demos_error(demos, names) is None
-    assert "offsets has shape (3,), the layout has (K+1,) with K = 3" in \
-        _demos_error(demos, names, offsets=np.array([0, 2, 4]))
+    assert_names(_demos_error(demos, names, offsets=np.array([0, 2, 4])), "offsets", "(3,)", "(K+1,)", _size("K", 3))
     # a fixed size
     pol = KINDS["policy"]
-    assert "/data/default_object_pose has shape (3, 3), the layout has (4, 4)" == \
-        layout_error(pol, {"urdf": "<robot/>", "default_object_pose": np.eye(3), "object_poses": np.zeros((1, 4, 4)),
-                           "start_q": np.zeros((1, 7))},
-                     {"task": "t", "spec": {}, "robot": {}, "learned": {}, "certificates": {}, "leaves": []})
+    assert_names(layout_error(pol, {"urdf": "<robot/>", "default_object_pose": np.eye(3),
+                                    "object_poses": np.zeros((1, 4, 4)), "start_q": np.zeros((1, 7))},
+                              {"task": "t", "spec": {}, "robot": {}, "learned": {}, "certificates": {}, "leaves": []}),
+                 "/data/default_object_pose", "(3, 3)", "(4, 4)")
 
 
 def _demos_error(kind, names, duration=None, offsets=None) -> str | None:
@@ -121,27 +127,35 @@ def test_rows_for_some_artifacts_apply_where_their_attribute_says():
     assert layout_error(metric, data, {**base, "architecture": ident}) is None
     # a network metric's subtask needs its layers and input normalisation; an identity one does not
     arch = {"a": {"type": "identity"}, "b": {"type": "cholesky_mlp"}}
-    assert layout_error(metric, data, {**base, "architecture": arch}) == "no /data/subtasks/b/layers"
+    assert_names(layout_error(metric, data, {**base, "architecture": arch}), "/data/subtasks/b/layers")
     layer = {"weight": np.zeros((4, 2), np.float32), "bias": np.zeros(4, np.float32)}
     data["subtasks"]["b"].update(layers={"00": layer}, shift=np.zeros(2, np.float32), scale=np.float64(1.0))
     assert layout_error(metric, data, {**base, "architecture": arch}, strict=True) is None
     data["subtasks"]["b"]["layers"]["01"] = {"weight": np.zeros((4, 2))}  # float64, and no bias
-    assert layout_error(metric, data, {**base, "architecture": arch}) == \
-        "/data/subtasks/b/layers/01/weight has dtype float64, the layout has float32"
+    assert_names(layout_error(metric, data, {**base, "architecture": arch}), "/data/subtasks/b/layers/01/weight",
+                 "float64", "float32")
     # the path loss's histories, per subtask whose fit says loss=path
     del data["subtasks"]["b"]["layers"]["01"]
     fit = {"a": {"loss": "direction"}, "b": {"loss": "path"}}
-    assert layout_error(metric, data, {**base, "architecture": arch, "fit": fit}) == \
-        "no /data/subtasks/b/path_loss_history"
-    # a row with no placeholder of its condition's group is required once (a policy's demos/ group)
+    assert_names(layout_error(metric, data, {**base, "architecture": arch, "fit": fit}),
+                 "/data/subtasks/b/path_loss_history")
+    # a row with no placeholder of its condition's group is required once (a policy's fine_tune/ histories)
     pol = KINDS["policy"]
+    demos = {"duration": np.ones(2), "goal_shift": {"g": np.zeros(3)},
+             "frame_point": {"x": np.zeros((10, 3)), "offsets": np.array([0, 5, 10])}}
     pdata = {"urdf": "<robot/>", "default_object_pose": np.eye(4), "object_poses": np.zeros((2, 4, 4)),
              "start_q": np.zeros((2, 7)), "learned": {"g": {"centers": np.zeros((5, 3)), "biases": np.zeros(5),
-                                                           "tilt": np.zeros(3), "goal_shift": np.zeros(3)}}}
+                                                           "tilt": np.zeros(3), "goal_shift": np.zeros(3)}},
+             "demos": demos}
     pattrs = {"task": "t", "spec": {}, "robot": {}, "learned": {"g": {"metric_arch": "identity"}},
               "certificates": {}, "leaves": ["g"]}
-    assert layout_error(pol, pdata, pattrs) == "no /data/demos"
-    assert layout_error(pol, {k: v for k, v in pdata.items() if k != "learned"}, {**pattrs, "learned": {}}) is None
+    assert layout_error(pol, pdata, pattrs) is None
+    assert_names(layout_error(pol, pdata, {**pattrs, "fine_tune": {"kept": False}}), "/data/fine_tune")
+    # every policy holds the demos' facts simulate reads, a hand-designed tree's (no learned leaf) too
+    hand = {k: v for k, v in pdata.items() if k != "learned"}
+    assert layout_error(pol, hand, {**pattrs, "learned": {}}) is None
+    assert_names(layout_error(pol, {k: v for k, v in hand.items() if k != "demos"}, {**pattrs, "learned": {}}),
+                 "/data/demos")
 
 
 def test_strict_refuses_an_undocumented_dataset_or_group():
@@ -149,10 +163,10 @@ def test_strict_refuses_an_undocumented_dataset_or_group():
     data, attrs = _potential()
     data["subtasks"]["a"]["extra"] = np.zeros(1)
     assert layout_error(kind, data, attrs) is None  # a reader tolerates it
-    assert layout_error(kind, data, attrs, strict=True).startswith("/data/subtasks/a/extra is not in the 'potential'")
+    assert_names(layout_error(kind, data, attrs, strict=True), "/data/subtasks/a/extra", "'potential'")
     data, attrs = _potential()
     data["notes"] = {"x": np.zeros(1)}
-    assert layout_error(kind, data, attrs, strict=True).startswith("/data/notes/ is not in the 'potential'")
+    assert_names(layout_error(kind, data, attrs, strict=True), "/data/notes/", "'potential'")
 
 
 def test_the_writer_and_the_reader_hold_to_the_layout(tmp_path: Path):
@@ -161,16 +175,16 @@ def test_the_writer_and_the_reader_hold_to_the_layout(tmp_path: Path):
     path = write_artifact(tmp_path / "p.h5", good)
     assert read_artifact(path, "potential").data["subtasks"]["a"]["tilt"].shape == (2,)
     bad = Artifact("potential", 1, attrs, {"subtasks": {"a": {**data["subtasks"]["a"], "tilt": np.zeros(3)}}}, {})
-    with pytest.raises(ValueError, match=r"breaks its layout: /data/subtasks/a/tilt has shape \(3,\)"):
+    with pytest.raises(ValueError) as err:
         write_artifact(tmp_path / "q.h5", bad)
+    assert_names(err.value, "/data/subtasks/a/tilt", "(3,)", "(m,)")
     assert not (tmp_path / "q.h5").exists() and not list(tmp_path.glob(".*.tmp"))
     # a file written by another tool with that layout is refused on read in one line
     write_artifact(tmp_path / "q.h5", bad, layout=False)
     with pytest.raises(ArtifactError) as err:
         read_artifact(tmp_path / "q.h5", "potential")
-    msg = str(err.value)
-    assert "q.h5: /data/subtasks/a/tilt has shape (3,), the layout has (m,) with m = 2" in msg
-    assert "rmp fit-potential --force" in msg and "\n" not in msg
+    assert_names(err.value, tmp_path / "q.h5", "/data/subtasks/a/tilt", "(3,)", "(m,)", _size("m", 2),
+                 "rmp fit-potential --force")
 
 
 def _policy(leaves: dict[str, int], arch: str = "identity", demos: bool = True) -> tuple[dict, dict]:
@@ -194,13 +208,13 @@ def test_a_rows_symbols_are_per_key_also_where_a_condition_picks_the_key():
     data, attrs = _policy({"g": 5, "h": 8})
     assert layout_error(pol, data, attrs, strict=True) is None
     data, attrs = _policy({"g": 5, "h": 8}, arch="cholesky_mlp")
-    assert layout_error(pol, data, attrs) == "no /data/learned/g/metric"
+    assert_names(layout_error(pol, data, attrs), "/data/learned/g/metric")
     layer = {"00": {"weight": np.zeros((4, 3), np.float32), "bias": np.zeros(4, np.float32)}}
     for n in ("g", "h"):
         data["learned"][n]["metric"] = {"layers": layer, "shift": np.zeros(3, np.float32), "scale": np.float64(1)}
     assert layout_error(pol, data, attrs, strict=True) is None
     attrs["learned"]["h"]["metric_arch"]["type"] = "identity"  # h's network is then undocumented
-    assert layout_error(pol, data, attrs, strict=True).startswith("/data/learned/h/metric/ is not in the 'policy'")
+    assert_names(layout_error(pol, data, attrs, strict=True), "/data/learned/h/metric/", "'policy'")
     # per key also under a condition: two warps with different numbers of centres
     metric = KINDS["metric"]
     warp = {s: {"loss_history": np.zeros(2), "warp": {"centers": np.zeros((W, 3)), "weights": np.zeros((W, 3)),
@@ -210,8 +224,8 @@ def test_a_rows_symbols_are_per_key_also_where_a_condition_picks_the_key():
                "warp": {"a": {"type": "residual"}, "b": {"type": "residual"}}}
     assert layout_error(metric, {"subtasks": warp}, attrs_m, strict=True) is None
     warp["b"]["warp"]["weights"] = np.zeros((5, 3))
-    assert layout_error(metric, {"subtasks": warp}, attrs_m) == \
-        "/data/subtasks/b/warp/weights has shape (5, 3), the layout has (W, m) with W = 6"
+    assert_names(layout_error(metric, {"subtasks": warp}, attrs_m), "/data/subtasks/b/warp/weights", "(5, 3)",
+                 "(W, m)", _size("W", 6))
 
 
 def test_a_symbol_of_a_row_without_placeholder_holds_under_every_key():
@@ -233,8 +247,7 @@ def test_a_symbol_of_a_row_without_placeholder_holds_under_every_key():
     attrs = {"task": "t", "units": "m", "subtasks": ["g"], "dim": 3, "robot": "panda", "sources": []}
     assert layout_error(demos, data, attrs, strict=True) is None
     data["joints"]["q"] = np.zeros((4, 7))
-    assert layout_error(demos, data, attrs) == \
-        "/data/subtasks/g/x has shape (6, 3), the layout has (N, m) with N = 4"
+    assert_names(layout_error(demos, data, attrs), "/data/subtasks/g/x", "(6, 3)", "(N, m)", _size("N", 4))
 
 
 def test_strict_refuses_a_row_whose_condition_does_not_hold_and_reads_accept_old_empty_names():
@@ -245,7 +258,7 @@ def test_strict_refuses_a_row_whose_condition_does_not_hold_and_reads_accept_old
     attrs = {"task": "t", "subtasks": ["x"], "units": "mm", "robot": "point", "space": "subtask", "dt": 0.01}
     assert layout_error(ro, data, attrs, strict=True) is None
     data["q"] = np.zeros(99)  # a robot rollout's row in a point rollout
-    assert layout_error(ro, data, attrs, strict=True).startswith("/data/q is not in the 'rollouts' layout")
+    assert_names(layout_error(ro, data, attrs, strict=True), "/data/q", "'rollouts'")
     # an empty contact list written by rmpcli before December 20 2026 (bytes) still reads
     from rmpcli.io.kinds import _dtype_ok
 
@@ -253,5 +266,5 @@ def test_strict_refuses_a_row_whose_condition_does_not_hold_and_reads_accept_old
     kind = KINDS["potential"]
     d, a = _potential()
     d["subtasks"]["a"]["tilt"] = [0.0, 0.0]  # a list, not an array: named, not a crash
-    assert layout_error(kind, d, a) == "/data/subtasks/a/tilt has dtype list, the layout has float"
+    assert_names(layout_error(kind, d, a), "/data/subtasks/a/tilt", "list", "float")
 

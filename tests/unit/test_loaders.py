@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_names, number
 
 from rmpcli.demos.loaders import (
     FRANKA_COLUMNS,
@@ -47,13 +49,18 @@ def write(tmp_path: Path, name: str, lines: list[str] | str | bytes) -> Path:
     return p
 
 
-def raises(fn, *args, contains: tuple[str, ...] = (), **kw) -> str:
+def raises(fn, *args, contains: tuple = (), **kw) -> str:
+    """A DemoError of one line naming each of ``contains`` (see helpers.assert_names); a number part
+    (helpers.number) is looked for with the paths given taken out, as a pytest folder holds digits."""
     with pytest.raises(DemoError) as info:
         fn(*args, **kw)
     msg = str(info.value)
-    assert "\n" not in msg
-    for s in contains:
-        assert s in msg, f"{s!r} not in {msg!r}"
+    bare = msg
+    for a in args:
+        if isinstance(a, Path):
+            bare = bare.replace(str(a), "<path>")
+    assert_names(msg, *(c for c in contains if not isinstance(c, re.Pattern)))
+    assert_names(bare, *(c for c in contains if isinstance(c, re.Pattern)))
     return msg
 
 
@@ -154,27 +161,28 @@ def test_franka_header_aliases_and_any_order_give_the_same_demo(tmp_path):
 
 def test_franka_header_unknown_missing_and_duplicate_columns(tmp_path):
     p = write(tmp_path, "h.csv", [FRANKA_HEADER.replace("q3", "qq3"), franka_row(0.0)])
-    raises(load_franka_csv, p, contains=("h.csv", "row 1", "unknown column 'qq3'", "panda_joint1"))
+    raises(load_franka_csv, p, contains=("h.csv", "row 1", "'qq3'", "panda_joint1"))  # ... and the valid names
     p = write(tmp_path, "m.csv", ["t,q1,q2,q3,q4,q6,q7", "0,1,2,3,4,5,6"])
-    raises(load_franka_csv, p, contains=("m.csv", "missing column(s) q5", "optional"))
+    raises(load_franka_csv, p, contains=("m.csv", "q5", "optional"))  # the missing one; which are optional
     p = write(tmp_path, "d.csv", ["t,q1,q2,q3,q4,q5,q6,q7,panda_joint1", "0," + Q + ",0.1"])
-    raises(load_franka_csv, p, contains=("d.csv", "'q1' is given twice", "panda_joint1"))
+    raises(load_franka_csv, p, contains=("d.csv", "'q1'", "'panda_joint1'"))  # the column, and its other name
 
 
 def test_point_header_wrong(tmp_path):
     p = write(tmp_path, "p.csv", ["time,x,y", "0,1,2"])
-    raises(load_point_csv, p, contains=("p.csv", "'t,x,y' (3 columns) or 't,x,y,z' (4 columns)", "missing t"))
+    raises(load_point_csv, p, contains=("p.csv", "'time,x,y'", "'t,x,y'", "'t,x,y,z'"))  # the header, the valid ones
 
 
 def test_point_header_is_a_data_row(tmp_path):
     p = write(tmp_path, "p.csv", ["0,1,2", "0.1,1,2"])
-    raises(load_point_csv, p, contains=("p.csv", "row 1", "header", "t,x,y"))
+    raises(load_point_csv, p, contains=("p.csv", "row 1", "'0,1,2'", "'t,x,y'"))  # the header read, the valid one
 
 
 @pytest.mark.parametrize("loader,header,row", LOADERS)
 def test_wrong_cell_count(tmp_path, loader, header, row):
     p = write(tmp_path, "c.csv", [header, row(0.0), row(0.1) + ",5"])
-    raises(loader, p, contains=("c.csv", "row 3", "cells", "expected"))
+    n = len(header.split(","))
+    raises(loader, p, contains=("c.csv", "row 3", number(n + 1), number(n)))  # the cells it has, those expected
 
 
 @pytest.mark.parametrize("bad", ["abc", "", "1.2.3", "0x10", "1_000", "--1", "\x00"])
@@ -186,7 +194,7 @@ def test_franka_non_numeric_cell(tmp_path, bad):
 
 def test_point_non_numeric_cell_row_counts_blank_lines(tmp_path):
     p = write(tmp_path, "n.csv", ["t,x,y", "0,1,2", "", "0.1,1,oops"])
-    raises(load_point_csv, p, contains=("n.csv", "row 4", "'y'", "'oops'", "not a number"))
+    raises(load_point_csv, p, contains=("n.csv", "row 4", "'y'", "'oops'"))
 
 
 @pytest.mark.parametrize("bad", ["nan", "NaN", "inf", "-inf", "Infinity", "1e999"])
@@ -198,54 +206,54 @@ def test_nan_inf(tmp_path, loader, header, row, bad):
 
 def test_nan_in_data_column(tmp_path):
     p = write(tmp_path, "f.csv", ["t,x,y,z", "0,1,2,3", "0.1,1,2,nan"])
-    raises(load_point_csv, p, contains=("f.csv", "row 3", "'z'", "NaN or inf"))
+    raises(load_point_csv, p, contains=("f.csv", "row 3", "'z'", "'nan'"))
 
 
 @pytest.mark.parametrize("loader,header,row", LOADERS)
 def test_non_increasing_time(tmp_path, loader, header, row):
     p = write(tmp_path, "t.csv", [header, row(0.0), row(0.2), row(0.1)])
-    raises(loader, p, contains=("t.csv", "row 4", "t = 0.1", "t = 0.2", "row 3", "strictly increasing"))
+    raises(loader, p, contains=("t.csv", "row 4", number(0.1), "row 3", number(0.2), "increasing"))
 
 
 @pytest.mark.parametrize("loader,header,row", LOADERS)
 def test_duplicate_timestamp(tmp_path, loader, header, row):
     p = write(tmp_path, "t.csv", [header, row(0.0), row(0.1), row(0.1)])
-    raises(loader, p, contains=("t.csv", "row 4", "t = 0.1", "row 3", "duplicate"))
+    raises(loader, p, contains=("t.csv", "row 4", number(0.1), "row 3", "duplicate"))
 
 
 @pytest.mark.parametrize("loader,header,row", LOADERS)
 def test_too_few_samples(tmp_path, loader, header, row):
     p = write(tmp_path, "s.csv", [header] + [row(0.1 * i) for i in range(3)])
-    raises(loader, p, min_samples=5, contains=("s.csv", "has 3 samples", "at least 5"))
+    raises(loader, p, min_samples=5, contains=("s.csv", number(3), number(5)))  # the samples it has, those needed
     assert loader(p, min_samples=3).n_samples == 3
 
 
 @pytest.mark.parametrize("loader,header,row", LOADERS)
 def test_header_only(tmp_path, loader, header, row):
-    raises(loader, write(tmp_path, "s.csv", [header]), contains=("s.csv", "has 0 samples", "at least 2"))
+    raises(loader, write(tmp_path, "s.csv", [header]), contains=("s.csv", number(0), number(2)))
 
 
 def test_franka_too_few_after_dropping_record_off(tmp_path):
     lines = [FRANKA_HEADER] + [franka_row(0.1 * i, rec=0) for i in range(5)] + [franka_row(0.5, 1)]
     raises(load_franka_csv, write(tmp_path, "r.csv", lines),
-           contains=("r.csv", "has 1 sample after dropping 5 leading rows with record_on = 0", "at least 2"))
+           contains=("r.csv", number(1), number(5), "record_on", number(0), number(2)))  # 1 left, 5 dropped
 
 
 def test_franka_record_never_on(tmp_path):
     lines = [FRANKA_HEADER] + [franka_row(0.1 * i, rec=0) for i in range(3)]
     raises(load_franka_csv, write(tmp_path, "r.csv", lines),
-           contains=("r.csv", "record_on is 0 in all 3 rows"))
+           contains=("r.csv", "record_on", number(0), number(3), number(1)))  # 0 in all 3 rows; 1 is needed
 
 
 def test_franka_record_on_not_binary(tmp_path):
     lines = [FRANKA_HEADER, franka_row(0.0), franka_row(0.1).rsplit(",", 1)[0] + ",0.5"]
     raises(load_franka_csv, write(tmp_path, "r.csv", lines),
-           contains=("r.csv", "row 3", "'record_on'", "0.5", "expected 0 or 1"))
+           contains=("r.csv", "row 3", "'record_on'", "0.5", number(0), number(1)))  # ... and the valid values
 
 
 def test_time_offset_too_large_to_rezero(tmp_path):
     p = write(tmp_path, "t.csv", ["t,x,y", "-1e308,0,0", "1e308,0,0"])
-    raises(load_point_csv, p, contains=("t.csv", "row 3", "cannot be represented"))
+    raises(load_point_csv, p, contains=("t.csv", "row 3", "1e+308", "-1e+308"))  # its t, and the first one
 
 
 # --------------------------------------------------------------------------------------
@@ -254,13 +262,13 @@ def test_time_offset_too_large_to_rezero(tmp_path):
 def test_folder_errors(tmp_path):
     raises(load_demo_folder, tmp_path / "missing", "franka", contains=("missing", "not found"))
     f = write(tmp_path, "file.txt", "x")
-    raises(load_demo_folder, f, "franka", contains=("file.txt", "not a folder"))
+    raises(load_demo_folder, f, "franka", contains=("file.txt", "folder"))
     empty = tmp_path / "empty"
     empty.mkdir()
     write(empty, "demo_00_poses_world.csv", "t\n")
     write(empty, "notes.txt", "hello")
     raises(load_demo_folder, empty, "franka",
-           contains=("empty", "no demo files", "'*.csv'", "_poses_world.csv"))
+           contains=("empty", "'*.csv'", "_poses_world.csv"))  # the folder, the pattern searched, the one left out
     raises(load_demo_folder, empty, "joints", contains=("'joints'", "franka", "point"))
 
 
@@ -269,14 +277,14 @@ def test_folder_sorted_and_mixed_dims(tmp_path):
     write(tmp_path, "a.csv", ["t,x,y", "0,1,2", "1,1,2"])
     assert [d.name for d in load_demo_folder(tmp_path, "point")] == ["a", "b"]
     write(tmp_path, "c.csv", ["t,x,y,z", "0,1,2,3", "1,1,2,3"])
-    raises(load_demo_folder, tmp_path, "point", contains=(str(tmp_path), "mix dimensions", "c: 3-D"))
+    raises(load_demo_folder, tmp_path, "point", contains=(str(tmp_path), "a: 2-D", "c: 3-D"))
 
 
 def test_folder_propagates_file_error(tmp_path):
     write(tmp_path, "a.csv", ["t,x,y", "0,1,2", "1,1,2"])
     write(tmp_path, "b.csv", ["t,x,y", "0,1,2", "0,1,2"])
     raises(load_demo_folder, tmp_path, "point", contains=("b.csv", "row 3"))
-    raises(load_demo_folder, tmp_path, "point", min_samples=3, contains=("a.csv", "has 2 samples"))
+    raises(load_demo_folder, tmp_path, "point", min_samples=3, contains=("a.csv", number(2), number(3)))
 
 
 # --------------------------------------------------------------------------------------
@@ -307,7 +315,7 @@ def test_door_poses_tiny_valid(tmp_path):
 def test_door_poses_not_orthonormal(tmp_path):
     lines = [",".join(POSE_COLUMNS), pose_row(0.0), pose_row(0.1, scale=1.01)]
     raises(load_door_poses, write(tmp_path, "p.csv", lines),
-           contains=("p.csv", "row 3", "base rotation", "not a rotation matrix", "0.001"))
+           contains=("p.csv", "row 3", "base_r11", "0.0201", "0.001"))  # the columns, |R R^T - I|, the tolerance
 
 
 def test_door_poses_reflection(tmp_path):
@@ -318,7 +326,7 @@ def test_door_poses_reflection(tmp_path):
 def test_door_poses_header_and_time(tmp_path):
     raises(load_door_poses, write(tmp_path, "p.csv", ["t,x,y", "0,1,2"]), contains=("p.csv", "base_r11"))
     lines = [",".join(POSE_COLUMNS), pose_row(0.1), pose_row(0.1)]
-    raises(load_door_poses, write(tmp_path, "q.csv", lines), contains=("q.csv", "row 3", "strictly"))
+    raises(load_door_poses, write(tmp_path, "q.csv", lines), contains=("q.csv", "row 3", "row 2", number(0.1)))
 
 
 # --------------------------------------------------------------------------------------
@@ -335,13 +343,14 @@ def test_check_within_limits(tmp_path):
     d = load_franka_csv(write(tmp_path, "lim.csv", lines))
     raises(check_within_limits, d, LOWER, UPPER,
            contains=("lim.csv", "row 4", "q4", "-3.2", "[-3.0718, -0.0698]"))
-    raises(check_within_limits, d, LOWER[:6], UPPER[:6], contains=("lim.csv", "7 columns"))
+    raises(check_within_limits, d, LOWER[:6], UPPER[:6], contains=("lim.csv", number(7), number(6)))
     check_within_limits(d, np.full(7, -np.inf), np.full(7, np.inf))
 
 
 def test_check_within_limits_sample_label_without_rows():
     d = RawDemo("p", np.arange(3.0), np.array([[0.0], [5.0], [0.0]]), ["x"], "mine")
-    raises(check_within_limits, d, np.array([-1.0]), np.array([1.0]), contains=("mine", "sample 1", "x = 5"))
+    raises(check_within_limits, d, np.array([-1.0]), np.array([1.0]),
+           contains=("mine", "sample 1", "x = 5", "[-1, 1]"))  # ... and the valid interval
 
 
 def test_check_endpoints_agree():
@@ -434,8 +443,9 @@ def test_lasa_all_shapes(shape):
 
 
 def test_lasa_unknown_shape():
-    msg = raises(load_lasa, "Sshap", contains=("'Sshap'", "did you mean Sshape", "valid shapes"))
+    msg = raises(load_lasa, "Sshap", contains=("'Sshap'",))
     for s in LASA_SHAPES:
         assert s in msg
-    raises(load_lasa, "Multi_Models_2", contains=("multi-pattern", "Angle"))
-    raises(load_lasa, "zzzzzz", contains=("unknown LASA shape", "heee"))
+    assert msg.count("Sshape") == 2  # suggested, besides its place in the list of valid shapes
+    raises(load_lasa, "Multi_Models_2", contains=("'Multi_Models_2'", "multi-pattern", "Angle"))
+    raises(load_lasa, "zzzzzz", contains=("'zzzzzz'", "heee"))

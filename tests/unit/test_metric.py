@@ -7,7 +7,7 @@ import torch
 from helpers import metric_pack, random_metric, random_potential
 
 from rmpcli.engine.point import LearnedLeaf
-from rmpcli.learn.metric import CholeskyMetric, fit_metric, metric_to_arrays, min_eigenvalue
+from rmpcli.learn.metric import CholeskyMetric, Training, fit_metric, metric_to_arrays, min_eigenvalue
 
 
 def _random_metric(m=3, seed=0):
@@ -59,8 +59,8 @@ def test_fit_reduces_the_loss_and_is_seeded():
     x = rng.normal(size=(200, 2))
     u = np.tile([1.0, 0.0], (200, 1))
     g = np.tile([0.0, -1.0], (200, 1))  # -∇Φ points +y; directions want +x: the metric must rotate by 90°
-    f1 = fit_metric(x, u, g, n_updates=200, seed=3)
-    f2 = fit_metric(x, u, g, n_updates=200, seed=3)
+    f1 = fit_metric(x, u, g, Training(n_updates=200, seed=3))
+    f2 = fit_metric(x, u, g, Training(n_updates=200, seed=3))
     assert f1.loss_history[-1] < 0.5 * f1.loss_history[0]
     assert np.array_equal(f1.loss_history, f2.loss_history)
 
@@ -103,7 +103,7 @@ def test_training_flushes_denormals_only_while_it_runs():
         # inside training a float32 subnormal (1e-40 < 1.18e-38) is flushed to zero
         seen.append(float(torch.tensor(1e-40, dtype=torch.float32) * 1.0))
 
-    fit_metric(x, u, -u, n_updates=3, seed=0, progress=progress)
+    fit_metric(x, u, -u, Training(n_updates=3, seed=0), progress=progress)
     assert seen == [0.0, 0.0, 0.0]
     assert float(torch.tensor(1e-40, dtype=torch.float32) * 1.0) > 0.0  # torch's default is back
 

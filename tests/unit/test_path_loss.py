@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from rmpcli.engine.metric import MetricPack
-from rmpcli.learn.metric import CholeskyMetric, direction_objective, fit_metric, metric_to_arrays
+from rmpcli.learn.metric import CholeskyMetric, Training, direction_objective, fit_metric, metric_to_arrays
 from rmpcli.learn.path import PathSettings, fine_tune, potential_grad, segment_distance, shoot, window_starts
 from rmpcli.learn.potential import Potential
 
@@ -109,7 +109,7 @@ def test_fine_tune_brings_rollouts_closer_to_their_demos_and_keeps_m_positive_de
     nominal = x[off[1]:off[2]]
     pot = Potential(nominal, np.linspace(1.6, 0, len(nominal)), sigma=0.3, eta=20.0)
     grad = pot.grad(x)
-    fit = fit_metric(x, u, grad, hidden=(32, 16), n_updates=150, seed=0)
+    fit = fit_metric(x, u, grad, Training(hidden=(32, 16), n_updates=150, seed=0))
     settings = PathSettings(updates=60, lr=2e-3, window=0.3, step=0.03, starts_per_demo=6, direction_weight=0.01)
 
     def tuned():

@@ -1,7 +1,10 @@
 """Tree specs, the compiled policy, and a hand-designed tree on the real Panda kinematics."""
 
+import re
+
 import numpy as np
 import pytest
+from helpers import assert_names
 
 from rmpcli.config.compose import compose
 from rmpcli.engine.registry import LEAF_TYPES
@@ -18,20 +21,22 @@ def _validate(leaves, obstacles=None, subtasks=CPS):
 
 
 @pytest.mark.parametrize(
-    ("leaves", "needle"),
-    [
-        ({"a": {"type": "learnd", "subtask": "gripper"}}, "did you mean 'learned'"),
-        ({"a": {"type": "damping", "gian": 1.0}}, "'gian'"),
-        ({"a": {"type": "learned", "subtask": "wrist"}}, "wrist"),
-        ({"a": {"type": "goal_attractor", "point": "elbow", "goal": [0, 0, 0]}}, "gripper"),
-        ({"a": {"type": "goal_attractor", "point": "gripper", "goal": [0, 0]}}, "3 finite numbers"),
-        ({"a": {"type": "collision", "obstacle": "ball"}}, "ball"),
+    ("leaves", "parts"),
+    [  # the key, the bad value, and what is valid; a suggestion is quoted, apart from the list of valid types
+        ({"a": {"type": "learnd", "subtask": "gripper"}}, ["tree.leaves.a.type", "learnd", "'learned'"]),
+        ({"a": {"type": "damping", "gian": 1.0}}, ["tree.leaves.a", "'gian'", "'gain'"]),
+        ({"a": {"type": "learned", "subtask": "wrist"}}, ["tree.leaves.a.subtask", "wrist", "gripper"]),
+        ({"a": {"type": "goal_attractor", "point": "elbow", "goal": [0, 0, 0]}},
+         ["tree.leaves.a.point", "elbow", "gripper"]),
+        ({"a": {"type": "goal_attractor", "point": "gripper", "goal": [0, 0]}},
+         ["tree.leaves.a.goal", "[0, 0]", re.compile(r"\b3\b")]),
+        ({"a": {"type": "collision", "obstacle": "ball"}}, ["tree.leaves.a.obstacle", "ball", "tree.obstacles"]),
     ],
 )
-def test_bad_tree_specs_name_the_leaf_and_what_is_valid(leaves, needle):
-    with pytest.raises(ConfigError, match=needle) as exc:
+def test_bad_tree_specs_name_the_leaf_and_what_is_valid(leaves, parts):
+    with pytest.raises(ConfigError) as exc:
         _validate(leaves)
-    assert "tree.leaves.a" in str(exc.value)
+    assert_names(exc.value, *parts)
 
 
 def test_unknown_leaf_type_lists_the_registry():
@@ -42,8 +47,9 @@ def test_unknown_leaf_type_lists_the_registry():
 
 
 def test_learned_leaf_without_artifact_is_refused():
-    with pytest.raises(ConfigError, match="no learned artifact"):
+    with pytest.raises(ConfigError) as exc:
         _validate({"g": {"type": "learned", "subtask": "gripper"}}, subtasks=[])
+    assert_names(exc.value, "tree.leaves.g.subtask", "gripper")
 
 
 def test_defaults_are_filled_in():

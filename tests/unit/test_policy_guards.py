@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import assert_names
 from omegaconf import OmegaConf
 
 from rmpcli.config.compose import compose
@@ -30,25 +31,26 @@ def test_a_good_state_passes(policy):
     assert np.isfinite(policy(Q, np.zeros(7))).all()
 
 
-@pytest.mark.parametrize(("arg", "j", "value", "needle"), [
-    ("q", 3, np.nan, "q[3] = nan is not finite (joint 4, rad)"),
-    ("qd", 6, np.inf, "qd[6] = inf is not finite (joint 7, rad/s)"),
-    ("q", 5, 4.0, "q[5] = 4.0000 rad is outside joint 6's limits [-0.0175, 3.7525] by more than 0.1 rad"),
-    ("q", 0, -3.2, "q[0] = -3.2000 rad is outside joint 1's limits"),
+@pytest.mark.parametrize(("arg", "j", "value", "parts"), [  # the argument and index, the value, the joint (1-based)
+    ("q", 3, np.nan, ["q[3]", "nan", "joint 4"]),
+    ("qd", 6, np.inf, ["qd[6]", "inf", "joint 7"]),
+    ("q", 5, 4.0, ["q[5]", "4.0", "joint 6", "-0.0175", "3.7525", "0.1"]),  # ... its limits and the margin
+    ("q", 0, -3.2, ["q[0]", "-3.2", "joint 1", "-2.8973"]),
 ])
-def test_a_bad_state_names_the_argument_and_index(policy, arg, j, value, needle):
+def test_a_bad_state_names_the_argument_and_index(policy, arg, j, value, parts):
     q, qd = Q.copy(), np.zeros(7)
     (q if arg == "q" else qd)[j] = value
     with pytest.raises(ValueError) as err:
         policy(q, qd)
-    assert needle in str(err.value)
+    assert_names(err.value, *parts)
 
 
 def test_in_a_batch_the_row_is_named(policy):
     q = np.stack([Q, Q, Q])
     q[2, 1] = np.nan
-    with pytest.raises(ValueError, match=r"q\[2, 1\] = nan is not finite"):
+    with pytest.raises(ValueError) as err:
         policy(q, np.zeros_like(q))
+    assert_names(err.value, "q[2, 1]", "nan")
 
 
 def test_within_the_margin_outside_a_limit_still_evaluates(policy):
@@ -57,11 +59,11 @@ def test_within_the_margin_outside_a_limit_still_evaluates(policy):
     assert np.isfinite(policy(q, np.zeros(7))).all()
 
 
-@pytest.mark.parametrize(("change", "needle"), [
-    ((0, 3, np.nan), "object_pose holds NaN or inf"),
-    ((3, 0, 0.1), "object_pose has a last row other than [0, 0, 0, 1]"),
-    ((0, 0, 1.001), "object_pose is not a rigid transform"),
-    ((2, 2, -1.0), "object_pose is not a rigid transform"),  # a reflection: det R = -1
+@pytest.mark.parametrize(("change", "needle"), [  # besides the argument, object_pose: what is wrong with it
+    ((0, 3, np.nan), "NaN"),
+    ((3, 0, 0.1), "[0, 0, 0, 1]"),  # the last row it must have
+    ((0, 0, 1.001), "rigid"),
+    ((2, 2, -1.0), "rigid"),  # a reflection: det R = -1
 ])
 def test_a_pose_that_is_not_rigid_is_refused(policy, change, needle):
     T = np.eye(4)
@@ -70,7 +72,7 @@ def test_a_pose_that_is_not_rigid_is_refused(policy, change, needle):
     before = policy.object_pose.copy()
     with pytest.raises(ValueError) as err:
         policy(Q, np.zeros(7), object_pose=T)
-    assert needle in str(err.value)
+    assert_names(err.value, "object_pose", needle)
     assert np.array_equal(policy.object_pose, before)  # the pose in effect is unchanged
 
 
@@ -81,5 +83,6 @@ def test_a_non_finite_output_is_refused():
                               control_points=model.point_names[:3], n_spheres=model.n_spheres, subtasks=[])
     pol = build_policy(spec, model, {}, np.eye(4))
     assert np.isfinite(pol(Q, np.full(7, 1e-300))).all()
-    with pytest.raises(ValueError, match="the policy's q̈ is not finite at joint 1"):
+    with pytest.raises(ValueError) as err:
         pol(Q, np.full(7, 10.0))
+    assert_names(err.value, "q̈", "joint 1")

@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
+from helpers import assert_names
 from scipy.special import logsumexp, softmax
 
 from rmpcli.errors import FitError
-from rmpcli.learn.potential import Potential, _affine_at, fit_biases, resolve_sigma
+from rmpcli.learn.potential import QP, Potential, _affine_at, fit_biases, resolve_sigma
 
 
 def _arc(n=80, radius=10.0):
@@ -89,7 +90,7 @@ def test_qp_satisfies_every_constraint_and_matches_an_independent_bvls_solve():
 
     x, u = _arc()
     sigma, eta, ridge, wgoal = 1.0, 2.0, 1e-6, 1e3
-    fit = fit_biases(x, u, sigma=sigma, eta=eta, ridge=ridge, goal_weight=wgoal)
+    fit = fit_biases(x, u, QP(sigma=sigma, eta=eta, ridge=ridge, goal_weight=wgoal))
     _check_constraints(fit, x, sigma, eta)
     # independent solve: b = L·cumsum-from-the-end(δ), δ ≥ 0 turns the penalty QP into a
     # bounded least-squares problem (scipy BVLS)
@@ -114,7 +115,7 @@ def test_qp_satisfies_every_constraint_and_matches_an_independent_bvls_solve():
 def test_exact_goal_constraint_on_a_straight_line_needs_no_tilt():
     x = np.stack([np.linspace(-10, 0, 60), np.zeros(60)], 1)
     u = np.tile([1.0, 0.0], (60, 1))
-    fit = fit_biases(x, u, sigma=1.0, eta=2.0, ridge=1e-6, goal_constraint="exact")
+    fit = fit_biases(x, u, QP(sigma=1.0, eta=2.0, ridge=1e-6, goal_constraint="exact"))
     assert fit.qp_grad_goal_norm < 1e-6
     _check_constraints(fit, x, 1.0, 2.0)
     assert fit.direction_error < 0.2
@@ -122,7 +123,7 @@ def test_exact_goal_constraint_on_a_straight_line_needs_no_tilt():
 
 def test_fitted_field_follows_the_demonstration():
     x, u = _arc()
-    fit = fit_biases(x, u, sigma=1.0, eta=2.0, ridge=1e-6)
+    fit = fit_biases(x, u, QP(sigma=1.0, eta=2.0, ridge=1e-6))
     pot = Potential(x, fit.biases, 1.0, 2.0, fit.tilt)
     g = pot.grad(x[:-10])
     cos = -(g * u[:-10]).sum(1) / np.linalg.norm(g, axis=1)
@@ -132,7 +133,7 @@ def test_fitted_field_follows_the_demonstration():
 def test_bad_parameters_raise_fit_error():
     x, u = _arc()
     with pytest.raises(FitError, match="goal_constraint"):
-        fit_biases(x, u, sigma=1.0, eta=2.0, ridge=0.0, goal_constraint="nope")
+        fit_biases(x, u, QP(sigma=1.0, eta=2.0, ridge=0.0, goal_constraint="nope"))
     with pytest.raises(FitError, match="sigma"):
         Potential(x, np.zeros(len(x)), -1.0, 1.0)
 
@@ -145,5 +146,6 @@ def test_sigma_auto_scales_with_the_mean_path_length_and_a_number_is_kept():
     assert sigma == pytest.approx(0.02 * 7.5 * np.pi, rel=1e-3)
     assert rule == {"rule": "auto", "per_length": 0.02, "mean_path_length": pytest.approx(7.5 * np.pi, rel=1e-3)}
     assert resolve_sigma(0.5, 0.02, lengths) == (0.5, {"rule": "fixed"})
-    with pytest.raises(FitError, match="potential.sigma=auto"):
+    with pytest.raises(FitError) as exc:
         resolve_sigma("auto", 0.02, [0.0, 0.0])
+    assert_names(exc.value, "potential.sigma", "auto")

@@ -1,12 +1,16 @@
 """Static-segment removal, smoothing, resampling and directions on synthetic data."""
 
+import re
+
 import numpy as np
 import pytest
+from helpers import assert_names
 
 from rmpcli.demos.preprocess import (
     AUTO_END,
     AUTO_NOISE,
     AUTO_START,
+    Cleaning,
     noise_level,
     preprocess_one,
     remove_static,
@@ -52,8 +56,9 @@ def test_auto_thresholds_follow_each_demo_s_excursion_and_cut_a_creeping_start()
     assert n0_fixed < 10  # a fixed 1 mrad keeps most of the creep
     _, _, _, n1_fixed = remove_static(t, x, 1e-2)
     assert n1_fixed >= 29  # a fixed 1 cm-scale 0.01 rad cuts the whole final approach
-    with pytest.raises(DemoError, match="static_threshold='fast'"):
+    with pytest.raises(DemoError) as exc:
         remove_static(t, x, "fast")
+    assert_names(exc.value, "preprocess.static_threshold", "fast", "auto")
 
 
 def test_noise_level_recovers_the_std_of_white_noise_on_a_moving_signal():
@@ -91,16 +96,18 @@ def test_auto_thresholds_rise_above_the_noise_so_a_noisy_rest_at_the_goal_is_cut
 
 def test_a_demo_that_never_moves_is_refused():
     t = np.linspace(0, 1, 50)
-    with pytest.raises(DemoError, match="static_threshold"):
+    with pytest.raises(DemoError) as exc:
         remove_static(t, np.zeros((50, 2)), threshold=1e-3, name="demo_07")
+    assert_names(exc.value, "demo_07", "preprocess.static_threshold", "0.001")
 
 
 def test_savgol_keeps_a_cubic_and_refuses_short_input():
     t = np.linspace(-1, 1, 41)
     x = np.stack([t**3 - t, 2 * t**2], 1)
     assert np.allclose(smooth(x, 15, 3), x, atol=1e-12)
-    with pytest.raises(DemoError, match="smooth_window=15"):
+    with pytest.raises(DemoError) as exc:
         smooth(x[:10], 15, 3, name="demo_03")
+    assert_names(exc.value, "demo_03", re.compile(r"\b10\b"), "preprocess.smooth_window", "15")
 
 
 def test_cubic_resampling_is_exact_on_a_cubic_and_evenly_spaced_in_time():
@@ -113,7 +120,7 @@ def test_cubic_resampling_is_exact_on_a_cubic_and_evenly_spaced_in_time():
 
 def test_directions_are_unit_and_follow_the_motion():
     t, x = _with_static()
-    p = preprocess_one("d", t, x, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=50)
+    p = preprocess_one("d", t, x, Cleaning(static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=50))
     assert np.allclose(np.linalg.norm(p.u, axis=1), 1.0)
     assert np.allclose(p.u[5:-5], np.array([10, -5]) / np.hypot(10, 5), atol=1e-6)
     with pytest.raises(DemoError):
@@ -122,11 +129,11 @@ def test_directions_are_unit_and_follow_the_motion():
 
 def test_shift_to_origin_per_demo_and_mean():
     t, x = _with_static()
-    a = preprocess_one("a", t, x, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20)
-    b = preprocess_one("b", t, x + 1.0, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20)
+    a = preprocess_one("a", t, x, Cleaning(static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20))
+    b = preprocess_one("b", t, x + 1.0, Cleaning(static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20))
     shift_to_origin([a, b], "per_demo")
     assert np.allclose(a.x[-1], 0) and np.allclose(b.x[-1], 0)
-    c = preprocess_one("c", t, x, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20)
-    d = preprocess_one("d", t, x + 1.0, static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20)
+    c = preprocess_one("c", t, x, Cleaning(static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20))
+    d = preprocess_one("d", t, x + 1.0, Cleaning(static_threshold=1e-9, smooth_window=1, smooth_order=0, n_points=20))
     shifts = shift_to_origin([c, d], "mean")
     assert np.allclose(shifts[0], shifts[1]) and np.allclose(c.x[-1] + d.x[-1], 0)

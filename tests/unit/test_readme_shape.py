@@ -10,7 +10,7 @@ README = (Path(__file__).resolve().parents[2] / "README.md").read_text()
 
 
 def test_the_set_up_commands_come_within_the_first_300_words():
-    install = README.index("pip install -e")
+    install = README.index("pip install --extra-index-url https://download.pytorch.org/whl/cpu -e")  # CPU torch
     tests = README.index("python -m pytest -q")
     assert len(re.findall(r"\S+", README[:install])) <= 300
     assert len(re.findall(r"\S+", README[:tests])) <= 300 + 20  # the test command right below it

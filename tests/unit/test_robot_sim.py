@@ -1,13 +1,13 @@
-"""Whole-robot rollouts (rmpcli.sim.robot): events, guards, stop reasons, contact checks."""
+"""Whole-robot rollouts (rmpcli.engine.robot_rollout): events, guards, stop reasons, contact checks."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from rmpcli.engine.robot_rollout import Event, RolloutSettings, rollout_robot
 from rmpcli.policy import build_policy, validate_tree_spec
 from rmpcli.robots.panda import PandaModel
-from rmpcli.sim.robot import Event, RolloutSettings, rollout_robot
 from rmpcli.sim.scene import Scene, parse_task_objects
 
 Q0 = np.array([[0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8]])

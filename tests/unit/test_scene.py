@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
+from helpers import assert_names
 
 from rmpcli.errors import ConfigError
 from rmpcli.robots.panda import PandaModel
@@ -82,22 +85,23 @@ def test_tree_obstacles_become_bodies_with_their_axis():
     assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("spec,needle", [
-    ({"a": {"shape": "cone"}}, "task.scene.a.shape = 'cone'"),
-    ({"a": {"shape": "box", "half_extents": [0.1, 0.1]}}, "task.scene.a.half_extents"),
-    ({"a": {"shape": "box", "half_extents": [0.1, -0.1, 0.1]}}, "must all be > 0"),
-    ({"a": {"shape": "sphere", "radius": 0}}, "task.scene.a.radius"),
-    ({"a": {"shape": "sphere", "radius": 0.1, "role": "wall"}}, "task.scene.a.role = 'wall'"),
-    ({"a": {"shape": "sphere", "radius": 0.1, "frame": "world"}}, "task.scene.a.frame = 'world'"),
-    ({"a": {"shape": "sphere", "radius": 0.1, "colour": "red"}}, "unknown field 'colour'"),
-    ({"a": {"shape": "cylinder", "radius": 0.1}}, "task.scene.a.length"),
-    ({"a": {"shape": "sphere", "radius": 0.1, "position": [0, "x", 0]}}, "task.scene.a.position"),
-    ({"a": 3}, "task.scene.a = 3"),
+@pytest.mark.parametrize("spec,parts", [  # the key, the bad value, and what is valid where the message says
+    ({"a": {"shape": "cone"}}, ["task.scene.a.shape", "cone", "box", "sphere", "cylinder"]),
+    ({"a": {"shape": "box", "half_extents": [0.1, 0.1]}}, ["task.scene.a.half_extents", re.compile(r"\b3\b")]),
+    ({"a": {"shape": "box", "half_extents": [0.1, -0.1, 0.1]}}, ["task.scene.a.half_extents", "-0.1", "> 0"]),
+    ({"a": {"shape": "sphere", "radius": 0}}, ["task.scene.a.radius", "> 0"]),
+    ({"a": {"shape": "sphere", "radius": 0.1, "role": "wall"}}, ["task.scene.a.role", "wall", "target", "fixture",
+                                                                 "obstacle"]),
+    ({"a": {"shape": "sphere", "radius": 0.1, "frame": "world"}}, ["task.scene.a.frame", "world", "object", "base"]),
+    ({"a": {"shape": "sphere", "radius": 0.1, "colour": "red"}}, ["task.scene.a", "colour", "radius"]),
+    ({"a": {"shape": "cylinder", "radius": 0.1}}, ["task.scene.a.length"]),
+    ({"a": {"shape": "sphere", "radius": 0.1, "position": [0, "x", 0]}}, ["task.scene.a.position", "'x'"]),
+    ({"a": 3}, ["task.scene.a", re.compile(r"\b3\b"), "mapping"]),
 ])
-def test_bad_scene_objects_are_named(spec, needle):
+def test_bad_scene_objects_are_named(spec, parts):
     with pytest.raises(ConfigError) as exc:
         parse_task_objects(spec)
-    assert needle in str(exc.value)
+    assert_names(exc.value, *parts)
 
 
 def test_a_scene_body_taken_as_a_tree_obstacle_has_the_distance_pybullet_measures_to_it():

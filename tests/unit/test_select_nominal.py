@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from rmpcli.config.compose import compose
+from rmpcli.demos.nominal import shared_nominal
 from rmpcli.errors import ConfigError
-from rmpcli.stages.select_nominal import shared_nominal
 
 
 def test_shared_nominal_follows_its_contract_on_random_tables():

@@ -56,7 +56,7 @@ def test_pinning_a_warp_puts_its_displacement_at_the_goal_back_to_zero():
 def test_the_fine_tune_brings_a_disturbed_tree_back_toward_its_teachers_paths():
     """The teacher's own rollouts from two starts are the demonstrations; the student (its metrics' last layers
     disturbed) follows them worse; 15 updates halve the student's training loss."""
-    from rmpcli.sim.robot import RolloutSettings, rollout_robot
+    from rmpcli.engine.robot_rollout import RolloutSettings, rollout_robot
 
     teacher = synthetic_policy()
     names = ["gripper", "finger_left", "finger_right"]

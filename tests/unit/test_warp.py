@@ -8,9 +8,11 @@ the warped tree's pullback against an assembly from finite differences of the co
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
-from helpers import assert_energy_falls_along_rk4
+from helpers import assert_energy_falls_along_rk4, assert_names
 
 from rmpcli.bench.synthetic import READY_Q, synthetic_policy
 from rmpcli.engine.leaves import learned_row
@@ -54,8 +56,9 @@ def test_the_inverse_undoes_the_warp_and_refuses_a_warp_that_is_not_a_contractio
     assert max_slope(rng.normal(size=(2000, 3)) * 0.15, C, W, ell) < 0.5
     Y = rng.normal(size=(50, 3)) * 0.15
     np.testing.assert_allclose(inverse(apply(Y, C, W, ell), C, W, ell), Y, atol=1e-11)
-    with pytest.raises(ValueError, match="not a contraction"):
+    with pytest.raises(ValueError) as exc:
         inverse(Y, C[:1], np.full((1, 3), 5.0), 0.05, max_iter=50)
+    assert_names(exc.value, re.compile(r"\b50\b"), "contraction")  # the iterations spent, and why
 
 
 def test_the_certificate_finds_the_closed_form_slope_of_one_bump():
