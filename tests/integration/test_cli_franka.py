@@ -53,6 +53,7 @@ def test_door_smoke_reaches_the_moved_handle(door_moved: Path):
     assert "succeeded" in summary and "why each rollout stopped (settled: at rest" in summary
 
 
+@pytest.mark.slow  # the README usage test runs this same run and checks its clearance
 def test_drawer_obstacle_smoke_records_clearance_and_no_contact(tmp_path: Path):
     run = tmp_path / "obstacle"
     res = rmp("run", "task=drawer_closing", "scenario=drawer_obstacle", "profile=smoke", "simulate.max_starts=1",

@@ -107,10 +107,14 @@ def test_readme_main_job_and_usage_block_in_order(tmp_path: Path):
     assert "variant tree-drawer_gripper" in (out / "drawer_closing/tree-drawer_gripper/report/report.md").read_text()
     dyn = (out / "drawer_closing/scenario-dynamics/07_evaluate/summary.md").read_text()
     assert "drawer closed at the end" in dyn and "torque-controlled" in dyn
-    # the pushed run: one seeded 20 N push recorded, the drawer still closed, within the torque limits
-    # (its physics record in detail: tests/integration/test_cli_dynamics.py, marked slow: this is the same run)
+    # the bar across the path: its clearance recorded, never touched (tests/integration/test_cli_franka.py
+    # checks this same run in detail, marked slow)
     from rmpcli.io import read_artifact
 
+    bar = read_artifact(out / "drawer_closing/scenario-drawer_obstacle/06_simulate/rollouts.h5", "rollouts")
+    assert bar.attrs["obstacles"] == ["pole"] and np.nanmin(bar.data["clearance"]) > 0  # m
+    # the pushed run: one seeded 20 N push recorded, the drawer still closed, within the torque limits
+    # (its physics record in detail: tests/integration/test_cli_dynamics.py, marked slow: this is the same run)
     pushed = out / "drawer_closing/scenario-push"
     row = json.loads((pushed / "07_evaluate/metrics.json").read_text())["per_rollout"][0]
     assert row["drawer_closed"] and row["success"] and row["peak_force_drawer_front"] > 0
