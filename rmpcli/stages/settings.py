@@ -47,6 +47,5 @@ def tree_tune(cfg: Any) -> Any:
     tf = cfg.build_tree.fit
     fit = TreeFitSettings(updates=int(tf.updates), lr=float(tf.lr), dt=float(tf.dt), horizon=float(tf.horizon),
                           end_blend=float(tf.end_blend), warp=bool(tf.warp))
-    return TreeTune(fit=fit, threads=int(tf.threads), run=tree_run(cfg),
-                    arrival=Arrival(tolerance=float(cfg.evaluate.success_tolerance), key="evaluate.success_tolerance",
-                                    n_resample=int(cfg.evaluate.n_resample)), cert=certification(cfg))
+    # a robot task's arrival: evaluate.success_tolerance
+    return TreeTune(fit=fit, threads=int(tf.threads), run=tree_run(cfg), arrival=arrival(cfg), cert=certification(cfg))
